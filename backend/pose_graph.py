@@ -1,0 +1,218 @@
+"""The pose graph: odometry and loop constraints between frame poses, and a solve's result.
+
+Plain data only; ``backend.gtsam_adapter`` turns it into a GTSAM factor graph and back.
+Tangent convention (as GTSAM): ``(x, y, theta)`` for SE(2), ``(rx, ry, rz, x, y, z)`` for SE(3).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from frontend.geometry import relative
+from frontend.types import LoopHypothesis
+
+__all__ = [
+    "CONSTRAINT_KINDS",
+    "Constraint",
+    "PoseGraph",
+    "OptimizationResult",
+    "odometry_constraints",
+    "loop_constraints",
+    "build_pose_graph",
+]
+
+CONSTRAINT_KINDS = ("odometry", "loop", "prior")
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """A measured relative pose between two graph nodes.
+
+    Attributes
+    ----------
+    i, j : int
+        Node indices; the measurement is ``T_i_j`` (pose of j in the frame of i).
+        For ``kind == "prior"`` both are the constrained node and ``T_i_j`` is ``T_world_i``.
+    T_i_j : ndarray, shape (3, 3) or (4, 4)
+        The measured relative pose.
+    information : ndarray, shape (3, 3) or (6, 6)
+        Information (inverse covariance) in tangent coordinates.
+    kind : str
+        ``"odometry"``, ``"loop"`` or ``"prior"``.
+    source : str
+        What produced it (``"odometry"``, a method name, ``"g2o"`` ...).
+    belief : float
+        Prior probability in [0, 1] that the constraint is correct (1 for odometry).
+    """
+
+    i: int
+    j: int
+    T_i_j: np.ndarray
+    information: np.ndarray
+    kind: str = "loop"
+    source: str = ""
+    belief: float = 1.0
+
+    def __post_init__(self) -> None:
+        T = np.asarray(self.T_i_j, dtype=np.float64)
+        info = np.asarray(self.information, dtype=np.float64)
+        if T.shape not in ((3, 3), (4, 4)):
+            raise ValueError(f"constraint {self.i}-{self.j}: T_i_j must be (3, 3) or (4, 4), got {T.shape}")
+        dim = 3 if T.shape == (3, 3) else 6
+        if info.shape != (dim, dim):
+            raise ValueError(
+                f"constraint {self.i}-{self.j}: information must be ({dim}, {dim}), got {info.shape}"
+            )
+        if not (np.all(np.isfinite(T)) and np.all(np.isfinite(info))):
+            raise ValueError(f"constraint {self.i}-{self.j}: NaN or inf in measurement or information")
+        if self.kind not in CONSTRAINT_KINDS:
+            raise ValueError(f"constraint kind must be one of {CONSTRAINT_KINDS}, got {self.kind!r}")
+        if not 0.0 <= self.belief <= 1.0:
+            raise ValueError(f"constraint belief must be in [0, 1], got {self.belief}")
+        T.setflags(write=False)
+        info.setflags(write=False)
+        object.__setattr__(self, "T_i_j", T)
+        object.__setattr__(self, "information", info)
+
+    @property
+    def dim(self) -> int:
+        """Tangent dimension: 3 for SE(2), 6 for SE(3)."""
+        return 3 if self.T_i_j.shape == (3, 3) else 6
+
+
+@dataclass(frozen=True)
+class PoseGraph:
+    """Initial poses and the constraints between them.
+
+    Attributes
+    ----------
+    poses : ndarray, shape (N, 3, 3) or (N, 4, 4)
+        Initial estimate ``T_world_node`` per node (usually odometry).
+    constraints : tuple of Constraint
+        Odometry, loop and prior constraints; node indices in ``[0, N)``.
+    stamps : ndarray, shape (N,)
+        Time of each node [s].
+    """
+
+    poses: np.ndarray
+    constraints: tuple[Constraint, ...]
+    stamps: np.ndarray = field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        poses = np.asarray(self.poses, dtype=np.float64)
+        if poses.ndim != 3 or poses.shape[1:] not in ((3, 3), (4, 4)):
+            raise ValueError(f"pose graph poses must be (N, 3, 3) or (N, 4, 4), got {poses.shape}")
+        n = len(poses)
+        stamps = np.arange(n, dtype=np.float64) if self.stamps is None else np.asarray(self.stamps, float)
+        if stamps.shape != (n,):
+            raise ValueError(f"pose graph stamps must be ({n},), got {stamps.shape}")
+        for c in self.constraints:
+            if not (0 <= c.i < n and 0 <= c.j < n):
+                raise ValueError(f"constraint {c.i}-{c.j} refers to a node outside [0, {n})")
+            if c.T_i_j.shape != poses.shape[1:]:
+                raise ValueError(f"constraint {c.i}-{c.j} has shape {c.T_i_j.shape}, poses {poses.shape[1:]}")
+        poses.setflags(write=False)
+        object.__setattr__(self, "poses", poses)
+        object.__setattr__(self, "stamps", stamps)
+        object.__setattr__(self, "constraints", tuple(self.constraints))
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+    @property
+    def dim(self) -> int:
+        """Tangent dimension: 3 for SE(2), 6 for SE(3)."""
+        return 3 if self.poses.shape[1] == 3 else 6
+
+    @property
+    def loops(self) -> tuple[Constraint, ...]:
+        """The loop constraints, in the order they appear in ``constraints``."""
+        return tuple(c for c in self.constraints if c.kind == "loop")
+
+    def with_constraints(self, constraints: Iterable[Constraint]) -> PoseGraph:
+        """A copy of this graph holding other constraints."""
+        return PoseGraph(self.poses, tuple(constraints), self.stamps)
+
+
+@dataclass(frozen=True)
+class OptimizationResult:
+    """What a solve returns.
+
+    Attributes
+    ----------
+    poses : ndarray, shape (N, 3, 3) or (N, 4, 4)
+        Optimised ``T_world_node``.
+    loop_weights : ndarray, shape (L,)
+        Final weight in [0, 1] of each loop constraint of the graph, in ``PoseGraph.loops`` order
+        (1 for a plain least-squares solve; the GNC weight, switch value ... otherwise).
+    loop_accepted : ndarray, shape (L,), bool
+        Whether each loop constraint is kept.
+    loop_residuals : ndarray, shape (L,)
+        Mahalanobis norm of each loop constraint's error at the solution.
+    iterations : int
+        Solver iterations.
+    initial_error, final_error : float
+        Total graph error (0.5 * sum of squared whitened residuals) before and after.
+    seconds : float
+        Wall time of the solve [s].
+    robust : str
+        Name of the robust option used.
+    """
+
+    poses: np.ndarray
+    loop_weights: np.ndarray
+    loop_accepted: np.ndarray
+    loop_residuals: np.ndarray
+    iterations: int
+    initial_error: float
+    final_error: float
+    seconds: float
+    robust: str = "none"
+
+
+def _diagonal_information(sigmas: np.ndarray) -> np.ndarray:
+    return np.diag(1.0 / np.asarray(sigmas, dtype=np.float64) ** 2)
+
+
+def odometry_constraints(poses: np.ndarray, sigmas: np.ndarray) -> list[Constraint]:
+    """Constraints between consecutive odometry poses.
+
+    Parameters
+    ----------
+    poses : ndarray, shape (N, 3, 3) or (N, 4, 4)
+        Odometry ``T_odom_body`` per node.
+    sigmas : ndarray, shape (3,) or (6,)
+        Standard deviation of one increment per tangent component [m, rad].
+    """
+    info = _diagonal_information(sigmas)
+    return [
+        Constraint(k, k + 1, relative(poses[k], poses[k + 1]), info, "odometry", "odometry", 1.0)
+        for k in range(len(poses) - 1)
+    ]
+
+
+def loop_constraints(hypotheses: Iterable[LoopHypothesis]) -> list[Constraint]:
+    """Loop constraints (``i = match``, ``j = query``) from hypotheses that carry a pose.
+
+    The hypothesis score becomes the constraint's belief. Hypotheses without
+    ``T_match_query`` or ``information`` are skipped: they give no metric constraint.
+    """
+    return [
+        Constraint(h.match, h.query, h.T_match_query, h.information, "loop", h.method, h.score)
+        for h in hypotheses
+        if h.T_match_query is not None and h.information is not None
+    ]
+
+
+def build_pose_graph(
+    odometry: np.ndarray,
+    odometry_sigmas: np.ndarray,
+    hypotheses: Iterable[LoopHypothesis],
+    stamps: np.ndarray | None = None,
+) -> PoseGraph:
+    """Pose graph with odometry chain and loop constraints, initialised at the odometry."""
+    constraints = odometry_constraints(odometry, odometry_sigmas) + loop_constraints(hypotheses)
+    return PoseGraph(np.asarray(odometry, dtype=np.float64), tuple(constraints), stamps)

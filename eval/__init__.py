@@ -1,0 +1,1 @@
+"""loopgraph eval package."""

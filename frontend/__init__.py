@@ -1,0 +1,1 @@
+"""loopgraph frontend package."""
