@@ -1,1 +1,35 @@
-"""loopgraph frontend/methods package."""
+"""Loop-closure methods behind one interface, found by name in an explicit registry.
+
+Each entry maps a method name to ``"module:Class"``; the module is imported on first use so
+that importing the package stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping
+from typing import Any
+
+from frontend.methods.base import LoopClosureMethod, config_from_mapping
+
+__all__ = ["REGISTRY", "LoopClosureMethod", "method_class", "make_method", "config_from_mapping"]
+
+REGISTRY: dict[str, str] = {
+    "fs": "frontend.methods.fourier_signature:FourierSignatureMethod",
+}
+
+
+def method_class(name: str) -> type:
+    """The class registered under ``name``; ``ValueError`` listing the names if unknown."""
+    try:
+        target = REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"unknown method {name!r}; available: {', '.join(sorted(REGISTRY))}") from None
+    module, cls = target.split(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def make_method(name: str, options: Mapping[str, Any] | None = None) -> LoopClosureMethod:
+    """Instantiate method ``name`` with its config built from ``options``."""
+    cls = method_class(name)
+    return cls(config_from_mapping(cls.Config, options))

@@ -1,0 +1,1 @@
+"""Image descriptors: plain functions from images to arrays."""
