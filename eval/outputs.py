@@ -1,0 +1,116 @@
+"""Write a processed run into its output folder and measure it.
+
+Files (each written atomically, all of them only after the whole run succeeded):
+``trajectory_optimized.tum``, ``trajectory_odometry.tum``, ``loops.csv``, ``graph.g2o``,
+``topology.graphml``, ``config.toml`` and ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from backend.g2o import write_g2o
+from backend.topology import write_graphml
+
+from backend.pipeline import PipelineResult
+from eval.config_io import dumps_toml
+from eval.metrics import ate, loop_precision_recall
+from eval.trajectory_io import trajectory_from_se2, write_tum
+from frontend.atomic import atomic_write, atomic_write_text
+from frontend.types import Sequence
+
+__all__ = ["OUTPUT_FILES", "run_metrics", "write_loops_csv", "write_outputs"]
+
+OUTPUT_FILES = {
+    "trajectory_optimized": "trajectory_optimized.tum",
+    "trajectory_odometry": "trajectory_odometry.tum",
+    "loops": "loops.csv",
+    "graph": "graph.g2o",
+    "topology": "topology.graphml",
+    "config": "config.toml",
+    "metrics": "metrics.json",
+}
+
+
+def _pairs(hypotheses) -> np.ndarray:
+    return np.asarray([(h.query, h.match) for h in hypotheses], dtype=int).reshape(-1, 2)
+
+
+def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0) -> dict[str, Any]:
+    """The figures of a run: counts, timing and, with ground truth, ATE and loop quality.
+
+    ATE is the position RMSE after a rigid SE(2) alignment of the whole trajectory to the
+    reference [m]. Loop precision and recall score the loops the *back end* kept
+    (``loop_*``) and, separately, those the method proposed (``frontend_loop_*``).
+    """
+    metrics: dict[str, Any] = {
+        "frames": len(run.stamps),
+        "seconds": round(run.timing["total"], 4),
+        "seconds_frontend": round(run.timing["frontend"], 4),
+        "seconds_backend": round(run.timing["backend"], 4),
+        "loops_proposed": len(run.graph.loops),
+        "loops_accepted": int(np.count_nonzero(run.result.loop_accepted)),
+        "places": run.topology.graph.number_of_nodes(),
+        "robust": run.result.robust,
+    }
+    if run.ground_truth is not None:
+        reference = trajectory_from_se2(run.stamps, run.ground_truth)
+        odo = ate(trajectory_from_se2(run.stamps, run.odometry), reference, align="se2")
+        opt = ate(trajectory_from_se2(run.stamps, run.optimized), reference, align="se2")
+        metrics["ate_rmse_odometry"] = odo.rmse
+        metrics["ate_rmse_optimized"] = opt.rmse
+        metrics["ate_ratio"] = opt.rmse / odo.rmse if odo.rmse > 0 else float("nan")
+    if sequence.loop_truth is not None:
+        backend = loop_precision_recall(run.accepted_loops(), sequence.loop_truth, loop_tolerance)
+        frontend = loop_precision_recall(_pairs(run.hypotheses), sequence.loop_truth, loop_tolerance)
+        metrics["loop_precision"] = backend["precision"]
+        metrics["loop_recall"] = backend["recall"]
+        metrics["loop_true_positives"] = backend["true_positives"]
+        metrics["loop_false_positives"] = backend["false_positives"]
+        metrics["frontend_loop_precision"] = frontend["precision"]
+        metrics["frontend_loop_recall"] = frontend["recall"]
+        metrics["loop_tolerance_frames"] = loop_tolerance
+    return metrics
+
+
+def write_loops_csv(path: Path, run: PipelineResult, truth: np.ndarray | None) -> None:
+    """One row per loop candidate the back end saw.
+
+    Columns: query, match, score (the method's), accepted (the back end's decision: 1/0),
+    weight (final robust weight), residual (Mahalanobis norm), and ``correct`` (1/0 against the
+    ground truth, empty without one).
+    """
+    result = run.result
+    with atomic_write(path) as out:
+        out.write("query,match,score,accepted,weight,residual,correct\n")
+        for k, c in enumerate(run.graph.loops):
+            correct = "" if truth is None else str(int(truth[c.j, c.i]))
+            out.write(
+                f"{c.j},{c.i},{c.belief:.6f},{int(result.loop_accepted[k])},"
+                f"{result.loop_weights[k]:.6f},{result.loop_residuals[k]:.6f},{correct}\n"
+            )
+
+
+def write_outputs(
+    out_dir: str | Path,
+    sequence: Sequence,
+    run: PipelineResult,
+    effective_config: dict[str, Any],
+    loop_tolerance: int = 0,
+) -> dict[str, Any]:
+    """Write every output file into ``out_dir`` (created if needed); return the metrics."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = run_metrics(sequence, run, loop_tolerance)
+    files = {name: out / filename for name, filename in OUTPUT_FILES.items()}
+    write_tum(files["trajectory_optimized"], trajectory_from_se2(run.stamps, run.optimized))
+    write_tum(files["trajectory_odometry"], trajectory_from_se2(run.stamps, run.odometry))
+    write_loops_csv(files["loops"], run, sequence.loop_truth)
+    write_g2o(run.graph, files["graph"], poses=run.optimized)
+    write_graphml(run.topology, files["topology"])
+    atomic_write_text(files["config"], dumps_toml(effective_config))
+    atomic_write_text(files["metrics"], json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    return metrics
