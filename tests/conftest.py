@@ -1,0 +1,27 @@
+"""Shared fixtures: where the real datasets live, and how their absence is handled."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def data_root() -> Path:
+    """``LOOPGRAPH_DATA`` if set, else ``../shared/data`` beside the checkout."""
+    return Path(os.environ.get("LOOPGRAPH_DATA", REPO.parent / "shared" / "data"))
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """The real-data folder; skips when it is missing, fails instead when ``CI=true``."""
+    root = data_root()
+    if not root.is_dir():
+        message = f"real data folder {root} not found (set LOOPGRAPH_DATA)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(message)
+        pytest.skip(message)
+    return root
