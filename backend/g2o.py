@@ -1,0 +1,218 @@
+"""Pose graphs in the g2o text format: ``VERTEX_SE2`` / ``EDGE_SE2`` and ``VERTEX_SE3:QUAT`` /
+``EDGE_SE3:QUAT``.
+
+Lines::
+
+    VERTEX_SE2 id x y theta
+    EDGE_SE2 i j dx dy dtheta  I11 I12 I13 I22 I23 I33
+    VERTEX_SE3:QUAT id x y z qx qy qz qw
+    EDGE_SE3:QUAT i j x y z qx qy qz qw  (21 upper-triangle entries, row by row)
+
+Information convention
+----------------------
+SE(2): g2o's order ``(x, y, theta)`` is ours; the matrix is written as is.
+
+SE(3): g2o orders the information ``(x, y, z, qx, qy, qz)``, translation first, ours is
+``(rx, ry, rz, x, y, z)``: the two 3x3 blocks are swapped on write and read. Strictly, g2o's
+rotational error is the imaginary part of the error quaternion, about *half* the rotation
+vector, so a g2o rotation block would be 4 times ours (and the cross blocks 2 times).
+gtsam 4.3 does not apply that factor: measured, ``gtsam.writeG2o`` writes the swapped blocks
+unscaled and ``gtsam.readG2o`` reads them back unscaled. We match gtsam, so files move between
+this module and gtsam (and the datasets shipped with it) without a change of weight; a file meant
+for g2o itself would need its rotation block multiplied by 4.
+
+What is written
+---------------
+Vertices ``0 .. N-1`` at the given poses (default ``graph.poses``), then one edge per odometry
+and loop constraint in graph order. Prior constraints are skipped: g2o has no unary pose edge
+in this vocabulary (``FIX`` pins a vertex exactly, which is not the same). A constraint's kind,
+source and belief are not stored. Numbers use ``'%.17g'``, which reads back to the same double.
+
+Reading back, vertex ids are mapped to ``0 .. N-1`` in sorted order; an edge between consecutive
+indices (``|i - j| == 1``) is ``"odometry"``, any other ``"loop"``; source ``"g2o"``, belief 1.
+Translations and information matrices round-trip bit for bit; rotations pass through an angle or
+a quaternion and come back within one or two units in the last place.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from backend.pose_graph import Constraint, PoseGraph
+from frontend.atomic import atomic_write
+from frontend.errors import DataError
+from frontend.geometry import quat_to_rotation, rotation_to_quat, se2, se2_params, se3
+
+__all__ = ["write_g2o", "read_g2o", "SKIPPED_TAGS"]
+
+SKIPPED_TAGS = ("FIX",)
+"""Tags read and ignored besides every ``PARAMS_*`` tag."""
+
+# (fields after the tag, ids included; dimension) per tag
+_VERTEX = {"VERTEX_SE2": (4, 2), "VERTEX_SE3:QUAT": (8, 3)}
+_EDGE = {"EDGE_SE2": (11, 2), "EDGE_SE3:QUAT": (30, 3)}
+_SWAP = np.array([3, 4, 5, 0, 1, 2])  # ours <-> g2o order; its own inverse
+_FMT = "%.17g"
+
+
+def _upper(info: np.ndarray) -> np.ndarray:
+    """Upper triangle of a square matrix, row by row."""
+    return info[np.triu_indices(len(info))]
+
+
+def _from_upper(values: np.ndarray, n: int) -> np.ndarray:
+    """Symmetric (n, n) matrix from its row-by-row upper triangle."""
+    info = np.zeros((n, n))
+    info[np.triu_indices(n)] = values
+    return info + np.triu(info, 1).T
+
+
+def _numbers(values: Sequence[float]) -> str:
+    return " ".join(_FMT % float(v) for v in values)
+
+
+def _pose_fields(T: np.ndarray) -> np.ndarray:
+    """(x, y, theta) of an SE(2) matrix or (x, y, z, qx, qy, qz, qw) of an SE(3) matrix."""
+    if T.shape == (3, 3):
+        return se2_params(T)
+    return np.concatenate([T[:3, 3], rotation_to_quat(T[:3, :3])])
+
+
+def _edge_line(c: Constraint) -> str:
+    if c.dim == 3:
+        return f"EDGE_SE2 {c.i} {c.j} {_numbers(_pose_fields(c.T_i_j))} {_numbers(_upper(c.information))}"
+    info = c.information[np.ix_(_SWAP, _SWAP)]
+    return f"EDGE_SE3:QUAT {c.i} {c.j} {_numbers(_pose_fields(c.T_i_j))} {_numbers(_upper(info))}"
+
+
+def write_g2o(graph: PoseGraph, path: str | Path, poses: np.ndarray | None = None) -> None:
+    """Write a pose graph as a g2o file, atomically.
+
+    Parameters
+    ----------
+    graph : PoseGraph
+        Its odometry and loop constraints become edges; priors are skipped.
+    path : path-like
+        Output file; its folder must exist.
+    poses : ndarray, shape (N, 3, 3) or (N, 4, 4), optional
+        Vertex poses ``T_world_node`` (e.g. an optimised solution); default ``graph.poses``.
+    """
+    poses = graph.poses if poses is None else np.asarray(poses, dtype=np.float64)
+    if poses.shape != graph.poses.shape:
+        raise ValueError(f"poses must have the graph's shape {graph.poses.shape}, got {poses.shape}")
+    tag = "VERTEX_SE2" if graph.dim == 3 else "VERTEX_SE3:QUAT"
+    with atomic_write(path, "w") as out:
+        for k, T in enumerate(poses):
+            out.write(f"{tag} {k} {_numbers(_pose_fields(T))}\n")
+        for c in graph.constraints:
+            if c.kind != "prior":
+                out.write(_edge_line(c) + "\n")
+
+
+def _parse_numbers(tokens: Sequence[str], path: Path, line: int) -> np.ndarray:
+    try:
+        values = np.array([float(t) for t in tokens])
+    except ValueError:
+        raise DataError(path, f"not a number in {' '.join(tokens)!r}", line) from None
+    if not np.all(np.isfinite(values)):
+        raise DataError(path, "NaN or infinite value", line)
+    return values
+
+
+def _parse_id(token: str, path: Path, line: int) -> int:
+    try:
+        return int(token)
+    except ValueError:
+        raise DataError(path, f"vertex id {token!r} is not an integer", line) from None
+
+
+def _pose(values: np.ndarray, dim: int, path: Path, line: int) -> np.ndarray:
+    """SE(2) from (x, y, theta) or SE(3) from (x, y, z, qx, qy, qz, qw)."""
+    if dim == 2:
+        return se2(*values)
+    if np.linalg.norm(values[3:]) < 1e-12:
+        raise DataError(path, "quaternion of zero norm", line)
+    return se3(quat_to_rotation(values[3:]), values[:3])
+
+
+def _information(values: np.ndarray, dim: int) -> np.ndarray:
+    if dim == 2:
+        return _from_upper(values, 3)
+    return _from_upper(values, 6)[np.ix_(_SWAP, _SWAP)]
+
+
+def _read_lines(path: Path) -> list[str]:
+    try:
+        return path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(path, f"cannot read g2o file: {exc}") from None
+
+
+def read_g2o(path: str | Path) -> PoseGraph:
+    """Read a 2D or 3D g2o pose graph.
+
+    Parameters
+    ----------
+    path : path-like
+        A g2o file holding only ``VERTEX_SE2``/``EDGE_SE2`` or only
+        ``VERTEX_SE3:QUAT``/``EDGE_SE3:QUAT`` lines (plus comments, ``FIX`` and ``PARAMS_*``).
+
+    Returns
+    -------
+    PoseGraph
+        Poses ``(N, 3, 3)`` or ``(N, 4, 4)`` in sorted vertex-id order; constraints in file order.
+
+    Raises
+    ------
+    DataError
+        Naming file and line: unknown tag, wrong field count, bad number, NaN, 2D and 3D mixed,
+        duplicate vertex, edge to an unknown vertex, self-edge; or no vertices at all.
+    """
+    path = Path(path)
+    dim: int | None = None
+    vertices: dict[int, np.ndarray] = {}
+    edges: list[tuple[int, int, int, np.ndarray, np.ndarray]] = []  # line, id_i, id_j, T, info
+    for number, text in enumerate(_read_lines(path), start=1):
+        tokens = text.split()
+        if not tokens or tokens[0].startswith("#"):
+            continue
+        tag, rest = tokens[0], tokens[1:]
+        if tag in SKIPPED_TAGS or tag.startswith("PARAMS_"):
+            continue
+        if tag not in _VERTEX and tag not in _EDGE:
+            raise DataError(path, f"unknown tag {tag!r}", number)
+        count, tag_dim = _VERTEX[tag] if tag in _VERTEX else _EDGE[tag]
+        if dim is not None and tag_dim != dim:
+            raise DataError(path, f"{tag} in a {dim}D file: 2D and 3D elements are mixed", number)
+        dim = tag_dim
+        if len(rest) != count:
+            raise DataError(path, f"{tag} needs {count} fields after the tag, got {len(rest)}", number)
+        if tag in _VERTEX:
+            vid = _parse_id(rest[0], path, number)
+            if vid in vertices:
+                raise DataError(path, f"vertex {vid} defined twice", number)
+            vertices[vid] = _pose(_parse_numbers(rest[1:], path, number), dim, path, number)
+            continue
+        i, j = _parse_id(rest[0], path, number), _parse_id(rest[1], path, number)
+        if i == j:
+            raise DataError(path, f"edge from vertex {i} to itself", number)
+        values = _parse_numbers(rest[2:], path, number)
+        n_pose = 3 if dim == 2 else 7
+        T = _pose(values[:n_pose], dim, path, number)
+        edges.append((number, i, j, T, _information(values[n_pose:], dim)))
+    if not vertices:
+        raise DataError(path, "no VERTEX_SE2 or VERTEX_SE3:QUAT lines")
+    ids = sorted(vertices)
+    index = {vid: k for k, vid in enumerate(ids)}
+    constraints = []
+    for number, i, j, T, info in edges:
+        for vid in (i, j):
+            if vid not in index:
+                raise DataError(path, f"edge refers to vertex {vid}, which is not defined", number)
+        a, b = index[i], index[j]
+        kind = "odometry" if abs(a - b) == 1 else "loop"
+        constraints.append(Constraint(a, b, T, info, kind, "g2o", 1.0))
+    return PoseGraph(np.stack([vertices[vid] for vid in ids]), tuple(constraints))
