@@ -1,0 +1,234 @@
+"""The rerun recorder, driven by hand and checked by reading the .rrd back."""
+
+from __future__ import annotations
+
+import gc
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from types import SimpleNamespace
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from backend.pose_graph import OptimizationResult, build_pose_graph
+from eval import recording
+from frontend.errors import DataError
+from frontend.geometry import relative, se2
+from frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
+
+N_FRAMES = 20
+REPO = Path(__file__).resolve().parents[2]
+STRIPS = "LineStrips2D:strips"
+
+
+@dataclass(frozen=True)
+class _Topology:
+    """Duck-typed stand-in for backend.topology.TopologicalMap."""
+
+    graph: nx.Graph
+    place_of: np.ndarray
+
+
+def _frames() -> list[Frame]:
+    rng = np.random.default_rng(0)
+    angle = np.linspace(0.0, 2.0 * np.pi, N_FRAMES, endpoint=False)
+    truth = se2(5 * np.cos(angle), 5 * np.sin(angle), angle + np.pi / 2)
+    odometry = truth @ se2(0.0, 0.0, 0.01)
+    return [
+        Frame(
+            index=k,
+            stamp=0.5 * k,
+            image=rng.integers(0, 256, (12, 24, 3), dtype=np.uint8),
+            camera="equirectangular",
+            odometry=odometry[k],
+            ground_truth=truth[k],
+        )
+        for k in range(N_FRAMES)
+    ]
+
+
+def _hypothesis(frames: list[Frame], query: int, match: int, score: float) -> LoopHypothesis:
+    T = relative(frames[match].odometry, frames[query].odometry)
+    return LoopHypothesis(query, match, score, "fake", T_match_query=T, information=np.eye(3) * 100.0)
+
+
+def _topology() -> _Topology:
+    graph = nx.Graph()
+    for p, (x, y) in enumerate([(0.0, 0.0), (3.0, 0.0), (3.0, 3.0), (0.0, 3.0)]):
+        graph.add_node(p, members=(p, p + 4), representative=p, x=x, y=y, theta=0.0)
+    graph.add_edge(0, 1, kind="traversal")
+    graph.add_edge(1, 2, kind="traversal")
+    graph.add_edge(2, 3, kind="traversal")
+    graph.add_edge(3, 0, kind="loop")
+    return _Topology(graph, np.arange(N_FRAMES) % 4)
+
+
+def _run(path, **kwargs) -> None:
+    """A whole fake run: frames, detections, a solve with 2 accepted and 1 rejected loop, a map."""
+    frames = _frames()
+    recorder = recording.RerunRecorder(path, **kwargs)
+    recorder.on_start(Sequence("fake-run", frames), {"seed": 0})
+    loops = [_hypothesis(frames, q, m, s) for q, m, s in ((15, 1, 0.9), (17, 3, 0.4), (19, 8, 0.7))]
+    for frame in frames:
+        recorder.on_frame(frame, frame.odometry)
+        accepted = tuple(h for h in loops if h.query == frame.index)
+        if frame.index >= 10:
+            candidates = (*accepted, LoopHypothesis(frame.index, 0, 0.1, "fake"))
+            recorder.on_detection(LoopDetection(frame.index, candidates, accepted))
+    odometry = np.stack([f.odometry for f in frames])
+    graph = build_pose_graph(odometry, np.array([0.1, 0.1, 0.01]), loops, np.array([f.stamp for f in frames]))
+    result = OptimizationResult(
+        poses=np.stack([f.ground_truth for f in frames]),
+        loop_weights=np.array([1.0, 0.05, 0.97]),
+        loop_accepted=np.array([True, False, True]),
+        loop_residuals=np.array([0.1, 9.0, 0.2]),
+        iterations=4,
+        initial_error=10.0,
+        final_error=1.0,
+        seconds=0.01,
+        robust="gnc",
+    )
+    recorder.on_optimized(graph, result)
+    recorder.on_topology(_topology())
+    recorder.on_finished({"trajectory": str(path) + ".txt"})
+
+
+@pytest.fixture(scope="module")
+def rrd(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("rec")
+    path = folder / "run.rrd"
+    _run(path, recording_id="test-run")
+    return path
+
+
+def test_recording_is_renamed_into_place_without_leftovers(rrd):
+    assert rrd.is_file() and rrd.stat().st_size > 0
+    assert [p.name for p in rrd.parent.iterdir()] == ["run.rrd"]
+
+
+def test_every_entity_path_is_present_with_expected_row_counts(rrd):
+    read = recording.read_recording_summary(rrd)
+    assert read["entities"] == set(recording.ENTITY_PATHS)
+    summary = read["counts"]
+    assert summary[recording.PANORAMA] == N_FRAMES
+    assert summary[recording.ODOMETRY] == N_FRAMES
+    assert summary[recording.ROBOT] == N_FRAMES
+    assert summary[recording.LOOP_SCORE] == N_FRAMES - 10
+    assert summary[recording.ACCEPTED_COUNT] == N_FRAMES - 10
+    assert summary[recording.CANDIDATES] == N_FRAMES - 10
+    logged_once = set(recording.ENTITY_PATHS) - {
+        recording.PANORAMA, recording.ODOMETRY, recording.ROBOT,
+        recording.LOOP_SCORE, recording.ACCEPTED_COUNT, recording.CANDIDATES,
+    }
+    for once in sorted(logged_once):
+        assert summary[once] == 1, once
+
+
+def test_strip_and_instance_counts(rrd):
+    def instances(entity, component=STRIPS):
+        return recording.read_recording_instances(rrd, entity, component)
+
+    assert instances(recording.LOOPS_ACCEPTED) == [2]
+    assert instances(recording.LOOPS_REJECTED) == [1]
+    assert instances(recording.TOPOLOGY_EDGES) == [4]
+    assert instances(recording.TOPOLOGY_PLACES, "Points2D:positions") == [4]
+    assert instances(recording.TOPOLOGY, "GraphNodes:node_ids") == [4]
+    assert instances(recording.TOPOLOGY, "GraphEdges:edges") == [4]
+    accepted_at = {15, 17, 19}
+    assert instances(recording.CANDIDATES) == [int(k in accepted_at) for k in range(10, N_FRAMES)]
+    assert instances(recording.ODOMETRY) == [1] * N_FRAMES
+    assert instances(recording.PANORAMA, "EncodedImage:blob") == [1] * N_FRAMES
+
+
+def test_blueprint_is_stored_with_the_recording(rrd):
+    stores = recording.read_recording_stores(rrd)
+    assert ("recording", "loopgraph") in stores
+    assert ("blueprint", "loopgraph") in stores
+
+
+def test_image_every_thins_the_images(tmp_path):
+    path = tmp_path / "thin.rrd"
+    _run(path, image_every=3, application_id="thin")
+    assert recording.read_recording_summary(path)["counts"][recording.PANORAMA] == len(range(0, N_FRAMES, 3))
+
+
+def test_missing_folder_is_reported_before_any_work(tmp_path):
+    with pytest.raises(DataError, match="does not exist"):
+        recording.RerunRecorder(tmp_path / "absent" / "run.rrd")
+    with pytest.raises(DataError, match="folder"):
+        recording.RerunRecorder(tmp_path)
+    with pytest.raises(ValueError, match="image_every"):
+        recording.RerunRecorder(tmp_path / "run.rrd", image_every=0)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_context_manager_discards_the_recording_of_a_failed_run(tmp_path):
+    path = tmp_path / "failed.rrd"
+    frame = _frames()[0]
+    with pytest.raises(RuntimeError, match="boom"), recording.RerunRecorder(path) as recorder:
+        recorder.on_frame(frame, frame.odometry)
+        raise RuntimeError("boom")
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(RuntimeError, match="finished"):
+        recorder.on_frame(frame, frame.odometry)
+
+
+def test_mismatched_result_is_rejected(tmp_path):
+    frames = _frames()
+    odometry = np.stack([f.odometry for f in frames])
+    graph = build_pose_graph(odometry, np.array([0.1, 0.1, 0.01]), [_hypothesis(frames, 15, 1, 0.9)])
+    result = SimpleNamespace(poses=odometry, loop_weights=np.ones(2), loop_accepted=np.ones(2, bool))
+    with recording.RerunRecorder(tmp_path / "r.rrd") as recorder, pytest.raises(ValueError, match="1 loop"):
+        recorder.on_optimized(graph, result)
+
+
+def test_reading_a_bad_file_is_a_data_error(tmp_path):
+    bad = tmp_path / "bad.rrd"
+    bad.write_bytes(b"not a recording at all")
+    with pytest.raises(DataError, match="cannot read"):
+        recording.read_recording_summary(bad)
+    with pytest.raises(DataError, match="not found"):
+        recording.read_recording_summary(tmp_path / "missing.rrd")
+
+
+def _run_python(script: str) -> None:
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    subprocess.run([sys.executable, "-c", script], check=True, timeout=30, cwd=REPO, env=env)
+
+
+def test_a_dropped_or_abandoned_recorder_leaves_no_file(tmp_path):
+    frame = _frames()[0]
+    recorder = recording.RerunRecorder(tmp_path / "dropped.rrd")
+    recorder.on_frame(frame, frame.odometry)
+    del recorder
+    gc.collect()
+    assert list(tmp_path.iterdir()) == []
+    script = (
+        "from eval import recording\n"
+        f"rec = recording.RerunRecorder({str(tmp_path / 'exit.rrd')!r})\n"
+        "rec.on_finished  # the process ends without calling it\n"
+    )
+    _run_python(script)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_only_the_recorder_imports_rerun():
+    script = (
+        "import sys\n"
+        "from eval import metrics, trajectory_io\n"
+        "assert 'rerun' not in sys.modules, 'rerun imported'\n"
+        "from eval import recording\n"
+        "assert 'rerun' in sys.modules\n"
+    )
+    _run_python(script)
+
+
+def test_frame_without_odometry_logs_only_its_image(tmp_path):
+    path = tmp_path / "images.rrd"
+    with recording.RerunRecorder(path) as recorder:
+        recorder.on_frame(Frame(0, 0.0, image=np.zeros((4, 8), np.uint8), camera="pinhole"), None)
+    assert recording.read_recording_summary(path)["counts"] == {recording.PANORAMA: 1}
