@@ -91,10 +91,16 @@ def _cmd_process(args) -> int:
     if args.save is not None:
         from eval.recording import RerunRecorder
 
+        args.save.parent.mkdir(parents=True, exist_ok=True)
         recorder = RerunRecorder(args.save)
         observers.append(recorder)
 
-    run = run_pipeline(sequence, method, backend, observers)
+    try:
+        run = run_pipeline(sequence, method, backend, observers)
+    except BaseException:
+        if recorder is not None:
+            recorder.abort()
+        raise
     effective = {
         "seed": dataset_config.get("seed", 0),
         "dataset": dataset_config,
