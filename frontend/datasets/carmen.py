@@ -50,8 +50,9 @@ from typing import Any
 
 import numpy as np
 
+from frontend.datasets.odometry_noise import OdometryNoise, reference_plus_noise
 from frontend.errors import DataError
-from frontend.geometry import relative, se2, se2_params, wrap_angle
+from frontend.geometry import relative, se2, se2_params
 from frontend.types import Frame, LaserScan, Sequence
 
 __all__ = [
@@ -168,57 +169,6 @@ class CarmenLog:
     def scan_stamps(self) -> np.ndarray:
         """Front timestamps as written, (S,) [s]."""
         return self.front.stamps
-
-
-@dataclass(frozen=True)
-class OdometryNoise:
-    """Seeded odometry error model for ``reference_plus_noise``.
-
-    The random part is the odometry motion model of Thrun, Burgard & Fox, *Probabilistic
-    Robotics* (table 5.6, ``sample_motion_model_odometry``, standard-deviation form): each increment
-    is split into ``rot1, trans, rot2`` and perturbed with zero-mean Gaussian noise of standard
-    deviation ``alpha1*|rot| + alpha2*trans`` (rotations) and ``alpha3*trans +
-    alpha4*(|rot1| + |rot2|)`` (translation). As in ROS AMCL, ``rot1`` is 0 below
-    ``min_translation`` and rotations enter the noise folded to [0, pi/2] so that reversing or
-    rotating in place is not noisier than driving forward. On top, two systematic errors that
-    make odometry drift: ``scale_bias`` multiplies every translation by ``1 + scale_bias``, and
-    ``heading_bias`` adds ``heading_bias * trans`` to the heading (half before, half after the
-    translation), as unequal wheel radii do.
-
-    Attributes
-    ----------
-    alpha1, alpha2 : float
-        Rotation noise per rotation [rad/rad] and per translation [rad/m].
-    alpha3, alpha4 : float
-        Translation noise per translation [m/m] and per rotation [m/rad].
-    heading_bias : float
-        Systematic heading drift [rad/m].
-    scale_bias : float
-        Systematic translation scale error (fraction, > -1).
-    min_translation : float
-        Below this translation [m] an increment counts as a rotation in place.
-
-    The defaults drift Intel's 500 m run by an ATE (after rigid alignment) of 2.0-6.4 m over
-    seeds 0-99 (median 4.1 m; seed 0: 2.4 m); ACES median 5.6 m, CSAIL 6.2 m.
-    """
-
-    alpha1: float = 0.005
-    alpha2: float = 0.005
-    alpha3: float = 0.02
-    alpha4: float = 0.002
-    heading_bias: float = 0.003
-    scale_bias: float = 0.01
-    min_translation: float = 0.01
-
-    def __post_init__(self) -> None:
-        for name in ("alpha1", "alpha2", "alpha3", "alpha4", "min_translation"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"OdometryNoise.{name} must be finite and >= 0, got {value}")
-        if not np.isfinite(self.heading_bias):
-            raise ValueError(f"OdometryNoise.heading_bias must be finite, got {self.heading_bias}")
-        if not (np.isfinite(self.scale_bias) and self.scale_bias > -1):
-            raise ValueError(f"OdometryNoise.scale_bias must be > -1, got {self.scale_bias}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -577,60 +527,6 @@ def _odometry_from_increments(carmen: CarmenLog) -> tuple[np.ndarray, dict[str, 
             "%s: %d scans have no ODOM record before them; FLASER increments used", carmen.path, missing
         )
     return se2_params(np.array(chain)), {"odometry_source": "odom-increments", "scans_without_odom": missing}
-
-
-def _motion_noise_std(noise: OdometryNoise, rot1, trans, rot2):
-    fold1 = np.minimum(np.abs(rot1), np.pi - np.abs(rot1))
-    fold2 = np.minimum(np.abs(rot2), np.pi - np.abs(rot2))
-    return (
-        noise.alpha1 * fold1 + noise.alpha2 * trans,
-        noise.alpha3 * trans + noise.alpha4 * (fold1 + fold2),
-        noise.alpha1 * fold2 + noise.alpha2 * trans,
-    )
-
-
-def reference_plus_noise(poses: np.ndarray, noise: OdometryNoise, seed: int = 0) -> np.ndarray:
-    """Drifting odometry from reference poses: noisy, biased increments chained from the first pose.
-
-    Parameters
-    ----------
-    poses : ndarray, shape (N, 3, 3)
-        Reference ``T_world_body`` poses.
-    noise : OdometryNoise
-        Error model (see its docstring).
-    seed : int
-        Seed of ``numpy.random.default_rng``; the same seed gives the same odometry.
-
-    Returns
-    -------
-    ndarray, shape (N, 3, 3)
-        Odometry poses ``T_odom_body`` with ``T_odom_body[0] == poses[0]``. With all noise
-        parameters zero the reference is reproduced (to floating-point rounding).
-    """
-    poses = np.asarray(poses, dtype=np.float64)
-    if poses.ndim != 3 or poses.shape[1:] != (3, 3) or len(poses) == 0:
-        raise ValueError(f"poses must have shape (N, 3, 3), got {poses.shape}")
-    dx, dy, dtheta = se2_params(relative(poses[:-1], poses[1:])).T
-    trans = np.hypot(dx, dy)
-    rot1 = np.where(trans < noise.min_translation, 0.0, np.arctan2(dy, dx))
-    rot2 = wrap_angle(dtheta - rot1)
-    std1, std_t, std2 = _motion_noise_std(noise, rot1, trans, rot2)
-    z = np.random.default_rng(seed).standard_normal((len(trans), 3))
-    bias = 0.5 * noise.heading_bias * trans
-    rot1_hat = rot1 + std1 * z[:, 0] + bias
-    trans_hat = (trans + std_t * z[:, 1]) * (1.0 + noise.scale_bias)
-    rot2_hat = rot2 + std2 * z[:, 2] + bias
-    zeros = np.zeros_like(trans)
-    steps = se2(zeros, zeros, rot1_hat) @ se2(trans_hat, zeros, zeros) @ se2(zeros, zeros, rot2_hat)
-    # a translation below min_translation keeps its true direction (rot1 = 0 would lose it)
-    small = trans < noise.min_translation
-    scale = trans_hat[small] / np.maximum(trans[small], np.finfo(float).tiny)
-    steps[small, :2, 2] = np.stack([dx[small], dy[small]], 1) * scale[:, None]
-    out = np.empty_like(poses)
-    out[0] = poses[0]
-    for k, step in enumerate(steps):
-        out[k + 1] = out[k] @ step
-    return out
 
 
 def _max_range(carmen: CarmenLog) -> tuple[float, str]:
