@@ -12,7 +12,7 @@ import importlib
 import logging
 import sys
 
-from eval.commands import COMMANDS
+from eval.commands import command_names
 from frontend.errors import DataError
 
 __all__ = ["main", "build_parser"]
@@ -23,7 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="loopgraph", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages, show tracebacks")
     subparsers = parser.add_subparsers(dest="command", required=True)
-    for name in COMMANDS:
+    for name in command_names():
         importlib.import_module(f"eval.commands.{name}").register(subparsers)
     return parser
 

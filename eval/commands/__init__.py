@@ -1,7 +1,20 @@
-"""One module per ``loopgraph`` sub-command.
+"""One module per ``loopgraph`` sub-command, found by listing this package.
 
 Each module has ``register(subparsers)``, which adds its parser and sets ``handler`` to the
-function that runs it (``handler(args) -> exit code``). ``COMMANDS`` lists them in help order.
+function that runs it (``handler(args) -> exit code``). ``ORDER`` puts the main commands first
+in ``--help``; any other module here follows alphabetically.
 """
 
-COMMANDS = ("simulate", "process", "view")
+from __future__ import annotations
+
+import pkgutil
+
+__all__ = ["command_names"]
+
+ORDER = ("simulate", "process", "view")
+
+
+def command_names() -> list[str]:
+    """Names of the sub-command modules, in help order."""
+    found = sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+    return [n for n in ORDER if n in found] + [n for n in found if n not in ORDER]
