@@ -6,8 +6,8 @@ row, the first ``k`` coefficients of the row's DFT: their magnitudes do not chan
 shift (a heading-invariant place descriptor) and their phases change by ``k * dtheta`` (the shift
 theorem), which gives the relative heading between two views of the same place.
 
-Column convention (``frontend.datasets.synthetic``): column ``c`` looks along bearing
-``2 pi c / W`` counter-clockwise from the robot's forward axis.
+Column convention (``frontend.datasets.synthetic``, and panoramas as photographs read):
+column ``c`` looks along bearing ``-2 pi c / W``, clockwise from the robot's forward axis.
 """
 
 from __future__ import annotations
@@ -104,10 +104,11 @@ def relative_heading(
 ) -> tuple[float, float]:
     """Heading of the query view relative to the match view, from the signatures' phases.
 
-    If the query robot is turned by ``dtheta`` with respect to the match robot, then
-    ``F_q[n, k] = F_m[n, k] exp(i k dtheta)``. The estimate maximises the correlation
-    ``C(d) = Re sum_{n,k>=1} F_q[n,k] conj(F_m[n,k]) exp(-i k d)`` over a grid of ``resolution``
-    angles, refined by a parabola through the peak.
+    If the query robot is turned by ``dtheta`` (counter-clockwise) with respect to the match
+    robot, its columns show what the match saw ``dtheta W / 2 pi`` columns earlier (clockwise
+    columns), so ``F_q[n, k] = F_m[n, k] exp(-i k dtheta)``. The estimate maximises the
+    correlation ``C(d) = Re sum_{n,k>=1} F_q[n,k] conj(F_m[n,k]) exp(i k d)`` over a grid of
+    ``resolution`` angles, refined by a parabola through the peak.
 
     Parameters
     ----------
@@ -129,7 +130,7 @@ def relative_heading(
     cross = (query[:, 1:] * np.conj(match[:, 1:])).sum(axis=0)  # (k-1,)
     orders = np.arange(1, query.shape[1])
     angles = np.arange(resolution) * (2.0 * np.pi / resolution)
-    corr = (cross[None, :] * np.exp(-1j * np.outer(angles, orders))).real.sum(axis=1)
+    corr = (cross[None, :] * np.exp(1j * np.outer(angles, orders))).real.sum(axis=1)
     peak = int(np.argmax(corr))
     left, centre, right = corr[peak - 1], corr[peak], corr[(peak + 1) % resolution]
     denom = left - 2.0 * centre + right

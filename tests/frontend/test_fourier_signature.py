@@ -32,10 +32,10 @@ def test_magnitudes_are_invariant_to_heading(shift):
 
 @pytest.mark.parametrize("shift", [-100, -31, -1, 5, 64, 127])
 def test_relative_heading_recovers_the_rotation(shift):
-    """A query turned by +d sees at column c what the match saw at c + d W / 2 pi."""
+    """A query turned by +d (counter-clockwise) sees at column c what the match saw at c - d W / 2 pi."""
     image = _panorama(1)
     width = image.shape[1]
-    query = np.roll(image, -shift, axis=1)  # query column c == match column c + shift
+    query = np.roll(image, shift, axis=1)  # query column c == match column c - shift
     dtheta, sharpness = relative_heading(fourier_signature(query, 32), fourier_signature(image, 32))
     expected = 2 * np.pi * shift / width
     assert abs((dtheta - expected + np.pi) % (2 * np.pi) - np.pi) < 0.25 * 2 * np.pi / width
