@@ -1,7 +1,8 @@
 """Write a processed run into its output folder and measure it.
 
 Files (each written atomically, all of them only after the whole run succeeded):
-``trajectory_optimized.tum``, ``trajectory_odometry.tum``, ``loops.csv``, ``graph.g2o``,
+``trajectory_optimized.tum``, ``trajectory_odometry.tum``, ``trajectory_ground_truth.tum`` (when
+the dataset has ground truth), ``loops.csv``, ``graph.g2o``,
 ``topology.graphml``, ``config.toml`` and ``metrics.json``.
 """
 
@@ -12,10 +13,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from backend.g2o import write_g2o
-from backend.topology import write_graphml
 
+from backend.g2o import write_g2o
 from backend.pipeline import PipelineResult
+from backend.topology import write_graphml
 from eval.config_io import dumps_toml
 from eval.metrics import ate, loop_precision_recall
 from eval.trajectory_io import trajectory_from_se2, write_tum
@@ -27,6 +28,7 @@ __all__ = ["OUTPUT_FILES", "run_metrics", "write_loops_csv", "write_outputs"]
 OUTPUT_FILES = {
     "trajectory_optimized": "trajectory_optimized.tum",
     "trajectory_odometry": "trajectory_odometry.tum",
+    "trajectory_ground_truth": "trajectory_ground_truth.tum",
     "loops": "loops.csv",
     "graph": "graph.g2o",
     "topology": "topology.graphml",
@@ -106,6 +108,8 @@ def write_outputs(
     out.mkdir(parents=True, exist_ok=True)
     metrics = run_metrics(sequence, run, loop_tolerance)
     files = {name: out / filename for name, filename in OUTPUT_FILES.items()}
+    if run.ground_truth is not None:
+        write_tum(files["trajectory_ground_truth"], trajectory_from_se2(run.stamps, run.ground_truth))
     write_tum(files["trajectory_optimized"], trajectory_from_se2(run.stamps, run.optimized))
     write_tum(files["trajectory_odometry"], trajectory_from_se2(run.stamps, run.odometry))
     write_loops_csv(files["loops"], run, sequence.loop_truth)

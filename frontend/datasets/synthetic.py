@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from frontend.datasets import synthetic_render as render
+from frontend.datasets.loop_truth import loop_truth_from_poses
 from frontend.geometry import se2, se2_params, wrap_angle
 from frontend.types import Frame, LaserScan, Sequence
 
@@ -53,7 +54,6 @@ __all__ = [
     "generate",
     "ground_truth_poses",
     "illumination",
-    "loop_truth_matrix",
     "occluder_states",
     "odometry_poses",
     "render_frame",
@@ -367,28 +367,6 @@ def odometry_poses(config: SyntheticConfig = SyntheticConfig()) -> np.ndarray:
     return se2(odo[:, 0], odo[:, 1], odo[:, 2])
 
 
-def loop_truth_matrix(positions: np.ndarray, radius: float, min_gap: int) -> np.ndarray:
-    """Ground-truth loops from true positions.
-
-    Parameters
-    ----------
-    positions : ndarray, shape (N, 2)
-        True positions [m].
-    radius : float
-        Largest distance of a revisit [m].
-    min_gap : int
-        Smallest frame gap ``i - j`` of a loop.
-
-    Returns
-    -------
-    ndarray, shape (N, N), bool
-        ``[i, j]`` True when ``j <= i - min_gap`` and ``|p_i - p_j| <= radius``.
-    """
-    p = np.asarray(positions, dtype=float)
-    near = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1) <= radius
-    return near & np.tri(len(p), k=-int(min_gap), dtype=bool)
-
-
 def config_from_provenance(provenance: Mapping) -> SyntheticConfig:
     """The config a synthetic sequence was made with, from its provenance (missing fields default)."""
     if provenance.get("generator") != GENERATOR:
@@ -575,7 +553,7 @@ class SyntheticFrames(SequenceABC):
 
 def generate(config: SyntheticConfig = SyntheticConfig()) -> Sequence:
     """The synthetic run of ``config`` as a ``Sequence`` with lazy frames and its loop truth."""
-    truth = loop_truth_matrix(route_poses(config)[:, :2], config.loop_radius, config.loop_min_gap)
+    truth = loop_truth_from_poses(route_poses(config)[:, :2], config.loop_radius, config.loop_min_gap)
     return Sequence(
         name=f"synthetic-seed{config.seed}",
         frames=SyntheticFrames(config),

@@ -62,7 +62,10 @@ class FourierSignatureConfig:
     candidates : int
         Scored candidates kept per query for precision-recall analysis.
     translation_sigma : float
-        Standard deviation of the loop's translation [m]: about half a place's radius.
+        Standard deviation of the loop's translation [m]. With the back end's 99 % chi-square
+        gate (3.37 sigma for SE(2)) 0.3 m lets a loop through when the two views are up to about
+        1 m apart, inside the synthetic world's 1.5 m loop radius; 0.5 m also admitted views
+        1.6-1.9 m apart (near misses at doorways), measured on the default world.
     heading_sigma : float
         Standard deviation of the loop's relative heading [rad].
     """
@@ -74,7 +77,7 @@ class FourierSignatureConfig:
     min_score: float = 0.985
     min_sharpness: float = 0.5
     candidates: int = 10
-    translation_sigma: float = 0.5
+    translation_sigma: float = 0.3
     heading_sigma: float = 0.05
 
     def __post_init__(self) -> None:
