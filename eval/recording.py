@@ -13,14 +13,20 @@ Entity paths (all positions are world x, y [m]; the 2-D view draws y downwards):
 ``world/candidates``        segments from the query to its accepted matches at odometry positions,
                             labelled with the score (LineStrips2D), every detection
 ``world/optimized``         optimised trajectory (LineStrips2D), every solve
-``world/loops/accepted``    loop constraints kept by the solve, green, labelled ``i-j w=weight``
-``world/loops/rejected``    loop constraints rejected by the solve, red
+``world/loops/accepted``    loop constraints kept by the solve, green, labelled
+                            ``i-j w=weight s=score`` (the method's score is the constraint's belief)
+``world/loops/rejected``    loop constraints rejected by the solve, red, labelled the same way
 ``world/topology``          topological map as GraphNodes + GraphEdges (for the graph view)
 ``world/topology/places``   the same places as Points2D (for the 2-D map view)
 ``world/topology/edges``    the same edges as LineStrips2D, traversals grey and loops green
 ``camera/panorama``         the frame's image (JPEG-compressed), every ``image_every`` frames
 ``plots/loop_score``        best candidate score per query (Scalars)
 ``plots/accepted``          number of loops accepted so far (Scalars)
+``plots/diagnostics/<key>`` every finite numeric ``LoopDetection.diagnostics`` entry (Scalars), per
+                            detection: Dempster-Shafer masses, posteriors, best distances ...
+``analysis/similarity``     similarity matrix (Image, grey, row = query, column = match, white =
+                            score 1) of every scored candidate, at the end; block-max pooled to at
+                            most ``SIMILARITY_MAX_SIDE`` pixels a side
 ==========================  ====================================================================
 
 Timelines: ``frame`` (sequence: frame index) and ``time`` (duration: frame stamp [s]). Events
@@ -62,7 +68,11 @@ __all__ = [
     "PANORAMA",
     "LOOP_SCORE",
     "ACCEPTED_COUNT",
+    "DIAGNOSTICS",
+    "SIMILARITY",
+    "SIMILARITY_MAX_SIDE",
     "ENTITY_PATHS",
+    "similarity_image",
     "RerunRecorder",
     "default_blueprint",
     "read_recording_summary",
@@ -86,10 +96,14 @@ TOPOLOGY_EDGES = "world/topology/edges"
 PANORAMA = "camera/panorama"
 LOOP_SCORE = "plots/loop_score"
 ACCEPTED_COUNT = "plots/accepted"
+DIAGNOSTICS = "plots/diagnostics"
+SIMILARITY = "analysis/similarity"
+SIMILARITY_MAX_SIDE = 2048
 
+# Fixed paths; the per-key diagnostics below DIAGNOSTICS depend on the method.
 ENTITY_PATHS = (
     ODOMETRY, ROBOT, GROUND_TRUTH, CANDIDATES, OPTIMIZED, LOOPS_ACCEPTED, LOOPS_REJECTED,
-    TOPOLOGY, TOPOLOGY_PLACES, TOPOLOGY_EDGES, PANORAMA, LOOP_SCORE, ACCEPTED_COUNT,
+    TOPOLOGY, TOPOLOGY_PLACES, TOPOLOGY_EDGES, PANORAMA, LOOP_SCORE, ACCEPTED_COUNT, SIMILARITY,
 )
 
 _ODOMETRY_COLOUR = (80, 140, 230)
@@ -112,7 +126,10 @@ def default_blueprint() -> rrb.Blueprint:
                 rrb.Spatial2DView(origin="camera", name="camera"),
                 rrb.TimeSeriesView(origin="plots", name="loop detection"),
             ),
-            rrb.GraphView(origin=TOPOLOGY, name="topology"),
+            rrb.Vertical(
+                rrb.GraphView(origin=TOPOLOGY, name="topology"),
+                rrb.Spatial2DView(origin="analysis", name="similarity"),
+            ),
             column_shares=[3, 2, 2],
         ),
     )
@@ -129,6 +146,22 @@ def _discard(stream: rr.RecordingStream, tmp: Path) -> None:
     stream.disconnect()
     with contextlib.suppress(FileNotFoundError):
         os.unlink(tmp)
+
+
+def similarity_image(scores: dict[tuple[int, int], float], n: int) -> np.ndarray:
+    """Grey image (S, S) uint8 of candidate scores in [0, 1]: row query, column match.
+
+    Pixels cover ``ceil(n / SIMILARITY_MAX_SIDE)`` frames a side and show the highest score in
+    their block (so a long run stays a bounded image); S = ``ceil(n / block)``.
+    """
+    block = max(1, -(-n // SIMILARITY_MAX_SIDE))
+    side = -(-n // block)
+    image = np.zeros((side, side), dtype=np.float64)
+    if scores:
+        keys = np.array(list(scores), dtype=np.int64)
+        values = np.clip(np.fromiter(scores.values(), dtype=np.float64, count=len(scores)), 0.0, 1.0)
+        np.maximum.at(image, (keys[:, 0] // block, keys[:, 1] // block), values)
+    return np.round(255.0 * image).astype(np.uint8)
 
 
 def _segments(positions: np.ndarray, pairs: list[tuple[int, int]]) -> list[np.ndarray]:
@@ -188,6 +221,7 @@ class RerunRecorder:
         self._odometry_path: list[np.ndarray] = []
         self._ground_truth_path: list[np.ndarray] = []
         self._accepted_total = 0
+        self._similarity: dict[tuple[int, int], float] = {}
 
     # -- context manager ---------------------------------------------------------------------
 
@@ -268,6 +302,14 @@ class RerunRecorder:
             self._log(LOOP_SCORE, rr.Scalars(max(h.score for h in detection.candidates)))
         self._accepted_total += len(detection.accepted)
         self._log(ACCEPTED_COUNT, rr.Scalars(float(self._accepted_total)))
+        for h in detection.candidates:
+            key = (h.query, h.match)
+            self._similarity[key] = max(h.score, self._similarity.get(key, 0.0))
+        for key, value in detection.diagnostics.items():
+            # Only plottable numbers: a method may also keep flags or labels there.
+            numeric = isinstance(value, int | float | np.number) and not isinstance(value, bool)
+            if numeric and np.isfinite(value):
+                self._log(f"{DIAGNOSTICS}/{key}", rr.Scalars(float(value)))
         known = [
             h for h in detection.accepted if h.query in self._odometry_xy and h.match in self._odometry_xy
         ]
@@ -307,7 +349,7 @@ class RerunRecorder:
         for entity, keep, colour in kinds:
             chosen = [k for k in range(len(loops)) if accepted[k] == keep]
             pairs = [(loops[k].i, loops[k].j) for k in chosen]
-            labels = [f"{loops[k].i}-{loops[k].j} w={weights[k]:.2f}" for k in chosen]
+            labels = [f"{loops[k].i}-{loops[k].j} w={weights[k]:.2f} s={loops[k].belief:.2f}" for k in chosen]
             self._log(
                 entity,
                 rr.LineStrips2D(_segments(positions, pairs), colors=[colour] * len(pairs), labels=labels),
@@ -355,6 +397,10 @@ class RerunRecorder:
                 rr.LineStrips2D([np.stack(self._ground_truth_path)], colors=[_GROUND_TRUTH_COLOUR]),
                 static=True,
             )
+        if self._similarity:
+            n = 1 + max(max(self._stamps, default=0), *(max(k) for k in self._similarity))
+            self._set_time(self._last_index)
+            self._log(SIMILARITY, rr.Image(similarity_image(self._similarity, n), color_model="L"))
         self._finalizer.detach()
         self._open = False
         self._stream.flush()

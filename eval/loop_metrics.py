@@ -1,0 +1,433 @@
+"""Loop-detection quality over the score: precision / recall curves, AUC, recall at 100 % precision.
+
+One decision per query frame, as usual for appearance-based loop closure: each query keeps its
+best-scoring candidate match; at a threshold ``thr`` the query *claims* a loop when that score
+is ``>= thr``. A claim is a true positive when the ground truth has a loop between the query and
+a frame within ``tolerance`` frames of the claimed match, and a false positive otherwise (also
+when the query does revisit some place but the claimed match is wrong). Recall divides the true
+positives by the number of queries that have a loop in the ground truth.
+
+Inputs are ``LoopDetection`` objects (their scored candidates), a CSV of ``query, match,
+score`` rows (``loops.csv`` of a run qualifies), or the per-frame output file of iBoW-LCD
+(Garcia-Fidalgo & Ortiz 2018), parsed by ``read_ibow_lcd``.
+
+Ground truth is the project's lower-triangular ``(N, N)`` boolean matrix (``truth[q, m]``: frame q
+revisits frame m); ``frontend.datasets.loop_truth`` reads published matrices and derives one
+from poses.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from frontend.errors import DataError
+from frontend.types import LoopDetection
+
+__all__ = [
+    "OUTCOMES",
+    "LoopEvaluation",
+    "IbowLcdOutput",
+    "near_truth",
+    "best_per_query",
+    "detection_scores",
+    "read_scores_csv",
+    "evaluate_loops",
+    "evaluate_detections",
+    "pr_from_labels",
+    "read_ibow_lcd",
+    "ibow_lcd_scores",
+]
+
+OUTCOMES = ("TP", "FP", "FN", "TN")
+
+
+def near_truth(truth: np.ndarray, tolerance: int = 0) -> np.ndarray:
+    """The ground truth widened by ``tolerance`` frames along the match axis, shape (N, N), bool.
+
+    ``near[q, m]`` holds when ``truth[q, m']`` does for some ``|m' - m| <= tolerance``.
+    """
+    truth = np.asarray(truth)
+    if truth.ndim != 2 or truth.shape[0] != truth.shape[1] or truth.dtype != bool:
+        raise ValueError(f"truth must be a square boolean (N, N) matrix, got {truth.shape} {truth.dtype}")
+    if isinstance(tolerance, bool) or int(tolerance) != tolerance or tolerance < 0:
+        raise ValueError(f"tolerance must be a non-negative integer, got {tolerance!r}")
+    n, tol = truth.shape[0], int(tolerance)
+    # One cumulative-sum pass: count of true entries in the window [m - tol, m + tol].
+    padded = np.concatenate([np.zeros((n, 1), np.int64), np.cumsum(truth, axis=1)], axis=1)
+    hi = np.minimum(np.arange(n) + tol + 1, n)
+    lo = np.maximum(np.arange(n) - tol, 0)
+    return (padded[:, hi] - padded[:, lo]) > 0
+
+
+def best_per_query(
+    queries: np.ndarray, matches: np.ndarray, scores: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The best-scoring match of every frame.
+
+    Parameters
+    ----------
+    queries, matches : ndarray, shape (K,), int
+        Candidate pairs, indices in ``[0, n)``; a query may appear several times.
+    scores : ndarray, shape (K,)
+        Higher means more confident (any finite scale).
+    n : int
+        Number of frames.
+
+    Returns
+    -------
+    match : ndarray, shape (n,), int
+        Best match per frame, -1 where the frame has no candidate.
+    score : ndarray, shape (n,)
+        Its score, NaN where there is none. Ties keep the first candidate given.
+    """
+    q = np.asarray(queries, dtype=np.int64).reshape(-1)
+    m = np.asarray(matches, dtype=np.int64).reshape(-1)
+    s = np.asarray(scores, dtype=np.float64).reshape(-1)
+    if not (q.shape == m.shape == s.shape):
+        raise ValueError(
+            f"queries, matches and scores must have one length, got {q.shape} {m.shape} {s.shape}"
+        )
+    if len(q) and (min(q.min(), m.min()) < 0 or max(q.max(), m.max()) >= n):
+        raise ValueError(f"a query or match index lies outside [0, {n})")
+    if not np.all(np.isfinite(s)):
+        raise ValueError("scores contain NaN or inf")
+    best_match = np.full(n, -1, dtype=np.int64)
+    best_score = np.full(n, np.nan)
+    # Stable sort by descending score: the first row of each query is its best candidate.
+    order = np.argsort(-s, kind="stable")
+    first = np.unique(q[order], return_index=True)[1]
+    rows = order[first]
+    best_match[q[rows]] = m[rows]
+    best_score[q[rows]] = s[rows]
+    return best_match, best_score
+
+
+def detection_scores(detections: Iterable[LoopDetection]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(queries, matches, scores)`` of every scored candidate of the detections, shape (K,) each."""
+    rows = [(h.query, h.match, h.score) for d in detections for h in d.candidates]
+    arr = np.array(rows, dtype=np.float64).reshape(-1, 3)
+    return arr[:, 0].astype(np.int64), arr[:, 1].astype(np.int64), arr[:, 2]
+
+
+def read_scores_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(queries, matches, scores)`` from a CSV with a header naming ``query``, ``match``, ``score``.
+
+    Other columns (a run's ``loops.csv`` has accepted, weight ...) are ignored.
+
+    Raises
+    ------
+    DataError
+        Naming file and line: missing file or column, a bad number.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DataError(path, "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(path, f"cannot read: {exc}") from None
+    reader = csv.DictReader(text.splitlines())
+    missing = {"query", "match", "score"} - set(reader.fieldnames or ())
+    if missing:
+        raise DataError(path, f"missing column(s) {sorted(missing)} in the header", 1)
+    q, m, s = [], [], []
+    for row in reader:
+        try:
+            q.append(int(row["query"]))
+            m.append(int(row["match"]))
+            s.append(float(row["score"]))
+        except (TypeError, ValueError) as exc:
+            raise DataError(path, f"bad row: {exc}", reader.line_num) from None
+    return np.array(q, np.int64), np.array(m, np.int64), np.array(s, np.float64)
+
+
+@dataclass(frozen=True)
+class LoopEvaluation:
+    """Precision / recall of a loop detector over its score, and every query's outcome.
+
+    Attributes
+    ----------
+    match : ndarray, shape (N,), int
+        Best claimed match per frame (-1: no candidate).
+    score : ndarray, shape (N,)
+        Its score (NaN: no candidate).
+    correct : ndarray, shape (N,), bool
+        The best match is a true loop within the tolerance.
+    has_loop : ndarray, shape (N,), bool
+        The frame revisits some place in the ground truth.
+    thresholds : ndarray, shape (T,)
+        Distinct candidate scores, descending; the curve has one point per threshold.
+    precision, recall : ndarray, shape (T,)
+        At each threshold (precision 1 when nothing is claimed).
+    true_positives, false_positives : ndarray, shape (T,), int
+    auc : float
+        Trapezoidal area under the (recall, precision) curve with the point (0, 1) prepended.
+    average_precision : float
+        ``sum_k (R_k - R_{k-1}) P_k`` with ``R_0 = 0``.
+    recall_at_full_precision : float
+        Largest recall among thresholds without a false positive (0 when there is none).
+    threshold_at_full_precision : float
+        The lowest threshold reaching it (NaN when there is none).
+    tolerance : int
+        The ±frames tolerance on the match.
+    """
+
+    match: np.ndarray
+    score: np.ndarray
+    correct: np.ndarray
+    has_loop: np.ndarray
+    thresholds: np.ndarray
+    precision: np.ndarray
+    recall: np.ndarray
+    true_positives: np.ndarray
+    false_positives: np.ndarray
+    auc: float
+    average_precision: float
+    recall_at_full_precision: float
+    threshold_at_full_precision: float
+    tolerance: int
+
+    @property
+    def queries_with_loops(self) -> int:
+        """Number of frames with a loop in the ground truth."""
+        return int(self.has_loop.sum())
+
+    def outcomes(self, threshold: float) -> np.ndarray:
+        """Outcome of every frame at ``threshold``, shape (N,), strings from ``OUTCOMES``.
+
+        ``TP`` claimed and right; ``FP`` claimed and wrong (also a wrong match at a true revisit);
+        ``FN`` a true revisit not claimed; ``TN`` no revisit and nothing claimed.
+        """
+        claimed = np.nan_to_num(self.score, nan=-np.inf) >= threshold
+        out = np.where(self.has_loop, "FN", "TN").astype("<U2")
+        out[claimed] = np.where(self.correct[claimed], "TP", "FP")
+        return out
+
+    def summary(self) -> dict:
+        """The scalar figures as a plain dict (for JSON and reports)."""
+        return {
+            "queries_with_loops": self.queries_with_loops,
+            "queries_with_candidates": int(np.count_nonzero(self.match >= 0)),
+            "tolerance_frames": self.tolerance,
+            "auc": self.auc,
+            "average_precision": self.average_precision,
+            "recall_at_100_precision": self.recall_at_full_precision,
+            "threshold_at_100_precision": self.threshold_at_full_precision,
+        }
+
+
+def _curve(score: np.ndarray, correct: np.ndarray, n_loops: int):
+    """Thresholds (T,), TP (T,), FP (T,) for the frames that have a candidate."""
+    has = ~np.isnan(score)
+    s, c = score[has], correct[has]
+    order = np.argsort(-s, kind="stable")
+    s, c = s[order], c[order]
+    tp, fp = np.cumsum(c), np.cumsum(~c)
+    # The curve point of a threshold counts every claim scoring at least as much: the last of a tie.
+    last = np.r_[np.nonzero(np.diff(s))[0], len(s) - 1] if len(s) else np.zeros(0, np.int64)
+    return s[last], tp[last].astype(np.int64), fp[last].astype(np.int64)
+
+
+def evaluate_loops(
+    queries: np.ndarray, matches: np.ndarray, scores: np.ndarray, truth: np.ndarray, tolerance: int = 0
+) -> LoopEvaluation:
+    """Precision / recall over the score of candidate pairs against a ground-truth matrix.
+
+    Parameters
+    ----------
+    queries, matches, scores : ndarray, shape (K,)
+        Candidate pairs and their scores (see ``best_per_query``).
+    truth : ndarray, shape (N, N), bool
+        Ground-truth loop matrix.
+    tolerance : int
+        A claimed match within this many frames of a true one counts as right.
+
+    Returns
+    -------
+    LoopEvaluation
+    """
+    near = near_truth(truth, tolerance)
+    n = near.shape[0]
+    match, score = best_per_query(queries, matches, scores, n)
+    claimed = match >= 0
+    correct = np.zeros(n, dtype=bool)
+    correct[claimed] = near[np.nonzero(claimed)[0], match[claimed]]
+    has_loop = np.asarray(truth).any(axis=1)
+    n_loops = int(has_loop.sum())
+    thresholds, tp, fp = _curve(score, correct, n_loops)
+    claims = tp + fp
+    precision = np.where(claims > 0, tp / np.maximum(claims, 1), 1.0)
+    recall = tp / n_loops if n_loops else np.ones(len(tp))
+    r_prev = np.r_[0.0, recall[:-1]]
+    p_prev = np.r_[1.0, precision[:-1]]
+    clean = fp == 0
+    if np.any(clean):
+        best = np.max(recall[clean])
+        at = np.nonzero(clean & (recall == best))[0][-1]
+        r100, t100 = float(best), float(thresholds[at])
+    else:
+        r100, t100 = 0.0, float("nan")
+    return LoopEvaluation(
+        match=match,
+        score=score,
+        correct=correct,
+        has_loop=has_loop,
+        thresholds=thresholds,
+        precision=precision,
+        recall=recall,
+        true_positives=tp,
+        false_positives=fp,
+        auc=float(np.sum((recall - r_prev) * (precision + p_prev) / 2.0)),
+        average_precision=float(np.sum((recall - r_prev) * precision)),
+        recall_at_full_precision=r100,
+        threshold_at_full_precision=t100,
+        tolerance=int(tolerance),
+    )
+
+
+def evaluate_detections(
+    detections: Iterable[LoopDetection], truth: np.ndarray, tolerance: int = 0
+) -> LoopEvaluation:
+    """``evaluate_loops`` on the scored candidates of a method's ``LoopDetection`` objects."""
+    return evaluate_loops(*detection_scores(detections), truth, tolerance)
+
+
+def pr_from_labels(scores: np.ndarray, correct: np.ndarray) -> dict:
+    """Precision / recall over the score of labelled candidates (e.g. a run's ``loops.csv``).
+
+    Without a ground-truth matrix the recall counts only the correct candidates that were
+    proposed: ``recall = TP(thr) / number of correct candidates``.
+
+    Parameters
+    ----------
+    scores : ndarray, shape (K,)
+    correct : ndarray, shape (K,), bool
+
+    Returns
+    -------
+    dict
+        ``thresholds``, ``precision``, ``recall`` (ndarrays (T,)), ``auc``, ``average_precision``,
+        ``recall_at_100_precision`` (floats).
+    """
+    s = np.asarray(scores, dtype=np.float64).reshape(-1)
+    c = np.asarray(correct, dtype=bool).reshape(-1)
+    if s.shape != c.shape:
+        raise ValueError(f"scores and labels must have one length, got {s.shape} and {c.shape}")
+    n_true = int(c.sum())
+    thresholds, tp, fp = _curve(s, c, n_true)
+    precision = np.where(tp + fp > 0, tp / np.maximum(tp + fp, 1), 1.0)
+    recall = tp / n_true if n_true else np.ones(len(tp))
+    r_prev, p_prev = np.r_[0.0, recall[:-1]], np.r_[1.0, precision[:-1]]
+    clean = fp == 0
+    return {
+        "thresholds": thresholds,
+        "precision": precision,
+        "recall": recall,
+        "auc": float(np.sum((recall - r_prev) * (precision + p_prev) / 2.0)),
+        "average_precision": float(np.sum((recall - r_prev) * precision)),
+        "recall_at_100_precision": float(recall[clean].max()) if np.any(clean) else 0.0,
+    }
+
+
+@dataclass(frozen=True)
+class IbowLcdOutput:
+    """iBoW-LCD's per-frame output (one line per frame, frame k on line k + 1).
+
+    Attributes
+    ----------
+    island_start, island_end : ndarray, shape (N,), int
+        Frame range of the best-matching island; both 0 when there is none.
+    match : ndarray, shape (N,), int
+        Best matching frame of the island.
+    overlaps_previous : ndarray, shape (N,), bool
+        The island overlaps the previous frame's (iBoW-LCD's temporal consistency).
+    inliers : ndarray, shape (N,), int
+        RANSAC inliers of the epipolar check against ``match``.
+    vocabulary : ndarray, shape (N,), int
+        Visual words in the index.
+    milliseconds : ndarray, shape (N,)
+        Processing time of the frame.
+    """
+
+    island_start: np.ndarray
+    island_end: np.ndarray
+    match: np.ndarray
+    overlaps_previous: np.ndarray
+    inliers: np.ndarray
+    vocabulary: np.ndarray
+    milliseconds: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.match)
+
+    @property
+    def has_island(self) -> np.ndarray:
+        """Frames with an island, shape (N,), bool."""
+        return ~((self.island_start == 0) & (self.island_end == 0))
+
+    def consecutive(self) -> np.ndarray:
+        """Run length of consecutive overlapping islands ending at each frame, shape (N,), int."""
+        out = np.zeros(len(self), dtype=np.int64)
+        run = 0
+        for k, (has, overlap) in enumerate(zip(self.has_island, self.overlaps_previous, strict=True)):
+            run = run + 1 if (has and overlap) else 0
+            out[k] = run
+        return out
+
+
+def read_ibow_lcd(path: str | Path) -> IbowLcdOutput:
+    """Parse iBoW-LCD's per-frame output: 7 tab- or space-separated numbers per line.
+
+    Raises
+    ------
+    DataError
+        Naming file and line: missing file, a line without 7 numbers, or no line at all.
+    """
+    path = Path(path)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise DataError(path, "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(path, f"cannot read: {exc}") from None
+    rows = []
+    for number, line in enumerate(lines, start=1):
+        fields = line.split()  # the file ends every line with a tab
+        if not fields:
+            continue
+        if len(fields) != 7:
+            raise DataError(path, f"expected 7 columns, got {len(fields)}", number)
+        try:
+            rows.append([float(f) for f in fields])
+        except ValueError as exc:
+            raise DataError(path, f"not a number: {exc}", number) from None
+    if not rows:
+        raise DataError(path, "no lines")
+    a = np.array(rows)
+    ints = a[:, :6].astype(np.int64)
+    return IbowLcdOutput(ints[:, 0], ints[:, 1], ints[:, 2], ints[:, 3] != 0, ints[:, 4], ints[:, 5], a[:, 6])
+
+
+def ibow_lcd_scores(
+    output: IbowLcdOutput, min_consecutive: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Candidate pairs ``(queries, matches, scores)`` of an iBoW-LCD run, scored by RANSAC inliers.
+
+    Parameters
+    ----------
+    output : IbowLcdOutput
+    min_consecutive : int or None
+        Keep only frames whose run of consecutive overlapping islands exceeds this (iBoW-LCD's
+        temporal-consistency gate, ``min_consecutive_loops``); None keeps every frame with an
+        island and a match before it.
+    """
+    keep = output.has_island & (output.match < np.arange(len(output))) & (output.inliers > 0)
+    if min_consecutive is not None:
+        keep &= output.consecutive() > min_consecutive
+    queries = np.nonzero(keep)[0]
+    return queries, output.match[keep], output.inliers[keep].astype(np.float64)

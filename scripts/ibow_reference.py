@@ -1,0 +1,81 @@
+"""Print the iBoW-LCD reference row on Lip6 Outdoor against the Angeli et al. ground truth.
+
+iBoW-LCD's published per-frame output (``lip6_outdoor/ibow_lcd_loops.txt``) is scored by its
+RANSAC inliers; each frame's claimed match is its island's best frame. Rows: with and without
+iBoW-LCD's temporal-consistency gate (``min_consecutive_loops`` = 5 of its config), for each
+±tolerance in frames on the match. Usage::
+
+    PYTHONPATH=. python scripts/ibow_reference.py [--data DIR] [--tolerance 0 1 2 5 10] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from eval.loop_metrics import evaluate_loops, ibow_lcd_scores, read_ibow_lcd
+from frontend.datasets.loop_truth import read_loop_matrix
+
+REPO = Path(__file__).resolve().parents[1]
+MIN_CONSECUTIVE = 5
+MIN_INLIERS = 85
+
+
+def reference_rows(data: Path, tolerances: list[int]) -> list[dict]:
+    """One dict per (gate, tolerance): recall at 100 % precision, its inlier threshold, AUC ..."""
+    truth = read_loop_matrix(data / "lip6_outdoor" / "groundtruth_angeli2008.mat")
+    output = read_ibow_lcd(data / "lip6_outdoor" / "ibow_lcd_loops.txt")
+    rows = []
+    for gate in (None, MIN_CONSECUTIVE):
+        pairs = ibow_lcd_scores(output, gate)
+        for tol in tolerances:
+            result = evaluate_loops(*pairs, truth, tol)
+            outcome = result.outcomes(MIN_INLIERS)
+            rows.append(
+                {
+                    "temporal_gate": gate,
+                    **result.summary(),
+                    "precision_at_85_inliers": float(
+                        (outcome == "TP").sum() / max((outcome == "TP").sum() + (outcome == "FP").sum(), 1)
+                    ),
+                    "recall_at_85_inliers": float((outcome == "TP").sum() / result.queries_with_loops),
+                }
+            )
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--data", type=Path, default=Path(os.environ.get("LOOPGRAPH_DATA", REPO.parent / "shared" / "data"))
+    )
+    parser.add_argument("--tolerance", type=int, nargs="+", default=[0, 1, 2, 5, 10])
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    rows = reference_rows(args.data, args.tolerance)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(
+        "iBoW-LCD on Lip6 Outdoor vs groundtruth_angeli2008.mat (603 query frames with a loop); "
+        "score = inliers"
+    )
+    print(
+        f"{'gate':>6s} {'tol':>4s} {'R@100%P':>8s} {'thr':>6s} {'AUC':>6s} {'AP':>6s} "
+        f"{'P@85':>6s} {'R@85':>6s}"
+    )
+    for r in rows:
+        gate = "none" if r["temporal_gate"] is None else f">{r['temporal_gate']}"
+        print(
+            f"{gate:>6s} {r['tolerance_frames']:>4d} {r['recall_at_100_precision']:8.4f} "
+            f"{r['threshold_at_100_precision']:6.0f} {r['auc']:6.4f} {r['average_precision']:6.4f} "
+            f"{r['precision_at_85_inliers']:6.4f} {r['recall_at_85_inliers']:6.4f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

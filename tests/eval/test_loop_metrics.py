@@ -1,0 +1,110 @@
+"""Precision / recall over the score, AUC, recall at 100 % precision, outcomes, iBoW-LCD parsing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from eval import loop_metrics as lm
+from frontend.errors import DataError
+from frontend.types import LoopDetection, LoopHypothesis
+
+
+def _truth(n: int, pairs) -> np.ndarray:
+    t = np.zeros((n, n), dtype=bool)
+    for q, m in pairs:
+        t[q, m] = True
+    return t
+
+
+def test_hand_computed_curve():
+    # Frames 5, 6, 7 revisit 1, 2, 3; frame 8 revisits nothing.
+    truth = _truth(10, [(5, 1), (6, 2), (7, 3)])
+    q = np.array([5, 6, 7, 8, 5])
+    m = np.array([1, 0, 3, 2, 4])
+    s = np.array([0.9, 0.8, 0.5, 0.7, 0.2])  # 5's second candidate is worse and ignored
+    e = lm.evaluate_loops(q, m, s, truth)
+    np.testing.assert_array_equal(e.thresholds, [0.9, 0.8, 0.7, 0.5])
+    np.testing.assert_array_equal(e.true_positives, [1, 1, 1, 2])
+    np.testing.assert_array_equal(e.false_positives, [0, 1, 2, 2])
+    np.testing.assert_allclose(e.precision, [1, 0.5, 1 / 3, 0.5])
+    np.testing.assert_allclose(e.recall, [1 / 3, 1 / 3, 1 / 3, 2 / 3])
+    assert e.recall_at_full_precision == pytest.approx(1 / 3)
+    assert e.threshold_at_full_precision == 0.9
+    assert e.average_precision == pytest.approx(1 / 3 * 1 + 1 / 3 * 0.5)
+    assert e.auc == pytest.approx(1 / 3 * 1 + 1 / 3 * (1 / 3 + 0.5) / 2)
+    out = e.outcomes(0.6)
+    assert out[5] == "TP" and out[6] == "FP" and out[7] == "FN" and out[8] == "FP" and out[0] == "TN"
+
+
+def test_tolerance_widens_the_match():
+    truth = _truth(10, [(8, 2)])
+    assert lm.evaluate_loops([8], [4], [1.0], truth, tolerance=1).recall_at_full_precision == 0.0
+    assert lm.evaluate_loops([8], [4], [1.0], truth, tolerance=2).recall_at_full_precision == 1.0
+
+
+def test_ties_form_one_point():
+    truth = _truth(6, [(4, 1), (5, 2)])
+    e = lm.evaluate_loops([4, 5], [1, 0], [0.5, 0.5], truth)
+    assert len(e.thresholds) == 1 and e.precision[0] == 0.5
+
+
+def test_detections_and_csv_agree(tmp_path):
+    truth = _truth(8, [(6, 1), (7, 2)])
+    dets = [
+        LoopDetection(6, candidates=(LoopHypothesis(6, 1, 0.9, "x"), LoopHypothesis(6, 3, 0.4, "x"))),
+        LoopDetection(7, candidates=(LoopHypothesis(7, 5, 0.6, "x"),)),
+    ]
+    a = lm.evaluate_detections(dets, truth)
+    csv = tmp_path / "scores.csv"
+    csv.write_text("query,match,score,accepted\n6,1,0.9,1\n6,3,0.4,0\n7,5,0.6,0\n")
+    b = lm.evaluate_loops(*lm.read_scores_csv(csv), truth)
+    np.testing.assert_array_equal(a.precision, b.precision)
+    assert a.summary() == b.summary()
+
+
+def test_bad_csv_names_file_and_line(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("query,match,score\n1,0,0.5\n2,x,0.5\n")
+    with pytest.raises(DataError, match=r"bad.csv:3"):
+        lm.read_scores_csv(bad)
+    with pytest.raises(DataError, match="missing column"):
+        (tmp_path / "h.csv").write_text("q,m\n")
+        lm.read_scores_csv(tmp_path / "h.csv")
+
+
+def test_pr_from_labels():
+    pr = lm.pr_from_labels([0.9, 0.8, 0.1], [True, False, True])
+    np.testing.assert_allclose(pr["recall"], [0.5, 0.5, 1.0])
+    assert pr["recall_at_100_precision"] == 0.5
+
+
+def test_ibow_parser(tmp_path):
+    f = tmp_path / "ibow.txt"
+    f.write_text(
+        "0\t0\t0\t0\t0\t0\t0.1\t\n" * 3 + "0\t2\t1\t1\t90\t100\t2.5\t\n" + "0\t2\t1\t1\t10\t100\t2.5\t\n"
+    )
+    out = lm.read_ibow_lcd(f)
+    assert len(out) == 5 and out.inliers[3] == 90 and out.overlaps_previous[3]
+    np.testing.assert_array_equal(out.consecutive(), [0, 0, 0, 1, 2])
+    q, m, s = lm.ibow_lcd_scores(out)
+    np.testing.assert_array_equal(q, [3, 4])
+    np.testing.assert_array_equal(lm.ibow_lcd_scores(out, min_consecutive=1)[0], [4])
+    (tmp_path / "bad.txt").write_text("1 2 3\n")
+    with pytest.raises(DataError, match=r"bad.txt:1"):
+        lm.read_ibow_lcd(tmp_path / "bad.txt")
+
+
+def test_ibow_reference_row(shared_data):
+    """The reference row of iBoW-LCD on Lip6 Outdoor is reproducible (scripts/ibow_reference.py)."""
+    from frontend.datasets.loop_truth import read_loop_matrix
+
+    truth = read_loop_matrix(shared_data / "lip6_outdoor" / "groundtruth_angeli2008.mat")
+    out = lm.read_ibow_lcd(shared_data / "lip6_outdoor" / "ibow_lcd_loops.txt")
+    assert len(out) == truth.shape[0] == 1063
+    e = lm.evaluate_loops(*lm.ibow_lcd_scores(out), truth, tolerance=10)
+    assert e.queries_with_loops == 603
+    assert e.recall_at_full_precision == pytest.approx(571 / 603)
+    assert lm.evaluate_loops(*lm.ibow_lcd_scores(out), truth, 0).recall_at_full_precision == pytest.approx(
+        5 / 603
+    )
