@@ -4,18 +4,20 @@ This is the only module of loopgraph that imports rerun. ``RerunRecorder`` imple
 ``backend.observer.PipelineObserver`` on an explicit ``rerun.RecordingStream`` (never the global
 one) and writes an ``.rrd`` file that appears only when the run has finished.
 
-Entity paths (all positions are world x, y [m]; the 2-D view draws y downwards):
+Entity paths (all positions are x, y [m] in the odometry frame; ``world`` carries a static
+mirror transform so that the 2-D view, which draws y downwards, shows the map with y up):
 
 ==========================  ====================================================================
 ``world/odometry``          odometry trajectory so far (LineStrips2D), every frame
 ``world/robot``             current odometry position (Points2D), every frame
-``world/ground_truth``      ground-truth trajectory (LineStrips2D, static), at the end, if known
+``world/ground_truth``      ground-truth trajectory (LineStrips2D, static), at the end, if known,
+                            moved rigidly so that its first pose is the first odometry pose
 ``world/candidates``        segments from the query to its accepted matches at odometry positions,
                             labelled with the score (LineStrips2D), every detection
 ``world/optimized``         optimised trajectory (LineStrips2D), every solve
 ``world/loops/accepted``    loop constraints kept by the solve, green, labelled
                             ``i-j w=weight s=score`` (the method's score is the constraint's belief)
-``world/loops/rejected``    loop constraints rejected by the solve, red, labelled the same way
+``world/loops/rejected``    loop constraints rejected by the solve, thin translucent red, same labels
 ``world/topology``          topological map as GraphNodes + GraphEdges (for the graph view)
 ``world/topology/places``   the same places as Points2D (for the 2-D map view)
 ``world/topology/edges``    the same edges as LineStrips2D, traversals grey and loops green
@@ -55,6 +57,7 @@ from frontend.types import Frame, LoopDetection, Sequence
 __all__ = [
     "TIMELINE_FRAME",
     "TIMELINE_TIME",
+    "WORLD",
     "ODOMETRY",
     "ROBOT",
     "GROUND_TRUTH",
@@ -83,6 +86,7 @@ __all__ = [
 TIMELINE_FRAME = "frame"
 TIMELINE_TIME = "time"
 
+WORLD = "world"
 ODOMETRY = "world/odometry"
 ROBOT = "world/robot"
 GROUND_TRUTH = "world/ground_truth"
@@ -102,7 +106,7 @@ SIMILARITY_MAX_SIDE = 2048
 
 # Fixed paths; the per-key diagnostics below DIAGNOSTICS depend on the method.
 ENTITY_PATHS = (
-    ODOMETRY, ROBOT, GROUND_TRUTH, CANDIDATES, OPTIMIZED, LOOPS_ACCEPTED, LOOPS_REJECTED,
+    WORLD, ODOMETRY, ROBOT, GROUND_TRUTH, CANDIDATES, OPTIMIZED, LOOPS_ACCEPTED, LOOPS_REJECTED,
     TOPOLOGY, TOPOLOGY_PLACES, TOPOLOGY_EDGES, PANORAMA, LOOP_SCORE, ACCEPTED_COUNT, SIMILARITY,
 )
 
@@ -111,10 +115,12 @@ _GROUND_TRUTH_COLOUR = (160, 160, 160)
 _OPTIMIZED_COLOUR = (240, 160, 40)
 _CANDIDATE_COLOUR = (230, 200, 40)
 _ACCEPTED_COLOUR = (40, 190, 70)
-_REJECTED_COLOUR = (220, 50, 50)
+_REJECTED_COLOUR = (220, 50, 50, 70)  # translucent: rejected candidates can be hundreds
 _TRAVERSAL_COLOUR = (150, 150, 150)
 _PLACE_COLOUR = (170, 80, 200)
 _JPEG_QUALITY = 85
+_LOOP_RADII = {True: 0.05, False: 0.015}  # line half-widths [m] of accepted / rejected loops
+_WORLD_Y_UP = rr.Transform3D(scale=[1.0, -1.0, 1.0])
 
 
 def default_blueprint() -> rrb.Blueprint:
@@ -219,7 +225,8 @@ class RerunRecorder:
         self._stamps: dict[int, float] = {}
         self._odometry_xy: dict[int, np.ndarray] = {}
         self._odometry_path: list[np.ndarray] = []
-        self._ground_truth_path: list[np.ndarray] = []
+        self._ground_truth: list[np.ndarray] = []  # T_world_body (3, 3) or (4, 4) per frame
+        self._first_odometry: np.ndarray | None = None
         self._accepted_total = 0
         self._similarity: dict[tuple[int, int], float] = {}
 
@@ -266,6 +273,7 @@ class RerunRecorder:
         """Name the recording after the sequence."""
         self._check_open()
         self._stream.send_recording_name(sequence.name)
+        self._stream.log(WORLD, _WORLD_Y_UP, static=True)
 
     def on_frame(self, frame: Frame, T_odom_body: np.ndarray) -> None:
         """Log the odometry trajectory so far, the robot position and (every few frames) the image.
@@ -280,10 +288,12 @@ class RerunRecorder:
         self._check_open()
         self._stamps[frame.index] = float(frame.stamp)
         if frame.ground_truth is not None:
-            self._ground_truth_path.append(_xy(frame.ground_truth))
+            self._ground_truth.append(np.asarray(frame.ground_truth, dtype=np.float64))
         self._last_index = frame.index
         self._set_time(frame.index)
         if T_odom_body is not None:
+            if self._first_odometry is None:
+                self._first_odometry = np.asarray(T_odom_body, dtype=np.float64)
             xy = _xy(T_odom_body)
             self._odometry_xy[frame.index] = xy
             self._odometry_path.append(xy)
@@ -352,7 +362,12 @@ class RerunRecorder:
             labels = [f"{loops[k].i}-{loops[k].j} w={weights[k]:.2f} s={loops[k].belief:.2f}" for k in chosen]
             self._log(
                 entity,
-                rr.LineStrips2D(_segments(positions, pairs), colors=[colour] * len(pairs), labels=labels),
+                rr.LineStrips2D(
+                    _segments(positions, pairs),
+                    colors=[colour] * len(pairs),
+                    labels=labels,
+                    radii=[_LOOP_RADII[keep]] * len(pairs),
+                ),
             )
 
     def on_topology(self, topology: Any) -> None:
@@ -386,15 +401,23 @@ class RerunRecorder:
             rr.LineStrips2D(_segments(positions, [(row[u], row[v]) for u, v, _ in edges]), colors=colours),
         )
 
+    def _ground_truth_in_odometry(self) -> np.ndarray:
+        """Ground-truth positions (N, 2) [m] moved so the first pose sits on the first odometry pose."""
+        truth = np.stack(self._ground_truth)
+        if self._first_odometry is None or self._first_odometry.shape != truth.shape[1:]:
+            return _xy(truth)
+        T_odom_world = self._first_odometry @ np.linalg.inv(truth[0])
+        return _xy(T_odom_world @ truth)
+
     def on_finished(self, outputs: dict[str, Any]) -> None:
         """Log the ground truth, flush and close the stream, and move the file to ``path``."""
         if not self._open:
             return
-        if self._ground_truth_path:
+        if self._ground_truth:
             # Static: the reference is shown at every time, not only after the run.
             self._log(
                 GROUND_TRUTH,
-                rr.LineStrips2D([np.stack(self._ground_truth_path)], colors=[_GROUND_TRUTH_COLOUR]),
+                rr.LineStrips2D([self._ground_truth_in_odometry()], colors=[_GROUND_TRUTH_COLOUR]),
                 static=True,
             )
         if self._similarity:

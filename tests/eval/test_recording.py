@@ -232,3 +232,18 @@ def test_frame_without_odometry_logs_only_its_image(tmp_path):
     with recording.RerunRecorder(path) as recorder:
         recorder.on_frame(Frame(0, 0.0, image=np.zeros((4, 8), np.uint8), camera="pinhole"), None)
     assert recording.read_recording_summary(path)["counts"] == {recording.PANORAMA: 1}
+
+
+def test_ground_truth_is_drawn_from_the_first_odometry_pose(tmp_path):
+    from frontend.geometry import se2
+    from frontend.types import Frame
+
+    offset = se2(10.0, -4.0, 0.7)  # world frame of the reference vs the odometry frame
+    recorder = recording.RerunRecorder(tmp_path / "r.rrd")
+    odometry = [se2(0.5 * k, 0.1 * k, 0.05 * k) for k in range(5)]
+    for k, pose in enumerate(odometry):
+        frame = Frame(index=k, stamp=float(k), odometry=pose, ground_truth=offset @ pose)
+        recorder.on_frame(frame, pose)
+    drawn = recorder._ground_truth_in_odometry()
+    np.testing.assert_allclose(drawn, np.array([p[:2, 2] for p in odometry]), atol=1e-12)
+    recorder.abort()
