@@ -4,6 +4,10 @@ A config file has up to three tables, each optional: ``[dataset]`` (options of t
 reader, e.g. the synthetic world's), ``[method]`` (``name`` plus that method's options) and
 ``[backend]`` (``backend.pipeline.BackendConfig`` fields). Unknown tables are an error; unknown
 keys inside a table are rejected by the dataclass the table is built into.
+
+A run's written ``config.toml`` reads back as its own config: its top-level ``seed`` (the
+record of the run's seed) becomes the dataset's seed unless ``[dataset]`` sets one, and the
+dataset's ``kind`` and ``path`` entries, which only record what was read, are dropped.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from frontend.errors import DataError
 __all__ = ["CONFIG_TABLES", "load_config", "dumps_toml", "as_plain"]
 
 CONFIG_TABLES = ("dataset", "method", "backend")
+_RECORD_ONLY = ("kind", "path")  # [dataset] entries that describe a run, not options
 
 
 def load_config(path: str | Path) -> dict[str, dict[str, Any]]:
@@ -31,13 +36,21 @@ def load_config(path: str | Path) -> dict[str, dict[str, Any]]:
         raise DataError(path, "config file not found") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise DataError(path, f"not valid TOML: {exc}") from None
+    seed = data.pop("seed", None)
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
+        raise DataError(path, f"seed must be an integer, got {seed!r}")
     unknown = sorted(set(data) - set(CONFIG_TABLES))
     if unknown:
-        raise DataError(path, f"unknown table(s) {unknown}; known: {list(CONFIG_TABLES)}")
+        raise DataError(path, f"unknown table(s) or key(s) {unknown}; known: seed, {list(CONFIG_TABLES)}")
     for name, table in data.items():
         if not isinstance(table, dict):
             raise DataError(path, f"{name} must be a table")
-    return {name: dict(data.get(name, {})) for name in CONFIG_TABLES}
+    config = {name: dict(data.get(name, {})) for name in CONFIG_TABLES}
+    for key in _RECORD_ONLY:
+        config["dataset"].pop(key, None)
+    if seed is not None:
+        config["dataset"].setdefault("seed", seed)
+    return config
 
 
 def as_plain(value: Any) -> Any:

@@ -64,10 +64,17 @@ def test_recording_holds_the_run(demo):
     assert summary["counts"]["camera/panorama"] == metrics["frames"]
 
 
-def test_config_round_trips(demo, tmp_path):
-    out, _, _ = demo
+def test_written_config_reproduces_the_run(demo, tmp_path):
+    out, _, metrics = demo
     text = (out / "config.toml").read_text()
     assert 'name = "fs"' in text and "seed = 0" in text
+    again = tmp_path / "again"
+    config = out / "config.toml"
+    assert main(["process", "synthetic", "--config", str(config), "--out", str(again), "--no-progress"]) == 0
+    rerun = json.loads((again / "metrics.json").read_text())
+    for key in ("frames", "loops_accepted", "ate_rmse_optimized", "loop_precision", "loop_recall"):
+        assert rerun[key] == metrics[key], key
+    assert (again / "config.toml").read_text() == text
 
 
 @pytest.mark.parametrize("case", ["missing", "corrupt", "empty"])
