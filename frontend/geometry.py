@@ -209,6 +209,10 @@ def quat_to_rotation(q: np.ndarray) -> np.ndarray:
     The quaternion is normalised first; a zero quaternion raises ``ValueError``.
     """
     q = np.asarray(q, dtype=np.float64)
+    if not np.all(np.isfinite(q)):
+        raise ValueError("quaternion contains NaN or inf")
+    # Scale by the largest component first, so that the norm of a huge quaternion cannot overflow.
+    q = q / np.maximum(np.abs(q).max(axis=-1, keepdims=True), np.finfo(np.float64).tiny)
     n = np.linalg.norm(q, axis=-1, keepdims=True)
     if np.any(n < _SMALL):
         raise ValueError("quaternion of zero norm")

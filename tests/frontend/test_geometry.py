@@ -97,3 +97,10 @@ def test_stacks_and_lifting():
     np.testing.assert_allclose(g.se3_to_se2(T3), T2, atol=1e-12)
     np.testing.assert_allclose(g.relative(T2[:-1], T2[1:]), g.se2_inverse(T2[:-1]) @ T2[1:], atol=1e-12)
     np.testing.assert_allclose(g.wrap_angle([np.pi, -np.pi, 3 * np.pi]), [-np.pi] * 3, atol=1e-12)
+
+
+def test_quaternion_scale_does_not_matter_even_when_huge():
+    q = np.array([0.1, -0.2, 0.3, 0.9])
+    R = g.quat_to_rotation(q)
+    for scale in (1e-300, 1e-3, 1e3, 1e200, 1e307):
+        np.testing.assert_allclose(g.quat_to_rotation(q * scale), R, atol=1e-12)
