@@ -22,17 +22,16 @@ import contextlib
 import csv
 import json
 import math
-import operator
 import os
 import shutil
 import tempfile
-from collections.abc import Sequence as SequenceABC
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
+from frontend.datasets.lazy import LazyFrames
 from frontend.errors import DataError
 from frontend.geometry import se2, se2_params
 from frontend.types import Frame, LaserScan, Sequence
@@ -318,7 +317,7 @@ def _read_loops(folder: Path, n: int) -> np.ndarray:
     return truth
 
 
-class FolderFrames(SequenceABC):
+class FolderFrames(LazyFrames):
     """Frames of a dataset folder; each image is read from its PNG file when the frame is accessed.
 
     Raises ``DataError`` naming the image file when it cannot be decoded or has the wrong size.
@@ -354,14 +353,7 @@ class FolderFrames(SequenceABC):
             raise DataError(path, f"image is {image.shape} {image.dtype}, dataset.json says {expected} uint8")
         return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
-    def __getitem__(self, index):
-        if isinstance(index, slice):
-            return [self[i] for i in range(*index.indices(len(self)))]
-        i = operator.index(index)
-        if i < 0:
-            i += len(self)
-        if not 0 <= i < len(self):
-            raise IndexError(f"frame {index} out of range for {len(self)} frames")
+    def _frame(self, i: int) -> Frame:
         has_image = "image" in self._meta["sensors"]
         scan = None
         if self._ranges is not None:

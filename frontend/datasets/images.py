@@ -16,14 +16,13 @@ from __future__ import annotations
 import csv as csv_module
 import math
 import re
-from collections.abc import Iterator
 from collections.abc import Sequence as SequenceABC
 from pathlib import Path
-from typing import overload
 
 import cv2
 import numpy as np
 
+from frontend.datasets.lazy import LazyFrames
 from frontend.datasets.loop_truth import read_loop_matrix, read_loop_pairs
 from frontend.errors import DataError
 from frontend.geometry import se2
@@ -99,7 +98,7 @@ def decode_image(path: Path) -> np.ndarray:
     return image
 
 
-class LazyImageFrames(SequenceABC):
+class LazyImageFrames(LazyFrames):
     """Read-only sequence of ``Frame`` objects whose images decode on access.
 
     Parameters
@@ -136,20 +135,7 @@ class LazyImageFrames(SequenceABC):
     def __len__(self) -> int:
         return len(self._files)
 
-    @overload
-    def __getitem__(self, index: int) -> Frame: ...
-
-    @overload
-    def __getitem__(self, index: slice) -> list[Frame]: ...
-
-    def __getitem__(self, index):
-        if isinstance(index, slice):
-            return [self[i] for i in range(*index.indices(len(self)))]
-        i = int(index)
-        if i < 0:
-            i += len(self)
-        if not 0 <= i < len(self):
-            raise IndexError(f"frame index {index} out of range for {len(self)} frames")
+    def _frame(self, i: int) -> Frame:
         return Frame(
             index=i,
             stamp=float(self._stamps[i]),
@@ -158,9 +144,6 @@ class LazyImageFrames(SequenceABC):
             odometry=None if self._odometry is None else self._odometry[i],
             ground_truth=None if self._ground_truth is None else self._ground_truth[i],
         )
-
-    def __iter__(self) -> Iterator[Frame]:
-        return (self[i] for i in range(len(self)))
 
 
 def _csv_float(path: Path, line: int, column: str, text: str) -> float:

@@ -29,15 +29,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import numbers
-import operator
 import zlib
 from collections.abc import Mapping
-from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass
 
 import numpy as np
 
 from frontend.datasets import synthetic_render as render
+from frontend.datasets.lazy import LazyFrames
 from frontend.datasets.loop_truth import loop_truth_from_poses
 from frontend.geometry import se2, se2_params, wrap_angle
 from frontend.types import Frame, LaserScan, Sequence
@@ -519,7 +518,7 @@ def render_frame(config: SyntheticConfig, index: int) -> Frame:
     )
 
 
-class SyntheticFrames(SequenceABC):
+class SyntheticFrames(LazyFrames):
     """Read-only lazy frames of a synthetic run: frame k is rendered when accessed.
 
     ``len()`` and the poses (``ground_truth_poses``, ``odometry_poses``) need no rendering;
@@ -537,15 +536,8 @@ class SyntheticFrames(SequenceABC):
     def __len__(self) -> int:
         return self._config.frames
 
-    def __getitem__(self, index):
-        if isinstance(index, slice):
-            return [self[i] for i in range(*index.indices(len(self)))]
-        i = operator.index(index)
-        if i < 0:
-            i += len(self)
-        if not 0 <= i < len(self):
-            raise IndexError(f"frame {index} out of range for {len(self)} frames")
-        return render_frame(self._config, i)
+    def _frame(self, index: int) -> Frame:
+        return render_frame(self._config, index)
 
     def __repr__(self) -> str:
         return f"SyntheticFrames({len(self)} frames, seed {self._config.seed})"
