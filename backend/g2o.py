@@ -45,6 +45,7 @@ from backend.pose_graph import Constraint, PoseGraph
 from frontend.atomic import atomic_write
 from frontend.errors import DataError
 from frontend.geometry import quat_to_rotation, rotation_to_quat, se2, se2_params, se3
+from frontend.textfile import read_lines
 
 __all__ = ["write_g2o", "read_g2o", "SKIPPED_TAGS"]
 
@@ -144,13 +145,6 @@ def _information(values: np.ndarray, dim: int) -> np.ndarray:
     return _from_upper(values, 6)[np.ix_(_SWAP, _SWAP)]
 
 
-def _read_lines(path: Path) -> list[str]:
-    try:
-        return path.read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, f"cannot read g2o file: {exc}") from None
-
-
 def read_g2o(path: str | Path) -> PoseGraph:
     """Read a 2D or 3D g2o pose graph.
 
@@ -175,7 +169,7 @@ def read_g2o(path: str | Path) -> PoseGraph:
     dim: int | None = None
     vertices: dict[int, np.ndarray] = {}
     edges: list[tuple[int, int, int, np.ndarray, np.ndarray]] = []  # line, id_i, id_j, T, info
-    for number, text in enumerate(_read_lines(path), start=1):
+    for number, text in enumerate(read_lines(path), start=1):
         tokens = text.split()
         if not tokens or tokens[0].startswith("#"):
             continue

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from frontend.errors import DataError
+from frontend.textfile import read_lines
 from frontend.types import LoopDetection
 
 __all__ = [
@@ -389,12 +390,7 @@ def read_ibow_lcd(path: str | Path) -> IbowLcdOutput:
         Naming file and line: missing file, a line without 7 numbers, or no line at all.
     """
     path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError:
-        raise DataError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, f"cannot read: {exc}") from None
+    lines = read_lines(path)
     rows = []
     for number, line in enumerate(lines, start=1):
         fields = line.split()  # the file ends every line with a tab

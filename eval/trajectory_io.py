@@ -25,6 +25,7 @@ import numpy as np
 from frontend.atomic import atomic_write
 from frontend.errors import DataError
 from frontend.geometry import quat_to_rotation, rotation_to_quat, se2_to_se3, se3
+from frontend.textfile import read_lines
 from frontend.types import Trajectory
 
 __all__ = [
@@ -135,12 +136,7 @@ def read_tum(path: str | Path, *, duplicates: str = "error") -> Trajectory:
 
 def _data_lines(path: Path, comment: str = "#") -> list[tuple[int, str]]:
     """``(line number, stripped text)`` of the non-blank, non-comment lines of a text file."""
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError:
-        raise DataError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, f"cannot read: {exc}") from None
+    lines = read_lines(path)
     found = []
     for number, line in enumerate(lines, start=1):
         text = line.strip()

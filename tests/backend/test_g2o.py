@@ -185,7 +185,7 @@ def test_malformed_line_names_file_and_line(tmp_path, text, line, problem) -> No
 
 
 def test_unreadable_or_empty_file(tmp_path) -> None:
-    with pytest.raises(DataError, match="cannot read"):
+    with pytest.raises(DataError, match="file not found"):
         read_g2o(tmp_path / "missing.g2o")
     (tmp_path / "empty.g2o").write_text("# nothing\nFIX 0\n", encoding="utf-8")
     with pytest.raises(DataError, match="no VERTEX"):
