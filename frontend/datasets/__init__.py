@@ -56,7 +56,7 @@ def load_sequence(
 
 
 def _load_carmen(path: Path, options: dict[str, Any]) -> tuple[Sequence, dict[str, Any]]:
-    from frontend.datasets.carmen import carmen_sequence
+    from frontend.datasets.carmen import carmen_sequence, with_loop_truth
     from frontend.datasets.odometry_noise import OdometryNoise
 
     noise_keys = [k for k in options if k.startswith("noise_")]
@@ -70,7 +70,7 @@ def _load_carmen(path: Path, options: dict[str, Any]) -> tuple[Sequence, dict[st
     noise = config_from_mapping(OdometryNoise, noise_options) if odometry == "reference+noise" else None
     if noise_options and noise is None:
         raise DataError(path, "noise_* options apply only with odometry = \"reference+noise\"")
-    sequence = carmen_sequence(path, odometry=odometry, noise=noise, seed=seed, fov=fov)
+    sequence = with_loop_truth(carmen_sequence(path, odometry=odometry, noise=noise, seed=seed, fov=fov))
     effective: dict[str, Any] = {"kind": "carmen", "path": str(path.resolve()), "odometry": odometry}
     effective["seed"] = seed
     if fov is not None:

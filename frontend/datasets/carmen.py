@@ -59,8 +59,11 @@ __all__ = [
     "CarmenLaser",
     "CarmenLog",
     "OdometryNoise",
+    "CARMEN_LOOP_MIN_GAP",
+    "CARMEN_LOOP_RADIUS",
     "beam_angles",
     "carmen_sequence",
+    "with_loop_truth",
     "parse_carmen_text",
     "read_carmen",
     "reference_plus_noise",
@@ -629,3 +632,31 @@ def carmen_sequence(
         loop_truth=None,
         provenance=provenance,
     )
+
+
+CARMEN_LOOP_RADIUS = 3.0
+"""Reference positions closer than this are the same place for loop truth [m]."""
+CARMEN_LOOP_MIN_GAP = 50
+"""Scans closer in the sequence than this never count as a loop (about 25 m of driving)."""
+
+
+def with_loop_truth(
+    sequence: Sequence, radius: float = CARMEN_LOOP_RADIUS, min_gap: int = CARMEN_LOOP_MIN_GAP
+) -> Sequence:
+    """``sequence`` with ``loop_truth`` derived from its reference (corrected) poses.
+
+    Parameters
+    ----------
+    sequence : Sequence
+        Frames with ``ground_truth``.
+    radius : float
+        ``loop_truth_from_poses`` radius [m].
+    min_gap : int
+        ``loop_truth_from_poses`` smallest frame gap.
+    """
+    from frontend.datasets.loop_truth import loop_truth_from_poses
+
+    positions = np.array([f.ground_truth[:2, -1] for f in sequence.frames])
+    truth = loop_truth_from_poses(positions, radius, min_gap)
+    provenance = {**sequence.provenance, "loop_truth": {"radius": float(radius), "min_gap": int(min_gap)}}
+    return dataclasses.replace(sequence, loop_truth=truth, provenance=provenance)

@@ -16,6 +16,7 @@ __all__ = ["REGISTRY", "LoopClosureMethod", "method_class", "make_method", "conf
 
 REGISTRY: dict[str, str] = {
     "fs": "frontend.methods.fourier_signature:FourierSignatureMethod",
+    "laser-bayes": "frontend.methods.laser_bayes:LaserBayesMethod",
 }
 
 

@@ -1,0 +1,7 @@
+"""Parts of Chen & Wang's appearance-based topological inference over 2D laser scans (seed 001).
+
+One concept per module: ``wavelet`` (3-level db1 compression), ``segmentation`` (submaps by
+heading change and scan dissimilarity, fixed-length topological nodes), ``pca_space`` (the map
+space, eqs. 1-4), ``submap_model`` (Gaussian submap models and the observation likelihood,
+eqs. 6-9) and ``markov`` (the two-level Markov inference, eqs. 11-22).
+"""

@@ -1,0 +1,503 @@
+"""Method ``laser-bayes``: Chen & Wang's appearance-based topological Bayesian inference (seed 001).
+
+Per scan (``observe``), following the paper's sections:
+
+- Section 3: the scan's ranges are compressed by a 3-level db1 wavelet; a new submap starts on a
+  heading change or a dissimilarity peak of successive compressed scans; submaps are cut into
+  fixed-length topological nodes (``frontend.laser.segmentation``).
+- Section 4: every scan joins the running scatter of the PCA map space (eqs. 1-2), recomputed
+  exactly when a submap starts; the scan's eigenframe (eqs. 3-4); the Gaussian submap models
+  (eqs. 6-8) and the observation likelihood of eq. 9 over the *mapped* submaps, i.e. the frames
+  older than ``exclusion_window`` (``frontend.laser.pca_space``, ``frontend.laser.submap_model``).
+- Section 5: when the best likelihood reaches ``trigger_likelihood`` (a possible loop by the
+  nearest-neighbour criterion, section 6.5) the two-level Markov inference is initialised and then
+  run on every following scan: shift model with ``gamma`` over submaps (eqs. 17-18, 22),
+  odometry motion model over nodes (eqs. 16, 19-21), combined by eq. 13
+  (``frontend.laser.markov``). A loop is decided only after ``confirm_frames`` scans of this
+  sequence, when the node posterior's maximum is at least ``min_posterior``; an inference whose
+  best submap keeps failing the appearance test (likelihood below ``conflict_likelihood`` for
+  ``conflict_frames`` scans, the "conflict" of Fig. 28) reports the hypothesis false and stops.
+- Metric constraint (not in the paper): the query scan is aligned by point-to-line ICP
+  (``frontend.scan_matching``, from the identity: no pose estimate is used, as in the paper) to
+  the ``icp_candidates`` scans nearest in the map space of the matched node; when none aligns, the
+  next nodes in posterior order are tried, up to ``icp_nodes``. The first node that aligns gives
+  ``T_match_query`` and its information; a loop whose alignment fails (not converged, inlier
+  fraction, RMSE or translation out of bounds) is not accepted.
+
+Score of a candidate: the posterior probability of its topological node (eq. 13), in [0, 1].
+Candidates are the ``candidates`` nodes of highest posterior, each represented by its frame
+nearest to the query in the map space. The posteriors over submaps and nodes are exposed by
+``posterior()`` and recorded per scan in ``history`` (``record_posteriors``).
+
+Deviations from the paper, and why:
+
+- Eq. 7 is read as defining the *variance* ``sigma_i^2`` (the trace of the cluster covariance)
+  used in eqs. 8-9; read literally (``sigma_i`` = trace, squared in eq. 9) the exponent would
+  not be dimensionless.
+- The Bayes update is done in log space and every prior is mixed with ``epsilon`` of a uniform
+  distribution: a state that ever had zero mass could never recover, and submaps and nodes join
+  the mapped set while an inference runs.
+- The paper runs the inference on the first traversal's map while the vehicle re-drives it; here
+  the mapped set is everything older than ``exclusion_window`` scans, so the current stretch never
+  matches itself.
+- The PCA is recomputed from running sums (exact, cost independent of the number of scans)
+  instead of a batch PCA over the stored scans; the result is the same space.
+- Segmentation thresholds (heading, dissimilarity), ``gamma``, ``sigma_t`` and the decision
+  thresholds are not given numerically in the paper; the values here are this project's.
+- ICP tries the ``icp_nodes`` most probable nodes, not only the MAP node: on the Intel log the
+  MAP node holds a scan within 5 m of the query for only 131 of 718 revisiting scans (a 180 deg
+  indoor scan's PCA appearance is weakly discriminative and not viewpoint invariant, section
+  7.2), and the ICP check is what keeps false matches out.
+- ``epsilon`` = 0.05 uniform mixing per step, ``icp_nodes`` = 8, ``icp_candidates`` = 3: with
+  1e-3, 3 nodes and 2 scans the Intel run (seed 0) closed loops almost only in its first 230
+  scans and reached an ATE ratio of 0.82; with these values 0.25. The two changes were tuned
+  together on Intel seed 0, not separately.
+- The paper's loop-closing decision is a batch decision after the whole sequence agrees; here
+  each scan of a confirmed inference is decided online (the back end needs per-scan constraints)
+  and the ICP check replaces the paper's manual inspection against GPS.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from frontend.laser.markov import (
+    combine_levels,
+    entropy,
+    mix_uniform,
+    node_prediction,
+    node_steps,
+    normalise,
+    shift_prediction,
+    submap_update,
+)
+from frontend.laser.pca_space import MapSpace, ScanScatter, project
+from frontend.laser.segmentation import Segmenter
+from frontend.laser.submap_model import log_observation_likelihood, submap_models
+from frontend.laser.wavelet import haar_approximation
+from frontend.scan_matching import IcpResult, icp_2d, scan_points
+from frontend.types import Frame, LoopDetection, LoopHypothesis
+
+__all__ = ["LaserBayesConfig", "LaserBayesMethod"]
+
+
+@dataclass(frozen=True)
+class LaserBayesConfig:
+    """Parameters of method ``laser-bayes``.
+
+    Attributes
+    ----------
+    dimension : int
+        lambda, eigenvectors of the map space (paper: 40; 20-80 all fine).
+    wavelet_levels : int
+        db1 levels of the segmentation's compression (paper: 3).
+    heading_threshold : float
+        Heading change since the submap start that starts a new submap [rad].
+    dissimilarity_factor : float
+        Successive-scan dissimilarity, as a multiple of the recent median, that starts a submap.
+    min_submap_frames : int
+        Smallest submap [scans].
+    node_length : float
+        phi_node, the length of a topological node [m] (paper: 10).
+    gamma : float
+        Probability that a reported submap shift is real (eq. 22).
+    sigma_nodes : float
+        sigma_t of eq. 21 [nodes].
+    epsilon : float
+        Uniform mass mixed into every prior (see the deviations).
+    exclusion_window : int
+        Scans just before the query that are not yet part of the map [scans].
+    trigger_likelihood : float
+        Eq. 9 likelihood of the best mapped submap that starts an inference.
+    conflict_likelihood : float
+        Likelihood of the MAP submap below which a scan conflicts with the running hypothesis.
+    conflict_frames : int
+        Consecutive conflicting scans that make the inference report the hypothesis false.
+    confirm_frames : int
+        Scans of a running inference before it may decide a loop.
+    min_posterior : float
+        Node posterior needed to decide a loop.
+    likelihood : str
+        ``"paper"``: eq. 9 in the Bayes update; ``"gaussian"``: the normalised density of eq. 8 with
+        per-axis variance ``sigma_i^2 / lambda`` (a deviation: eq. 9 lacks the normalising
+        constant, so a wide submap explains every scan).
+    range_clip : float
+        Ranges above this are clipped before the PCA [m]; 0 keeps the raw ranges (as the paper).
+    candidates : int
+        Scored candidates kept per query.
+    icp_nodes : int
+        Nodes of highest posterior whose scans ICP tries, in posterior order; the first that aligns
+        is the loop.
+    icp_candidates : int
+        Scans per tried node (nearest to the query in the map space) tried by ICP.
+    icp_min_inliers : float
+        Smallest ICP inlier fraction of an accepted loop.
+    icp_max_rmse : float
+        Largest ICP inlier RMSE of an accepted loop [m].
+    icp_max_translation : float
+        Largest ICP translation of an accepted loop [m] (the match is the node's nearest scan).
+    icp_inlier_distance : float
+        Point-to-line residual counted as an ICP inlier [m].
+    information_scale : float
+        Factor on the ICP information: its residuals are correlated and ``J^T J / sigma^2`` is far
+        too confident (sub-millimetre). With 0.1 the GNC back end rejected every loop on ACES
+        (seed 0: 13 proposed, 6 correct, ATE 3.27 -> 4.67 m); with 1e-4 it kept the 6 correct ones
+        (ATE 1.35 m).
+    record_posteriors : bool
+        Keep every scan's posteriors in ``history``.
+    """
+
+    dimension: int = 40
+    wavelet_levels: int = 3
+    heading_threshold: float = float(np.pi / 2)
+    dissimilarity_factor: float = 4.0
+    min_submap_frames: int = 10
+    node_length: float = 10.0
+    gamma: float = 0.6
+    sigma_nodes: float = 1.0
+    epsilon: float = 0.05
+    exclusion_window: int = 50
+    trigger_likelihood: float = 0.3
+    conflict_likelihood: float = 0.05
+    conflict_frames: int = 10
+    confirm_frames: int = 5
+    min_posterior: float = 0.3
+    likelihood: str = "paper"
+    range_clip: float = 0.0
+    candidates: int = 5
+    icp_nodes: int = 8
+    icp_candidates: int = 3
+    icp_min_inliers: float = 0.8
+    icp_max_rmse: float = 0.025
+    icp_max_translation: float = 5.0
+    icp_inlier_distance: float = 0.1
+    information_scale: float = 1e-4
+    record_posteriors: bool = True
+
+    def __post_init__(self) -> None:
+        ints = (
+            "dimension",
+            "min_submap_frames",
+            "exclusion_window",
+            "conflict_frames",
+            "candidates",
+            "icp_nodes",
+            "icp_candidates",
+        )
+        for name in ints:
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.wavelet_levels < 0 or self.confirm_frames < 1:
+            raise ValueError("wavelet_levels must be >= 0 and confirm_frames >= 1")
+        for name in (
+            "gamma",
+            "epsilon",
+            "trigger_likelihood",
+            "conflict_likelihood",
+            "min_posterior",
+            "icp_min_inliers",
+        ):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        for name in (
+            "heading_threshold",
+            "dissimilarity_factor",
+            "node_length",
+            "sigma_nodes",
+            "icp_max_rmse",
+            "icp_max_translation",
+            "icp_inlier_distance",
+            "information_scale",
+        ):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.likelihood not in ("paper", "gaussian"):
+            raise ValueError(f"likelihood must be 'paper' or 'gaussian', got {self.likelihood!r}")
+        if self.range_clip < 0:
+            raise ValueError(f"range_clip must be >= 0, got {self.range_clip}")
+
+
+def _heading_and_position(pose: np.ndarray | None) -> tuple[float, np.ndarray]:
+    if pose is None:
+        return 0.0, np.zeros(2)
+    return float(np.arctan2(pose[1, 0], pose[0, 0])), np.asarray(pose[:2, -1], dtype=np.float64)
+
+
+class LaserBayesMethod:
+    """Appearance-based topological Bayesian loop detection on 2D scans; see the module docstring."""
+
+    name: ClassVar[str] = "laser-bayes"
+    Config: ClassVar[type] = LaserBayesConfig
+
+    def __init__(self, config: LaserBayesConfig | None = None) -> None:
+        self.config = config or LaserBayesConfig()
+        self.reset()
+
+    # ---------------------------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Forget every scan, the map and the inference."""
+        c = self.config
+        self._segmenter = Segmenter(
+            c.heading_threshold, c.dissimilarity_factor, c.min_submap_frames, c.node_length
+        )
+        self._scatter: ScanScatter | None = None
+        self._space: MapSpace | None = None
+        self._indices: list[int] = []
+        self._ranges: list[np.ndarray] = []
+        self._scans: list = []
+        self._points: dict[int, tuple[np.ndarray, cKDTree]] = {}
+        self._eigen = np.zeros((0, 0))
+        self._submap_of: list[int] = []
+        self._node_of: list[int] = []
+        self._previous_position: np.ndarray | None = None
+        self._accepted: list[LoopHypothesis] = []
+        self.history: list[dict] = []
+        self.timing: dict[str, list[float]] = {"observe": [], "pca_rebuild": []}
+        self._stop_inference()
+
+    def _stop_inference(self) -> None:
+        self._tracking = False
+        self._steps = 0
+        self._conflicts = 0
+        self._travel = 0.0
+        self._submap_belief = np.zeros(0)
+        self._node_belief = np.zeros(0)
+
+    def posterior(self) -> dict[str, np.ndarray]:
+        """The current posteriors over mapped submaps and nodes (empty when no inference runs)."""
+        return {"submaps": self._submap_belief.copy(), "nodes": self._node_belief.copy()}
+
+    # ------------------------------------------------------------------------------- mapping
+    def _insert(self, frame: Frame, ranges: np.ndarray) -> tuple[bool, float]:
+        """Segment, store and project one scan; returns (shift reported, distance driven [m])."""
+        c = self.config
+        heading, position = _heading_and_position(frame.odometry)
+        travel = (
+            0.0
+            if self._previous_position is None
+            else float(np.linalg.norm(position - self._previous_position))
+        )
+        self._previous_position = position
+        step = self._segmenter.update(haar_approximation(ranges, c.wavelet_levels), heading, travel)
+        if self._scatter is None:
+            self._scatter = ScanScatter(len(ranges))
+        elif len(ranges) != self._scatter.beams:
+            raise ValueError(
+                f"method laser-bayes needs a fixed beam count: {self._scatter.beams} then "
+                f"{len(ranges)} (frame {frame.index})"
+            )
+        self._scatter.add(ranges)
+        self._indices.append(frame.index)
+        self._ranges.append(ranges)
+        self._scans.append(frame.scan)
+        self._submap_of.append(step.submap)
+        self._node_of.append(step.node)
+        if step.new_submap or self._space is None:
+            start = time.perf_counter()
+            self._space = self._scatter.space(c.dimension)
+            self._eigen = project(np.asarray(self._ranges), self._space)
+            self.timing["pca_rebuild"].append(time.perf_counter() - start)
+        else:
+            self._eigen = np.vstack([self._eigen, project(ranges, self._space)[None, :]])
+        return step.new_submap and len(self._indices) > 1, travel
+
+    def _points_of(self, slot: int) -> tuple[np.ndarray, cKDTree]:
+        if slot not in self._points:
+            pts = scan_points(self._scans[slot])
+            self._points[slot] = (pts, cKDTree(pts))
+        return self._points[slot]
+
+    # ----------------------------------------------------------------------------- inference
+    def _grow(self, belief: np.ndarray, size: int) -> np.ndarray:
+        if len(belief) >= size:
+            return belief[:size]
+        return np.concatenate([belief, np.zeros(size - len(belief))])
+
+    def _infer(self, log_lik: np.ndarray, node_submap: np.ndarray, shifted: bool, travel: float) -> None:
+        """One step of the two-level inference (or its initialisation)."""
+        c = self.config
+        m, n = len(log_lik), len(node_submap)
+        lik = np.exp(log_lik - log_lik.max()) if np.isfinite(log_lik.max()) else np.ones(m)
+        if not self._tracking:
+            self._tracking, self._steps, self._conflicts, self._travel = True, 0, 0, 0.0
+            submap_prior = np.full(m, 1.0 / m)
+            node_prior = np.full(n, 1.0 / n)
+        else:
+            submap_prior = shift_prediction(
+                mix_uniform(normalise(self._grow(self._submap_belief, m)), c.epsilon), c.gamma, shifted
+            )
+            self._travel += travel
+            u = node_steps(self._travel, c.node_length)
+            node_prior = normalise(self._grow(self._node_belief, n))
+            if u != 0:
+                node_prior = node_prediction(node_prior, u, c.sigma_nodes)
+                self._travel -= u * c.node_length
+            node_prior = mix_uniform(normalise(node_prior), c.epsilon)
+        self._submap_belief = submap_update(submap_prior, lik)
+        self._node_belief = combine_levels(node_prior, self._submap_belief, node_submap)
+        self._steps += 1
+
+    # ------------------------------------------------------------------------------ decision
+    def _verify(self, query_points, slots: np.ndarray) -> tuple[int, IcpResult] | None:
+        """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
+        c = self.config
+        best: tuple[int, IcpResult] | None = None
+        for slot in slots:
+            target, tree = self._points_of(int(slot))
+            res = icp_2d(query_points, target, inlier_distance=c.icp_inlier_distance, target_tree=tree)
+            ok = (
+                res.converged
+                and res.inlier_fraction >= c.icp_min_inliers
+                and res.rmse <= c.icp_max_rmse
+                and np.linalg.norm(res.T_target_source[:2, 2]) <= c.icp_max_translation
+            )
+            if ok and (best is None or res.inlier_fraction > best[1].inlier_fraction):
+                best = (int(slot), res)
+        return best
+
+    def observe(self, frame: Frame) -> LoopDetection:
+        """Answer ``frame`` against the mapped scans, then add it to the map."""
+        if frame.scan is None:
+            raise ValueError(f"method laser-bayes needs a laser scan, frame {frame.index} has none")
+        start = time.perf_counter()
+        c = self.config
+        ranges = np.asarray(frame.scan.ranges, dtype=np.float64)
+        if c.range_clip > 0:
+            ranges = np.minimum(ranges, c.range_clip)
+        shifted, travel = self._insert(frame, ranges)
+        slot_now = len(self._indices) - 1
+        n_mapped = int(np.searchsorted(np.asarray(self._indices), frame.index - c.exclusion_window, "right"))
+        n_mapped = min(n_mapped, slot_now)
+        diagnostics: dict[str, float] = {
+            "submap": float(self._submap_of[-1]),
+            "node": float(self._node_of[-1]),
+            "shift": float(shifted),
+            "pca_explained": float(self._space.explained),
+        }
+        candidates: list[LoopHypothesis] = []
+        accepted: list[LoopHypothesis] = []
+        if n_mapped == 0:
+            self._stop_inference()
+        else:
+            candidates, accepted = self._decide(frame, slot_now, n_mapped, shifted, travel, diagnostics)
+        self._accepted.extend(accepted)
+        elapsed = time.perf_counter() - start
+        self.timing["observe"].append(elapsed)
+        diagnostics["seconds"] = elapsed
+        if c.record_posteriors:
+            self.history.append({"query": frame.index, **diagnostics, **self.posterior()})
+        return LoopDetection(frame.index, tuple(candidates), tuple(accepted), diagnostics)
+
+    def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics):
+        c = self.config
+        W = self._eigen[:n_mapped]
+        submaps = np.asarray(self._submap_of[:n_mapped])
+        nodes = np.asarray(self._node_of[:n_mapped])
+        m, n = int(submaps[-1]) + 1, int(nodes[-1]) + 1
+        centres, spreads, _ = submap_models(W, submaps, m)
+        w_query = self._eigen[slot_now]
+        log_lik = log_observation_likelihood(w_query, centres, spreads)
+        lik = np.exp(log_lik)  # eq. 9, in [0, 1]: the trigger and conflict tests use it as is
+        if c.likelihood == "gaussian":
+            # normalised isotropic density of eq. 8 with per-axis variance sigma_i^2 / lambda
+            dim = w_query.shape[0]
+            with np.errstate(invalid="ignore"):
+                log_lik = dim * log_lik - 0.5 * dim * np.log(spreads / dim)
+            log_lik = np.where(np.isnan(log_lik), -np.inf, log_lik)
+        node_submap = np.zeros(n, dtype=np.intp)
+        node_submap[nodes] = submaps
+        if not self._tracking and lik.max() < c.trigger_likelihood:
+            self._stop_inference()
+        else:
+            self._infer(log_lik, node_submap, shifted and self._tracking, travel)
+        if self._tracking:
+            best_submap = int(np.argmax(self._submap_belief))
+            self._conflicts = self._conflicts + 1 if lik[best_submap] < c.conflict_likelihood else 0
+        diagnostics.update(
+            max_likelihood=float(lik.max()),
+            best_likelihood_submap=float(np.argmax(lik)),
+            tracking=float(self._tracking),
+            tracking_steps=float(self._steps),
+            mapped_submaps=float(m),
+            mapped_nodes=float(n),
+        )
+        if not self._tracking:
+            return [], []
+        node_post = self._node_belief
+        diagnostics.update(
+            max_node_posterior=float(node_post.max()),
+            map_node=float(np.argmax(node_post)),
+            node_entropy=entropy(node_post),
+            max_submap_posterior=float(self._submap_belief.max()),
+            map_submap=float(np.argmax(self._submap_belief)),
+            submap_entropy=entropy(self._submap_belief),
+            conflicts=float(self._conflicts),
+        )
+        distances = np.linalg.norm(W - w_query, axis=1)
+        order = np.argsort(-node_post, kind="stable")[: c.candidates]
+        candidates = []
+        for node in order:
+            members = np.flatnonzero(nodes == node)
+            best = members[np.argmin(distances[members])]
+            sub = int(node_submap[node])
+            evidence = {
+                "node_posterior": float(node_post[node]),
+                "submap_posterior": float(self._submap_belief[sub]),
+                "likelihood": float(lik[sub]),
+                "node": float(node),
+                "submap": float(sub),
+                "eigen_distance": float(distances[best]),
+            }
+            candidates.append(
+                LoopHypothesis(
+                    frame.index,
+                    self._indices[best],
+                    float(np.clip(node_post[node], 0, 1)),
+                    self.name,
+                    evidence,
+                )
+            )
+        accepted = []
+        ready = self._steps >= c.confirm_frames and node_post[order[0]] >= c.min_posterior
+        if ready and lik[node_submap[order[0]]] >= c.conflict_likelihood:
+            q_pts = scan_points(frame.scan)
+            for rank, node in enumerate(order[: c.icp_nodes]):
+                members = np.flatnonzero(nodes == node)
+                slots = members[np.argsort(distances[members], kind="stable")[: c.icp_candidates]]
+                found = self._verify(q_pts, slots)
+                if found is None:
+                    continue
+                slot, res = found
+                evidence = dict(candidates[rank].evidence)
+                evidence.update(
+                    icp_inlier_fraction=res.inlier_fraction,
+                    icp_rmse=res.rmse,
+                    node_rank=float(rank),
+                    icp_iterations=float(res.iterations),
+                    eigen_distance=float(distances[slot]),
+                )
+                hyp = LoopHypothesis(
+                    frame.index,
+                    self._indices[slot],
+                    candidates[rank].score,
+                    self.name,
+                    evidence,
+                    res.T_target_source,
+                    res.information * c.information_scale,
+                )
+                candidates[rank] = hyp
+                accepted.append(hyp)
+                diagnostics["icp_inlier_fraction"] = res.inlier_fraction
+                break
+        if self._conflicts >= c.conflict_frames:
+            self._stop_inference()
+        return candidates, accepted
+
+    def finish(self) -> list[LoopHypothesis]:
+        """Every loop accepted online."""
+        return list(self._accepted)

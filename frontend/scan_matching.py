@@ -1,0 +1,211 @@
+"""2D point-to-line ICP between laser scans: relative pose, its information and a fitness check.
+
+Written here rather than taken from a library: the well-kept ICP implementations (Open3D,
+KISS-ICP, libpointmatcher) are 3-D, bring large binary dependencies for what is ~100 lines with
+``scipy.spatial.cKDTree``, and none returns the 2-D information matrix in the back end's
+tangent convention. Point-to-line (Censi's PLICP objective, solved by Gauss-Newton on the
+linearised error) converges in far fewer iterations than point-to-point on the piecewise-planar
+indoor scans of the CARMEN logs.
+
+Conventions: ``T_target_source`` maps source points into the target frame (for a loop,
+``T_match_query`` with the query scan as source). Information is in GTSAM's Pose2 tangent
+``(x, y, theta)`` with the perturbation on the right, ``T exp(xi)``, as the back end expects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from frontend.geometry import se2
+from frontend.types import LaserScan
+
+__all__ = ["IcpResult", "icp_2d", "line_normals", "scan_points"]
+
+
+@dataclass(frozen=True)
+class IcpResult:
+    """What one ICP run found.
+
+    Attributes
+    ----------
+    T_target_source : ndarray, shape (3, 3)
+        Source pose in the target frame.
+    information : ndarray, shape (3, 3)
+        Inverse covariance of ``T_target_source`` in right tangent coordinates (x, y, theta)
+        [1/m^2, 1/(m rad), 1/rad^2]: ``J^T J / sigma^2`` of the inlier residuals at the solution.
+    inlier_fraction : float
+        Fraction of source points whose point-to-line residual (point-to-point distance where
+        the target is not line-like) is within ``inlier_distance``.
+    rmse : float
+        RMS point-to-line residual of the inliers [m].
+    converged : bool
+        The update fell below the tolerance before the iteration limit with enough matches.
+    iterations : int
+    """
+
+    T_target_source: np.ndarray
+    information: np.ndarray
+    inlier_fraction: float
+    rmse: float
+    converged: bool
+    iterations: int
+
+
+def scan_points(scan: LaserScan, min_range: float = 0.05) -> np.ndarray:
+    """End points of the beams that returned (``min_range < r < max_range``), shape (P, 2) [m]."""
+    ok = (scan.ranges > min_range) & (scan.ranges < scan.max_range * 0.999)
+    r, a = scan.ranges[ok], scan.angles[ok]
+    return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+
+
+def line_normals(points: np.ndarray, tree: cKDTree, neighbours: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals of the local line through each point and a validity mask.
+
+    Parameters
+    ----------
+    points : ndarray, shape (P, 2)
+    tree : cKDTree
+        Tree over ``points``.
+    neighbours : int
+        Points (itself included) of each local fit.
+
+    Returns
+    -------
+    normals : ndarray, shape (P, 2)
+    valid : ndarray, shape (P,), bool
+        False where the neighbourhood is not line-like (smallest/largest spread > 0.3).
+    """
+    k = min(neighbours, len(points))
+    _, idx = tree.query(points, k=k)
+    idx = idx.reshape(len(points), k)
+    local = points[idx] - points[idx].mean(axis=1, keepdims=True)
+    cov = np.einsum("pki,pkj->pij", local, local)
+    values, vectors = np.linalg.eigh(cov)
+    normals = vectors[:, :, 0]
+    valid = (values[:, 0] <= 0.09 * np.maximum(values[:, 1], 1e-12)) & (k >= 3)
+    return normals, valid
+
+
+def _right_jacobian(T: np.ndarray, source: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """d residual / d xi for ``T exp(xi)``: rows ``[n^T R, n^T R J p]``, shape (P, 3)."""
+    R = T[:2, :2]
+    nR = normals @ R  # (P, 2) rows n^T R
+    Jp = np.stack([-source[:, 1], source[:, 0]], axis=1)
+    return np.concatenate([nR, np.einsum("pi,pi->p", nR, Jp)[:, None]], axis=1)
+
+
+def icp_2d(
+    source: np.ndarray,
+    target: np.ndarray,
+    T_init: np.ndarray | None = None,
+    *,
+    max_iterations: int = 30,
+    initial_gate: float = 2.0,
+    final_gate: float = 0.3,
+    inlier_distance: float = 0.1,
+    tolerance: float = 1e-4,
+    min_matches: int = 20,
+    target_tree: cKDTree | None = None,
+) -> IcpResult:
+    """Align ``source`` to ``target`` by point-to-line ICP.
+
+    Parameters
+    ----------
+    source, target : ndarray, shape (P, 2) and (Q, 2)
+        Scan end points in their own frames [m].
+    T_init : ndarray, shape (3, 3), optional
+        Initial ``T_target_source``; identity by default.
+    max_iterations : int
+    initial_gate, final_gate : float
+        Largest point-to-point correspondence distance, shrinking geometrically from the first to
+        the second over the first half of the iterations [m].
+    inlier_distance : float
+        Point-to-line residual counted as an inlier [m].
+    tolerance : float
+        Convergence threshold on the norm of the update [m, rad].
+    min_matches : int
+        Fewer correspondences than this is a failure (not converged).
+    target_tree : cKDTree, optional
+        Prebuilt tree over ``target``.
+
+    Returns
+    -------
+    IcpResult
+    """
+    source = np.asarray(source, dtype=np.float64).reshape(-1, 2)
+    target = np.asarray(target, dtype=np.float64).reshape(-1, 2)
+    T = np.eye(3) if T_init is None else np.array(T_init, dtype=np.float64)
+    failed = IcpResult(T, np.zeros((3, 3)), 0.0, float("inf"), False, 0)
+    if len(source) < min_matches or len(target) < max(3, min_matches // 2):
+        return failed
+    tree = target_tree if target_tree is not None else cKDTree(target)
+    normals, valid = line_normals(target, tree)
+    half = max(1, max_iterations // 2)
+    decay = (final_gate / initial_gate) ** (1.0 / half)
+    converged = False
+    iterations = 0
+    for iterations in range(1, max_iterations + 1):
+        gate = max(final_gate, initial_gate * decay ** (iterations - 1))
+        moved = source @ T[:2, :2].T + T[:2, 2]
+        dist, idx = tree.query(moved, distance_upper_bound=gate)
+        ok = np.isfinite(dist)
+        ok[ok] &= valid[idx[ok]]
+        if ok.sum() < min_matches:
+            return IcpResult(T, np.zeros((3, 3)), 0.0, float("inf"), False, iterations)
+        n = normals[idx[ok]]
+        q = moved[ok]
+        r = np.einsum("pi,pi->p", n, q - target[idx[ok]])
+        # left perturbation exp(delta) T: d q / d theta = J q
+        J = np.concatenate([n, (n[:, 0] * -q[:, 1] + n[:, 1] * q[:, 0])[:, None]], axis=1)
+        scale = max(np.median(np.abs(r)) * 1.4826, 0.01)
+        w = 1.0 / np.maximum(1.0, np.abs(r) / (1.345 * scale))  # Huber weights
+        H = J.T @ (J * w[:, None]) + 1e-9 * np.eye(3)
+        delta = -np.linalg.solve(H, J.T @ (w * r))
+        T = se2(*delta) @ T
+        if np.linalg.norm(delta) < tolerance and gate <= final_gate:
+            converged = True
+            break
+    return _finish(
+        T,
+        source,
+        target,
+        tree,
+        normals,
+        valid,
+        final_gate,
+        inlier_distance,
+        converged,
+        iterations,
+        min_matches,
+    )
+
+
+def _finish(
+    T, source, target, tree, normals, valid, gate, inlier_distance, converged, iterations, min_matches
+) -> IcpResult:
+    """Residuals, inlier fraction and information at the solution."""
+    moved = source @ T[:2, :2].T + T[:2, 2]
+    dist, idx = tree.query(moved, distance_upper_bound=gate)
+    near = np.isfinite(dist)
+    ok = near.copy()
+    ok[ok] &= valid[idx[ok]]
+    # a point whose target neighbourhood is not line-like is an inlier when it is close
+    point_inliers = int(np.sum(near & ~ok & (dist <= inlier_distance)))
+    if ok.sum() < min_matches:
+        return IcpResult(T, np.zeros((3, 3)), point_inliers / len(source), float("inf"), False, iterations)
+    n = normals[idx[ok]]
+    r = np.einsum("pi,pi->p", n, moved[ok] - target[idx[ok]])
+    inl = np.abs(r) <= inlier_distance
+    fraction = float((inl.sum() + point_inliers) / len(source))
+    if inl.sum() < min_matches:
+        return IcpResult(T, np.zeros((3, 3)), fraction, float("inf"), False, iterations)
+    r_in = r[inl]
+    sigma2 = max(float(r_in @ r_in) / max(len(r_in) - 3, 1), 1e-6)
+    J = _right_jacobian(T, source[ok][inl], n[inl])
+    info = J.T @ J / sigma2
+    return IcpResult(
+        T, 0.5 * (info + info.T), fraction, float(np.sqrt(np.mean(r_in**2))), converged, iterations
+    )

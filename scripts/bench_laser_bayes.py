@@ -1,0 +1,127 @@
+"""Speed of method ``laser-bayes``: time per scan and PCA rebuild time, against the paper's figures.
+
+The paper (Matlab, one 2 GHz Pentium IV): under 20 ms to project a scan, under 10 s to compute
+the PCA for 2000 scans. Measured here: the method's own per-scan wall time (segmentation,
+projection, submap models, inference, ICP when it runs) on each CARMEN log, the PCA rebuild
+time inside those runs, and a synthetic rebuild of the map space for 2000 scans of 361 beams
+(the paper's scanner), both as the exact incremental rebuild this method uses and as a batch
+SVD over the stored scans (what the paper's cost grows like).
+
+Usage::
+
+    PYTHONPATH=. python scripts/bench_laser_bayes.py --out results/bench_laser_bayes
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+DATA = Path(os.environ.get("LOOPGRAPH_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data"))
+
+
+def bench_log(name: str) -> dict:
+    """Per-scan and PCA rebuild times of one full run on a CARMEN log."""
+    from frontend.datasets.carmen import carmen_sequence
+    from frontend.methods import make_method
+
+    sequence = carmen_sequence(
+        DATA / "carmen" / f"{name}-corrected.log.gz", odometry="reference+noise", seed=0
+    )
+    method = make_method("laser-bayes")
+    for frame in sequence.frames:
+        method.observe(frame)
+    observe = np.asarray(method.timing["observe"]) * 1000
+    rebuild = np.asarray(method.timing["pca_rebuild"]) * 1000
+    return {
+        "log": name,
+        "scans": len(sequence),
+        "beams": int(sequence.frames[0].scan.ranges.size),
+        "ms_per_scan_mean": float(observe.mean()),
+        "ms_per_scan_p95": float(np.percentile(observe, 95)),
+        "ms_pca_rebuild_mean": float(rebuild.mean()),
+        "ms_pca_rebuild_max": float(rebuild.max()),
+        "pca_rebuilds": len(rebuild),
+    }
+
+
+def bench_pca(frames: int = 2000, beams: int = 361, dimension: int = 40) -> dict:
+    """Map space for ``frames`` random scans: incremental accumulate + rebuild vs batch SVD."""
+    from frontend.laser.pca_space import ScanScatter, project
+
+    rng = np.random.default_rng(0)
+    scans = 5 + rng.random((frames, beams)) * 20
+    acc = ScanScatter(beams)
+    start = time.perf_counter()
+    for s in scans:
+        acc.add(s)
+    accumulate = time.perf_counter() - start
+    start = time.perf_counter()
+    space = acc.space(dimension)
+    project(scans, space)
+    rebuild = time.perf_counter() - start
+    start = time.perf_counter()
+    centred = scans - scans.mean(0)
+    np.linalg.svd(centred, full_matrices=False)
+    batch = time.perf_counter() - start
+    return {
+        "frames": frames,
+        "beams": beams,
+        "dimension": dimension,
+        "ms_accumulate_per_scan": 1000 * accumulate / frames,
+        "ms_rebuild_and_reproject": 1000 * rebuild,
+        "ms_batch_svd": 1000 * batch,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write ``bench.json`` and ``bench.md`` into ``--out``."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--logs", nargs="*", default=["intel", "aces", "csail"])
+    args = parser.parse_args(argv)
+    logging.disable(logging.WARNING)
+    args.out.mkdir(parents=True, exist_ok=True)
+    result = {
+        "pca_2000": bench_pca(),
+        "logs": [bench_log(name) for name in args.logs],
+        "cpu_count": os.cpu_count(),
+        "load_average": os.getloadavg(),
+    }
+    (args.out / "bench.json").write_text(json.dumps(result, indent=1))
+    p = result["pca_2000"]
+    lines = [
+        "# laser-bayes speed",
+        "",
+        f"Load average during the run: {result['load_average'][0]:.1f} on {os.cpu_count()} cores.",
+        "",
+        "| log | scans | beams | ms/scan mean | ms/scan p95 | PCA rebuild ms mean | max | rebuilds |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in result["logs"]:
+        lines.append(
+            f"| {r['log']} | {r['scans']} | {r['beams']} | {r['ms_per_scan_mean']:.1f} | "
+            f"{r['ms_per_scan_p95']:.1f} | {r['ms_pca_rebuild_mean']:.1f} | {r['ms_pca_rebuild_max']:.1f} | "
+            f"{r['pca_rebuilds']} |"
+        )
+    lines += [
+        "",
+        f"PCA for {p['frames']} scans x {p['beams']} beams, lambda {p['dimension']}: accumulate "
+        f"{p['ms_accumulate_per_scan']:.3f} ms/scan, rebuild + reproject "
+        f"{p['ms_rebuild_and_reproject']:.1f} ms, "
+        f"batch SVD {p['ms_batch_svd']:.1f} ms (paper: < 10 s; projection < 20 ms/scan).",
+    ]
+    (args.out / "bench.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

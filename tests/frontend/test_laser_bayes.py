@@ -1,0 +1,115 @@
+"""Method laser-bayes end to end on small seeded scan streams."""
+
+import numpy as np
+import pytest
+
+from frontend.geometry import relative, se2, se2_params
+from frontend.methods import make_method
+from frontend.methods.laser_bayes import LaserBayesConfig, LaserBayesMethod
+from frontend.types import Frame, LaserScan
+
+ANGLES = np.linspace(-np.pi, np.pi, 181)
+
+
+def _box_scan(x: float, length: float) -> np.ndarray:
+    """Ranges from (x, 0), heading +x, inside a corridor 4 m wide and ``length`` long with notches."""
+    ranges = np.full(len(ANGLES), 30.0)
+    c, s = np.cos(ANGLES), np.sin(ANGLES)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for wall_y in (-2.0, 2.0):
+            t = wall_y / s
+            bump = 0.6 * (np.floor((x + t * c) / 3.0) % 2)  # notches every 3 m make places distinct
+            t = (wall_y + np.sign(wall_y) * bump) / s
+            ranges = np.where((t > 0) & (t < ranges), t, ranges)
+        for wall_x in (-1.0, length):
+            t = (wall_x - x) / c
+            ranges = np.where((t > 0) & (t < ranges), t, ranges)
+    return np.minimum(ranges, 30.0)
+
+
+def _corridor_run(laps=2, step=0.5, length=40.0):
+    """Drive the corridor forward ``laps`` times (teleporting back), scans from the true pose."""
+    frames, k = [], 0
+    xs = np.arange(0.0, length - 5.0, step)
+    for _ in range(laps):
+        for x in xs:
+            odo = se2(step * k, 0.0, 0.0)  # odometry keeps driving forward: it drifts from the truth
+            frames.append(
+                Frame(
+                    k,
+                    0.1 * k,
+                    scan=LaserScan(_box_scan(x, length), ANGLES, 30.0),
+                    odometry=odo,
+                    ground_truth=se2(x, 0.0, 0.0),
+                )
+            )
+            k += 1
+    return frames
+
+
+@pytest.fixture(scope="module")
+def corridor():
+    frames = _corridor_run()
+    # a short corridor of 3 m nodes: little uniform mixing, or the node posterior stays flat
+    method = LaserBayesMethod(LaserBayesConfig(exclusion_window=30, node_length=3.0, epsilon=0.001))
+    detections = [method.observe(f) for f in frames]
+    return frames, method, detections
+
+
+def test_second_lap_closes_loops_with_correct_poses(corridor):
+    frames, method, _ = corridor
+    accepted = method.finish()
+    assert len(accepted) >= 5
+    for h in accepted:
+        assert 0 <= h.score <= 1 and h.T_match_query is not None and h.information.shape == (3, 3)
+        ref = relative(frames[h.match].ground_truth, frames[h.query].ground_truth)
+        err = se2_params(relative(ref, h.T_match_query))
+        assert np.hypot(err[0], err[1]) < 0.3 and abs(err[2]) < 0.05
+        assert h.evidence["icp_inlier_fraction"] >= method.config.icp_min_inliers
+
+
+def test_no_loop_during_first_lap(corridor):
+    frames, _, detections = corridor
+    first_lap = len(frames) // 2
+    assert not any(d.accepted for d in detections[:first_lap])
+
+
+def test_diagnostics_and_posterior_are_exposed(corridor):
+    _, method, detections = corridor
+    tracked = [d for d in detections if d.diagnostics.get("tracking")]
+    assert tracked
+    for key in ("max_node_posterior", "node_entropy", "map_submap", "max_likelihood", "submap"):
+        assert key in tracked[-1].diagnostics
+    post = method.posterior()
+    assert np.isclose(post["nodes"].sum(), 1.0) and np.isclose(post["submaps"].sum(), 1.0)
+    assert len(method.history) == len(detections)
+    assert method.timing["pca_rebuild"] and len(method.timing["observe"]) == len(detections)
+
+
+def test_config_validation_and_registry():
+    with pytest.raises(ValueError):
+        LaserBayesConfig(gamma=1.5)
+    with pytest.raises(ValueError):
+        LaserBayesConfig(dimension=0)
+    assert isinstance(make_method("laser-bayes", {"dimension": 20}), LaserBayesMethod)
+
+
+def test_needs_a_scan_and_a_fixed_beam_count():
+    method = LaserBayesMethod()
+    with pytest.raises(ValueError, match="laser scan"):
+        method.observe(Frame(0, 0.0, odometry=se2(0, 0, 0)))
+    method.observe(Frame(0, 0.0, scan=LaserScan(np.ones(10), np.linspace(0, 1, 10), 5.0)))
+    with pytest.raises(ValueError, match="beam count"):
+        method.observe(Frame(1, 0.1, scan=LaserScan(np.ones(11), np.linspace(0, 1, 11), 5.0)))
+
+
+def test_carmen_loop_truth_from_reference_poses():
+    from frontend.datasets.carmen import CARMEN_LOOP_MIN_GAP, CARMEN_LOOP_RADIUS, with_loop_truth
+    from frontend.types import Sequence
+
+    xs = [0.0] * 3 + [100.0] * (CARMEN_LOOP_MIN_GAP - 3) + [1.0]  # last frame: CARMEN_LOOP_MIN_GAP
+    frames = tuple(Frame(k, float(k), ground_truth=se2(x, 0.0, 0.0)) for k, x in enumerate(xs))
+    truth = with_loop_truth(Sequence("t", frames)).loop_truth
+    last = len(frames) - 1
+    assert last == CARMEN_LOOP_MIN_GAP and truth[last, 0] and not truth[last, 1]  # frame 1 is too recent
+    assert truth.sum() == 1 and CARMEN_LOOP_RADIUS == 3.0
