@@ -121,3 +121,37 @@ def test_recording_holds_similarity_diagnostics_and_scored_labels(tmp_path):
     expected = np.zeros((n, n), np.uint8)
     expected[7, 1], expected[7, 2], expected[6, 0] = 204, 102, 51
     np.testing.assert_array_equal(image, expected)
+
+
+def test_leave_one_out_measures_what_the_closing_loop_bought(tmp_path):
+    from backend.g2o import write_g2o
+    from backend.pose_graph import build_pose_graph
+    from eval.report import leave_one_out, load_run
+    from frontend.datasets.odometry_noise import OdometryNoise, reference_plus_noise
+    from frontend.geometry import relative
+    from frontend.types import LoopHypothesis
+
+    folder = tmp_path / "run"
+    _run(folder, 0.002, True)
+    truth = _square(0.0, 0)
+    # Integrated odometry that drifts (heading bias), so closing the square really helps.
+    odometry = reference_plus_noise(truth, OdometryNoise(heading_bias=0.02, scale_bias=0.0), seed=3)
+    stamps = np.arange(N, dtype=float)
+    write_tum(folder / "trajectory_odometry.tum", trajectory_from_se2(stamps, odometry))
+    info = np.diag([100.0, 100.0, 400.0])
+    closing = [
+        LoopHypothesis(q, q - 110, 0.9, "test", {}, relative(truth[q - 110], truth[q]), info)
+        for q in range(112, 118)
+    ]
+    wrong = LoopHypothesis(60, 5, 0.95, "test", {}, se2(0.0, 0.0, 0.0), info)  # 12 m apart
+    graph = build_pose_graph(odometry, np.array([0.02, 0.02, 0.01]), [*closing, wrong])
+    write_g2o(graph, folder / "graph.g2o")
+    loops = folder / "loops.csv"
+    loops.write_text(loops.read_text().replace("60,5,0.95,0,0.0,9.0,0", "60,5,0.95,1,0.5,9.0,0"))
+    rows = {(row["query"], row["match"]): row for row in leave_one_out(load_run(folder))}
+    assert len(rows) == 7
+    # The wrong loop is the one whose removal helps most, and by a lot.
+    assert max(rows, key=lambda k: rows[k]["change"]) == (60, 5)
+    assert rows[(60, 5)]["change"] > 0.5 and rows[(60, 5)]["ate_without"] < 0.5
+    assert all(r["change"] == r["ate_with"] - r["ate_without"] for r in rows.values())
+    assert rows[(60, 5)]["weight"] == 0.5
