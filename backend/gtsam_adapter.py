@@ -22,6 +22,22 @@ Robust options (``ROBUST_OPTIONS``)
     (Huber) or keeps weight >= 0.5 (Cauchy: ``w = 1 / (1 + (r/k)^2)``) with probability ``p``.
     ``loop_weights`` are ``mEstimator.weight(r)`` at the solution, ``r`` the whitened error
     norm of the (belief-scaled) loop factor; accepted means weight >= 0.5.
+``"dcs"``
+    Dynamic covariance scaling (Agarwal et al. 2013) as gtsam's ``mEstimator.DCS`` on the loop
+    factors, ``Phi = dcs_phi`` (default 1.0, the paper's value) in squared Mahalanobis units.
+    Measured in gtsam 4.3: ``weight(r) = s^2`` with ``s = min(1, 2 Phi / (Phi + r^2))``.
+    ``loop_weights`` are the scale ``s``; accepted means ``r^2 <= chi2.ppf(p, d)`` (the loop fits
+    at the solution, GNC's gate).
+``"switchable"``
+    Switchable constraints (Suenderhauf & Protzel 2012): a scalar switch ``s`` per loop, the loop
+    error multiplied by ``s`` (linear switch function) in a ``gtsam.CustomFactor``, and a Gaussian
+    switch prior ``N(belief, SWITCH_PRIOR_SIGMA^2)`` (sigma 1, the paper's value). At a solution
+    ``s = belief / (1 + sigma^2 r^2)`` (r the loop's Mahalanobis residual), so ``s`` stays in
+    [0, 1] without clamping. ``loop_weights`` are ``s``; accepted means
+    ``s >= belief / (1 + chi2.ppf(p, d))``: the same chi-square gate as GNC and DCS.
+    DCS and switches judge each loop at the current estimate: from an initial guess whose drift
+    gives the correct loops residuals far above the gate (measured: ring, and a square walk
+    with heading bias) they switch the correct loops off at once and stay at the odometry.
 ``"gnc"``, ``"gnc-gm"``
     ``gtsam.GncLMOptimizer`` with the truncated-least-squares or Geman--McClure loss; odometry
     and prior factors (the anchor included) are known inliers. GNC's inlier threshold is a cost
@@ -31,15 +47,22 @@ Robust options (``ROBUST_OPTIONS``)
     ``getWeights()`` (computed at GNC's last iterate); accepted means weight > 0.5. TLS weights
     end binary. Geman--McClure's end at ``(c / (c + 0.5 r^2))^2`` for threshold ``c``, so
     weight > 0.5 is a stricter gate, ``0.5 r^2 < 0.414 c``: r < 2.17 for SE(2), 2.64 for SE(3).
+``"pcm+NAME"``
+    Pairwise consistency maximisation (``backend.pcm``, Mangelson et al. 2018) first: loops
+    outside the maximum clique of pairwise-consistent loops are dropped (weight 0, not
+    accepted), the rest are solved with ``NAME``; ``pcm_probability`` (0.99) sets the pairwise
+    chi-square gate. Residuals of dropped loops are still reported at the solution.
 
 Belief
 ------
-A constraint's ``belief`` (prior probability that a loop is correct) scales the information of
-loop factors for ``"none"``, ``"huber"`` and ``"cauchy"`` (``information * max(belief,
-MIN_BELIEF)``: a loop believed half as much counts half as much; the floor keeps the noise model
-positive definite). GNC ignores it: GNC decides inlier or outlier from the residuals alone, and
-scaling the information would *raise* the chance that a doubtful loop passes the chi-square
-gate. Odometry and prior beliefs are not used.
+A constraint's ``belief`` (prior probability that a loop is correct) is the switch prior mean
+(and initial switch value) for ``"switchable"``; for ``"dcs"`` it scales ``Phi`` (``Phi *
+max(belief, MIN_BELIEF)``: DCS is the closed form of a switch prior whose precision is ``Phi``).
+It scales the information of loop factors for ``"none"``, ``"huber"`` and ``"cauchy"``
+(``information * max(belief, MIN_BELIEF)``: a loop believed half as much counts half as much;
+the floor keeps the noise model positive definite). GNC ignores it: GNC decides inlier or
+outlier from the residuals alone, and scaling the information would *raise* the chance that a
+doubtful loop passes the chi-square gate. Odometry and prior beliefs are not used.
 
 Errors and residuals
 --------------------
@@ -62,6 +85,14 @@ GNC iterations (each a full LM solve; 0 when GNC stops at once because every loo
 which gtsam 4.3 reports only in its verbose summary: it is read from file descriptor 1 during
 the solve (so other output of the process in that window is swallowed), and is -1 if fd 1
 cannot be redirected. A robust option on a graph without loops is a plain LM solve.
+
+Incremental
+-----------
+``optimize_incremental`` adds node k with every constraint whose larger index is k, one iSAM2
+update per node (Gauss--Newton steps, ``relinearizeThreshold`` 0.01 and ``relinearizeSkip`` 1
+by default, as gtsam's City10000 example), then runs ``final_updates`` extra updates without new
+factors so the last relinearisations settle. Kernels ("none", "huber", "cauchy", "dcs") live in
+the factors; switchable and GNC need the batch solver.
 """
 
 from __future__ import annotations
@@ -81,11 +112,27 @@ import numpy as np
 from scipy.stats import chi2
 
 from backend.pose_graph import Constraint, OptimizationResult, PoseGraph
-from frontend.geometry import se2_params
+from frontend.geometry import relative, se2_params
 
-__all__ = ["ROBUST_OPTIONS", "ANCHOR_SIGMA", "MIN_BELIEF", "GNC_COST_TOL", "kernel_width", "optimize"]
+__all__ = [
+    "ROBUST_OPTIONS",
+    "BASE_OPTIONS",
+    "INCREMENTAL_OPTIONS",
+    "ANCHOR_SIGMA",
+    "MIN_BELIEF",
+    "GNC_COST_TOL",
+    "SWITCH_PRIOR_SIGMA",
+    "kernel_width",
+    "optimize",
+    "optimize_incremental",
+]
 
-ROBUST_OPTIONS = ("none", "huber", "cauchy", "gnc", "gnc-gm")
+BASE_OPTIONS = ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
+ROBUST_OPTIONS = BASE_OPTIONS + tuple(f"pcm+{name}" for name in BASE_OPTIONS)
+INCREMENTAL_OPTIONS = ("none", "huber", "cauchy", "dcs")
+
+SWITCH_PRIOR_SIGMA = 1.0
+"""Standard deviation of each switch variable's prior (Suenderhauf & Protzel's Xi = 1)."""
 
 ANCHOR_SIGMA = 1e-6
 """Standard deviation [m, rad] per tangent component of the prior that anchors node 0."""
@@ -107,18 +154,23 @@ _GNC_EARLY_STOP = b"maximum residual at initialization is small"
 class _Problem:
     """The gtsam side of a pose graph.
 
-    ``solve`` is what the optimiser sees (robust kernels, belief scaling); ``reference`` is the
-    plain Gaussian graph used for errors and residuals. Factor ``k`` is the same constraint in
-    both; ``loop_index`` lists the factor indices of the loops in ``PoseGraph.loops`` order and
-    ``inlier_index`` those of the odometry and prior factors.
+    ``solve`` is what the optimiser sees (robust kernels, belief scaling, switches, only the
+    loops kept by PCM); ``reference`` is the plain Gaussian graph of every constraint, used for
+    errors and residuals. ``loop_index`` lists the reference factor index of each loop in
+    ``PoseGraph.loops`` order; ``kept`` the loop positions present in ``solve`` and
+    ``solve_loop_index`` their factor indices there; ``inlier_index`` the solve indices of the
+    odometry and prior factors; ``switch_keys`` the switch variable of each kept loop.
     """
 
     solve: gtsam.NonlinearFactorGraph
     reference: gtsam.NonlinearFactorGraph
     initial: gtsam.Values
     loop_index: tuple[int, ...]
+    kept: tuple[int, ...]
+    solve_loop_index: tuple[int, ...]
     inlier_index: tuple[int, ...]
     loop_scale: tuple[float, ...]
+    switch_keys: tuple[int, ...]
 
 
 def kernel_width(dim: int, inlier_probability: float = 0.99) -> float:
@@ -176,31 +228,83 @@ def _anchor(graph: PoseGraph) -> list[Constraint]:
     return [Constraint(0, 0, graph.poses[0], info, "prior", "anchor", 1.0)]
 
 
-def _build(graph: PoseGraph, robust: str, width: float) -> _Problem:
-    """Factor graphs and initial values for a robust option."""
+def _switchable(c: Constraint, noise, switch_key: int):
+    """Loop factor whose error is ``s * Log(Z^-1 T_i^-1 T_j)``, ``s`` the switch at ``switch_key``.
+
+    The between error and its Jacobians come from a unit-noise ``BetweenFactor`` linearised at
+    the current values (so SE(2) and SE(3) share one code path); the Jacobian in ``s`` is the
+    between error itself. ``noise`` (the loop's Gaussian) whitens the product.
+    """
+    between = _factor(c, gtsam.noiseModel.Unit.Create(c.dim))
+    d = c.dim
+
+    def error(_, values, jacobians):
+        s = values.atVector(switch_key)[0]
+        if jacobians is None:
+            return s * between.unwhitenedError(values)
+        A, b = between.linearize(values).jacobian()
+        e = -b  # unit noise: b = -error
+        jacobians[0], jacobians[1] = s * A[:, :d], s * A[:, d:]
+        jacobians[2] = e.reshape(d, 1)
+        return s * e
+
+    return gtsam.CustomFactor(noise, [c.i, c.j, switch_key], error)
+
+
+def _loop_noise(c: Constraint, base: str, width: float, phi: float):
+    """Noise model of a loop factor for a kernel option, and its information scale."""
+    scale = max(c.belief, MIN_BELIEF) if base in ("none", "huber", "cauchy") else 1.0
+    noise = gtsam.noiseModel.Gaussian.Information(scale * c.information)
+    if base in ("huber", "cauchy"):
+        noise = gtsam.noiseModel.Robust.Create(_estimator(base, width), noise)
+    elif base == "dcs":
+        noise = gtsam.noiseModel.Robust.Create(_dcs(phi, c.belief), noise)
+    return noise, scale
+
+
+def _dcs(phi: float, belief: float):
+    return gtsam.noiseModel.mEstimator.DCS.Create(phi * max(belief, MIN_BELIEF))
+
+
+def _build(
+    graph: PoseGraph, base: str, width: float, phi: float = 1.0, keep: np.ndarray | None = None
+) -> _Problem:
+    """Factor graphs and initial values for a base option; loops with ``keep[l]`` false are left out."""
     constraints = list(graph.constraints) + _anchor(graph)
     _check_anchored(graph, {c.i for c in constraints if c.kind == "prior"})
     solve, reference = gtsam.NonlinearFactorGraph(), gtsam.NonlinearFactorGraph()
-    loop_index, inlier_index, loop_scale = [], [], []
+    initial = gtsam.Values()
+    for n, T in enumerate(graph.poses):
+        initial.insert(n, _to_gtsam(T))
+    keep = np.ones(len(graph.loops), dtype=bool) if keep is None else keep
+    loop_index, kept, solve_loop_index, inlier_index, loop_scale, switch_keys = [], [], [], [], [], []
     for k, c in enumerate(constraints):
         _check_information(c)
         gaussian = gtsam.noiseModel.Gaussian.Information(c.information)
         reference.add(_factor(c, gaussian))
         if c.kind != "loop":
-            inlier_index.append(k)
+            inlier_index.append(solve.size())
             solve.add(_factor(c, gaussian))
             continue
+        position = len(loop_index)
         loop_index.append(k)
-        scale = 1.0 if robust.startswith("gnc") else max(c.belief, MIN_BELIEF)
+        noise, scale = _loop_noise(c, base, width, phi)
         loop_scale.append(scale)
-        noise = gaussian if scale == 1.0 else gtsam.noiseModel.Gaussian.Information(scale * c.information)
-        if robust in ("huber", "cauchy"):
-            noise = gtsam.noiseModel.Robust.Create(_estimator(robust, width), noise)
-        solve.add(_factor(c, noise))
-    initial = gtsam.Values()
-    for n, T in enumerate(graph.poses):
-        initial.insert(n, _to_gtsam(T))
-    return _Problem(solve, reference, initial, tuple(loop_index), tuple(inlier_index), tuple(loop_scale))
+        if not keep[position]:
+            continue
+        kept.append(position)
+        solve_loop_index.append(solve.size())
+        if base == "switchable":
+            key = gtsam.symbol("s", position)
+            switch_keys.append(key)
+            initial.insert(key, np.array([c.belief]))
+            solve.add(_switchable(c, gaussian, key))
+            prior = gtsam.noiseModel.Isotropic.Sigma(1, SWITCH_PRIOR_SIGMA)
+            solve.add(gtsam.PriorFactorVector(key, np.array([c.belief]), prior))
+        else:
+            solve.add(_factor(c, noise))
+    lists = (loop_index, kept, solve_loop_index, inlier_index, loop_scale, switch_keys)
+    return _Problem(solve, reference, initial, *map(tuple, lists))
 
 
 def _estimator(robust: str, width: float):
@@ -289,6 +393,38 @@ def _check_arguments(graph: PoseGraph, robust: str, max_iterations: int, inlier_
         raise ValueError(f"inlier_probability must be in (0, 1), got {inlier_probability}")
 
 
+def _loop_outcome(problem: _Problem, base: str, values: gtsam.Values, gnc_weights: np.ndarray | None,
+                  residuals: np.ndarray, beliefs: np.ndarray, width: float, phi: float,
+                  gate: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Weight and accepted flag of every loop (see the module docstring); PCM-dropped loops get 0."""
+    weights, accepted = np.zeros(len(residuals)), np.zeros(len(residuals), dtype=bool)
+    kept = np.asarray(problem.kept, dtype=int)
+    r, b = residuals[kept], np.maximum(beliefs[kept], MIN_BELIEF)
+    if base == "none":
+        w, ok = np.ones(len(kept)), np.ones(len(kept), dtype=bool)
+    elif base in ("huber", "cauchy"):
+        estimator = _estimator(base, width)
+        # The kernel sees the whitened error of the belief-scaled factor.
+        scaled = r * np.sqrt(np.asarray(problem.loop_scale, dtype=np.float64)[kept])
+        w = np.array([estimator.weight(float(x)) for x in scaled], dtype=np.float64)
+        ok = w >= 0.5
+    elif base == "dcs":
+        w, ok = np.minimum(1.0, 2.0 * phi * b / (phi * b + r**2)), r**2 <= gate
+    elif base == "switchable":
+        w = np.clip([values.atVector(key)[0] for key in problem.switch_keys], 0.0, 1.0)
+        ok = w >= b / (1.0 + gate)
+    else:
+        w = gnc_weights if gnc_weights is not None else np.ones(len(kept))
+        ok = w > 0.5
+    weights[kept], accepted[kept] = w, ok
+    return weights, accepted
+
+
+def _split(robust: str) -> tuple[bool, str]:
+    """(PCM first?, base option) of a robust name."""
+    return (True, robust[4:]) if robust.startswith("pcm+") else (False, robust)
+
+
 def optimize(
     graph: PoseGraph,
     robust: str = "gnc",
@@ -297,6 +433,9 @@ def optimize(
     relative_error_tol: float = 1e-6,
     inlier_probability: float = 0.99,
     kernel_k: float | None = None,
+    dcs_phi: float = 1.0,
+    pcm_probability: float = 0.99,
+    pcm_keep: np.ndarray | None = None,
 ) -> OptimizationResult:
     """Optimise a pose graph, optionally robust to wrong loop closures.
 
@@ -311,57 +450,153 @@ def optimize(
     relative_error_tol : float
         LM stops when the relative decrease of the error falls below this.
     inlier_probability : float
-        Chi-square probability that sets the GNC inlier thresholds and the default Huber /
-        Cauchy width.
+        Chi-square probability ``p`` of the inlier gate: GNC thresholds, the default Huber /
+        Cauchy width and the DCS / switchable acceptance.
     kernel_k : float, optional
         Huber / Cauchy width in Mahalanobis units; default ``kernel_width(dim, inlier_probability)``.
+    dcs_phi : float
+        DCS ``Phi`` [squared Mahalanobis units], > 0.
+    pcm_probability : float
+        Chi-square probability of PCM's pairwise gate (``"pcm+"`` options only).
+    pcm_keep : ndarray, shape (L,), bool, optional
+        PCM's decision when already made (``backend.pcm.pcm_inliers`` on this graph), e.g. by a
+        benchmark running several ``"pcm+"`` options on one graph; not timed then.
 
     Returns
     -------
     OptimizationResult
         Poses in the input's shape; per-loop weights, flags and Mahalanobis residuals in
-        ``graph.loops`` order; errors of the reference Gaussian graph.
+        ``graph.loops`` order; errors of the reference Gaussian graph. ``seconds`` includes PCM.
 
     Raises
     ------
     ValueError
-        Unknown ``robust``, an empty graph, nodes not linked to an anchor, or an information
-        matrix that is not symmetric positive definite.
+        Unknown ``robust``, an empty graph, nodes not linked to an anchor, a non-positive
+        width or ``Phi``, or an information matrix that is not symmetric positive definite.
     """
     _check_arguments(graph, robust, max_iterations, inlier_probability)
     width = kernel_width(graph.dim, inlier_probability) if kernel_k is None else float(kernel_k)
-    if not width > 0.0:
-        raise ValueError(f"kernel_k must be positive, got {kernel_k}")
-    problem = _build(graph, robust, width)
-    lm = _lm_params(max_iterations, relative_error_tol)
-    n_loops = len(problem.loop_index)
+    if not width > 0.0 or not dcs_phi > 0.0:
+        raise ValueError(f"kernel_k and dcs_phi must be positive, got {kernel_k} and {dcs_phi}")
+    use_pcm, base = _split(robust)
     start = time.perf_counter()
-    if robust.startswith("gnc") and n_loops:
-        values, iterations, all_weights = _solve_gnc(problem, robust, lm, inlier_probability)
-        weights = all_weights[list(problem.loop_index)]
-        accepted = weights > 0.5
+    n_loops = len(graph.loops)
+    keep = np.ones(n_loops, dtype=bool)
+    if use_pcm and pcm_keep is not None:
+        keep = np.asarray(pcm_keep, dtype=bool).reshape(n_loops)
+    elif use_pcm and n_loops:
+        from backend.pcm import pcm_inliers
+
+        keep = pcm_inliers(graph, pcm_probability)
+    problem = _build(graph, base, width, dcs_phi, keep)
+    lm = _lm_params(max_iterations, relative_error_tol)
+    gnc_weights = None
+    if base.startswith("gnc") and problem.kept:
+        values, iterations, all_weights = _solve_gnc(problem, base, lm, inlier_probability)
+        gnc_weights = all_weights[list(problem.solve_loop_index)]
     else:
-        # "none", the M-estimators (kernels live in the factors), and GNC without loops to judge
+        # "none", the kernels (they live in the factors), switches, and GNC without loops to judge
         values, iterations = _solve_lm(problem, lm)
-        weights, accepted = np.ones(n_loops), np.ones(n_loops, dtype=bool)
     seconds = time.perf_counter() - start
+    settings = (width, dcs_phi, float(chi2.ppf(inlier_probability, graph.dim)))
+    return _result(graph, problem, base, values, gnc_weights, settings, iterations, seconds, robust)
+
+
+def _result(graph: PoseGraph, problem: _Problem, base: str, values: gtsam.Values,
+            gnc_weights: np.ndarray | None, settings: tuple[float, float, float], iterations: int,
+            seconds: float, robust: str) -> OptimizationResult:  # fmt: skip
+    """The plain result of a solve; ``settings`` is (kernel width, DCS Phi, chi-square gate)."""
+    n_loops = len(problem.loop_index)
     residuals = np.array(
         [np.sqrt(2.0 * problem.reference.at(k).error(values)) for k in problem.loop_index], dtype=np.float64
-    )
-    if robust in ("huber", "cauchy"):
-        estimator = _estimator(robust, width)
-        # The kernel sees the whitened error of the belief-scaled factor.
-        scaled = residuals * np.sqrt(np.asarray(problem.loop_scale, dtype=np.float64))
-        weights = np.array([estimator.weight(float(r)) for r in scaled], dtype=np.float64)
-        accepted = weights >= 0.5
+    ).reshape(n_loops)
+    beliefs = np.array([c.belief for c in graph.loops], dtype=np.float64).reshape(n_loops)
+    weights, accepted = _loop_outcome(problem, base, values, gnc_weights, residuals, beliefs, *settings)
     return OptimizationResult(
         poses=_poses(values, len(graph), graph.dim),
-        loop_weights=np.asarray(weights, dtype=np.float64).reshape(n_loops),
-        loop_accepted=np.asarray(accepted, dtype=bool).reshape(n_loops),
-        loop_residuals=residuals.reshape(n_loops),
+        loop_weights=weights,
+        loop_accepted=accepted,
+        loop_residuals=residuals,
         iterations=iterations,
         initial_error=float(problem.reference.error(problem.initial)),
         final_error=float(problem.reference.error(values)),
         seconds=seconds,
         robust=robust,
     )
+
+
+def _isam_params(relinearize_threshold: float, relinearize_skip: int) -> gtsam.ISAM2Params:
+    params = gtsam.ISAM2Params()
+    params.setOptimizationParams(gtsam.ISAM2GaussNewtonParams())
+    params.setRelinearizeThreshold(relinearize_threshold)
+    params.relinearizeSkip = relinearize_skip
+    return params
+
+
+def optimize_incremental(
+    graph: PoseGraph,
+    robust: str = "none",
+    *,
+    relinearize_threshold: float = 0.01,
+    relinearize_skip: int = 1,
+    final_updates: int = 5,
+    inlier_probability: float = 0.99,
+    dcs_phi: float = 1.0,
+) -> tuple[OptimizationResult, np.ndarray]:
+    """Solve a pose graph node by node with iSAM2.
+
+    Parameters
+    ----------
+    graph : PoseGraph
+        As for ``optimize``; every node k > 0 must have a constraint to an earlier node.
+    robust : str
+        One of ``INCREMENTAL_OPTIONS``; the belief is used as in ``optimize``.
+    relinearize_threshold : float
+        iSAM2 relinearises a variable whose tangent update exceeds this [m, rad].
+    relinearize_skip : int
+        Check for relinearisation every this many updates.
+    final_updates : int
+        Extra iSAM2 updates without new factors after the last node.
+    inlier_probability, dcs_phi : float
+        As for ``optimize``.
+
+    Returns
+    -------
+    result : OptimizationResult
+        As ``optimize`` would report it; ``iterations`` is the number of iSAM2 updates and
+        ``seconds`` their total time.
+    step_seconds : ndarray, shape (N,)
+        Wall time of the update that added node k (with its estimate read back) [s].
+    """
+    if robust not in INCREMENTAL_OPTIONS:
+        raise ValueError(f"incremental robust option must be one of {INCREMENTAL_OPTIONS}, got {robust!r}")
+    _check_arguments(graph, robust, 1, inlier_probability)
+    width = kernel_width(graph.dim, inlier_probability)
+    problem = _build(graph, robust, width, dcs_phi)
+    # Solve factors per node: each factor joins when its last node does.
+    by_node: list[list[int]] = [[] for _ in range(len(graph))]
+    for k in range(problem.solve.size()):
+        by_node[max(problem.solve.at(k).keys())].append(k)
+    isam = gtsam.ISAM2(_isam_params(relinearize_threshold, relinearize_skip))
+    get = isam.calculateEstimatePose2 if graph.dim == 3 else isam.calculateEstimatePose3
+    step_seconds, previous = np.zeros(len(graph)), graph.poses[0]
+    for n in range(len(graph)):
+        factors, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        for k in by_node[n]:
+            factors.add(problem.solve.at(k))
+        # Odometry-style initial guess: the last estimate moved by the initial relative pose.
+        guess = graph.poses[0] if n == 0 else previous @ relative(graph.poses[n - 1], graph.poses[n])
+        values.insert(n, _to_gtsam(guess))
+        tick = time.perf_counter()
+        isam.update(factors, values)
+        previous = get(n).matrix()
+        step_seconds[n] = time.perf_counter() - tick
+    tick = time.perf_counter()
+    for _ in range(final_updates):
+        isam.update()
+    estimate = isam.calculateEstimate()
+    seconds = float(step_seconds.sum() + time.perf_counter() - tick)
+    settings = (width, dcs_phi, float(chi2.ppf(inlier_probability, graph.dim)))
+    updates = len(graph) + final_updates
+    result = _result(graph, problem, robust, estimate, None, settings, updates, seconds, robust)
+    return result, step_seconds

@@ -9,6 +9,12 @@
 - Images: listing the Lip6 folder (natural sort) and decoding every frame through the lazy
   ``Sequence`` (frames/s).
 - ``.mat``: ``read_loop_matrix`` time per ground-truth file (load + orientation check).
+- g2o: ``read_g2o`` on the largest 2D graph (Manhattan) and on 3D graphs from the gtsam wheel
+  (``pose3example-grid``, and ``sphere2500`` rewritten as ``EDGE_SE3:QUAT`` with vertices chained
+  from its odometry edges into a temporary file), beside ``numpy.loadtxt`` on the numeric columns
+  of the EDGE lines only (tag removed beforehand, not timed).
+- Trajectories: ``read_tum`` on the largest TUM file (``duplicates="last"``: fr2/desk repeats a
+  stamp) and ``read_kitti`` on the largest KITTI file, each beside ``numpy.loadtxt`` on the file.
 
 Usage: ``python scripts/bench_parsers.py [--data ROOT] [--out bench_parsers.json] [--repeat 3]``.
 The data root defaults to ``$LOOPGRAPH_DATA``, else ``../shared/data`` beside the repository.
@@ -22,6 +28,7 @@ import io
 import json
 import os
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -32,11 +39,23 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from backend.g2o import read_g2o  # noqa: E402
+from eval.trajectory_io import read_kitti, read_tum  # noqa: E402
 from frontend.datasets.carmen import parse_carmen_text, read_carmen  # noqa: E402
 from frontend.datasets.images import list_images, read_image_folder  # noqa: E402
 from frontend.datasets.loop_truth import read_loop_matrix  # noqa: E402
 
-__all__ = ["bench_carmen", "bench_images", "bench_mat", "best_time", "data_root", "main"]
+__all__ = [
+    "bench_carmen",
+    "bench_g2o",
+    "bench_images",
+    "bench_mat",
+    "bench_trajectory",
+    "best_time",
+    "data_root",
+    "gtsam_3d_graphs",
+    "main",
+]
 
 
 def data_root() -> Path:
@@ -114,6 +133,85 @@ def bench_mat(files: list[Path], repeat: int) -> list[dict]:
     return out
 
 
+def _edge_numeric_text(text: str) -> str:
+    """The numeric fields of every EDGE line (tag dropped), one line per edge."""
+    return "\n".join(line.split(None, 1)[1] for line in text.splitlines() if line.startswith("EDGE"))
+
+
+def bench_g2o(path: Path, repeat: int) -> dict:
+    """``read_g2o`` speed on one file beside ``numpy.loadtxt`` on its EDGE lines' numbers."""
+    text = path.read_text(encoding="utf-8")
+    size = len(text.encode("utf-8"))
+    numeric = _edge_numeric_text(text)
+    graph = read_g2o(path)
+    read_s = best_time(lambda: read_g2o(path), repeat)
+    baseline_s = best_time(lambda: np.loadtxt(io.StringIO(numeric), ndmin=2), repeat)
+    return {
+        "file": str(path),
+        "poses": len(graph),
+        "edges": len(graph.constraints),
+        "mb": size / 1e6,
+        "read_s": read_s,
+        "read_mb_s": size / 1e6 / read_s,
+        "baseline_input_mb": len(numeric) / 1e6,
+        "baseline_loadtxt_s": baseline_s,
+        "baseline_loadtxt_mb_s": len(numeric) / 1e6 / baseline_s,
+    }
+
+
+def gtsam_3d_graphs(folder: Path) -> list[Path]:
+    """3D g2o files from the gtsam wheel: ``pose3example-grid`` as shipped, and ``sphere2500``
+    (``EDGE3`` lines, no vertices) rewritten into ``folder`` as ``EDGE_SE3:QUAT`` with vertices
+    chained from its consecutive edges. Empty when gtsam is not installed."""
+    try:
+        import gtsam
+    except ImportError:
+        return []
+    grid = Path(gtsam.findExampleDataFile("pose3example-grid"))
+    graph, _ = gtsam.readG2o(gtsam.findExampleDataFile("sphere2500.txt"), True)
+    steps = {}
+    for k in range(graph.size()):
+        factor = graph.at(k)
+        i, j = factor.keys()
+        if j == i + 1:
+            steps[i] = factor.measured()
+    values, pose = gtsam.Values(), gtsam.Pose3()
+    values.insert(0, pose)
+    for i in range(len(steps)):
+        pose = pose.compose(steps[i])
+        values.insert(i + 1, pose)
+    sphere = folder / "sphere2500.g2o"
+    gtsam.writeG2o(graph, values, str(sphere))
+    return [grid, sphere]
+
+
+def bench_trajectory(path: Path, repeat: int, reader: Callable[[Path], object]) -> dict:
+    """A trajectory reader's speed on one file beside ``numpy.loadtxt`` on the whole file."""
+    size = path.stat().st_size
+    poses = len(reader(path))
+    read_s = best_time(lambda: reader(path), repeat)
+    baseline_s = best_time(lambda: np.loadtxt(path, comments="#", ndmin=2), repeat)
+    return {
+        "file": str(path),
+        "poses": poses,
+        "mb": size / 1e6,
+        "read_s": read_s,
+        "read_mb_s": size / 1e6 / read_s,
+        "baseline_loadtxt_s": baseline_s,
+        "baseline_loadtxt_mb_s": size / 1e6 / baseline_s,
+    }
+
+
+def _rate_lines(entry: dict, reader: str) -> list[str]:
+    name = f"{reader} {Path(entry['file']).name}"
+    return [
+        f"{name:<52} {entry['read_s'] * 1e3:>10.1f} "
+        f"{entry['read_mb_s']:>11.1f} MB/s",
+        f"{'  baseline np.loadtxt':<52} {entry['baseline_loadtxt_s'] * 1e3:>10.1f} "
+        f"{entry['baseline_loadtxt_mb_s']:>11.1f} MB/s",
+    ]
+
+
 def _table(results: dict) -> str:
     carmen, images = results["carmen"], results["images"]
     lines = [
@@ -130,6 +228,11 @@ def _table(results: dict) -> str:
     ]
     for entry in results["mat"]:
         lines.append(f"{'read_loop_matrix ' + Path(entry['file']).name:<52} {entry['load_s'] * 1e3:>10.1f}")
+    for entry in results.get("g2o", []):
+        lines += _rate_lines(entry, "read_g2o")
+    for key, reader in (("tum", "read_tum"), ("kitti", "read_kitti")):
+        if key in results:
+            lines += _rate_lines(results[key], reader)
     return "\n".join(lines)
 
 
@@ -146,12 +249,19 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     logs = sorted((root / "carmen").glob("*.log.gz"), key=lambda p: len(gzip.decompress(p.read_bytes())))
     mats = sorted([*(root / "lip6_outdoor").glob("*.mat"), *(root / "loop_groundtruth").glob("*.mat")])
-    results = {
-        "repeat": args.repeat,
-        "carmen": bench_carmen(logs[-1], args.repeat),
-        "images": bench_images(root / "lip6_outdoor" / "images", args.repeat),
-        "mat": bench_mat(mats, args.repeat),
-    }
+    graphs = sorted((root / "posegraphs").glob("*/*.g2o"), key=lambda p: p.stat().st_size)
+    tum = max((root / "trajectories" / "tum").glob("*.txt"), key=lambda p: p.stat().st_size)
+    kitti = max((root / "trajectories" / "kitti").glob("*.txt"), key=lambda p: p.stat().st_size)
+    with tempfile.TemporaryDirectory() as tmp:
+        results = {
+            "repeat": args.repeat,
+            "carmen": bench_carmen(logs[-1], args.repeat),
+            "images": bench_images(root / "lip6_outdoor" / "images", args.repeat),
+            "mat": bench_mat(mats, args.repeat),
+            "g2o": [bench_g2o(p, args.repeat) for p in [graphs[-1], *gtsam_3d_graphs(Path(tmp))]],
+            "tum": bench_trajectory(tum, args.repeat, lambda p: read_tum(p, duplicates="last")),
+            "kitti": bench_trajectory(kitti, args.repeat, read_kitti),
+        }
     args.out.write_text(json.dumps(results, indent=2) + "\n")
     print(_table(results))
     print(f"wrote {args.out}")

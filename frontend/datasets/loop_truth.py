@@ -22,6 +22,7 @@ import scipy.sparse
 from scipy.io.matlab import MatReadError
 from scipy.spatial import cKDTree
 
+from frontend.datasets.mat_structure import loadable_variables
 from frontend.errors import DataError
 
 __all__ = [
@@ -79,6 +80,8 @@ def _candidate_arrays(contents: dict) -> dict[str, np.ndarray]:
         if name.startswith("__"):
             continue
         if scipy.sparse.issparse(value):
+            if value.shape[0] != value.shape[1]:
+                continue  # never densify a non-square matrix: a corrupt one may claim 1e9 rows
             value = value.toarray()
         if not isinstance(value, np.ndarray) or value.dtype.kind not in "biuf":
             continue
@@ -120,14 +123,18 @@ def read_loop_matrix(path: str | Path, variable: str | None = None) -> np.ndarra
     path = Path(path)
     if not path.is_file():
         raise DataError(path, "no such file")
+    # a structural check first: scipy's compiled reader can segfault on corrupt MAT-5 bytes
+    names = loadable_variables(path, path.read_bytes())
     try:
-        contents = scipy.io.loadmat(path)
+        contents = scipy.io.loadmat(path, variable_names=names)
     except NotImplementedError as exc:
         raise DataError(
             path, "MATLAB v7.3 (HDF5) file: scipy.io cannot read it; re-save it with -v7"
         ) from exc
     except (ValueError, TypeError, OSError, EOFError, KeyError, IndexError, MatReadError) as exc:
         raise DataError(path, f"not a readable MATLAB .mat file ({exc})") from exc
+    except Exception as exc:  # scipy's compiled reader leaks others on corrupt bytes (UnboundLocalError)
+        raise DataError(path, f"not a readable MATLAB .mat file ({type(exc).__name__}: {exc})") from exc
     candidates = _candidate_arrays(contents)
     if variable is not None:
         if variable not in candidates:

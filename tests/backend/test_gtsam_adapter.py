@@ -278,7 +278,7 @@ def test_single_node_graph() -> None:
 def test_bad_input_is_refused(clean2d) -> None:
     s, _, _ = clean2d
     with pytest.raises(ValueError, match="none, huber, cauchy, gnc, gnc-gm"):
-        optimize(s.graph, "switchable")
+        optimize(s.graph, "ransac")
     with pytest.raises(ValueError, match="zero nodes"):
         optimize(PoseGraph(np.zeros((0, 3, 3)), ()), "none")
     with pytest.raises(ValueError, match="not connected"):

@@ -1,0 +1,180 @@
+"""The benchmark pose graphs with their ground truth.
+
+Vertigo graphs (under ``<data root>/posegraphs``) are g2o files; their ground truth is
+``*_nodes_groundTruth.dat`` (``x y theta`` per line, line k = vertex k; Manhattan) or
+``groundtruth_poses.txt`` (``id x y theta``; ring, ringCity). Intel has none. The gtsam wheel's
+graphs (found by the caller, e.g. with ``gtsam.findExampleDataFile``, and passed as paths):
+
+- ``sphere2500.txt``: ``EDGE3 i j x y z roll pitch yaw`` + 21 upper-triangle information
+  values. Measured against ``gtsam.readG2o`` (gtsam 4.3): the rotation is
+  ``Rz(yaw) Ry(pitch) Rx(roll)`` and the information is already in gtsam's ``(rot, trans)``
+  order (no block swap). No vertices: the initial guess is the odometry chain. The ground truth
+  ``sphere2500_groundtruth.txt`` has the same edges, noise-free; its odometry chain is the truth.
+- ``T1_city10000_04.txt``: ``EDGE2 i 1 j 0 m x y theta ...`` with ``m`` candidate measurements,
+  the first the right one (as gtsam's ISAM2_City10000 example reads it); every edge has gtsam's
+  example noise, sigmas ``(1/30, 1/30, 1/100)``. Truth: ``ISAM2_GT_city10000.txt``, ``x y theta``
+  per line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from backend.g2o import read_g2o
+from backend.pcm import odometry_chain
+from backend.pose_graph import Constraint, PoseGraph
+from frontend.errors import DataError
+from frontend.geometry import se2, se3
+from frontend.textfile import read_lines
+
+__all__ = [
+    "VERTIGO_GRAPHS",
+    "WHEEL_GRAPHS",
+    "CITY_SIGMAS",
+    "BenchmarkGraph",
+    "read_xytheta",
+    "read_edge3",
+    "read_city10000",
+    "load_vertigo",
+    "load_wheel",
+]
+
+VERTIGO_GRAPHS = {
+    "manhattan": ("manhattan/manhattanOlson3500.g2o", "manhattan/manhattanOlson3500_nodes_groundTruth.dat"),
+    "ring": ("ring/ring.g2o", "ring/groundtruth_poses.txt"),
+    "ringCity": ("ringCity/ringCity.g2o", "ringCity/groundtruth_poses.txt"),
+    "intel": ("intel/intel.g2o", None),
+}
+WHEEL_GRAPHS = {
+    "sphere2500": ("sphere2500.txt", "sphere2500_groundtruth.txt"),
+    "city10000": ("T1_city10000_04.txt", "ISAM2_GT_city10000.txt"),
+}
+CITY_SIGMAS = np.array([1.0 / 30.0, 1.0 / 30.0, 1.0 / 100.0])
+"""Per-edge standard deviations of city10000 [m, m, rad] (gtsam's example)."""
+
+
+@dataclass(frozen=True)
+class BenchmarkGraph:
+    """A pose graph and, when known, its true poses ``(N, 3, 3)`` / ``(N, 4, 4)``."""
+
+    name: str
+    graph: PoseGraph
+    truth: np.ndarray | None
+
+
+def _table(path: Path, columns: tuple[int, ...]) -> np.ndarray:
+    lines = [line for line in read_lines(path) if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise DataError(path, "no data rows")
+    try:
+        data = np.loadtxt(lines, ndmin=2)
+    except ValueError as exc:
+        raise DataError(path, f"cannot read numeric table: {exc}") from None
+    if data.shape[1] not in columns or not np.all(np.isfinite(data)):
+        raise DataError(
+            path, f"expected {' or '.join(map(str, columns))} finite columns, got {data.shape[1]}"
+        )
+    return data
+
+
+def read_xytheta(path: str | Path) -> np.ndarray:
+    """SE(2) poses ``(N, 3, 3)`` from ``x y theta`` lines, or ``id x y theta`` lines sorted by id."""
+    path = Path(path)
+    data = _table(path, (3, 4))
+    if data.shape[1] == 4:
+        raw = data[:, 0]
+        if not np.all((raw == np.round(raw)) & (np.abs(raw) < 2**31)):
+            raise DataError(path, "pose ids must be integers")
+        ids = raw.astype(int)
+        if not np.array_equal(np.sort(ids), np.arange(len(ids))):
+            raise DataError(path, "pose ids are not 0 .. N-1")
+        data = data[np.argsort(ids), 1:]
+    return se2(data[:, 0], data[:, 1], data[:, 2])
+
+
+def _ypr(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll),
+        np.sin(roll),
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+    )
+    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return Rz @ Ry @ Rx
+
+
+def _chained(n: int, constraints: list[Constraint], origin: np.ndarray) -> PoseGraph:
+    """Graph initialised at its odometry chain from ``origin``."""
+    seed = PoseGraph(np.repeat(origin[None], n, axis=0), tuple(constraints))
+    poses, _ = odometry_chain(seed)
+    return PoseGraph(poses, seed.constraints)
+
+
+def read_edge3(path: str | Path) -> PoseGraph:
+    """3-D graph from ``EDGE3`` lines (sphere2500), initialised at its odometry chain."""
+    path = Path(path)
+    constraints = []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        parts = line.split()
+        if not parts:
+            continue
+        if parts[0] != "EDGE3" or len(parts) != 30:
+            raise DataError(path, "expected EDGE3 with 29 fields", number)
+        i, j = int(parts[1]), int(parts[2])
+        v = np.array([float(x) for x in parts[3:]])
+        info = np.zeros((6, 6))
+        info[np.triu_indices(6)] = v[6:]
+        info = info + np.triu(info, 1).T
+        kind = "odometry" if abs(i - j) == 1 else "loop"
+        constraints.append(Constraint(i, j, se3(_ypr(*v[3:6]), v[:3]), info, kind, "edge3", 1.0))
+    n = 1 + max(max(c.i, c.j) for c in constraints)
+    return _chained(n, constraints, np.eye(4))
+
+
+def read_city10000(path: str | Path) -> PoseGraph:
+    """2-D graph from gtsam's City10000 lines (first measurement of each), at its odometry chain."""
+    path = Path(path)
+    info = np.diag(CITY_SIGMAS**-2.0)
+    constraints = []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        parts = line.split()
+        if not parts:
+            continue
+        if parts[0] != "EDGE2" or len(parts) < 9:
+            raise DataError(path, "expected 'EDGE2 i 1 j 0 m x y theta ...'", number)
+        i, j = int(parts[1]), int(parts[3])
+        x, y, theta = (float(p) for p in parts[6:9])
+        kind = "odometry" if abs(i - j) == 1 else "loop"
+        constraints.append(Constraint(i, j, se2(x, y, theta), info, kind, "city10000", 1.0))
+    n = 1 + max(max(c.i, c.j) for c in constraints)
+    return _chained(n, constraints, np.eye(3))
+
+
+def load_vertigo(name: str, root: str | Path) -> BenchmarkGraph:
+    """One of ``VERTIGO_GRAPHS`` from the folder holding the Vertigo graphs."""
+    graph_file, truth_file = VERTIGO_GRAPHS[name]
+    graph = read_g2o(Path(root) / graph_file)
+    truth = None if truth_file is None else read_xytheta(Path(root) / truth_file)
+    if truth is not None and len(truth) != len(graph):
+        raise DataError(Path(root) / truth_file, f"{len(truth)} true poses for {len(graph)} vertices")
+    return BenchmarkGraph(name, graph, truth)
+
+
+def load_wheel(name: str, graph_path: str | Path, truth_path: str | Path) -> BenchmarkGraph:
+    """One of ``WHEEL_GRAPHS`` from its two files."""
+    if name == "sphere2500":
+        graph = read_edge3(graph_path)
+        truth = read_edge3(truth_path).poses
+    else:
+        graph = read_city10000(graph_path)
+        truth = read_xytheta(truth_path)
+    if len(truth) != len(graph):
+        raise DataError(Path(truth_path), f"{len(truth)} true poses for {len(graph)} nodes")
+    return BenchmarkGraph(name, graph, truth)

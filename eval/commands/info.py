@@ -1,0 +1,53 @@
+"""``loopgraph info PATH [--json]``: what a dataset holds (kind, frames, sensors, counts)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+__all__ = ["format_description", "register", "run"]
+
+_UNITS = {"duration": "s", "path_length": "m", "ground_truth_path_length": "m"}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add this command's parser."""
+    info = subparsers.add_parser("info", help="say what a dataset holds (kind, frames, sensors, loops)")
+    info.add_argument(
+        "path",
+        help="'synthetic', a dataset or image folder, the Lip6 root, a CARMEN log, a .mat loop matrix, "
+        "a g2o graph, or a TUM / KITTI trajectory",
+    )
+    info.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    info.set_defaults(handler=run)
+
+
+def format_description(description: dict[str, Any]) -> str:
+    """A human-readable table of a ``describe`` result: one ``key  value [unit]`` line per entry."""
+    lines = []
+    for key, value in description.items():
+        if isinstance(value, float):
+            text = f"{value:.3f}"
+        elif isinstance(value, list):
+            text = ", ".join(str(v) for v in value)
+        elif isinstance(value, dict):
+            text = "; ".join(
+                f"{name}: " + ", ".join(f"{k} {v}" for k, v in entry.items()) if isinstance(entry, dict)
+                else f"{name}: {entry}"
+                for name, entry in value.items()
+            )
+        else:
+            text = str(value)
+        unit = _UNITS.get(key)
+        lines.append(f"{key:<26} {text}" + (f" {unit}" if unit else ""))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Describe one dataset on standard output."""
+    from eval.dataset_info import describe
+
+    description = describe(args.path)
+    print(json.dumps(description) if args.json else format_description(description))
+    return 0
