@@ -36,6 +36,7 @@ __all__ = [
     "CITY_SIGMAS",
     "BenchmarkGraph",
     "read_xytheta",
+    "read_toro",
     "read_edge3",
     "read_city10000",
     "load_vertigo",
@@ -117,18 +118,77 @@ def _chained(n: int, constraints: list[Constraint], origin: np.ndarray) -> PoseG
     return PoseGraph(poses, seed.constraints)
 
 
+def _numbers(path: Path, line: int, tokens: list[str]) -> np.ndarray:
+    """Finite floats of ``tokens``, or ``DataError`` naming the file and line."""
+    try:
+        values = np.array([float(t) for t in tokens])
+    except ValueError:
+        raise DataError(path, f"not a number in {' '.join(tokens)!r}", line) from None
+    if not np.all(np.isfinite(values)):
+        raise DataError(path, "NaN or infinite value", line)
+    return values
+
+
+def _node_id(path: Path, line: int, token: str) -> int:
+    try:
+        value = int(token)
+    except ValueError:
+        raise DataError(path, f"node id {token!r} is not an integer", line) from None
+    if value < 0:
+        raise DataError(path, f"negative node id {value}", line)
+    return value
+
+
+def read_toro(path: str | Path) -> PoseGraph:
+    """2-D graph in TORO's ``VERTEX2`` / ``EDGE2`` format (gtsam's ``w100.graph``, ``w10000.graph``).
+
+    ``EDGE2 i j dx dy dtheta I11 I12 I22 I33 I13 I23`` measures node j in the frame of node i,
+    with the information matrix in TORO's element order (not g2o's). Vertices give the initial
+    estimate; edges between consecutive ids are odometry.
+    """
+    path = Path(path)
+    vertices: dict[int, np.ndarray] = {}
+    constraints = []
+    for number, line in enumerate(read_lines(path), start=1):
+        parts = line.split()
+        if not parts or parts[0].startswith("#") or parts[0] == "EQUIV":
+            continue  # EQUIV (TORO's node merging) is ignored, as gtsam.load2D ignores it
+        if parts[0] == "VERTEX2" and len(parts) == 5:
+            vertices[_node_id(path, number, parts[1])] = _numbers(path, number, parts[2:])
+        elif parts[0] == "EDGE2" and len(parts) == 12:
+            i, j = _node_id(path, number, parts[1]), _node_id(path, number, parts[2])
+            v = _numbers(path, number, parts[3:])
+            i11, i12, i22, i33, i13, i23 = v[3:]
+            info = np.array([[i11, i12, i13], [i12, i22, i23], [i13, i23, i33]])
+            if np.any(np.linalg.eigvalsh(info) <= 0):
+                raise DataError(path, "information matrix is not positive definite", number)
+            kind = "odometry" if abs(i - j) == 1 else "loop"
+            constraints.append(Constraint(i, j, se2(*v[:3]), info, kind, "toro", 1.0))
+        else:
+            expected = "expected VERTEX2 (5 fields) or EDGE2 (12 fields)"
+            raise DataError(path, f"{expected}, got {parts[0]!r} with {len(parts)}", number)
+    if not vertices:
+        raise DataError(path, "no VERTEX2 line")
+    if sorted(vertices) != list(range(len(vertices))):
+        raise DataError(path, "vertex ids are not 0 .. N-1")
+    if any(max(c.i, c.j) >= len(vertices) for c in constraints):
+        raise DataError(path, "an edge refers to a vertex that is not in the file")
+    poses = se2(*np.array([vertices[k] for k in range(len(vertices))]).T)
+    return PoseGraph(poses, tuple(constraints))
+
+
 def read_edge3(path: str | Path) -> PoseGraph:
     """3-D graph from ``EDGE3`` lines (sphere2500), initialised at its odometry chain."""
     path = Path(path)
     constraints = []
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
+    for number, line in enumerate(read_lines(path), start=1):
         parts = line.split()
         if not parts:
             continue
         if parts[0] != "EDGE3" or len(parts) != 30:
             raise DataError(path, "expected EDGE3 with 29 fields", number)
-        i, j = int(parts[1]), int(parts[2])
-        v = np.array([float(x) for x in parts[3:]])
+        i, j = _node_id(path, number, parts[1]), _node_id(path, number, parts[2])
+        v = _numbers(path, number, parts[3:])
         info = np.zeros((6, 6))
         info[np.triu_indices(6)] = v[6:]
         info = info + np.triu(info, 1).T
@@ -143,14 +203,14 @@ def read_city10000(path: str | Path) -> PoseGraph:
     path = Path(path)
     info = np.diag(CITY_SIGMAS**-2.0)
     constraints = []
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
+    for number, line in enumerate(read_lines(path), start=1):
         parts = line.split()
         if not parts:
             continue
         if parts[0] != "EDGE2" or len(parts) < 9:
             raise DataError(path, "expected 'EDGE2 i 1 j 0 m x y theta ...'", number)
-        i, j = int(parts[1]), int(parts[3])
-        x, y, theta = (float(p) for p in parts[6:9])
+        i, j = _node_id(path, number, parts[1]), _node_id(path, number, parts[3])
+        x, y, theta = _numbers(path, number, parts[6:9])
         kind = "odometry" if abs(i - j) == 1 else "loop"
         constraints.append(Constraint(i, j, se2(x, y, theta), info, kind, "city10000", 1.0))
     n = 1 + max(max(c.i, c.j) for c in constraints)
