@@ -25,11 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
+from eval.metrics import check_frame_pairs
 from frontend.errors import DataError
 from frontend.textfile import read_lines
 from frontend.types import LoopDetection
 
 __all__ = [
+    "loop_precision_recall",
     "OUTCOMES",
     "LoopEvaluation",
     "IbowLcdOutput",
@@ -427,3 +429,61 @@ def ibow_lcd_scores(
         keep &= output.consecutive() > min_consecutive
     queries = np.nonzero(keep)[0]
     return queries, output.match[keep], output.inliers[keep].astype(np.float64)
+
+
+def loop_precision_recall(accepted_pairs: np.ndarray, truth: np.ndarray, tolerance: int = 0) -> dict:
+    """Precision and recall of accepted loop closures against a ground-truth loop matrix.
+
+    A pair ``(q, m)`` is true when ``truth[q, m']`` holds for some ``|m' - m| <= tolerance``.
+    Precision is the fraction of accepted pairs that are true (duplicates count each time);
+    with no accepted pair it is 1.0 (vacuously: no false alarm was raised). Recall is the
+    fraction of query rows having at least one loop in ``truth`` for which at least one true
+    pair was accepted; with no such row it is 1.0 (nothing to find). The counts are returned
+    too, so the vacuous cases can be told apart.
+
+    Parameters
+    ----------
+    accepted_pairs : ndarray, shape (K, 2), int
+        ``(query, match)`` frame indices of the accepted loops.
+    truth : ndarray, shape (N, N), bool
+        ``truth[q, m]`` is True when frame q revisits the place of frame m.
+    tolerance : int
+        How many frames the match may be off, >= 0.
+
+    Returns
+    -------
+    dict
+        ``precision``, ``recall`` (float), ``true_positives``, ``false_positives``,
+        ``queries_with_loops``, ``queries_detected`` (int).
+    """
+    truth = np.asarray(truth)
+    if truth.ndim != 2 or truth.shape[0] != truth.shape[1]:
+        raise ValueError(f"truth must be a square (N, N) matrix, got {truth.shape}")
+    if truth.dtype != bool:
+        raise ValueError(f"truth must be boolean, got dtype {truth.dtype}")
+    if int(tolerance) != tolerance or tolerance < 0:
+        raise ValueError(f"tolerance must be a non-negative integer, got {tolerance}")
+    n = truth.shape[0]
+    pairs = check_frame_pairs(accepted_pairs, n)
+    tolerance = int(tolerance)
+    # Widen every true loop by the tolerance along the match axis: one cumulative-sum pass.
+    padded = np.concatenate([np.zeros((n, 1), np.int64), np.cumsum(truth, axis=1)], axis=1)
+    hi = np.minimum(np.arange(n) + tolerance + 1, n)
+    lo = np.maximum(np.arange(n) - tolerance, 0)
+    near = (padded[:, hi] - padded[:, lo]) > 0
+    correct = near[pairs[:, 0], pairs[:, 1]]
+    tp = int(correct.sum())
+    fp = len(pairs) - tp
+    has_loop = truth.any(axis=1)
+    detected = np.zeros(n, dtype=bool)
+    detected[pairs[correct, 0]] = True
+    n_loops = int(has_loop.sum())
+    n_detected = int((detected & has_loop).sum())
+    return {
+        "precision": tp / len(pairs) if len(pairs) else 1.0,
+        "recall": n_detected / n_loops if n_loops else 1.0,
+        "true_positives": tp,
+        "false_positives": fp,
+        "queries_with_loops": n_loops,
+        "queries_detected": n_detected,
+    }

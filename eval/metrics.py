@@ -24,6 +24,7 @@ from frontend.geometry import se3
 from frontend.types import Trajectory
 
 __all__ = [
+    "check_frame_pairs",
     "ALIGN_MODES",
     "ErrorStats",
     "RPE_RELATIONS",
@@ -41,7 +42,6 @@ __all__ = [
     "path_distances",
     "kitti_drift",
     "revisit_drift",
-    "loop_precision_recall",
 ]
 
 ALIGN_MODES = ("se3", "sim3", "se2", "origin", "scale", "none")
@@ -494,6 +494,20 @@ def kitti_drift(
     }
 
 
+def check_frame_pairs(accepted_pairs: np.ndarray, n: int) -> np.ndarray:
+    """Frame index pairs as an int64 ``(K, 2)`` array; ``ValueError`` on a bad shape or index."""
+    pairs = np.asarray(accepted_pairs)
+    if pairs.shape in ((0,), (0, 2)):  # an empty list has no second axis
+        return np.zeros((0, 2), dtype=np.int64)
+    if pairs.ndim != 2 or pairs.shape[1] != 2:
+        raise ValueError(f"accepted pairs must be (K, 2), got {pairs.shape}")
+    if not np.issubdtype(pairs.dtype, np.integer):
+        raise ValueError(f"accepted pairs must be integer frame indices, got dtype {pairs.dtype}")
+    if pairs.min() < 0 or pairs.max() >= n:
+        raise ValueError(f"accepted pair index outside [0, {n})")
+    return pairs.astype(np.int64)
+
+
 @dataclass(frozen=True)
 class RevisitDrift:
     """Drift accumulated between a first visit and a revisit of the same place.
@@ -531,7 +545,7 @@ def revisit_drift(est: Trajectory, ref: Trajectory, pairs: np.ndarray) -> Revisi
         ``(query, match)`` indices in ``[0, N)``.
     """
     _check_associated(est, ref)
-    pairs = _check_pairs(pairs, len(est))
+    pairs = check_frame_pairs(pairs, len(est))
     if len(pairs) == 0:
         empty = np.zeros(0)
         return RevisitDrift(pairs, empty, empty, empty)
@@ -543,74 +557,3 @@ def revisit_drift(est: Trajectory, ref: Trajectory, pairs: np.ndarray) -> Revisi
         rotation_deg=np.rad2deg(_rotation_angles(E[:, :3, :3])),
         distance=np.abs(dist[pairs[:, 0]] - dist[pairs[:, 1]]),
     )
-
-
-def _check_pairs(accepted_pairs: np.ndarray, n: int) -> np.ndarray:
-    pairs = np.asarray(accepted_pairs)
-    if pairs.shape in ((0,), (0, 2)):  # an empty list has no second axis
-        return np.zeros((0, 2), dtype=np.int64)
-    if pairs.ndim != 2 or pairs.shape[1] != 2:
-        raise ValueError(f"accepted pairs must be (K, 2), got {pairs.shape}")
-    if not np.issubdtype(pairs.dtype, np.integer):
-        raise ValueError(f"accepted pairs must be integer frame indices, got dtype {pairs.dtype}")
-    if pairs.min() < 0 or pairs.max() >= n:
-        raise ValueError(f"accepted pair index outside [0, {n})")
-    return pairs.astype(np.int64)
-
-
-def loop_precision_recall(accepted_pairs: np.ndarray, truth: np.ndarray, tolerance: int = 0) -> dict:
-    """Precision and recall of accepted loop closures against a ground-truth loop matrix.
-
-    A pair ``(q, m)`` is true when ``truth[q, m']`` holds for some ``|m' - m| <= tolerance``.
-    Precision is the fraction of accepted pairs that are true (duplicates count each time);
-    with no accepted pair it is 1.0 (vacuously: no false alarm was raised). Recall is the
-    fraction of query rows having at least one loop in ``truth`` for which at least one true
-    pair was accepted; with no such row it is 1.0 (nothing to find). The counts are returned
-    too, so the vacuous cases can be told apart.
-
-    Parameters
-    ----------
-    accepted_pairs : ndarray, shape (K, 2), int
-        ``(query, match)`` frame indices of the accepted loops.
-    truth : ndarray, shape (N, N), bool
-        ``truth[q, m]`` is True when frame q revisits the place of frame m.
-    tolerance : int
-        How many frames the match may be off, >= 0.
-
-    Returns
-    -------
-    dict
-        ``precision``, ``recall`` (float), ``true_positives``, ``false_positives``,
-        ``queries_with_loops``, ``queries_detected`` (int).
-    """
-    truth = np.asarray(truth)
-    if truth.ndim != 2 or truth.shape[0] != truth.shape[1]:
-        raise ValueError(f"truth must be a square (N, N) matrix, got {truth.shape}")
-    if truth.dtype != bool:
-        raise ValueError(f"truth must be boolean, got dtype {truth.dtype}")
-    if int(tolerance) != tolerance or tolerance < 0:
-        raise ValueError(f"tolerance must be a non-negative integer, got {tolerance}")
-    n = truth.shape[0]
-    pairs = _check_pairs(accepted_pairs, n)
-    tolerance = int(tolerance)
-    # Widen every true loop by the tolerance along the match axis: one cumulative-sum pass.
-    padded = np.concatenate([np.zeros((n, 1), np.int64), np.cumsum(truth, axis=1)], axis=1)
-    hi = np.minimum(np.arange(n) + tolerance + 1, n)
-    lo = np.maximum(np.arange(n) - tolerance, 0)
-    near = (padded[:, hi] - padded[:, lo]) > 0
-    correct = near[pairs[:, 0], pairs[:, 1]]
-    tp = int(correct.sum())
-    fp = len(pairs) - tp
-    has_loop = truth.any(axis=1)
-    detected = np.zeros(n, dtype=bool)
-    detected[pairs[correct, 0]] = True
-    n_loops = int(has_loop.sum())
-    n_detected = int((detected & has_loop).sum())
-    return {
-        "precision": tp / len(pairs) if len(pairs) else 1.0,
-        "recall": n_detected / n_loops if n_loops else 1.0,
-        "true_positives": tp,
-        "false_positives": fp,
-        "queries_with_loops": n_loops,
-        "queries_detected": n_detected,
-    }

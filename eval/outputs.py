@@ -18,7 +18,8 @@ from backend.g2o import write_g2o
 from backend.pipeline import PipelineResult
 from backend.topology import write_graphml
 from eval.config_io import dumps_toml
-from eval.metrics import ate, loop_precision_recall
+from eval.loop_metrics import loop_precision_recall
+from eval.metrics import ate
 from eval.trajectory_io import trajectory_from_se2, write_tum
 from frontend.atomic import atomic_write, atomic_write_text
 from frontend.types import Sequence

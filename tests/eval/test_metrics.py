@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from eval import metrics
+from eval import loop_metrics, metrics
 from frontend.geometry import se2, se3, so3_exp
 from frontend.types import Trajectory
 
@@ -143,7 +143,7 @@ def _truth() -> np.ndarray:
 
 def test_precision_recall_exact_matches():
     pairs = np.array([[5, 1], [6, 3], [6, 2], [7, 2], [9, 4]])
-    out = metrics.loop_precision_recall(pairs, _truth())
+    out = loop_metrics.loop_precision_recall(pairs, _truth())
     # True: (5,1), (6,3), (6,2); false: (7,2) (no loop at 7), (9,4) (9 revisits 0).
     assert out["true_positives"] == 3
     assert out["false_positives"] == 2
@@ -155,23 +155,23 @@ def test_precision_recall_exact_matches():
 
 def test_precision_recall_with_tolerance():
     pairs = np.array([[5, 2], [8, 6], [9, 1], [9, 3]])
-    exact = metrics.loop_precision_recall(pairs, _truth(), tolerance=0)
+    exact = loop_metrics.loop_precision_recall(pairs, _truth(), tolerance=0)
     assert exact["true_positives"] == 0
-    one = metrics.loop_precision_recall(pairs, _truth(), tolerance=1)
+    one = loop_metrics.loop_precision_recall(pairs, _truth(), tolerance=1)
     # (5,2) ~ (5,1) and (9,1) ~ (9,0); (8,6) is two frames from (8,4); (9,3) is three from (9,0).
     assert one["true_positives"] == 2
     assert one["recall"] == pytest.approx(2 / 4)
-    two = metrics.loop_precision_recall(pairs, _truth(), tolerance=2)
+    two = loop_metrics.loop_precision_recall(pairs, _truth(), tolerance=2)
     assert two["true_positives"] == 3
     assert two["recall"] == pytest.approx(3 / 4)
 
 
 def test_precision_is_vacuously_one_without_accepted_pairs():
-    out = metrics.loop_precision_recall(np.zeros((0, 2), dtype=int), _truth())
+    out = loop_metrics.loop_precision_recall(np.zeros((0, 2), dtype=int), _truth())
     assert out["precision"] == 1.0
     assert out["recall"] == 0.0
     assert (out["true_positives"], out["false_positives"]) == (0, 0)
-    empty_list = metrics.loop_precision_recall(np.array([]), np.zeros((3, 3), dtype=bool))
+    empty_list = loop_metrics.loop_precision_recall(np.array([]), np.zeros((3, 3), dtype=bool))
     assert (empty_list["precision"], empty_list["recall"], empty_list["queries_with_loops"]) == (1.0, 1.0, 0)
 
 
@@ -189,4 +189,4 @@ def test_precision_is_vacuously_one_without_accepted_pairs():
 )
 def test_precision_recall_validates_input(pairs, truth, tolerance, words):
     with pytest.raises(ValueError, match=words):
-        metrics.loop_precision_recall(pairs, truth, tolerance=tolerance)
+        loop_metrics.loop_precision_recall(pairs, truth, tolerance=tolerance)
