@@ -45,7 +45,7 @@ from backend.pose_graph import Constraint, PoseGraph
 from frontend.atomic import atomic_write
 from frontend.errors import DataError
 from frontend.geometry import quat_to_rotation, rotation_to_quat, se2, se2_params, se3
-from frontend.textfile import read_lines
+from frontend.textfile import parse_index, parse_numbers, read_lines
 
 __all__ = ["write_g2o", "read_g2o", "SKIPPED_TAGS"]
 
@@ -113,23 +113,6 @@ def write_g2o(graph: PoseGraph, path: str | Path, poses: np.ndarray | None = Non
                 out.write(_edge_line(c) + "\n")
 
 
-def _parse_numbers(tokens: Sequence[str], path: Path, line: int) -> np.ndarray:
-    try:
-        values = np.array([float(t) for t in tokens])
-    except ValueError:
-        raise DataError(path, f"not a number in {' '.join(tokens)!r}", line) from None
-    if not np.all(np.isfinite(values)):
-        raise DataError(path, "NaN or infinite value", line)
-    return values
-
-
-def _parse_id(token: str, path: Path, line: int) -> int:
-    try:
-        return int(token)
-    except ValueError:
-        raise DataError(path, f"vertex id {token!r} is not an integer", line) from None
-
-
 def _pose(values: np.ndarray, dim: int, path: Path, line: int) -> np.ndarray:
     """SE(2) from (x, y, theta) or SE(3) from (x, y, z, qx, qy, qz, qw)."""
     if dim == 2:
@@ -185,15 +168,15 @@ def read_g2o(path: str | Path) -> PoseGraph:
         if len(rest) != count:
             raise DataError(path, f"{tag} needs {count} fields after the tag, got {len(rest)}", number)
         if tag in _VERTEX:
-            vid = _parse_id(rest[0], path, number)
+            vid = parse_index(rest[0], path, number)
             if vid in vertices:
                 raise DataError(path, f"vertex {vid} defined twice", number)
-            vertices[vid] = _pose(_parse_numbers(rest[1:], path, number), dim, path, number)
+            vertices[vid] = _pose(parse_numbers(rest[1:], path, number), dim, path, number)
             continue
-        i, j = _parse_id(rest[0], path, number), _parse_id(rest[1], path, number)
+        i, j = parse_index(rest[0], path, number), parse_index(rest[1], path, number)
         if i == j:
             raise DataError(path, f"edge from vertex {i} to itself", number)
-        values = _parse_numbers(rest[2:], path, number)
+        values = parse_numbers(rest[2:], path, number)
         n_pose = 3 if dim == 2 else 7
         T = _pose(values[:n_pose], dim, path, number)
         edges.append((number, i, j, T, _information(values[n_pose:], dim)))

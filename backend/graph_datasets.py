@@ -28,7 +28,7 @@ from backend.pcm import odometry_chain
 from backend.pose_graph import Constraint, PoseGraph
 from frontend.errors import DataError
 from frontend.geometry import se2, se3
-from frontend.textfile import read_lines
+from frontend.textfile import parse_index, parse_numbers, read_lines
 
 __all__ = [
     "VERTIGO_GRAPHS",
@@ -118,27 +118,6 @@ def _chained(n: int, constraints: list[Constraint], origin: np.ndarray) -> PoseG
     return PoseGraph(poses, seed.constraints)
 
 
-def _numbers(path: Path, line: int, tokens: list[str]) -> np.ndarray:
-    """Finite floats of ``tokens``, or ``DataError`` naming the file and line."""
-    try:
-        values = np.array([float(t) for t in tokens])
-    except ValueError:
-        raise DataError(path, f"not a number in {' '.join(tokens)!r}", line) from None
-    if not np.all(np.isfinite(values)):
-        raise DataError(path, "NaN or infinite value", line)
-    return values
-
-
-def _node_id(path: Path, line: int, token: str) -> int:
-    try:
-        value = int(token)
-    except ValueError:
-        raise DataError(path, f"node id {token!r} is not an integer", line) from None
-    if value < 0:
-        raise DataError(path, f"negative node id {value}", line)
-    return value
-
-
 def read_toro(path: str | Path) -> PoseGraph:
     """2-D graph in TORO's ``VERTEX2`` / ``EDGE2`` format (gtsam's ``w100.graph``, ``w10000.graph``).
 
@@ -154,10 +133,10 @@ def read_toro(path: str | Path) -> PoseGraph:
         if not parts or parts[0].startswith("#") or parts[0] == "EQUIV":
             continue  # EQUIV (TORO's node merging) is ignored, as gtsam.load2D ignores it
         if parts[0] == "VERTEX2" and len(parts) == 5:
-            vertices[_node_id(path, number, parts[1])] = _numbers(path, number, parts[2:])
+            vertices[parse_index(parts[1], path, number)] = parse_numbers(parts[2:], path, number)
         elif parts[0] == "EDGE2" and len(parts) == 12:
-            i, j = _node_id(path, number, parts[1]), _node_id(path, number, parts[2])
-            v = _numbers(path, number, parts[3:])
+            i, j = parse_index(parts[1], path, number), parse_index(parts[2], path, number)
+            v = parse_numbers(parts[3:], path, number)
             i11, i12, i22, i33, i13, i23 = v[3:]
             info = np.array([[i11, i12, i13], [i12, i22, i23], [i13, i23, i33]])
             if np.any(np.linalg.eigvalsh(info) <= 0):
@@ -187,8 +166,8 @@ def read_edge3(path: str | Path) -> PoseGraph:
             continue
         if parts[0] != "EDGE3" or len(parts) != 30:
             raise DataError(path, "expected EDGE3 with 29 fields", number)
-        i, j = _node_id(path, number, parts[1]), _node_id(path, number, parts[2])
-        v = _numbers(path, number, parts[3:])
+        i, j = parse_index(parts[1], path, number), parse_index(parts[2], path, number)
+        v = parse_numbers(parts[3:], path, number)
         info = np.zeros((6, 6))
         info[np.triu_indices(6)] = v[6:]
         info = info + np.triu(info, 1).T
@@ -209,8 +188,8 @@ def read_city10000(path: str | Path) -> PoseGraph:
             continue
         if parts[0] != "EDGE2" or len(parts) < 9:
             raise DataError(path, "expected 'EDGE2 i 1 j 0 m x y theta ...'", number)
-        i, j = _node_id(path, number, parts[1]), _node_id(path, number, parts[3])
-        x, y, theta = _numbers(path, number, parts[6:9])
+        i, j = parse_index(parts[1], path, number), parse_index(parts[3], path, number)
+        x, y, theta = parse_numbers(parts[6:9], path, number)
         kind = "odometry" if abs(i - j) == 1 else "loop"
         constraints.append(Constraint(i, j, se2(x, y, theta), info, kind, "city10000", 1.0))
     n = 1 + max(max(c.i, c.j) for c in constraints)
