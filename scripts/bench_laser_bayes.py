@@ -29,7 +29,7 @@ DATA = Path(os.environ.get("LOOPGRAPH_DATA", Path(__file__).resolve().parents[1]
 
 def bench_log(name: str) -> dict:
     """Per-scan and PCA rebuild times of one full run on a CARMEN log."""
-    from frontend.datasets.carmen import carmen_sequence
+    from frontend.datasets.carmen_sequence import carmen_sequence
     from frontend.methods import make_method
 
     sequence = carmen_sequence(

@@ -4,7 +4,7 @@ Runs the whole pipeline (method -> pose graph -> GNC) per case and writes a mark
 the raw rows as JSON. Cases: the three logs with ``reference+noise`` odometry over 5 noise seeds,
 the logs with ``log-increments`` odometry, a lambda sweep on every log (seed 0) and the
 synthetic world's 361-beam scans. Besides the loop precision against pose-derived truth
-(``frontend.datasets.carmen.with_loop_truth``), each accepted loop's ICP pose is compared with
+(``frontend.datasets.carmen_sequence.with_loop_truth``), each accepted loop's ICP pose is compared with
 the reference relative pose: a loop whose pose is off by more than 0.5 m or 0.1 rad is counted
 as *wrong* whatever the truth matrix says.
 

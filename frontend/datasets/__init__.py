@@ -56,7 +56,7 @@ def load_sequence(
 
 
 def _load_carmen(path: Path, options: dict[str, Any]) -> tuple[Sequence, dict[str, Any]]:
-    from frontend.datasets.carmen import carmen_sequence, with_loop_truth
+    from frontend.datasets.carmen_sequence import carmen_sequence, with_loop_truth
     from frontend.datasets.odometry_noise import OdometryNoise
 
     noise_keys = [k for k in options if k.startswith("noise_")]

@@ -231,7 +231,8 @@ def _image_folder(path: str | Path) -> dict[str, Any]:
 
 
 def _carmen(path: str | Path) -> dict[str, Any]:
-    from frontend.datasets.carmen import carmen_sequence, read_carmen
+    from frontend.datasets.carmen import read_carmen
+    from frontend.datasets.carmen_sequence import carmen_sequence
 
     carmen = read_carmen(path)
     sequence = carmen_sequence(path)

@@ -11,15 +11,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
-from frontend.datasets.carmen import (
-    CarmenLog,
-    OdometryNoise,
-    beam_angles,
-    carmen_sequence,
-    parse_carmen_text,
-    read_carmen,
-    reference_plus_noise,
-)
+from frontend.datasets.carmen import CarmenLog, parse_carmen_text, read_carmen
+from frontend.datasets.carmen_sequence import beam_angles, carmen_sequence
+from frontend.datasets.odometry_noise import OdometryNoise, reference_plus_noise
 from frontend.errors import DataError
 from frontend.geometry import relative, se2, se2_params, wrap_angle
 

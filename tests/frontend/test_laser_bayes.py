@@ -104,7 +104,7 @@ def test_needs_a_scan_and_a_fixed_beam_count():
 
 
 def test_carmen_loop_truth_from_reference_poses():
-    from frontend.datasets.carmen import CARMEN_LOOP_MIN_GAP, CARMEN_LOOP_RADIUS, with_loop_truth
+    from frontend.datasets.carmen_sequence import CARMEN_LOOP_MIN_GAP, CARMEN_LOOP_RADIUS, with_loop_truth
     from frontend.types import Sequence
 
     xs = [0.0] * 3 + [100.0] * (CARMEN_LOOP_MIN_GAP - 3) + [1.0]  # last frame: CARMEN_LOOP_MIN_GAP
