@@ -67,10 +67,8 @@ doubtful loop passes the chi-square gate. Odometry and prior beliefs are not use
 Errors and residuals
 --------------------
 ``initial_error``, ``final_error`` and ``loop_residuals`` are measured on the *reference*
-Gaussian graph: every constraint at its stated information, no robust kernel, no belief
-scaling, the anchor prior included. So the numbers are comparable between robust options;
-``loop_residuals`` are ``sqrt(2 * error)`` of each un-robustified loop factor, the Mahalanobis
-norm to compare with a chi-square gate.
+Gaussian graph (stated information, no kernel, no belief scaling, anchor included), so they
+compare across options; ``loop_residuals`` are the Mahalanobis norms ``sqrt(2 * error)``.
 
 GNC stopping
 ------------
