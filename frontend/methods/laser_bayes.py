@@ -52,6 +52,20 @@ Deviations from the paper, and why:
   1e-3, 3 nodes and 2 scans the Intel run (seed 0) closed loops almost only in its first 230
   scans and reached an ATE ratio of 0.82; with these values 0.25. The two changes were tuned
   together on Intel seed 0, not separately.
+- Odometry-consistency gate (not in the paper, which checks loops by hand against GPS): an ICP-
+  verified match is kept only when ``T_match_query`` agrees with the odometry's relative pose
+  between the two scans, chi-square (3 DoF) at ``odometry_gate`` (default 0.99; 0 turns it off)
+  with sigmas growing with the path ``L`` driven between them: ``max(0.5 m, 0.02 L)``
+  in translation, ``max(0.1 rad, 0.004 L)`` in heading. Why: in self-similar places (the synthetic
+  world's twin rooms and corridors are exact copies; long corridors slide along their axis) ICP
+  converges to a plausible but wrong pose with a perfect fit, which no appearance or fitness test
+  can tell apart. Seed 0, synthetic world: without the gate 465 of the 511 ICP-verified matches
+  were wrong (> 0.5 m or 0.1 rad off) and the GNC back end accepted 74 of them (ATE 2.77 -> 14.2
+  m); with it 90 are proposed, 76 accepted of which 1 has a wrong pose, ATE 0.24 m (Intel, ACES:
+  ratio unchanged, 0.25 and 0.41). The sigmas were chosen from the residuals of the correct
+  matches on the synthetic world, Intel and ACES (seed 0), which drift by up to 0.041 m and 0.0033
+  rad per metre driven (the simulated heading bias is 0.0025-0.003 rad/m): the gate assumes
+  odometry of that quality.
 - The paper's loop-closing decision is a batch decision after the whole sequence agrees; here
   each scan of a confirmed inference is decided online (the back end needs per-scan constraints)
   and the ICP check replaces the paper's manual inspection against GPS.
@@ -65,7 +79,9 @@ from typing import ClassVar
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.stats import chi2
 
+from frontend.geometry import relative, se2_params, se3_to_se2, wrap_angle
 from frontend.laser.markov import (
     combine_levels,
     entropy,
@@ -143,6 +159,15 @@ class LaserBayesConfig:
         Largest ICP translation of an accepted loop [m] (the match is the node's nearest scan).
     icp_inlier_distance : float
         Point-to-line residual counted as an ICP inlier [m].
+    odometry_gate : float
+        Chi-square probability (3 DoF) of the odometry-consistency gate on an ICP-verified loop
+        (see the deviations); 0 disables it.
+    odometry_sigma_xy : float
+        Odometry translation uncertainty per metre driven between match and query [m/m].
+    odometry_sigma_theta : float
+        Odometry heading uncertainty per metre driven between match and query [rad/m].
+    odometry_sigma_floor : tuple
+        Smallest gate sigmas (translation [m], heading [rad]), for short separations.
     information_scale : float
         Factor on the ICP information: its residuals are correlated and ``J^T J / sigma^2`` is far
         too confident (sub-millimetre). With 0.1 the GNC back end rejected every loop on ACES
@@ -176,6 +201,10 @@ class LaserBayesConfig:
     icp_max_rmse: float = 0.025
     icp_max_translation: float = 5.0
     icp_inlier_distance: float = 0.1
+    odometry_gate: float = 0.99
+    odometry_sigma_xy: float = 0.02
+    odometry_sigma_theta: float = 0.004
+    odometry_sigma_floor: tuple = (0.5, 0.1)
     information_scale: float = 1e-4
     record_posteriors: bool = True
 
@@ -201,6 +230,7 @@ class LaserBayesConfig:
             "conflict_likelihood",
             "min_posterior",
             "icp_min_inliers",
+            "odometry_gate",
         ):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
@@ -220,6 +250,16 @@ class LaserBayesConfig:
             raise ValueError(f"likelihood must be 'paper' or 'gaussian', got {self.likelihood!r}")
         if self.range_clip < 0:
             raise ValueError(f"range_clip must be >= 0, got {self.range_clip}")
+        if self.odometry_sigma_xy < 0 or self.odometry_sigma_theta < 0:
+            raise ValueError("odometry_sigma_xy and odometry_sigma_theta must be >= 0")
+        floor = tuple(self.odometry_sigma_floor)
+        if len(floor) != 2 or not all(float(v) > 0 for v in floor):
+            raise ValueError(f"odometry_sigma_floor must be two positive sigmas, got {floor}")
+
+
+def _planar(pose: np.ndarray) -> np.ndarray:
+    pose = np.asarray(pose, dtype=np.float64)
+    return pose if pose.shape == (3, 3) else se3_to_se2(pose)
 
 
 def _heading_and_position(pose: np.ndarray | None) -> tuple[float, np.ndarray]:
@@ -255,6 +295,8 @@ class LaserBayesMethod:
         self._submap_of: list[int] = []
         self._node_of: list[int] = []
         self._previous_position: np.ndarray | None = None
+        self._odometry: list[np.ndarray | None] = []
+        self._path: list[float] = []
         self._accepted: list[LoopHypothesis] = []
         self.history: list[dict] = []
         self.timing: dict[str, list[float]] = {"observe": [], "pca_rebuild": []}
@@ -283,6 +325,8 @@ class LaserBayesMethod:
             else float(np.linalg.norm(position - self._previous_position))
         )
         self._previous_position = position
+        self._odometry.append(None if frame.odometry is None else _planar(frame.odometry))
+        self._path.append((self._path[-1] if self._path else 0.0) + travel)
         step = self._segmenter.update(haar_approximation(ranges, c.wavelet_levels), heading, travel)
         if self._scatter is None:
             self._scatter = ScanScatter(len(ranges))
@@ -343,9 +387,27 @@ class LaserBayesMethod:
         self._steps += 1
 
     # ------------------------------------------------------------------------------ decision
-    def _verify(self, query_points, slots: np.ndarray) -> tuple[int, IcpResult] | None:
+    def odometry_chi2(self, slot_query: int, slot_match: int, T_match_query: np.ndarray) -> float:
+        """Squared Mahalanobis distance of ``T_match_query`` from the odometry's relative pose.
+
+        The odometry's relative pose between the two scans has sigmas ``odometry_sigma_xy`` and
+        ``odometry_sigma_theta`` per metre driven between them (at least ``odometry_sigma_floor``);
+        NaN when a scan has no odometry.
+        """
+        c = self.config
+        odo_q, odo_m = self._odometry[slot_query], self._odometry[slot_match]
+        if odo_q is None or odo_m is None:
+            return float("nan")
+        err = se2_params(relative(relative(odo_m, odo_q), T_match_query))
+        path = abs(self._path[slot_query] - self._path[slot_match])
+        s_xy = max(float(c.odometry_sigma_floor[0]), c.odometry_sigma_xy * path)
+        s_th = max(float(c.odometry_sigma_floor[1]), c.odometry_sigma_theta * path)
+        return float((err[0] ** 2 + err[1] ** 2) / s_xy**2 + wrap_angle(err[2]) ** 2 / s_th**2)
+
+    def _verify(self, query_points, slots: np.ndarray, slot_query: int) -> tuple[int, IcpResult] | None:
         """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
         c = self.config
+        gate = float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
         best: tuple[int, IcpResult] | None = None
         for slot in slots:
             target, tree = self._points_of(int(slot))
@@ -356,6 +418,8 @@ class LaserBayesMethod:
                 and res.rmse <= c.icp_max_rmse
                 and np.linalg.norm(res.T_target_source[:2, 2]) <= c.icp_max_translation
             )
+            if ok and np.isfinite(gate):
+                ok = not self.odometry_chi2(slot_query, int(slot), res.T_target_source) > gate
             if ok and (best is None or res.inlier_fraction > best[1].inlier_fraction):
                 best = (int(slot), res)
         return best
@@ -469,7 +533,7 @@ class LaserBayesMethod:
             for rank, node in enumerate(order[: c.icp_nodes]):
                 members = np.flatnonzero(nodes == node)
                 slots = members[np.argsort(distances[members], kind="stable")[: c.icp_candidates]]
-                found = self._verify(q_pts, slots)
+                found = self._verify(q_pts, slots, slot_now)
                 if found is None:
                     continue
                 slot, res = found
@@ -480,6 +544,8 @@ class LaserBayesMethod:
                     node_rank=float(rank),
                     icp_iterations=float(res.iterations),
                     eigen_distance=float(distances[slot]),
+                    odometry_chi2=self.odometry_chi2(slot_now, slot, res.T_target_source),
+                    path_length=float(self._path[slot_now] - self._path[slot]),
                 )
                 hyp = LoopHypothesis(
                     frame.index,

@@ -27,13 +27,18 @@ def _box_scan(x: float, length: float) -> np.ndarray:
     return np.minimum(ranges, 30.0)
 
 
-def _corridor_run(laps=2, step=0.5, length=40.0):
-    """Drive the corridor forward ``laps`` times (teleporting back), scans from the true pose."""
+def _corridor_run(laps=2, step=0.5, length=40.0, odometry="forward"):
+    """Drive the corridor forward ``laps`` times (teleporting back), scans from the true pose.
+
+    ``odometry="forward"`` keeps driving forward (inconsistent with the teleport); ``"truth"`` is
+    the true pose.
+    """
     frames, k = [], 0
     xs = np.arange(0.0, length - 5.0, step)
     for _ in range(laps):
         for x in xs:
-            odo = se2(step * k, 0.0, 0.0)  # odometry keeps driving forward: it drifts from the truth
+            # "forward": odometry keeps driving forward, it drifts from the truth
+            odo = se2(step * k, 0.0, 0.0) if odometry == "forward" else se2(x, 0.0, 0.0)
             frames.append(
                 Frame(
                     k,
@@ -51,9 +56,36 @@ def _corridor_run(laps=2, step=0.5, length=40.0):
 def corridor():
     frames = _corridor_run()
     # a short corridor of 3 m nodes: little uniform mixing, or the node posterior stays flat
-    method = LaserBayesMethod(LaserBayesConfig(exclusion_window=30, node_length=3.0, epsilon=0.001))
+    # the odometry gate is off: this odometry contradicts the teleport (see the gate tests)
+    method = LaserBayesMethod(
+        LaserBayesConfig(exclusion_window=30, node_length=3.0, epsilon=0.001, odometry_gate=0.0)
+    )
     detections = [method.observe(f) for f in frames]
     return frames, method, detections
+
+
+def test_odometry_gate_rejects_loops_the_odometry_contradicts(corridor):
+    frames, method, _ = corridor
+    gated = LaserBayesMethod(
+        LaserBayesConfig(exclusion_window=30, node_length=3.0, epsilon=0.001, odometry_gate=0.99)
+    )
+    for f in frames:
+        gated.observe(f)
+    assert method.finish() and not gated.finish()  # odometry: 35 m apart, ICP: the same place
+    for h in method.finish():
+        assert h.evidence["odometry_chi2"] > 11.35 and h.evidence["path_length"] > 0
+
+
+def test_odometry_gate_keeps_loops_the_odometry_agrees_with():
+    frames = _corridor_run(odometry="truth")
+    gated = LaserBayesMethod(
+        LaserBayesConfig(exclusion_window=30, node_length=3.0, epsilon=0.001, odometry_gate=0.99)
+    )
+    for f in frames:
+        gated.observe(f)
+    accepted = gated.finish()
+    assert len(accepted) >= 5
+    assert all(h.evidence["odometry_chi2"] <= 11.35 for h in accepted)
 
 
 def test_second_lap_closes_loops_with_correct_poses(corridor):
@@ -91,6 +123,10 @@ def test_config_validation_and_registry():
         LaserBayesConfig(gamma=1.5)
     with pytest.raises(ValueError):
         LaserBayesConfig(dimension=0)
+    with pytest.raises(ValueError):
+        LaserBayesConfig(odometry_gate=1.5)
+    with pytest.raises(ValueError):
+        LaserBayesConfig(odometry_sigma_floor=(0.5, 0.0))
     assert isinstance(make_method("laser-bayes", {"dimension": 20}), LaserBayesMethod)
 
 

@@ -11,7 +11,11 @@ METHODS = sorted(REGISTRY)
 
 
 def _frame(index: int, place: int) -> Frame:
-    """A frame whose image and scan depend only on ``place`` (same place, same data)."""
+    """A frame whose image, scan and odometry pose depend only on ``place`` (same place, same data).
+
+    The odometry agrees with the revisits, as real odometry over a short run does, so that a
+    method may check a loop against it.
+    """
     rng = np.random.default_rng(1000 + place)
     image = rng.integers(0, 256, size=(64, 256, 3), dtype=np.uint8)
     angles = np.linspace(-np.pi, np.pi, 361)
@@ -22,7 +26,7 @@ def _frame(index: int, place: int) -> Frame:
         image=image,
         camera="equirectangular",
         scan=LaserScan(ranges, angles, 30.0),
-        odometry=se2(0.3 * index, 0.0, 0.0),
+        odometry=se2(0.3 * place, 0.0, 0.0),
     )
 
 
