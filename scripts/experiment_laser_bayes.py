@@ -187,10 +187,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--groups", nargs="*", default=None, help="only these groups (noise, lambda, ...)")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    todo = [c for c in cases(args.quick) if args.groups is None or c["group"] in args.groups]
+    selected = [c for c in cases(args.quick) if args.groups is None or c["group"] in args.groups]
     rows = []
     with ProcessPoolExecutor(args.jobs) as pool:
-        for row in pool.map(run_case, todo):
+        for row in pool.map(run_case, selected):
             rows.append(row)
             print(json.dumps(row), flush=True)
             (args.out / "rows.json").write_text(json.dumps(rows, indent=1))
