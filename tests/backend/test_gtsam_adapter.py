@@ -13,6 +13,7 @@ from backend.g2o import read_g2o
 from backend.gtsam_adapter import ROBUST_OPTIONS, optimize
 from backend.pose_graph import Constraint, PoseGraph
 from frontend.geometry import relative, se2, se2_exp, se2_to_se3, se3, se3_exp, so3_exp
+from tests.backend.square_world import square_truth
 
 # Simulated run: 2.5 laps of a 10 m square in 1 m steps (40 poses a lap), a loop every 4th pose
 # of the second lap back to the first. Odometry noise is as stated in its information but has
@@ -32,16 +33,6 @@ class Scenario:
     truth: np.ndarray  # (N, 3, 3) or (N, 4, 4)
     graph: PoseGraph
     n_true: int  # loops [0, n_true) are correct, the rest planted
-
-
-def square_truth(n: int = N_POSES, side: float = 10.0) -> np.ndarray:
-    """(n, 3, 3) poses walking a square counter-clockwise in 1 m steps from the origin."""
-    d = np.arange(n, dtype=float) % (4 * side)
-    leg = (d // side).astype(int)
-    corners = np.array([[0.0, 0.0], [side, 0.0], [side, side], [0.0, side]])
-    heading = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
-    xy = corners[leg] + heading[leg] * (d - leg * side)[:, None]
-    return se2(xy[:, 0], xy[:, 1], leg * np.pi / 2)
 
 
 def lift(truth2: np.ndarray) -> np.ndarray:
@@ -64,7 +55,7 @@ def _bias(dim: int) -> np.ndarray:
 def simulate(seed: int = SEED, dim: int = 2, n_false: int = 0, noise: bool = True) -> Scenario:
     """Seeded odometry + correct loops (+ planted identity loops between far-apart poses)."""
     rng = np.random.default_rng(seed)
-    truth = square_truth() if dim == 2 else lift(square_truth())
+    truth = square_truth(N_POSES) if dim == 2 else lift(square_truth(N_POSES))
     d = 3 if dim == 2 else 6
     scale = 1.0 if noise else 0.0
     steps = [
@@ -115,7 +106,7 @@ def outliers2d() -> Scenario:
 
 
 def test_ate_helper_ignores_rigid_motion() -> None:
-    truth = square_truth()
+    truth = square_truth(N_POSES)
     moved = se2(3.0, -2.0, 0.7) @ truth
     assert ate(moved, truth) < 1e-12
     assert ate(lift(truth), lift(truth)) < 1e-12

@@ -9,7 +9,8 @@ import pytest
 
 from backend.gtsam_adapter import BASE_OPTIONS, ROBUST_OPTIONS, SWITCH_PRIOR_SIGMA, optimize
 from backend.pose_graph import Constraint, PoseGraph
-from frontend.geometry import relative, se2, se2_exp, se2_to_se3, se3_exp
+from frontend.geometry import relative, se2_exp, se2_to_se3, se3_exp
+from tests.backend.square_world import square_truth
 
 # Two and a half laps of a 10 m square in 1 m steps; a loop every 4th pose of laps 2+ back to
 # lap 1. Odometry has a heading bias the information does not state; loop sigmas are twice
@@ -27,20 +28,10 @@ class Scenario:
     is_outlier: np.ndarray  # (L,) bool, graph.loops order
 
 
-def square(n: int = N, side: float = 10.0) -> np.ndarray:
-    """(n, 3, 3) poses walking a square counter-clockwise in 1 m steps."""
-    d = np.arange(n, dtype=float) % (4 * side)
-    leg = (d // side).astype(int)
-    corners = np.array([[0.0, 0.0], [side, 0.0], [side, side], [0.0, side]])
-    heading = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
-    xy = corners[leg] + heading[leg] * (d - leg * side)[:, None]
-    return se2(xy[:, 0], xy[:, 1], leg * np.pi / 2)
-
-
 def scenario(seed: int = 0, planted=PLANTED, dim: int = 2, bias: float = 0.0) -> Scenario:
     """Seeded odometry, correct loops and the planted wrong ones (SE(2), or SE(3) on z = 0)."""
     rng = np.random.default_rng(seed)
-    truth = square()
+    truth = square_truth(N)
     bias = np.array([0.0, 0.0, bias])
     steps = [
         relative(truth[k], truth[k + 1]) @ se2_exp(rng.normal(0, ODOM_SIGMA) + bias) for k in range(N - 1)
