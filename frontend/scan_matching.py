@@ -14,6 +14,7 @@ Conventions: ``T_target_source`` maps source points into the target frame (for a
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,7 @@ from scipy.spatial import cKDTree
 from frontend.geometry import se2
 from frontend.types import LaserScan
 
-__all__ = ["IcpResult", "icp_2d", "line_normals", "scan_points"]
+__all__ = ["IcpResult", "icp_2d", "icp_2d_multistart", "line_normals", "scan_points"]
 
 
 @dataclass(frozen=True)
@@ -109,6 +110,7 @@ def icp_2d(
     tolerance: float = 1e-4,
     min_matches: int = 20,
     target_tree: cKDTree | None = None,
+    target_normals: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> IcpResult:
     """Align ``source`` to ``target`` by point-to-line ICP.
 
@@ -130,6 +132,8 @@ def icp_2d(
         Fewer correspondences than this is a failure (not converged).
     target_tree : cKDTree, optional
         Prebuilt tree over ``target``.
+    target_normals : (ndarray (Q, 2), ndarray (Q,) bool), optional
+        Prebuilt ``line_normals(target, target_tree)``.
 
     Returns
     -------
@@ -142,7 +146,7 @@ def icp_2d(
     if len(source) < min_matches or len(target) < max(3, min_matches // 2):
         return failed
     tree = target_tree if target_tree is not None else cKDTree(target)
-    normals, valid = line_normals(target, tree)
+    normals, valid = target_normals if target_normals is not None else line_normals(target, tree)
     half = max(1, max_iterations // 2)
     decay = (final_gate / initial_gate) ** (1.0 / half)
     converged = False
@@ -209,3 +213,44 @@ def _finish(
     return IcpResult(
         T, 0.5 * (info + info.T), fraction, float(np.sqrt(np.mean(r_in**2))), converged, iterations
     )
+
+
+def icp_2d_multistart(
+    source: np.ndarray,
+    target: np.ndarray,
+    start_angles: Sequence[float],
+    *,
+    target_tree: cKDTree | None = None,
+    target_normals: tuple[np.ndarray, np.ndarray] | None = None,
+    **options,
+) -> IcpResult:
+    """Best of ``icp_2d`` runs started at the rotations ``start_angles`` (zero translation).
+
+    ICP from one start converges only within about 15 deg and 1 m; a revisit seen from a
+    different heading needs a start near its rotation. The result kept is the converged run with
+    the largest inlier fraction (then the smallest RMSE); when none converged, the first run.
+
+    Parameters
+    ----------
+    source, target : ndarray, shape (P, 2) and (Q, 2)
+        Scan end points in their own frames [m].
+    start_angles : sequence of float
+        Initial rotations of ``T_target_source`` [rad]; at least one.
+    target_tree, target_normals
+        As for ``icp_2d``; computed once for every start when not given.
+    **options
+        Passed to ``icp_2d``.
+    """
+    if len(start_angles) == 0:
+        raise ValueError("icp_2d_multistart needs at least one start angle")
+    target = np.asarray(target, dtype=np.float64).reshape(-1, 2)
+    tree = target_tree if target_tree is not None else cKDTree(target)
+    normals = target_normals if target_normals is not None else line_normals(target, tree)
+    results = [
+        icp_2d(source, target, se2(0.0, 0.0, float(a)), target_tree=tree, target_normals=normals, **options)
+        for a in start_angles
+    ]
+    converged = [r for r in results if r.converged]
+    if not converged:
+        return results[0]
+    return max(converged, key=lambda r: (r.inlier_fraction, -r.rmse))

@@ -18,11 +18,12 @@ Per scan (``observe``), following the paper's sections:
   best submap keeps failing the appearance test (likelihood below ``conflict_likelihood`` for
   ``conflict_frames`` scans, the "conflict" of Fig. 28) reports the hypothesis false and stops.
 - Metric constraint (not in the paper): the query scan is aligned by point-to-line ICP
-  (``frontend.scan_matching``, from the identity: no pose estimate is used, as in the paper) to
-  the ``icp_candidates`` scans nearest in the map space of the matched node; when none aligns, the
-  next nodes in posterior order are tried, up to ``icp_nodes``. The first node that aligns gives
-  ``T_match_query`` and its information; a loop whose alignment fails (not converged, inlier
-  fraction, RMSE or translation out of bounds) is not accepted.
+  (``frontend.scan_matching``; no pose estimate is used, as in the paper: the runs start at zero
+  translation and the rotations ``icp_start_degrees``) to the ``icp_candidates`` scans nearest in
+  the map space of the matched node; when none aligns, the next nodes in posterior order are
+  tried, up to ``icp_nodes``. The first node that aligns gives ``T_match_query`` and its
+  information; a loop whose alignment fails (not converged, inlier fraction, RMSE, translation or
+  degeneracy out of bounds, odometry or sequence inconsistent) is not accepted.
 
 Score of a candidate: the posterior probability of its topological node (eq. 13), in [0, 1].
 Candidates are the ``candidates`` nodes of highest posterior, each represented by its frame
@@ -66,6 +67,31 @@ Deviations from the paper, and why:
   matches on the synthetic world, Intel and ACES (seed 0), which drift by up to 0.041 m and 0.0033
   rad per metre driven (the simulated heading bias is 0.0025-0.003 rad/m): the gate assumes
   odometry of that quality.
+- ICP verification, measured on the reference+noise logs (seed 0) against the reference poses:
+  of the revisiting scans whose nearest earlier scan (within 3 m, heading within 45 deg) is
+  known, ICP from the identity aligned 34 of 66 correctly on ACES and 7 of 28 on CSAIL; started
+  at 0, +-20 and +-40 deg and keeping the most inliers, 59 and 14 (``icp_start_degrees``). The
+  old fitness bounds (inliers >= 0.8, RMSE <= 0.025 m) passed only 9 of the 61 ACES pairs that
+  align correctly from the true pose; inliers >= 0.6 and RMSE <= 0.04 m pass 52 of 59 while
+  passing 5 of 103 wrong alignments (far pairs included), which the gates below handle.
+  Scan-to-node-map matching (the node's scans merged by odometry) aligned fewer (33 of 66 on
+  ACES): the noisy odometry blurs the merged map. ``icp_max_translation`` is 3 m, the radius of
+  the CARMEN loop truth: a match farther than the truth radius would count as false.
+- Ranges are clipped at ``range_clip`` = 20 m before the PCA (the paper uses the raw ranges):
+  on ACES (50 m range) the node posterior's top 5 held a node within 3 m of the query for 23
+  of 66 revisiting scans with raw ranges, 42 with clipping (``likelihood="gaussian"``: 45, but
+  the MAP node was right less often, 14 against 28).
+- Degeneracy gate (not in the paper): an alignment whose translation information has a
+  condition number above ``icp_max_condition`` (50) slides along a corridor's axis. Of the
+  odometry-gated matches of ACES seed 0, the 4 with wrong poses had condition numbers 90-513,
+  the 22 correct ones at most 39.
+- Sequence consistency (not in the paper, after its confirmation over the following scans): a
+  verified match is accepted only when the cycle it closes with another verified match of the
+  last ``consistency_window`` (10) queries and the odometry between them is the identity within
+  ``consistency_sigma`` (chi-square, 3 DoF, 0.99); the odometry between nearby scans is accurate
+  where the odometry across the loop is not. A revisit's first verified match is therefore not
+  a constraint. Seed 0, with range clipping, multi-start and both gates, ATE ratios went from
+  0.118 / 0.100 (Intel / ACES, 1 and 4 accepted false loops) to 0.157 / 0.113 with none.
 - The paper's loop-closing decision is a batch decision after the whole sequence agrees; here
   each scan of a confirmed inference is decided online (the back end needs per-scan constraints)
   and the ICP check replaces the paper's manual inspection against GPS.
@@ -96,7 +122,7 @@ from frontend.laser.pca_space import MapSpace, ScanScatter, project
 from frontend.laser.segmentation import Segmenter
 from frontend.laser.submap_model import log_observation_likelihood, submap_models
 from frontend.laser.wavelet import haar_approximation
-from frontend.scan_matching import IcpResult, icp_2d, scan_points
+from frontend.scan_matching import IcpResult, icp_2d_multistart, line_normals, scan_points
 from frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["LaserBayesConfig", "LaserBayesMethod"]
@@ -143,7 +169,8 @@ class LaserBayesConfig:
         per-axis variance ``sigma_i^2 / lambda`` (a deviation: eq. 9 lacks the normalising
         constant, so a wide submap explains every scan).
     range_clip : float
-        Ranges above this are clipped before the PCA [m]; 0 keeps the raw ranges (as the paper).
+        Ranges above this are clipped before the PCA [m]; 0 keeps the raw ranges (as the paper;
+        see the deviations for the default of 20 m).
     candidates : int
         Scored candidates kept per query.
     icp_nodes : int
@@ -151,6 +178,9 @@ class LaserBayesConfig:
         is the loop.
     icp_candidates : int
         Scans per tried node (nearest to the query in the map space) tried by ICP.
+    icp_start_degrees : tuple of float
+        Initial rotations of the ICP runs on each candidate scan [deg]; the converged run with the
+        most inliers is kept (``frontend.scan_matching.icp_2d_multistart``).
     icp_min_inliers : float
         Smallest ICP inlier fraction of an accepted loop.
     icp_max_rmse : float
@@ -173,6 +203,15 @@ class LaserBayesConfig:
         too confident (sub-millimetre). With 0.1 the GNC back end rejected every loop on ACES
         (seed 0: 13 proposed, 6 correct, ATE 3.27 -> 4.67 m); with 1e-4 it kept the 6 correct ones
         (ATE 1.35 m).
+    icp_max_condition : float
+        Largest condition number of the translation block of the ICP information: a larger one
+        is a degenerate alignment (a corridor lets the scan slide along its axis) and is rejected.
+    consistency_window : int
+        A verified match is accepted only when it agrees with another verified match of the last
+        ``consistency_window`` queries (see the deviations); 0 disables the check.
+    consistency_sigma : tuple
+        Sigmas of that agreement test: translation ``a + b L`` [m] and heading ``c + d L`` [rad],
+        ``L`` the path driven between the two queries plus between the two matches [m].
     record_posteriors : bool
         Keep every scan's posteriors in ``history``.
     """
@@ -193,19 +232,23 @@ class LaserBayesConfig:
     confirm_frames: int = 5
     min_posterior: float = 0.3
     likelihood: str = "paper"
-    range_clip: float = 0.0
+    range_clip: float = 20.0
     candidates: int = 5
     icp_nodes: int = 8
     icp_candidates: int = 3
-    icp_min_inliers: float = 0.8
-    icp_max_rmse: float = 0.025
-    icp_max_translation: float = 5.0
+    icp_start_degrees: tuple = (0.0, 20.0, -20.0, 40.0, -40.0)
+    icp_min_inliers: float = 0.6
+    icp_max_rmse: float = 0.04
+    icp_max_translation: float = 3.0
     icp_inlier_distance: float = 0.1
     odometry_gate: float = 0.99
     odometry_sigma_xy: float = 0.02
     odometry_sigma_theta: float = 0.004
     odometry_sigma_floor: tuple = (0.5, 0.1)
     information_scale: float = 1e-4
+    icp_max_condition: float = 50.0
+    consistency_window: int = 10
+    consistency_sigma: tuple = (0.1, 0.05, 0.02, 0.01)
     record_posteriors: bool = True
 
     def __post_init__(self) -> None:
@@ -252,9 +295,22 @@ class LaserBayesConfig:
             raise ValueError(f"range_clip must be >= 0, got {self.range_clip}")
         if self.odometry_sigma_xy < 0 or self.odometry_sigma_theta < 0:
             raise ValueError("odometry_sigma_xy and odometry_sigma_theta must be >= 0")
+        if self.consistency_window < 0 or not self.icp_max_condition >= 1:
+            raise ValueError("consistency_window must be >= 0 and icp_max_condition >= 1")
+        sigma = tuple(self.consistency_sigma)
+        if len(sigma) != 4 or not all(float(v) >= 0 for v in sigma) or not (sigma[0] > 0 and sigma[2] > 0):
+            raise ValueError(f"consistency_sigma must be (a > 0, b >= 0, c > 0, d >= 0), got {sigma}")
+        if len(tuple(self.icp_start_degrees)) == 0:
+            raise ValueError("icp_start_degrees needs at least one angle")
         floor = tuple(self.odometry_sigma_floor)
         if len(floor) != 2 or not all(float(v) > 0 for v in floor):
             raise ValueError(f"odometry_sigma_floor must be two positive sigmas, got {floor}")
+
+
+def translation_condition(information: np.ndarray) -> float:
+    """Condition number of the (x, y) block of a Pose2 information matrix (inf when singular)."""
+    w = np.linalg.eigvalsh(np.asarray(information, dtype=np.float64)[:2, :2])
+    return float(w[1] / w[0]) if w[0] > 0 else float("inf")
 
 
 def _planar(pose: np.ndarray) -> np.ndarray:
@@ -290,7 +346,7 @@ class LaserBayesMethod:
         self._indices: list[int] = []
         self._ranges: list[np.ndarray] = []
         self._scans: list = []
-        self._points: dict[int, tuple[np.ndarray, cKDTree]] = {}
+        self._points: dict[int, tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]] = {}
         self._eigen = np.zeros((0, 0))
         self._submap_of: list[int] = []
         self._node_of: list[int] = []
@@ -298,6 +354,7 @@ class LaserBayesMethod:
         self._odometry: list[np.ndarray | None] = []
         self._path: list[float] = []
         self._accepted: list[LoopHypothesis] = []
+        self._verified: list[tuple[int, int, np.ndarray]] = []
         self.history: list[dict] = []
         self.timing: dict[str, list[float]] = {"observe": [], "pca_rebuild": []}
         self._stop_inference()
@@ -350,10 +407,12 @@ class LaserBayesMethod:
             self._eigen = np.vstack([self._eigen, project(ranges, self._space)[None, :]])
         return step.new_submap and len(self._indices) > 1, travel
 
-    def _points_of(self, slot: int) -> tuple[np.ndarray, cKDTree]:
+    def _points_of(self, slot: int) -> tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]:
+        """End points of a stored scan, their tree and line normals (cached: ICP targets repeat)."""
         if slot not in self._points:
             pts = scan_points(self._scans[slot])
-            self._points[slot] = (pts, cKDTree(pts))
+            tree = cKDTree(pts)
+            self._points[slot] = (pts, tree, line_normals(pts, tree))
         return self._points[slot]
 
     # ----------------------------------------------------------------------------- inference
@@ -404,19 +463,53 @@ class LaserBayesMethod:
         s_th = max(float(c.odometry_sigma_floor[1]), c.odometry_sigma_theta * path)
         return float((err[0] ** 2 + err[1] ** 2) / s_xy**2 + wrap_angle(err[2]) ** 2 / s_th**2)
 
+    def cycle_chi2(self, first: tuple[int, int, np.ndarray], second: tuple[int, int, np.ndarray]) -> float:
+        """Squared Mahalanobis error of the cycle closed by two matches and the odometry between them.
+
+        ``first`` and ``second`` are ``(query slot, match slot, T_match_query)``; the cycle
+        ``T_m1_q1 T_q1_q2 (T_m1_m2 T_m2_q2)^-1`` is the identity when both matches are right (the
+        odometry between nearby scans is accurate); sigmas from ``consistency_sigma``.
+        """
+        (q1, m1, T1), (q2, m2, T2) = first, second
+        odo = self._odometry
+        if any(odo[k] is None for k in (q1, m1, q2, m2)):
+            return float("nan")
+        err = se2_params(relative(T1 @ relative(odo[q1], odo[q2]), relative(odo[m1], odo[m2]) @ T2))
+        path = abs(self._path[q2] - self._path[q1]) + abs(self._path[m2] - self._path[m1])
+        a, b, cc, d = (float(v) for v in self.config.consistency_sigma)
+        s_xy, s_th = a + b * path, cc + d * path
+        return float((err[0] ** 2 + err[1] ** 2) / s_xy**2 + wrap_angle(err[2]) ** 2 / s_th**2)
+
+    def _consistent(self, match: tuple[int, int, np.ndarray]) -> bool:
+        """Whether ``match`` agrees with a verified match of the last ``consistency_window`` queries."""
+        c = self.config
+        if c.consistency_window == 0:
+            return True
+        gate = float(chi2.ppf(0.99, 3))
+        recent = [v for v in self._verified if 0 < match[0] - v[0] <= c.consistency_window]
+        return any(self.cycle_chi2(v, match) <= gate for v in recent)
+
     def _verify(self, query_points, slots: np.ndarray, slot_query: int) -> tuple[int, IcpResult] | None:
         """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
         c = self.config
         gate = float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
         best: tuple[int, IcpResult] | None = None
         for slot in slots:
-            target, tree = self._points_of(int(slot))
-            res = icp_2d(query_points, target, inlier_distance=c.icp_inlier_distance, target_tree=tree)
+            target, tree, normals = self._points_of(int(slot))
+            res = icp_2d_multistart(
+                query_points,
+                target,
+                np.radians(c.icp_start_degrees),
+                inlier_distance=c.icp_inlier_distance,
+                target_tree=tree,
+                target_normals=normals,
+            )
             ok = (
                 res.converged
                 and res.inlier_fraction >= c.icp_min_inliers
                 and res.rmse <= c.icp_max_rmse
                 and np.linalg.norm(res.T_target_source[:2, 2]) <= c.icp_max_translation
+                and translation_condition(res.information) <= c.icp_max_condition
             )
             if ok and np.isfinite(gate):
                 ok = not self.odometry_chi2(slot_query, int(slot), res.T_target_source) > gate
@@ -537,6 +630,12 @@ class LaserBayesMethod:
                 if found is None:
                     continue
                 slot, res = found
+                match = (slot_now, slot, res.T_target_source)
+                consistent = self._consistent(match)
+                window = c.consistency_window
+                self._verified = [v for v in self._verified if slot_now - v[0] <= window] + [match]
+                if not consistent:
+                    continue
                 evidence = dict(candidates[rank].evidence)
                 evidence.update(
                     icp_inlier_fraction=res.inlier_fraction,

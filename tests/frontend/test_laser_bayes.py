@@ -149,3 +149,32 @@ def test_carmen_loop_truth_from_reference_poses():
     last = len(frames) - 1
     assert last == CARMEN_LOOP_MIN_GAP and truth[last, 0] and not truth[last, 1]  # frame 1 is too recent
     assert truth.sum() == 1 and CARMEN_LOOP_RADIUS == 3.0
+
+
+def _method(**options) -> LaserBayesMethod:
+    return LaserBayesMethod(LaserBayesConfig(exclusion_window=30, node_length=3.0, epsilon=0.001, **options))
+
+
+def test_cycle_check_tells_consistent_matches_from_a_slid_one():
+    frames = _corridor_run(odometry="truth")
+    method = _method(consistency_window=10)
+    for f in frames:
+        method.observe(f)
+    q1, q2 = len(frames) - 6, len(frames) - 3
+    m1, m2 = q1 - len(frames) // 2, q2 - len(frames) // 2
+    true = [relative(frames[m].ground_truth, frames[q].ground_truth) for q, m in ((q1, m1), (q2, m2))]
+    assert method.cycle_chi2((q1, m1, true[0]), (q2, m2, true[1])) < 1.0
+    slid = se2(1.0, 0.0, 0.0) @ true[1]  # the second match slid 1 m along the corridor
+    assert method.cycle_chi2((q1, m1, true[0]), (q2, m2, slid)) > 11.35
+
+
+def test_a_lone_match_waits_for_a_consistent_successor():
+    frames = _corridor_run(odometry="truth")
+    lone = _method(consistency_window=10)
+    free = _method(consistency_window=0)
+    for f in frames:
+        lone.observe(f)
+        free.observe(f)
+    first_free, first_lone = free.finish()[0].query, lone.finish()[0].query
+    assert first_lone > first_free  # the first verified match of a revisit needs a successor
+    assert len(lone.finish()) >= len(free.finish()) - 3

@@ -50,13 +50,17 @@ def test_empty_database_gives_nothing(method):
 
 
 def test_identical_revisit_after_the_window_is_ranked_first(method):
+    # a revisit of a short stretch (3..8): a method may wait for a sequence to confirm a loop
     window = method.config.exclusion_window
-    places = list(range(window + 10)) + [3]
+    stretch = list(range(3, 9))
+    places = list(range(window + 10)) + stretch
     detections = _run(method, places)
     last = detections[-1]
-    assert last.candidates[0].match == 3
-    assert last.accepted and last.accepted[0].match == 3
-    assert method.finish()[-1].match == 3
+    assert last.candidates[0].match == stretch[-1]
+    assert last.accepted and last.accepted[0].match == stretch[-1]
+    revisits = detections[-len(stretch):]
+    assert all(h.match == place for d, place in zip(revisits, stretch, strict=True) for h in d.accepted)
+    assert method.finish()[-1].match == stretch[-1]
 
 
 def test_nothing_inside_the_exclusion_window(method):

@@ -1,9 +1,11 @@
 """Point-to-line ICP on 2-D scans: recovers a known motion, reports failures."""
 
 import numpy as np
+import pytest
 
 from frontend.geometry import se2, se2_params
-from frontend.scan_matching import icp_2d, scan_points
+from frontend.methods.laser_bayes import translation_condition
+from frontend.scan_matching import icp_2d, icp_2d_multistart, scan_points
 from frontend.types import LaserScan
 
 
@@ -48,3 +50,26 @@ def test_too_few_points_is_a_failure_and_scan_points_drops_no_returns():
     assert not icp_2d(np.zeros((3, 2)), _room()).converged
     scan = LaserScan(np.array([1.0, 30.0, 2.0]), np.array([0.0, 0.5, np.pi / 2]), 30.0)
     np.testing.assert_allclose(scan_points(scan), [[1.0, 0.0], [0.0, 2.0]], atol=1e-12)
+
+
+def test_multistart_recovers_a_rotation_beyond_single_start_reach():
+    target = _room()
+    T_true = se2(0.2, 0.1, np.radians(75))  # single-start ICP falls into the -15 deg basin
+    source = (_room(seed=1) - T_true[:2, 2]) @ T_true[:2, :2]
+    single = icp_2d(source, target)
+    assert not np.allclose(se2_params(single.T_target_source), se2_params(T_true), atol=0.02)
+    res = icp_2d_multistart(source, target, np.radians([0, 30, -30, 60, -60]))
+    assert res.converged and res.inlier_fraction > 0.95
+    np.testing.assert_allclose(se2_params(res.T_target_source), se2_params(T_true), atol=0.01)
+    with pytest.raises(ValueError, match="start angle"):
+        icp_2d_multistart(source, target, [])
+
+
+def test_translation_condition_flags_a_corridor():
+    rng = np.random.default_rng(5)
+    t = rng.random(400) * 30 - 15
+    walls = np.c_[t, np.where(np.arange(400) % 2 == 0, -1.0, 1.0)] + rng.normal(0, 0.005, (400, 2))
+    corridor = icp_2d(walls, walls)
+    room = icp_2d(_room(seed=1), _room())
+    assert corridor.converged and room.converged
+    assert translation_condition(corridor.information) > 50 > translation_condition(room.information)
