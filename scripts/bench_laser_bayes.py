@@ -1,8 +1,9 @@
 """Speed of method ``laser-bayes``: time per scan and PCA rebuild time, against the paper's figures.
 
 The paper (Matlab, one 2 GHz Pentium IV): under 20 ms to project a scan, under 10 s to compute
-the PCA for 2000 scans. Measured here: the method's own per-scan wall time (segmentation,
-projection, submap models, inference, ICP when it runs) on each CARMEN log, the PCA rebuild
+the PCA for 2000 scans. Measured here: the method's own per-scan wall time on each CARMEN log,
+split into the appearance part (segmentation, projection, submap models, inference: what the
+paper timed) and the ICP verification this project adds, the PCA rebuild
 time inside those runs, and a synthetic rebuild of the map space for 2000 scans of 361 beams
 (the paper's scanner), both as the exact incremental rebuild this method uses and as a batch
 SVD over the stored scans (what the paper's cost grows like).
@@ -39,6 +40,8 @@ def bench_log(name: str) -> dict:
     for frame in sequence.frames:
         method.observe(frame)
     observe = np.asarray(method.timing["observe"]) * 1000
+    verify = np.asarray(method.timing["verify"]) * 1000
+    appearance = observe - verify
     rebuild = np.asarray(method.timing["pca_rebuild"]) * 1000
     return {
         "log": name,
@@ -46,6 +49,9 @@ def bench_log(name: str) -> dict:
         "beams": int(sequence.frames[0].scan.ranges.size),
         "ms_per_scan_mean": float(observe.mean()),
         "ms_per_scan_p95": float(np.percentile(observe, 95)),
+        "ms_appearance_mean": float(appearance.mean()),
+        "ms_appearance_p95": float(np.percentile(appearance, 95)),
+        "ms_verify_mean": float(verify.mean()),
         "ms_pca_rebuild_mean": float(rebuild.mean()),
         "ms_pca_rebuild_max": float(rebuild.max()),
         "pca_rebuilds": len(rebuild),
@@ -102,12 +108,17 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"Load average during the run: {result['load_average'][0]:.1f} on {os.cpu_count()} cores.",
         "",
-        "| log | scans | beams | ms/scan mean | ms/scan p95 | PCA rebuild ms mean | max | rebuilds |",
-        "|---|---|---|---|---|---|---|---|",
+        "Per scan [ms]: *appearance* is segmentation, projection, submap models and the Bayes",
+        "update (what the paper's < 20 ms covers); *ICP* is the metric verification added here.",
+        "",
+        "| log | scans | beams | appearance mean | appearance p95 | ICP mean | total mean | total p95 "
+        "| PCA rebuild mean | max | rebuilds |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["logs"]:
         lines.append(
-            f"| {r['log']} | {r['scans']} | {r['beams']} | {r['ms_per_scan_mean']:.1f} | "
+            f"| {r['log']} | {r['scans']} | {r['beams']} | {r['ms_appearance_mean']:.1f} | "
+            f"{r['ms_appearance_p95']:.1f} | {r['ms_verify_mean']:.1f} | {r['ms_per_scan_mean']:.1f} | "
             f"{r['ms_per_scan_p95']:.1f} | {r['ms_pca_rebuild_mean']:.1f} | {r['ms_pca_rebuild_max']:.1f} | "
             f"{r['pca_rebuilds']} |"
         )

@@ -356,7 +356,9 @@ class LaserBayesMethod:
         self._accepted: list[LoopHypothesis] = []
         self._verified: list[tuple[int, int, np.ndarray]] = []
         self.history: list[dict] = []
-        self.timing: dict[str, list[float]] = {"observe": [], "pca_rebuild": []}
+        # seconds per scan: the whole observe, its ICP verification, and each PCA rebuild
+        self.timing: dict[str, list[float]] = {"observe": [], "verify": [], "pca_rebuild": []}
+        self._verify_seconds = 0.0
         self._stop_inference()
 
     def _stop_inference(self) -> None:
@@ -492,6 +494,7 @@ class LaserBayesMethod:
     def _verify(self, query_points, slots: np.ndarray, slot_query: int) -> tuple[int, IcpResult] | None:
         """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
         c = self.config
+        started = time.perf_counter()
         gate = float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
         best: tuple[int, IcpResult] | None = None
         for slot in slots:
@@ -515,6 +518,7 @@ class LaserBayesMethod:
                 ok = not self.odometry_chi2(slot_query, int(slot), res.T_target_source) > gate
             if ok and (best is None or res.inlier_fraction > best[1].inlier_fraction):
                 best = (int(slot), res)
+        self._verify_seconds += time.perf_counter() - started
         return best
 
     def observe(self, frame: Frame) -> LoopDetection:
@@ -522,6 +526,7 @@ class LaserBayesMethod:
         if frame.scan is None:
             raise ValueError(f"method laser-bayes needs a laser scan, frame {frame.index} has none")
         start = time.perf_counter()
+        self._verify_seconds = 0.0
         c = self.config
         ranges = np.asarray(frame.scan.ranges, dtype=np.float64)
         if c.range_clip > 0:
@@ -545,7 +550,9 @@ class LaserBayesMethod:
         self._accepted.extend(accepted)
         elapsed = time.perf_counter() - start
         self.timing["observe"].append(elapsed)
+        self.timing["verify"].append(self._verify_seconds)
         diagnostics["seconds"] = elapsed
+        diagnostics["verify_seconds"] = self._verify_seconds
         if c.record_posteriors:
             self.history.append({"query": frame.index, **diagnostics, **self.posterior()})
         return LoopDetection(frame.index, tuple(candidates), tuple(accepted), diagnostics)

@@ -116,6 +116,8 @@ def test_diagnostics_and_posterior_are_exposed(corridor):
     assert np.isclose(post["nodes"].sum(), 1.0) and np.isclose(post["submaps"].sum(), 1.0)
     assert len(method.history) == len(detections)
     assert method.timing["pca_rebuild"] and len(method.timing["observe"]) == len(detections)
+    assert len(method.timing["verify"]) == len(detections)
+    assert all(0 <= v <= t for v, t in zip(method.timing["verify"], method.timing["observe"], strict=True))
 
 
 def test_config_validation_and_registry():
