@@ -38,6 +38,10 @@ Robust options (``ROBUST_OPTIONS``)
     DCS and switches judge each loop at the current estimate: from an initial guess whose drift
     gives the correct loops residuals far above the gate (measured: ring, and a square walk
     with heading bias) they switch the correct loops off at once and stay at the odometry.
+    The solve is gtsam's Levenberg--Marquardt loop run from Python (``_python_lm``; same steps,
+    same result to the bit, measured), because inside gtsam's C++ loop pybind11 hands each
+    ``CustomFactor`` callback a *copy* of the whole ``Values`` (measured: 90 us a call at 1000
+    variables, 690 us at 4000), which made a switchable iteration cost O(variables x loops).
 ``"gnc"``, ``"gnc-gm"``
     ``gtsam.GncLMOptimizer`` with the truncated-least-squares or Geman--McClure loss; odometry
     and prior factors (the anchor included) are known inliers. GNC's inlier threshold is a cost
@@ -75,14 +79,24 @@ GNC stopping
 GNC's relative cost tolerance is ``GNC_COST_TOL`` (1e-8) instead of gtsam's 1e-5, which was
 measured to stop GNC-TLS after 3 iterations with every loop weight near 0 (all loops rejected)
 when every loop starts far from consistent. GNC's own iteration limit stays at gtsam's 100.
+In the measured runs GNC-TLS stopped when its weights were binary (``weightsTol`` 1e-4) and
+GNC-GM stops when its control parameter reaches 1: the cost tolerance is not what makes GNC
+slow. What does: gtsam starts every GNC step's LM solve at the *initial* values, and from a
+drifted initial guess each solve takes tens of iterations (measured, manhattan + 100 outliers:
+28 GNC steps, 643 LM iterations, 884 linear solves, 30 s; with 1000 outliers each linear solve
+costs ~0.4 s instead of ~0.035 s). Measured there and kept out
+(``scripts/bench_solver_speed.py``): an inner relative tolerance of 1e-4 or at most 20 inner
+iterations (1.35x faster) and warm-starting each step at the previous solution (1.8x) change the
+accept / reject decisions (one more correct loop kept; warm starts on manhattan + 1000: 8 wrong
+loops accepted, ATE 26 m against 12 m); 1e-5 keeps them but gains only 1.25x.
 
 Iterations
 ----------
-Levenberg--Marquardt iterations for ``"none"``, ``"huber"`` and ``"cauchy"``; for GNC the outer
-GNC iterations (each a full LM solve; 0 when GNC stops at once because every loop already fits),
-which gtsam 4.3 reports only in its verbose summary: it is read from file descriptor 1 during
-the solve (so other output of the process in that window is swallowed), and is -1 if fd 1
-cannot be redirected. A robust option on a graph without loops is a plain LM solve.
+Levenberg--Marquardt iterations (accepted steps) for ``"none"``, the kernels and switches; for
+GNC the outer GNC iterations (each a full LM solve; 0 when GNC stops at once because every loop
+already fits), which gtsam 4.3 reports only in its verbose summary: it is read from file
+descriptor 1 during the solve (so other output of the process in that window is swallowed), and
+is -1 if fd 1 cannot be redirected. A robust option on a graph without loops is a plain LM solve.
 
 Incremental
 -----------
@@ -96,6 +110,7 @@ the factors; switchable and GNC need the batch solver.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import re
 import sys
@@ -142,6 +157,9 @@ GNC_COST_TOL = 1e-8
 """GNC's relative cost tolerance between outer iterations (see "GNC stopping" above): with a tiny
 control parameter the weighted cost barely changes between iterations, which gtsam's 1e-5 takes
 for convergence."""
+
+_LM_MIN_MODEL_FIDELITY = 1e-3
+"""gtsam's default ``minModelFidelity`` (printed by ``LevenbergMarquardtParams.print``; not wrapped)."""
 
 _GNC_LOSS = {"gnc": gtsam.GncLossType.TLS, "gnc-gm": gtsam.GncLossType.GM}
 _GNC_ITERATIONS = re.compile(rb"final iterations:\s*(\d+)")
@@ -231,7 +249,10 @@ def _switchable(c: Constraint, noise, switch_key: int):
 
     The between error and its Jacobians come from a unit-noise ``BetweenFactor`` linearised at
     the current values (so SE(2) and SE(3) share one code path); the Jacobian in ``s`` is the
-    between error itself. ``noise`` (the loop's Gaussian) whitens the product.
+    between error itself. ``noise`` (the loop's Gaussian) whitens the product. Solve graphs
+    holding these factors with ``_python_lm``: under gtsam's C++ optimiser every call pays for a
+    copy of the whole ``Values``. A closed-form SE(2) body in Python was measured slower than
+    this one (~15 us against ~9 us per linearisation; a callback doing nothing costs ~4 us).
     """
     between = _factor(c, gtsam.noiseModel.Unit.Create(c.dim))
     d = c.dim
@@ -346,9 +367,90 @@ def _captured_stdout() -> Iterator[list[bytes]]:
 
 
 def _solve_lm(problem: _Problem, lm: gtsam.LevenbergMarquardtParams) -> tuple[gtsam.Values, int]:
+    if problem.switch_keys:  # CustomFactor callbacks: see _python_lm
+        return _python_lm(problem.solve, problem.initial, lm)
     optimizer = gtsam.LevenbergMarquardtOptimizer(problem.solve, problem.initial, lm)
     values = optimizer.optimize()
     return values, int(optimizer.iterations())
+
+
+def _python_lm(
+    graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, params: gtsam.LevenbergMarquardtParams
+) -> tuple[gtsam.Values, int]:
+    """gtsam 4.3's ``LevenbergMarquardtOptimizer.optimize`` for ``_lm_params`` settings, looped in Python.
+
+    Why: pybind11 passes a ``Values`` to a ``CustomFactor`` callback by reference only when that
+    ``Values`` is a Python object; the C++ optimiser's own ``Values`` are copied whole into every
+    callback. Here every ``Values`` the factors see (the initial one, each retract) is a Python
+    object. The steps are gtsam's (measured to give the same iterates to the bit): COLAMD
+    ordering of ``graph``; per iteration one linearisation, then damped solves (a prior
+    ``sqrt(lambda) I`` on every variable, multifrontal Cholesky) until a step is accepted
+    (model fidelity above ``_LM_MIN_MODEL_FIDELITY``; lambda / lambdaFactor after a success,
+    * lambdaFactor after a failure), the step's cost change is below ``relativeErrorTol`` times
+    the error (stop), or lambda reaches lambdaUpperBound (stop); the outer stop is gtsam's
+    ``checkConvergence`` (relative, absolute and total error tolerances) or ``maxIterations``.
+    Only the defaults of ``_lm_params`` are supported: fixed lambda factor, no diagonal damping,
+    multifrontal Cholesky with COLAMD.
+
+    Returns the values and the number of accepted steps (gtsam's ``iterations()``).
+    """
+    defaults = (params.getUseFixedLambdaFactor(), params.getDiagonalDamping(),
+                params.getLinearSolverType(), params.getOrderingType())  # fmt: skip
+    if defaults != (True, False, "MULTIFRONTAL_CHOLESKY", "COLAMD"):
+        raise ValueError(f"_python_lm supports only gtsam's default damping and solver, got {defaults}")
+    ordering = graph.orderingCOLAMD()
+    values, error = initial, graph.error(initial)
+    lam, factor = params.getlambdaInitial(), params.getlambdaFactor()
+    lam_min, lam_max = params.getlambdaLowerBound(), params.getlambdaUpperBound()
+    rel_tol, abs_tol = params.getRelativeErrorTol(), params.getAbsoluteErrorTol()
+    err_tol = params.getErrorTol()
+    dims = dict(sorted(values.dims().items()))  # gtsam adds the damping priors in key order
+    eye = {d: np.eye(d) for d in set(dims.values())}
+    zeros = {d: np.zeros(d) for d in eye}
+    zero = values.zeroVectors()
+    iterations = 0
+    if error <= err_tol or params.getMaxIterations() <= 0:
+        return values, 0
+    while True:
+        previous = error
+        linear = graph.linearize(values)
+        old_linear_error = linear.error(zero)
+        while True:  # gtsam's tryLambda until it returns true
+            damped = linear.clone()
+            models = {d: gtsam.noiseModel.Isotropic.Sigma(d, 1.0 / math.sqrt(lam)) for d in eye}
+            for key, d in dims.items():
+                damped.add(gtsam.JacobianFactor(key, eye[d], zeros[d], models[d]))
+            try:
+                delta = damped.optimize(ordering)
+            except RuntimeError as exc:  # gtsam's IndeterminantLinearSystemException: raise lambda
+                if "ndetermin" not in str(exc):
+                    raise
+                delta = None
+            accepted = stop = False
+            if delta is not None:
+                linear_change = old_linear_error - linear.error(delta)
+                if linear_change >= 0.0:
+                    trial = values.retract(delta)
+                    trial_error = graph.error(trial)
+                    change = error - trial_error
+                    if linear_change > np.finfo(float).eps * old_linear_error:
+                        accepted = change / linear_change > _LM_MIN_MODEL_FIDELITY
+                    stop = abs(change) < rel_tol * error
+            if accepted:
+                values, error, lam = trial, trial_error, max(lam_min, lam / factor)
+                iterations += 1
+                break
+            if stop:
+                break
+            lam *= factor
+            if lam >= lam_max:
+                break
+        decrease = previous - error
+        if iterations >= params.getMaxIterations() or not np.isfinite(previous) or error <= err_tol:
+            break
+        if (rel_tol and decrease / previous <= rel_tol) or decrease <= abs_tol:
+            break
+    return values, iterations
 
 
 def _solve_gnc(

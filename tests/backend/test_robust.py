@@ -150,6 +150,132 @@ def test_clean_graph_keeps_every_loop() -> None:
         assert optimize(s.graph, robust).loop_accepted.all(), robust
 
 
+# --- the switchable factor and the Python-driven LM that solves it ------------------------------
+
+
+def _switch_values(Ti: np.ndarray, Tj: np.ndarray, s: float):
+    import gtsam
+
+    from backend.gtsam_adapter import _to_gtsam
+
+    values = gtsam.Values()
+    values.insert(0, _to_gtsam(Ti))
+    values.insert(1, _to_gtsam(Tj))
+    values.insert(gtsam.symbol("s", 0), np.array([s]))
+    return values
+
+
+# (Ti, Tj, Z) in SE(2) as (x, y, theta): generic, headings either side of +-pi, a between error
+# near +-pi, an exactly consistent loop, and a small error.
+SE2_CASES = [
+    ((1.0, 2.0, 0.3), (4.0, -1.0, 2.0), (2.5, -3.0, 1.2)),
+    ((0.5, -1.0, np.pi - 1e-3), (3.0, 2.0, -np.pi + 2e-3), (1.0, 0.5, 0.1)),
+    ((0.0, 0.0, 0.0), (1.0, 1.0, 3.1), (1.0, 1.0, -3.1)),
+    ((-2.0, 1.0, -np.pi + 1e-9), (2.0, 3.0, np.pi - 1e-9), (-4.0, -2.0, 0.0)),
+    ((1.0, 2.0, 0.3), (4.0, -1.0, 2.0), (2.2 + 1e-3, -3.3, 1.7 - 2e-3)),
+]
+
+
+@pytest.mark.parametrize(("pi", "pj", "z"), SE2_CASES)
+def test_switchable_factor_linearises_as_a_scaled_between_factor(pi, pj, z) -> None:
+    """Whitened Jacobians: s * J_between for the poses, the between error for s; and they are
+    the numerical derivatives (right perturbation) of the whitened error."""
+    import gtsam
+
+    from backend.gtsam_adapter import _switchable, _to_gtsam
+    from frontend.geometry import se2
+
+    Ti, Tj, Z, s = se2(*pi), se2(*pj), se2(*z), 0.7
+    info = np.array([[40.0, 5.0, 1.0], [5.0, 30.0, -2.0], [1.0, -2.0, 900.0]])
+    key = gtsam.symbol("s", 0)
+    c = Constraint(0, 1, Z, info, "loop")
+    factor = _switchable(c, gtsam.noiseModel.Gaussian.Information(info), key)
+    values = _switch_values(Ti, Tj, s)
+    A, b = factor.linearize(values).jacobian()
+    between = gtsam.BetweenFactorPose2(0, 1, _to_gtsam(Z), gtsam.noiseModel.Unit.Create(3))
+    Ab, bb = between.linearize(values).jacobian()
+    R = np.linalg.cholesky(info).T  # whitening: R^T R = information
+    np.testing.assert_allclose(A[:, :6], R @ (s * Ab), atol=1e-9)
+    np.testing.assert_allclose(A[:, 6:], R @ -bb[:, None], atol=1e-9)
+    np.testing.assert_allclose(b, R @ (s * bb), atol=1e-9)
+
+    def whitened(v) -> np.ndarray:
+        return R @ factor.unwhitenedError(v)
+
+    h, numeric = 1e-6, np.zeros((3, 7))
+    for col in range(7):
+        step = np.zeros(7)
+        step[col] = h
+        plus, minus = values.retract(_delta(values, step)), values.retract(_delta(values, -step))
+        numeric[:, col] = (whitened(plus) - whitened(minus)) / (2 * h)
+    np.testing.assert_allclose(A, numeric, atol=1e-6 * max(1.0, np.abs(A).max()))
+
+
+def _delta(values, step: np.ndarray):
+    import gtsam
+
+    delta = gtsam.VectorValues()
+    delta.insert(0, step[:3])
+    delta.insert(1, step[3:6])
+    delta.insert(gtsam.symbol("s", 0), step[6:])
+    return delta
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("max_iterations", [3, 100])
+def test_python_lm_is_gtsams_lm(dim, max_iterations) -> None:
+    """``_python_lm`` takes gtsam's steps: same iterations, same values to the last bits."""
+    import gtsam
+
+    from backend import gtsam_adapter
+
+    s = scenario(dim=dim)
+    problem = gtsam_adapter._build(s.graph, "switchable", 1.0)
+    lm = gtsam_adapter._lm_params(max_iterations, 1e-6)
+    ours, ours_iterations = gtsam_adapter._python_lm(problem.solve, problem.initial, lm)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(problem.solve, problem.initial, lm)
+    theirs = optimizer.optimize()
+    assert ours_iterations == optimizer.iterations() > 0
+    assert ours_iterations <= max_iterations
+    dim_pose = 3 if dim == 2 else 4
+    np.testing.assert_allclose(
+        gtsam_adapter._poses(ours, N, dim_pose), gtsam_adapter._poses(theirs, N, dim_pose), rtol=0, atol=1e-12
+    )
+    switches = [(ours.atVector(k)[0], theirs.atVector(k)[0]) for k in problem.switch_keys]
+    np.testing.assert_allclose(*np.array(switches).T, rtol=0, atol=1e-12)
+    assert problem.solve.error(ours) == pytest.approx(problem.solve.error(theirs), rel=1e-12)
+
+
+def test_python_lm_on_a_consistent_graph_stops_as_gtsam_does() -> None:
+    import gtsam
+
+    from backend import gtsam_adapter
+
+    s = scenario(planted=())
+    exact = tuple(
+        Constraint(c.i, c.j, relative(s.truth[c.i], s.truth[c.j]), c.information, c.kind)
+        for c in s.graph.constraints
+    )
+    problem = gtsam_adapter._build(PoseGraph(s.truth, exact), "switchable", 1.0)
+    lm = gtsam_adapter._lm_params(100, 1e-6)
+    values, iterations = gtsam_adapter._python_lm(problem.solve, problem.initial, lm)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(problem.solve, problem.initial, lm)
+    optimizer.optimize()
+    # the error is round-off (~1e-28), the first step changes it by less than 1e-6 of itself
+    assert iterations == optimizer.iterations() == 0
+    assert problem.solve.error(values) < 1e-20
+
+
+def test_python_lm_refuses_settings_it_does_not_implement() -> None:
+    from backend import gtsam_adapter
+
+    problem = gtsam_adapter._build(scenario(planted=()).graph, "switchable", 1.0)
+    lm = gtsam_adapter._lm_params(10, 1e-6)
+    lm.setDiagonalDamping(True)
+    with pytest.raises(ValueError, match="default damping"):
+        gtsam_adapter._python_lm(problem.solve, problem.initial, lm)
+
+
 def test_se3_helper_is_consistent() -> None:
     T = se3_exp(np.array([0.1, -0.2, 0.3, 1.0, 2.0, 3.0]))
     np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)
