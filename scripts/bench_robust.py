@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import sys
 import time
 from pathlib import Path
@@ -132,8 +133,35 @@ def _cell(bench, truth, level, seed, option, kind, cells) -> dict:
     }
 
 
+def _cell_worker(args: tuple, queue) -> None:
+    queue.put(_cell(*args))
+
+
+def _timed_cell(args: tuple, timeout: float) -> dict | None:
+    """``_cell(*args)`` in a child process; None when it runs past ``timeout`` seconds (then killed)."""
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_cell_worker, args=(args, queue))
+    child.start()
+    try:
+        return queue.get(timeout=timeout)
+    except Exception:  # queue.Empty on time-out; the child is stopped below either way
+        return None
+    finally:
+        child.join(1.0)
+        if child.is_alive():
+            child.kill()
+            child.join()
+
+
 def _summary(cells: Path) -> tuple[list[dict], dict]:
-    rows = [json.loads(p.read_text()) for p in sorted(cells.glob("cell_*.json"))]
+    every = [json.loads(p.read_text()) for p in sorted(cells.glob("cell_*.json"))]
+    timeouts: dict[tuple, int] = {}
+    for r in every:
+        if r.get("timed_out"):
+            key = (r["graph"], r["option"], r["outliers"])
+            timeouts[key] = timeouts.get(key, 0) + 1
+    rows = [r for r in every if not r.get("timed_out")]
     clean = {p.name[: -len("_clean.json")]: json.loads(p.read_text()) for p in cells.glob("*_clean.json")}
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
@@ -160,8 +188,12 @@ def _summary(cells: Path) -> tuple[list[dict], dict]:
                 "recall": float(np.mean([r["recall"] for r in rs])),
                 "recall_min": float(np.min([r["recall"] for r in rs])),
                 "seconds": float(np.mean([r["seconds"] for r in rs])),
+                "timed_out": timeouts.pop((graph, option, level), 0),
             }
         )
+    for (graph, option, level), count in sorted(timeouts.items()):  # cells that never finished
+        table.append({"graph": graph, "option": option, "outliers": level, "seeds": 0, "timed_out": count})
+    table.sort(key=lambda r: (r["graph"], _order(r["option"]), r["outliers"]))
     return table, clean
 
 
@@ -175,7 +207,8 @@ def _markdown(table: list[dict], clean: dict, isam: dict | None) -> str:
         "",
         "ATE: rigid-aligned position RMSE [m] vs ground truth (intel: vs its outlier-free "
         "least-squares solve); ratio: ATE / outlier-free least-squares ATE; P / R: precision / "
-        "recall of loop acceptance, mean (min) over seeds; time: solve seconds incl. PCM.",
+        "recall of loop acceptance, mean (min) over seeds; time: solve seconds incl. PCM. A cell "
+        "that ran past the time limit is listed as timed out and left out of the means.",
         "",
     ]
     for graph in sorted(clean):
@@ -190,7 +223,15 @@ def _markdown(table: list[dict], clean: dict, isam: dict | None) -> str:
         "|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in table:
+        if not r["seeds"]:
+            lines.append(
+                f"| {r['graph']} | {r['option']} | {r['outliers']} | 0 | timed out ({r['timed_out']} seeds) "
+                "| | | | |"
+            )
+            continue
         ratio = "" if r["ate_ratio"] is None else f"{r['ate_ratio']:.3f}"
+        if r["timed_out"]:
+            ratio += f" ({r['timed_out']} seeds timed out)"
         lines.append(
             f"| {r['graph']} | {r['option']} | {r['outliers']} | {r['seeds']} | {r['ate_mean']:.4f} | "
             f"{ratio} | "
@@ -211,6 +252,7 @@ def _plot(table: list[dict], path: Path) -> None:
 
     graphs = sorted({r["graph"] for r in table})
     fig, axes = plt.subplots(4, len(graphs), figsize=(4 * len(graphs), 13), squeeze=False)
+    table = [r for r in table if r["seeds"]]
     for col, graph in enumerate(graphs):
         rows = [r for r in table if r["graph"] == graph]
         for option in sorted({r["option"] for r in rows}, key=_order):
@@ -287,6 +329,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--options", nargs="+", default=list(ROBUST_OPTIONS), choices=ROBUST_OPTIONS)
     parser.add_argument("--kind", default="random", choices=OUTLIER_KINDS)
     parser.add_argument("--isam", action="store_true", help="also time iSAM2 on city10000")
+    parser.add_argument(
+        "--cell-timeout", type=float, default=900.0, help="seconds a cell may run before it is timed out"
+    )
     parser.add_argument("--report", action="store_true", help="only rewrite the summary and plot")
     args = parser.parse_args(argv)
     cells = args.out / "cells"
@@ -311,7 +356,17 @@ def main(argv: list[str] | None = None) -> int:
                     path = cells / f"cell_{name}_{args.kind}_{level}_{seed}_{option}.json"
                     if path.exists():
                         continue
-                    row = _cell(bench, truth, level, seed, option, args.kind, cells)
+                    tick = time.perf_counter()
+                    task = (bench, truth, level, seed, option, args.kind, cells)
+                    row = _timed_cell(task, args.cell_timeout)
+                    if row is None:
+                        row = {"graph": name, "outliers": level, "seed": seed, "option": option,
+                               "kind": args.kind, "timed_out": True, "limit": args.cell_timeout}  # fmt: skip
+                        _write(path, row)
+                        print(f"  {level:5d} {seed} {option:16s} timed out after "
+                              f"{time.perf_counter() - tick:.0f} s", flush=True)  # fmt: skip
+                        _report(args.out, plot=False)
+                        continue
                     _write(path, row)
                     print(
                         f"  {level:5d} {seed} {option:16s} ATE {row['ate']:9.4f}  P {row['precision']:.3f}  "
