@@ -26,6 +26,8 @@ mirror transform so that the 2-D view, which draws y downwards, shows the map wi
 ``plots/accepted``          number of loops accepted so far (Scalars)
 ``plots/diagnostics/<key>`` every finite numeric ``LoopDetection.diagnostics`` entry (Scalars), per
                             detection: Dempster-Shafer masses, posteriors, best distances ...
+``plots/posterior/<name>``  every ``LoopDetection.distributions`` vector (BarChart), per detection:
+                            e.g. laser-bayes' posteriors over submaps and topological nodes
 ``analysis/similarity``     similarity matrix (Image, grey, row = query, column = match, white =
                             score 1) of every scored candidate, at the end; block-max pooled to at
                             most ``SIMILARITY_MAX_SIDE`` pixels a side
@@ -101,6 +103,7 @@ PANORAMA = "camera/panorama"
 LOOP_SCORE = "plots/loop_score"
 ACCEPTED_COUNT = "plots/accepted"
 DIAGNOSTICS = "plots/diagnostics"
+POSTERIORS = "plots/posterior"
 SIMILARITY = "analysis/similarity"
 SIMILARITY_MAX_SIDE = 2048
 
@@ -131,6 +134,7 @@ def default_blueprint() -> rrb.Blueprint:
             rrb.Vertical(
                 rrb.Spatial2DView(origin="camera", name="camera"),
                 rrb.TimeSeriesView(origin="plots", name="loop detection"),
+                rrb.BarChartView(origin=POSTERIORS, name="posterior"),
             ),
             rrb.Vertical(
                 rrb.GraphView(origin=TOPOLOGY, name="topology"),
@@ -320,6 +324,8 @@ class RerunRecorder:
             numeric = isinstance(value, int | float | np.number) and not isinstance(value, bool)
             if numeric and np.isfinite(value):
                 self._log(f"{DIAGNOSTICS}/{key}", rr.Scalars(float(value)))
+        for name, vector in detection.distributions.items():
+            self._log(f"{POSTERIORS}/{name}", rr.BarChart(vector))
         known = [
             h for h in detection.accepted if h.query in self._odometry_xy and h.match in self._odometry_xy
         ]

@@ -233,12 +233,16 @@ class LoopDetection:
         The candidates the method accepts as loop closures.
     diagnostics : mapping of str to float
         Per-query numbers worth plotting (posterior mass, best distance, ...).
+    distributions : mapping of str to ndarray, shape (K,), float64
+        Per-query probability vectors over the method's states worth inspecting whole (a Bayes
+        filter's posterior over places, ...); empty when the method has none.
     """
 
     query: int
     candidates: tuple[LoopHypothesis, ...] = ()
     accepted: tuple[LoopHypothesis, ...] = ()
     diagnostics: Mapping[str, float] = field(default_factory=dict)
+    distributions: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for hyp in (*self.candidates, *self.accepted):
@@ -247,6 +251,13 @@ class LoopDetection:
         object.__setattr__(self, "candidates", tuple(self.candidates))
         object.__setattr__(self, "accepted", tuple(self.accepted))
         object.__setattr__(self, "diagnostics", MappingProxyType(dict(self.diagnostics)))
+        vectors = {}
+        for name, values in self.distributions.items():
+            v = np.asarray(values, dtype=np.float64)
+            if v.ndim != 1:
+                raise ValueError(f"distribution {name!r} of query {self.query} must be 1-D, not {v.shape}")
+            vectors[name] = v
+        object.__setattr__(self, "distributions", MappingProxyType(vectors))
 
 
 @dataclass(frozen=True)

@@ -555,7 +555,8 @@ class LaserBayesMethod:
         diagnostics["verify_seconds"] = self._verify_seconds
         if c.record_posteriors:
             self.history.append({"query": frame.index, **diagnostics, **self.posterior()})
-        return LoopDetection(frame.index, tuple(candidates), tuple(accepted), diagnostics)
+        distributions = self.posterior() if self._tracking else {}
+        return LoopDetection(frame.index, tuple(candidates), tuple(accepted), diagnostics, distributions)
 
     def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics):
         c = self.config

@@ -247,3 +247,21 @@ def test_ground_truth_is_drawn_from_the_first_odometry_pose(tmp_path):
     drawn = recorder._ground_truth_in_odometry()
     np.testing.assert_allclose(drawn, np.array([p[:2, 2] for p in odometry]), atol=1e-12)
     recorder.abort()
+
+
+def test_distributions_are_recorded_as_bar_charts_per_detection(tmp_path):
+    path = tmp_path / "posterior.rrd"
+    nodes = np.array([0.1, 0.7, 0.2])
+    with recording.RerunRecorder(path) as recorder:
+        for k in range(3):
+            recorder.on_detection(LoopDetection(k, distributions={"nodes": nodes} if k else {}))
+    counts = recording.read_recording_summary(path)["counts"]
+    assert counts[f"{recording.POSTERIORS}/nodes"] == 2
+    # one tensor (the whole vector) per row
+    entity = f"{recording.POSTERIORS}/nodes"
+    assert recording.read_recording_instances(path, entity, "BarChart:values") == [1, 1]
+
+
+def test_a_distribution_must_be_a_vector():
+    with pytest.raises(ValueError, match="1-D"):
+        LoopDetection(0, distributions={"nodes": np.eye(2)})

@@ -114,6 +114,10 @@ def test_diagnostics_and_posterior_are_exposed(corridor):
         assert key in tracked[-1].diagnostics
     post = method.posterior()
     assert np.isclose(post["nodes"].sum(), 1.0) and np.isclose(post["submaps"].sum(), 1.0)
+    for d in tracked:  # the posteriors travel with each detection, for the recorder
+        assert set(d.distributions) == {"nodes", "submaps"}
+        assert np.isclose(d.distributions["nodes"].sum(), 1.0)
+    assert all(not d.distributions for d in detections if not d.diagnostics.get("tracking"))
     assert len(method.history) == len(detections)
     assert method.timing["pca_rebuild"] and len(method.timing["observe"]) == len(detections)
     assert len(method.timing["verify"]) == len(detections)
