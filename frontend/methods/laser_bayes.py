@@ -56,8 +56,8 @@ Deviations from the paper, and why:
 - Odometry-consistency gate (not in the paper, which checks loops by hand against GPS): an ICP-
   verified match is kept only when ``T_match_query`` agrees with the odometry's relative pose
   between the two scans, chi-square (3 DoF) at ``odometry_gate`` (default 0.99; 0 turns it off)
-  with sigmas growing with the path ``L`` driven between them: ``max(0.5 m, 0.02 L)``
-  in translation, ``max(0.1 rad, 0.004 L)`` in heading. Why: in self-similar places (the synthetic
+  with sigmas growing with the path ``L`` driven between them: ``max(0.5 m, 0.02 L + 0.0003
+  L^2)`` in translation, ``max(0.1 rad, 0.004 L)`` in heading. Why: in self-similar places (the synthetic
   world's twin rooms and corridors are exact copies; long corridors slide along their axis) ICP
   converges to a plausible but wrong pose with a perfect fit, which no appearance or fitness test
   can tell apart. Seed 0, synthetic world: without the gate 465 of the 511 ICP-verified matches
@@ -66,7 +66,13 @@ Deviations from the paper, and why:
   ratio unchanged, 0.25 and 0.41). The sigmas were chosen from the residuals of the correct
   matches on the synthetic world, Intel and ACES (seed 0), which drift by up to 0.041 m and 0.0033
   rad per metre driven (the simulated heading bias is 0.0025-0.003 rad/m): the gate assumes
-  odometry of that quality.
+  odometry of that quality. The quadratic term was added when other noise seeds drifted more:
+  a heading error that grows along the path displaces the position by its integral. On ACES
+  the odometry's error between scans 255 and 7 (175 m apart along the path) is 5.2 m / 0.33 rad
+  with seed 0 but 15.2 m / 0.64 rad with seed 3 and 13.1 m / 0.54 rad with seed 4; the linear
+  gate (3.5 m at 175 m) rejected every correct match of that revisit (chi-square 15-23), the
+  back end was left with 9-10 loops and one wrong one, ATE ratio 1.39 / 0.74. With the
+  quadratic term (12.7 m at 175 m): 26-27 loops, none false, ratio 0.10 / 0.07.
 - ICP verification, measured on the reference+noise logs (seed 0) against the reference poses:
   of the revisiting scans whose nearest earlier scan (within 3 m, heading within 45 deg) is
   known, ICP from the identity aligned 34 of 66 correctly on ACES and 7 of 28 on CSAIL; started
@@ -194,6 +200,9 @@ class LaserBayesConfig:
         (see the deviations); 0 disables it.
     odometry_sigma_xy : float
         Odometry translation uncertainty per metre driven between match and query [m/m].
+    odometry_sigma_xy_quadratic : float
+        Odometry translation uncertainty per square metre driven [m/m^2]: a heading error that
+        grows with the path displaces the position by its integral, which grows with its square.
     odometry_sigma_theta : float
         Odometry heading uncertainty per metre driven between match and query [rad/m].
     odometry_sigma_floor : tuple
@@ -243,6 +252,7 @@ class LaserBayesConfig:
     icp_inlier_distance: float = 0.1
     odometry_gate: float = 0.99
     odometry_sigma_xy: float = 0.02
+    odometry_sigma_xy_quadratic: float = 0.0003
     odometry_sigma_theta: float = 0.004
     odometry_sigma_floor: tuple = (0.5, 0.1)
     information_scale: float = 1e-4
@@ -293,8 +303,8 @@ class LaserBayesConfig:
             raise ValueError(f"likelihood must be 'paper' or 'gaussian', got {self.likelihood!r}")
         if self.range_clip < 0:
             raise ValueError(f"range_clip must be >= 0, got {self.range_clip}")
-        if self.odometry_sigma_xy < 0 or self.odometry_sigma_theta < 0:
-            raise ValueError("odometry_sigma_xy and odometry_sigma_theta must be >= 0")
+        if min(self.odometry_sigma_xy, self.odometry_sigma_xy_quadratic, self.odometry_sigma_theta) < 0:
+            raise ValueError("odometry_sigma_xy, _xy_quadratic and odometry_sigma_theta must be >= 0")
         if self.consistency_window < 0 or not self.icp_max_condition >= 1:
             raise ValueError("consistency_window must be >= 0 and icp_max_condition >= 1")
         sigma = tuple(self.consistency_sigma)
@@ -461,7 +471,8 @@ class LaserBayesMethod:
             return float("nan")
         err = se2_params(relative(relative(odo_m, odo_q), T_match_query))
         path = abs(self._path[slot_query] - self._path[slot_match])
-        s_xy = max(float(c.odometry_sigma_floor[0]), c.odometry_sigma_xy * path)
+        s_xy = c.odometry_sigma_xy * path + c.odometry_sigma_xy_quadratic * path**2
+        s_xy = max(float(c.odometry_sigma_floor[0]), s_xy)
         s_th = max(float(c.odometry_sigma_floor[1]), c.odometry_sigma_theta * path)
         return float((err[0] ** 2 + err[1] ** 2) / s_xy**2 + wrap_angle(err[2]) ** 2 / s_th**2)
 
