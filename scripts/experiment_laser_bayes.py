@@ -86,6 +86,10 @@ def cases(quick: bool) -> list[dict]:
     out = [{"group": "noise", "log": log, "odometry": noise, "seed": s} for log in LOGS for s in seeds]
     out += [{"group": "increments", "log": log, "odometry": "log-increments", "seed": 0} for log in LOGS]
     out += [{"group": "synthetic", "log": "synthetic", "odometry": "synthetic", "seed": 0}]
+    # the synthetic world's twin places are exact copies: only a tighter odometry gate separates them
+    linear_gate = {"odometry_sigma_xy_quadratic": 0.0}
+    synthetic = {"group": "synthetic", "log": "synthetic", "odometry": "synthetic", "seed": 0}
+    out += [{**synthetic, "method": linear_gate}]
     lambdas = (20,) if quick else LAMBDAS
     out += [
         {"group": "lambda", "log": "intel", "odometry": noise, "seed": 0, "method": {"dimension": d}}

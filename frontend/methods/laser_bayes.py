@@ -72,7 +72,12 @@ Deviations from the paper, and why:
   with seed 0 but 15.2 m / 0.64 rad with seed 3 and 13.1 m / 0.54 rad with seed 4; the linear
   gate (3.5 m at 175 m) rejected every correct match of that revisit (chi-square 15-23), the
   back end was left with 9-10 loops and one wrong one, ATE ratio 1.39 / 0.74. With the
-  quadratic term (12.7 m at 175 m): 26-27 loops, none false, ratio 0.10 / 0.07.
+  quadratic term (12.7 m at 175 m): 26-27 loops, none false, ratio 0.10 / 0.07. The price is
+  paid on the synthetic world, whose twin places are exact copies a few metres to tens of
+  metres apart: nothing but the odometry tells them apart, and the wider gate lets their
+  perfect ICP fits through (seed 0: ATE 2.77 -> 10.7 m with the default, 0.26 m with
+  ``odometry_sigma_xy_quadratic = 0``; 6.95 m with 1e-4). The default favours real drift;
+  odometry known to be better than that should be given a tighter gate.
 - ICP verification, measured on the reference+noise logs (seed 0) against the reference poses:
   of the revisiting scans whose nearest earlier scan (within 3 m, heading within 45 deg) is
   known, ICP from the identity aligned 34 of 66 correctly on ACES and 7 of 28 on CSAIL; started
