@@ -74,6 +74,10 @@ def bench_pca(frames: int = 2000, beams: int = 361, dimension: int = 40) -> dict
     project(scans, space)
     rebuild = time.perf_counter() - start
     start = time.perf_counter()
+    for s in scans:  # one scan at a time, as the paper's per-scan projection
+        project(s, space)
+    one_by_one = time.perf_counter() - start
+    start = time.perf_counter()
     centred = scans - scans.mean(0)
     np.linalg.svd(centred, full_matrices=False)
     batch = time.perf_counter() - start
@@ -83,6 +87,7 @@ def bench_pca(frames: int = 2000, beams: int = 361, dimension: int = 40) -> dict
         "dimension": dimension,
         "ms_accumulate_per_scan": 1000 * accumulate / frames,
         "ms_rebuild_and_reproject": 1000 * rebuild,
+        "ms_project_one_scan": 1000 * one_by_one / frames,
         "ms_batch_svd": 1000 * batch,
     }
 
@@ -126,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"PCA for {p['frames']} scans x {p['beams']} beams, lambda {p['dimension']}: accumulate "
         f"{p['ms_accumulate_per_scan']:.3f} ms/scan, rebuild + reproject "
-        f"{p['ms_rebuild_and_reproject']:.1f} ms, "
+        f"{p['ms_rebuild_and_reproject']:.1f} ms, one scan's projection {p['ms_project_one_scan']:.4f} ms, "
         f"batch SVD {p['ms_batch_svd']:.1f} ms (paper: < 10 s; projection < 20 ms/scan).",
     ]
     (args.out / "bench.md").write_text("\n".join(lines) + "\n")
