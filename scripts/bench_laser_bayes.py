@@ -8,6 +8,8 @@ time inside those runs, and a synthetic rebuild of the map space for 2000 scans 
 (the paper's scanner), both as the exact incremental rebuild this method uses and as a batch
 SVD over the stored scans (what the paper's cost grows like).
 
+BLAS runs on one thread unless ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS`` say otherwise.
+
 Usage::
 
     PYTHONPATH=. python scripts/bench_laser_bayes.py --out results/bench_laser_bayes
@@ -23,7 +25,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+# One BLAS thread unless told otherwise: on 2 shared cores a multi-threaded eigh of a 180 x 180
+# covariance fights the other process and was measured 2-4x slower (2.9 ms against 6-13 ms).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 
 DATA = Path(os.environ.get("LOOPGRAPH_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data"))
 
@@ -111,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# laser-bayes speed",
         "",
-        f"Load average during the run: {result['load_average'][0]:.1f} on {os.cpu_count()} cores.",
+        f"Load average during the run: {result['load_average'][0]:.1f} on {os.cpu_count()} cores; "
+        f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS')}.",
         "",
         "Per scan [ms]: *appearance* is segmentation, projection, submap models and the Bayes",
         "update (what the paper's < 20 ms covers); *ICP* is the metric verification added here.",
