@@ -111,14 +111,14 @@ Deviations from the paper, and why:
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 from scipy.spatial import cKDTree
 from scipy.stats import chi2
 
-from frontend.geometry import relative, se2_params, se3_to_se2, wrap_angle
+from frontend.geometry import relative, se3_to_se2
+from frontend.laser.config import LaserBayesConfig
 from frontend.laser.markov import (
     combine_levels,
     entropy,
@@ -132,200 +132,12 @@ from frontend.laser.markov import (
 from frontend.laser.pca_space import MapSpace, ScanScatter, project
 from frontend.laser.segmentation import Segmenter
 from frontend.laser.submap_model import log_observation_likelihood, submap_models
+from frontend.laser.verification import cycle_error, planar_chi2, translation_condition
 from frontend.laser.wavelet import haar_approximation
 from frontend.scan_matching import IcpResult, icp_2d_multistart, line_normals, scan_points
 from frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["LaserBayesConfig", "LaserBayesMethod"]
-
-
-@dataclass(frozen=True)
-class LaserBayesConfig:
-    """Parameters of method ``laser-bayes``.
-
-    Attributes
-    ----------
-    dimension : int
-        lambda, eigenvectors of the map space (paper: 40; 20-80 all fine).
-    wavelet_levels : int
-        db1 levels of the segmentation's compression (paper: 3).
-    heading_threshold : float
-        Heading change since the submap start that starts a new submap [rad].
-    dissimilarity_factor : float
-        Successive-scan dissimilarity, as a multiple of the recent median, that starts a submap.
-    min_submap_frames : int
-        Smallest submap [scans].
-    node_length : float
-        phi_node, the length of a topological node [m] (paper: 10).
-    gamma : float
-        Probability that a reported submap shift is real (eq. 22).
-    sigma_nodes : float
-        sigma_t of eq. 21 [nodes].
-    epsilon : float
-        Uniform mass mixed into every prior (see the deviations).
-    exclusion_window : int
-        Scans just before the query that are not yet part of the map [scans].
-    trigger_likelihood : float
-        Eq. 9 likelihood of the best mapped submap that starts an inference.
-    conflict_likelihood : float
-        Likelihood of the MAP submap below which a scan conflicts with the running hypothesis.
-    conflict_frames : int
-        Consecutive conflicting scans that make the inference report the hypothesis false.
-    confirm_frames : int
-        Scans of a running inference before it may decide a loop.
-    min_posterior : float
-        Node posterior needed to decide a loop.
-    likelihood : str
-        ``"paper"``: eq. 9 in the Bayes update; ``"gaussian"``: the normalised density of eq. 8 with
-        per-axis variance ``sigma_i^2 / lambda`` (a deviation: eq. 9 lacks the normalising
-        constant, so a wide submap explains every scan).
-    range_clip : float
-        Ranges above this are clipped before the PCA [m]; 0 keeps the raw ranges (as the paper;
-        see the deviations for the default of 20 m).
-    candidates : int
-        Scored candidates kept per query.
-    icp_nodes : int
-        Nodes of highest posterior whose scans ICP tries, in posterior order; the first that aligns
-        is the loop.
-    icp_candidates : int
-        Scans per tried node (nearest to the query in the map space) tried by ICP.
-    icp_start_degrees : tuple of float
-        Initial rotations of the ICP runs on each candidate scan [deg]; the converged run with the
-        most inliers is kept (``frontend.scan_matching.icp_2d_multistart``).
-    icp_min_inliers : float
-        Smallest ICP inlier fraction of an accepted loop.
-    icp_max_rmse : float
-        Largest ICP inlier RMSE of an accepted loop [m].
-    icp_max_translation : float
-        Largest ICP translation of an accepted loop [m] (the match is the node's nearest scan).
-    icp_inlier_distance : float
-        Point-to-line residual counted as an ICP inlier [m].
-    odometry_gate : float
-        Chi-square probability (3 DoF) of the odometry-consistency gate on an ICP-verified loop
-        (see the deviations); 0 disables it.
-    odometry_sigma_xy : float
-        Odometry translation uncertainty per metre driven between match and query [m/m].
-    odometry_sigma_xy_quadratic : float
-        Odometry translation uncertainty per square metre driven [m/m^2]: a heading error that
-        grows with the path displaces the position by its integral, which grows with its square.
-    odometry_sigma_theta : float
-        Odometry heading uncertainty per metre driven between match and query [rad/m].
-    odometry_sigma_floor : tuple
-        Smallest gate sigmas (translation [m], heading [rad]), for short separations.
-    information_scale : float
-        Factor on the ICP information: its residuals are correlated and ``J^T J / sigma^2`` is far
-        too confident (sub-millimetre). With 0.1 the GNC back end rejected every loop on ACES
-        (seed 0: 13 proposed, 6 correct, ATE 3.27 -> 4.67 m); with 1e-4 it kept the 6 correct ones
-        (ATE 1.35 m).
-    icp_max_condition : float
-        Largest condition number of the translation block of the ICP information: a larger one
-        is a degenerate alignment (a corridor lets the scan slide along its axis) and is rejected.
-    consistency_window : int
-        A verified match is accepted only when it agrees with another verified match of the last
-        ``consistency_window`` queries (see the deviations); 0 disables the check.
-    consistency_sigma : tuple
-        Sigmas of that agreement test: translation ``a + b L`` [m] and heading ``c + d L`` [rad],
-        ``L`` the path driven between the two queries plus between the two matches [m].
-    record_posteriors : bool
-        Keep every scan's posteriors in ``history``.
-    """
-
-    dimension: int = 40
-    wavelet_levels: int = 3
-    heading_threshold: float = float(np.pi / 2)
-    dissimilarity_factor: float = 4.0
-    min_submap_frames: int = 10
-    node_length: float = 10.0
-    gamma: float = 0.6
-    sigma_nodes: float = 1.0
-    epsilon: float = 0.05
-    exclusion_window: int = 50
-    trigger_likelihood: float = 0.3
-    conflict_likelihood: float = 0.05
-    conflict_frames: int = 10
-    confirm_frames: int = 5
-    min_posterior: float = 0.3
-    likelihood: str = "paper"
-    range_clip: float = 20.0
-    candidates: int = 5
-    icp_nodes: int = 8
-    icp_candidates: int = 3
-    icp_start_degrees: tuple = (0.0, 20.0, -20.0, 40.0, -40.0)
-    icp_min_inliers: float = 0.6
-    icp_max_rmse: float = 0.04
-    icp_max_translation: float = 3.0
-    icp_inlier_distance: float = 0.1
-    odometry_gate: float = 0.99
-    odometry_sigma_xy: float = 0.02
-    odometry_sigma_xy_quadratic: float = 0.0003
-    odometry_sigma_theta: float = 0.004
-    odometry_sigma_floor: tuple = (0.5, 0.1)
-    information_scale: float = 1e-4
-    icp_max_condition: float = 50.0
-    consistency_window: int = 10
-    consistency_sigma: tuple = (0.1, 0.05, 0.02, 0.01)
-    record_posteriors: bool = True
-
-    def __post_init__(self) -> None:
-        ints = (
-            "dimension",
-            "min_submap_frames",
-            "exclusion_window",
-            "conflict_frames",
-            "candidates",
-            "icp_nodes",
-            "icp_candidates",
-        )
-        for name in ints:
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.wavelet_levels < 0 or self.confirm_frames < 1:
-            raise ValueError("wavelet_levels must be >= 0 and confirm_frames >= 1")
-        for name in (
-            "gamma",
-            "epsilon",
-            "trigger_likelihood",
-            "conflict_likelihood",
-            "min_posterior",
-            "icp_min_inliers",
-            "odometry_gate",
-        ):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
-        for name in (
-            "heading_threshold",
-            "dissimilarity_factor",
-            "node_length",
-            "sigma_nodes",
-            "icp_max_rmse",
-            "icp_max_translation",
-            "icp_inlier_distance",
-            "information_scale",
-        ):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.likelihood not in ("paper", "gaussian"):
-            raise ValueError(f"likelihood must be 'paper' or 'gaussian', got {self.likelihood!r}")
-        if self.range_clip < 0:
-            raise ValueError(f"range_clip must be >= 0, got {self.range_clip}")
-        if min(self.odometry_sigma_xy, self.odometry_sigma_xy_quadratic, self.odometry_sigma_theta) < 0:
-            raise ValueError("odometry_sigma_xy, _xy_quadratic and odometry_sigma_theta must be >= 0")
-        if self.consistency_window < 0 or not self.icp_max_condition >= 1:
-            raise ValueError("consistency_window must be >= 0 and icp_max_condition >= 1")
-        sigma = tuple(self.consistency_sigma)
-        if len(sigma) != 4 or not all(float(v) >= 0 for v in sigma) or not (sigma[0] > 0 and sigma[2] > 0):
-            raise ValueError(f"consistency_sigma must be (a > 0, b >= 0, c > 0, d >= 0), got {sigma}")
-        if len(tuple(self.icp_start_degrees)) == 0:
-            raise ValueError("icp_start_degrees needs at least one angle")
-        floor = tuple(self.odometry_sigma_floor)
-        if len(floor) != 2 or not all(float(v) > 0 for v in floor):
-            raise ValueError(f"odometry_sigma_floor must be two positive sigmas, got {floor}")
-
-
-def translation_condition(information: np.ndarray) -> float:
-    """Condition number of the (x, y) block of a Pose2 information matrix (inf when singular)."""
-    w = np.linalg.eigvalsh(np.asarray(information, dtype=np.float64)[:2, :2])
-    return float(w[1] / w[0]) if w[0] > 0 else float("inf")
 
 
 def _planar(pose: np.ndarray) -> np.ndarray:
@@ -474,12 +286,11 @@ class LaserBayesMethod:
         odo_q, odo_m = self._odometry[slot_query], self._odometry[slot_match]
         if odo_q is None or odo_m is None:
             return float("nan")
-        err = se2_params(relative(relative(odo_m, odo_q), T_match_query))
         path = abs(self._path[slot_query] - self._path[slot_match])
         s_xy = c.odometry_sigma_xy * path + c.odometry_sigma_xy_quadratic * path**2
         s_xy = max(float(c.odometry_sigma_floor[0]), s_xy)
         s_th = max(float(c.odometry_sigma_floor[1]), c.odometry_sigma_theta * path)
-        return float((err[0] ** 2 + err[1] ** 2) / s_xy**2 + wrap_angle(err[2]) ** 2 / s_th**2)
+        return planar_chi2(relative(relative(odo_m, odo_q), T_match_query), s_xy, s_th)
 
     def cycle_chi2(self, first: tuple[int, int, np.ndarray], second: tuple[int, int, np.ndarray]) -> float:
         """Squared Mahalanobis error of the cycle closed by two matches and the odometry between them.
@@ -492,11 +303,10 @@ class LaserBayesMethod:
         odo = self._odometry
         if any(odo[k] is None for k in (q1, m1, q2, m2)):
             return float("nan")
-        err = se2_params(relative(T1 @ relative(odo[q1], odo[q2]), relative(odo[m1], odo[m2]) @ T2))
+        error = cycle_error(T1, T2, odo[q1], odo[q2], odo[m1], odo[m2])
         path = abs(self._path[q2] - self._path[q1]) + abs(self._path[m2] - self._path[m1])
         a, b, cc, d = (float(v) for v in self.config.consistency_sigma)
-        s_xy, s_th = a + b * path, cc + d * path
-        return float((err[0] ** 2 + err[1] ** 2) / s_xy**2 + wrap_angle(err[2]) ** 2 / s_th**2)
+        return planar_chi2(error, a + b * path, cc + d * path)
 
     def _consistent(self, match: tuple[int, int, np.ndarray]) -> bool:
         """Whether ``match`` agrees with a verified match of the last ``consistency_window`` queries."""

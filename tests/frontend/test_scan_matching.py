@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from frontend.geometry import se2, se2_params
-from frontend.methods.laser_bayes import translation_condition
+from frontend.laser.verification import translation_condition
 from frontend.scan_matching import icp_2d, icp_2d_multistart, scan_points
 from frontend.types import LaserScan
 
