@@ -1,4 +1,6 @@
-"""The benchmark pose graphs with their ground truth.
+"""Pose-graph file formats besides g2o, and the benchmark pose graphs with their ground truth.
+
+``read_pose_graph`` reads any of them (g2o included), telling the format by the file's tags.
 
 Vertigo graphs (under ``<data root>/posegraphs``) are g2o files; their ground truth is
 ``*_nodes_groundTruth.dat`` (``x y theta`` per line, line k = vertex k; Manhattan) or
@@ -39,6 +41,9 @@ __all__ = [
     "read_toro",
     "read_edge3",
     "read_city10000",
+    "POSE_GRAPH_FORMATS",
+    "pose_graph_format",
+    "read_pose_graph",
     "load_vertigo",
     "load_wheel",
 ]
@@ -173,6 +178,8 @@ def read_edge3(path: str | Path) -> PoseGraph:
         info = info + np.triu(info, 1).T
         kind = "odometry" if abs(i - j) == 1 else "loop"
         constraints.append(Constraint(i, j, se3(_ypr(*v[3:6]), v[:3]), info, kind, "edge3", 1.0))
+    if not constraints:
+        raise DataError(path, "no EDGE3 lines")
     n = 1 + max(max(c.i, c.j) for c in constraints)
     return _chained(n, constraints, np.eye(4))
 
@@ -192,8 +199,52 @@ def read_city10000(path: str | Path) -> PoseGraph:
         x, y, theta = parse_numbers(parts[6:9], path, number)
         kind = "odometry" if abs(i - j) == 1 else "loop"
         constraints.append(Constraint(i, j, se2(x, y, theta), info, kind, "city10000", 1.0))
+    if not constraints:
+        raise DataError(path, "no EDGE2 lines")
     n = 1 + max(max(c.i, c.j) for c in constraints)
     return _chained(n, constraints, np.eye(3))
+
+
+POSE_GRAPH_FORMATS = ("g2o", "toro", "edge3", "city10000")
+"""The pose-graph file formats ``read_pose_graph`` reads (see ``pose_graph_format``)."""
+
+
+def pose_graph_format(path: str | Path) -> str:
+    """The format of a pose-graph file, told by its tags (one of ``POSE_GRAPH_FORMATS``).
+
+    ``VERTEX_*`` / ``EDGE_*`` tags: g2o; ``VERTEX2`` / ``EDGE2`` with vertices: TORO 2-D; ``EDGE3``
+    lines alone: sphere2500's format; ``EDGE2`` lines without any ``VERTEX2``: gtsam's City10000.
+
+    Raises
+    ------
+    DataError
+        The file is unreadable, has no data line, or starts with a tag none of them uses.
+    """
+    path = Path(path)
+    tags = {line.split(maxsplit=1)[0] for line in read_lines(path) if line.strip()}
+    tags = {t for t in tags if not t.startswith("#")}
+    if not tags:
+        raise DataError(path, "no pose-graph lines")
+    if any(t.startswith(("VERTEX_", "EDGE_")) for t in tags):
+        return "g2o"
+    if "VERTEX2" in tags:
+        return "toro"
+    if tags == {"EDGE2"}:
+        return "city10000"
+    if tags == {"EDGE3"}:
+        return "edge3"
+    known = "g2o (VERTEX_SE2/EDGE_SE2, VERTEX_SE3:QUAT/EDGE_SE3:QUAT), TORO 2-D, EDGE3, City10000"
+    raise DataError(path, f"tags {' '.join(sorted(tags))} are none of the formats read: {known}")
+
+
+def read_pose_graph(path: str | Path, file_format: str | None = None) -> PoseGraph:
+    """Read a pose graph in one of ``POSE_GRAPH_FORMATS`` (default: ``pose_graph_format(path)``)."""
+    readers = {"g2o": read_g2o, "toro": read_toro, "edge3": read_edge3, "city10000": read_city10000}
+    if file_format is None:
+        file_format = pose_graph_format(path)
+    if file_format not in readers:
+        raise ValueError(f"unknown pose-graph format {file_format!r}; choose one of {', '.join(readers)}")
+    return readers[file_format](path)
 
 
 def load_vertigo(name: str, root: str | Path) -> BenchmarkGraph:

@@ -1,7 +1,9 @@
-"""``loopgraph optimize``: the back end alone on a g2o pose graph.
+"""``loopgraph optimize``: the back end alone on a pose graph.
 
-Edges between consecutive vertices are odometry, all others loop candidates (as
-``backend.g2o.read_g2o`` reads them). ``--candidates CSV`` adds loop candidates on top, one per
+The graph is a g2o file (2D or 3D), or one of the other formats of
+``backend.graph_datasets.read_pose_graph`` (TORO 2-D ``VERTEX2``/``EDGE2``, ``EDGE3`` lines as in
+gtsam's sphere2500, gtsam's City10000 text), told apart by their tags. Edges between consecutive
+vertices are odometry, all others loop candidates. ``--candidates CSV`` adds loop candidates on top, one per
 line: the numeric fields of a g2o edge line after its tag (vertex ids, relative pose, upper
 triangle of the information in g2o order), optionally followed by a belief in [0, 1]::
 
@@ -34,7 +36,7 @@ _SWAP = np.array([3, 4, 5, 0, 1, 2])  # g2o (trans, rot) <-> ours (rot, trans), 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add this command's parser."""
     cmd = subparsers.add_parser("optimize", help="optimise a g2o pose graph with a robust back end")
-    cmd.add_argument("graph", type=Path, help="2D or 3D g2o pose graph")
+    cmd.add_argument("graph", type=Path, help="2D or 3D pose graph: g2o, TORO, EDGE3 or City10000 text")
     cmd.add_argument("--robust", default="gnc", help="robust option (default gnc; e.g. none, dcs, pcm+gnc)")
     cmd.add_argument("--out", required=True, type=Path, help="output folder")
     cmd.add_argument("--candidates", type=Path, default=None, help="CSV of extra loop candidates")
@@ -156,14 +158,16 @@ def _write_outputs(out: Path, graph, result, ids: np.ndarray) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Optimise one g2o graph into an output folder."""
-    from backend.g2o import read_g2o
+    """Optimise one pose graph into an output folder."""
+    from backend.graph_datasets import pose_graph_format, read_pose_graph
     from backend.gtsam_adapter import ROBUST_OPTIONS, optimize, optimize_incremental
 
     if args.robust not in ROBUST_OPTIONS:
         raise ValueError(f"unknown robust option {args.robust!r}; choose one of {', '.join(ROBUST_OPTIONS)}")
-    graph = read_g2o(args.graph)
-    ids = vertex_ids(args.graph)
+    file_format = pose_graph_format(args.graph)
+    graph = read_pose_graph(args.graph, file_format)
+    # the other formats number their vertices 0 .. N-1 (their readers check or assume it)
+    ids = vertex_ids(args.graph) if file_format == "g2o" else np.arange(len(graph))
     if args.candidates is not None:
         extra = read_candidates(args.candidates, ids, graph.dim)
         graph = graph.with_constraints(list(graph.constraints) + extra)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 
+import gtsam
 import numpy as np
 import pytest
 
@@ -86,3 +87,15 @@ def test_bad_robust_name_is_a_usage_error(tmp_path, capsys) -> None:
         main(["optimize", str(tmp_path / "g.g2o"), "--robust", "ransac", "--out", str(tmp_path / "o")]) == 2
     )
     assert "unknown robust option" in capsys.readouterr().err
+
+
+def test_optimize_reads_a_toro_graph(tmp_path) -> None:
+    from backend.graph_datasets import read_toro
+
+    path = gtsam.findExampleDataFile("w100.graph")
+    out = tmp_path / "out"
+    assert main(["optimize", path, "--robust", "none", "--out", str(out)]) == 0
+    graph = read_toro(path)
+    rows = _loops_csv(out / "loops.csv")
+    assert [(int(r["i"]), int(r["j"])) for r in rows] == [(c.i, c.j) for c in graph.loops]
+    assert len(read_g2o(out / "optimized.g2o")) == len(graph)
