@@ -155,24 +155,24 @@ def _timed_cell(args: tuple, timeout: float) -> dict | None:
 
 
 def _summary(cells: Path) -> tuple[list[dict], dict]:
+    """Rows of the cached cells averaged over seeds per (kind, graph, option, outliers)."""
     every = [json.loads(p.read_text()) for p in sorted(cells.glob("cell_*.json"))]
     timeouts: dict[tuple, int] = {}
     for r in every:
         if r.get("timed_out"):
-            key = (r["graph"], r["option"], r["outliers"])
+            key = (r["kind"], r["graph"], r["option"], r["outliers"])
             timeouts[key] = timeouts.get(key, 0) + 1
     rows = [r for r in every if not r.get("timed_out")]
     clean = {p.name[: -len("_clean.json")]: json.loads(p.read_text()) for p in cells.glob("*_clean.json")}
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
-        groups.setdefault((r["graph"], r["option"], r["outliers"]), []).append(r)
+        groups.setdefault((r["kind"], r["graph"], r["option"], r["outliers"]), []).append(r)
     table = []
-    for (graph, option, level), rs in sorted(
-        groups.items(), key=lambda kv: (kv[0][0], _order(kv[0][1]), kv[0][2])
-    ):
+    for (kind, graph, option, level), rs in groups.items():
         ate = np.array([r["ate"] for r in rs])
         table.append(
             {
+                "kind": kind,
                 "graph": graph,
                 "option": option,
                 "outliers": level,
@@ -188,17 +188,58 @@ def _summary(cells: Path) -> tuple[list[dict], dict]:
                 "recall": float(np.mean([r["recall"] for r in rs])),
                 "recall_min": float(np.min([r["recall"] for r in rs])),
                 "seconds": float(np.mean([r["seconds"] for r in rs])),
-                "timed_out": timeouts.pop((graph, option, level), 0),
+                "timed_out": timeouts.pop((kind, graph, option, level), 0),
             }
         )
-    for (graph, option, level), count in sorted(timeouts.items()):  # cells that never finished
-        table.append({"graph": graph, "option": option, "outliers": level, "seeds": 0, "timed_out": count})
-    table.sort(key=lambda r: (r["graph"], _order(r["option"]), r["outliers"]))
+    for (kind, graph, option, level), count in timeouts.items():  # cells that never finished
+        row = {"kind": kind, "graph": graph, "option": option, "outliers": level}
+        table.append({**row, "seeds": 0, "timed_out": count})
+    table.sort(key=lambda r: (_kind_order(r["kind"]), r["graph"], _order(r["option"]), r["outliers"]))
     return table, clean
+
+
+def _kind_order(kind: str) -> int:
+    return OUTLIER_KINDS.index(kind) if kind in OUTLIER_KINDS else len(OUTLIER_KINDS)
 
 
 def _order(option: str) -> int:
     return ROBUST_OPTIONS.index(option) if option in ROBUST_OPTIONS else len(ROBUST_OPTIONS)
+
+
+def _pivot_cell(r: dict | None) -> str:
+    """One option at one level in the overview: ATE ratio (or ATE [m] without truth), P, R."""
+    if r is None:
+        return ""
+    if not r["seeds"]:
+        return "timed out"
+    ate = f"{r['ate_mean']:.3f} m" if r["ate_ratio"] is None else f"{r['ate_ratio']:.3f}"
+    late = f" ({r['timed_out']} t/o)" if r["timed_out"] else ""
+    return f"{ate} · {r['precision']:.3f} · {r['recall']:.3f}{late}"
+
+
+def _overview(rows: list[dict], graph: str) -> list[str]:
+    """Options x outlier levels of one graph and kind."""
+    levels = sorted({r["outliers"] for r in rows})
+    cells = {(r["option"], r["outliers"]): r for r in rows}
+    lines = [f"### {graph}", "", "| option | " + " | ".join(f"{lv} outliers" for lv in levels) + " |"]
+    lines.append("|---|" + "---:|" * len(levels))
+    for option in sorted({r["option"] for r in rows}, key=_order):
+        values = " | ".join(_pivot_cell(cells.get((option, lv))) for lv in levels)
+        lines.append(f"| {option} | {values} |")
+    return lines + [""]
+
+
+def _full_row(r: dict) -> str:
+    head = f"| {r['graph']} | {r['option']} | {r['outliers']} | {r['seeds']} |"
+    if not r["seeds"]:
+        return f"{head} timed out ({r['timed_out']} seeds) | | | | |"
+    ratio = "" if r["ate_ratio"] is None else f"{r['ate_ratio']:.3f}"
+    if r["timed_out"]:
+        ratio += f" ({r['timed_out']} seeds timed out)"
+    return (
+        f"{head} {r['ate_mean']:.4f} | {ratio} | {r['precision']:.4f} ({r['precision_min']:.4f}) | "
+        f"{r['recall']:.4f} ({r['recall_min']:.4f}) | {r['seconds']:.2f} |"
+    )
 
 
 def _markdown(table: list[dict], clean: dict, isam: dict | None) -> str:
@@ -217,29 +258,31 @@ def _markdown(table: list[dict], clean: dict, isam: dict | None) -> str:
             f"- {graph}: outlier-free least-squares ATE {c['ate']:.4f} m "
             f"({'vs truth' if c['has_truth'] else 'reference itself'}), {c['seconds']:.2f} s"
         )
-    lines += [
-        "",
-        "| graph | option | outliers | seeds | ATE [m] | ratio | P (min) | R (min) | time [s] |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for r in table:
-        if not r["seeds"]:
-            lines.append(
-                f"| {r['graph']} | {r['option']} | {r['outliers']} | 0 | timed out ({r['timed_out']} seeds) "
-                "| | | | |"
-            )
-            continue
-        ratio = "" if r["ate_ratio"] is None else f"{r['ate_ratio']:.3f}"
-        if r["timed_out"]:
-            ratio += f" ({r['timed_out']} seeds timed out)"
-        lines.append(
-            f"| {r['graph']} | {r['option']} | {r['outliers']} | {r['seeds']} | {r['ate_mean']:.4f} | "
-            f"{ratio} | "
-            f"{r['precision']:.4f} ({r['precision_min']:.4f}) | {r['recall']:.4f} ({r['recall_min']:.4f}) | "
-            f"{r['seconds']:.2f} |"
-        )
+    lines.append("")
+    kinds = sorted({r["kind"] for r in table}, key=_kind_order)
+    for kind in kinds:
+        rows = [r for r in table if r["kind"] == kind]
+        lines += [
+            f"## {kind} outliers: overview",
+            "",
+            "Each cell: ATE ratio (ATE [m] against the clean solve where there is no truth) · "
+            "precision · recall, means over the seeds run (the full table below gives the seed "
+            "counts, minima and times).",
+            "",
+        ]
+        for graph in sorted({r["graph"] for r in rows}):
+            lines += _overview([r for r in rows if r["graph"] == graph], graph)
+    for kind in kinds:
+        lines += [
+            f"## {kind} outliers: every cell",
+            "",
+            "| graph | option | outliers | seeds | ATE [m] | ratio | P (min) | R (min) | time [s] |",
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        ]
+        lines += [_full_row(r) for r in table if r["kind"] == kind]
+        lines.append("")
     if isam:
-        lines += ["", "## iSAM2 on city10000", "", "| quantity | value |", "|---|---|"]
+        lines += ["## iSAM2 on city10000", "", "| quantity | value |", "|---|---|"]
         lines += [f"| {k} | {v} |" for k, v in isam.items()]
     return "\n".join(lines) + "\n"
 
@@ -289,8 +332,10 @@ def _report(out: Path, plot: bool) -> None:
     isam = _read(out / "isam_city10000.json")
     atomic_write_text(out / "bench_robust.md", _markdown(table, clean, isam))
     _write(out / "bench_robust.json", {"table": table, "clean": clean, "isam_city10000": isam})
-    if plot and table:
-        _plot(table, out / "bench_robust.png")
+    for kind in OUTLIER_KINDS if plot else ():
+        rows = [r for r in table if r["kind"] == kind]
+        if rows:  # bench_robust.png for random outliers, bench_robust_<kind>.png for the others
+            _plot(rows, out / ("bench_robust.png" if kind == "random" else f"bench_robust_{kind}.png"))
 
 
 def _isam(data_root: Path, out: Path) -> None:
