@@ -2,7 +2,7 @@
 
 ``switchable``
     "before" is gtsam's C++ ``LevenbergMarquardtOptimizer`` on the adapter's switchable graph
-    (what ``optimize`` ran until the Python-driven loop ``_python_lm``), "after" is
+    (what ``optimize`` ran until the Python-driven loop ``solvers._python_lm``), "after" is
     ``optimize(graph, "switchable")``. With ``--tolerances`` the new path is also run at looser
     LM relative tolerances, to see whether the default 1e-6 runs more iterations than the
     decisions need.
@@ -46,6 +46,7 @@ from scipy.stats import chi2  # noqa: E402
 
 from backend import gtsam_adapter as ga  # noqa: E402
 from backend.graph_datasets import VERTIGO_GRAPHS, load_vertigo  # noqa: E402
+from backend.gtsam_adapter import batch, factors, solvers  # noqa: E402
 from backend.outliers import add_outliers  # noqa: E402
 from backend.pose_graph import OptimizationResult, PoseGraph  # noqa: E402
 
@@ -64,7 +65,7 @@ class Row:
 def _result(graph: PoseGraph, problem, base: str, values, weights, iterations: int, seconds: float):
     """An ``OptimizationResult`` the way ``optimize`` reports one (default settings)."""
     settings = (ga.kernel_width(graph.dim, _P), 1.0, float(chi2.ppf(_P, graph.dim)))
-    return ga._result(graph, problem, base, values, weights, settings, iterations, seconds, base)
+    return batch.make_result(graph, problem, base, values, weights, settings, iterations, seconds, base)
 
 
 def _switchable_rows(graph: PoseGraph, tolerances: bool, before: bool) -> list[Row]:
@@ -76,8 +77,8 @@ def _switchable_rows(graph: PoseGraph, tolerances: bool, before: bool) -> list[R
     if not before:
         return rows
     tick = time.perf_counter()  # as optimize() times it: graph building included
-    problem = ga._build(graph, "switchable", ga.kernel_width(graph.dim, _P))
-    lm = ga._lm_params(100, 1e-6)
+    problem = factors.build(graph, "switchable", ga.kernel_width(graph.dim, _P))
+    lm = solvers.lm_params(100, 1e-6)
     optimizer = gtsam.LevenbergMarquardtOptimizer(problem.solve, problem.initial, lm)
     values = optimizer.optimize()
     before = _result(graph, problem, "switchable", values, None, optimizer.iterations(),
@@ -87,7 +88,7 @@ def _switchable_rows(graph: PoseGraph, tolerances: bool, before: bool) -> list[R
 
 def _gnc_params(problem, robust: str, lm) -> gtsam.GncLMParams:
     params = gtsam.GncLMParams(lm)
-    params.setLossType(ga._GNC_LOSS[robust])
+    params.setLossType(solvers._GNC_LOSS[robust])
     params.setKnownInliers(list(problem.inlier_index))
     params.setRelativeCostTol(ga.GNC_COST_TOL)
     params.setVerbosityGNC(gtsam.GncLMParams.Verbosity.SUMMARY)
@@ -110,12 +111,12 @@ def _gnc_cxx(graph, problem, robust: str, lm, verbose_inner: bool) -> tuple[Opti
     optimizer = gtsam.GncLMOptimizer(problem.solve, problem.initial, _gnc_params(problem, robust, lm))
     optimizer.setInlierCostThresholdsAtProbability(_P)
     tick = time.perf_counter()
-    with ga._captured_stdout() as captured:
+    with solvers._captured_stdout() as captured:
         values = optimizer.optimize()
     seconds = time.perf_counter() - tick
     log = b"".join(captured)
     weights = np.asarray(optimizer.getWeights())[list(problem.solve_loop_index)]
-    result = _result(graph, problem, robust, values, weights, ga._gnc_iterations(log), seconds)
+    result = _result(graph, problem, robust, values, weights, solvers._gnc_iterations(log), seconds)
     return result, _inner_summary(log.decode(errors="replace")) if verbose_inner else ""
 
 
@@ -138,7 +139,7 @@ def _gnc_python(graph, problem, robust: str, lm, warm: bool) -> tuple[Optimizati
                 g.add(g0.at(k))
             else:
                 noise = gtsam.noiseModel.Gaussian.Information(w[pos] * loops[pos].information)
-                g.add(ga._factor(loops[pos], noise))
+                g.add(factors._factor(loops[pos], noise))
         return g
 
     def solve(g, start):
@@ -182,19 +183,19 @@ def _gnc_python(graph, problem, robust: str, lm, warm: bool) -> tuple[Optimizati
 
 
 def _gnc_rows(graph: PoseGraph, robust: str, settings: bool) -> list[Row]:
-    problem = ga._build(graph, robust, ga.kernel_width(graph.dim, _P))
+    problem = factors.build(graph, robust, ga.kernel_width(graph.dim, _P))
     rows = [Row("optimize() (gtsam GNC, defaults)", ga.optimize(graph, robust))]
-    result, inner = _gnc_cxx(graph, problem, robust, ga._lm_params(100, 1e-6), verbose_inner=True)
+    result, inner = _gnc_cxx(graph, problem, robust, solvers.lm_params(100, 1e-6), verbose_inner=True)
     rows.append(Row("  same, inner LM summary captured", result, inner))
     if settings:
         for label, lm in (
-            ("inner LM relative tol 1e-5", ga._lm_params(100, 1e-5)),
-            ("inner LM relative tol 1e-4", ga._lm_params(100, 1e-4)),
-            ("inner LM max 20 iterations", ga._lm_params(20, 1e-6)),
+            ("inner LM relative tol 1e-5", solvers.lm_params(100, 1e-5)),
+            ("inner LM relative tol 1e-4", solvers.lm_params(100, 1e-4)),
+            ("inner LM max 20 iterations", solvers.lm_params(20, 1e-6)),
         ):
             rows.append(Row(label, _gnc_cxx(graph, problem, robust, lm, verbose_inner=False)[0]))
         for warm in (False, True):
-            result, inner = _gnc_python(graph, problem, robust, ga._lm_params(100, 1e-6), warm)
+            result, inner = _gnc_python(graph, problem, robust, solvers.lm_params(100, 1e-6), warm)
             rows.append(Row(f"Python GNC loop, {'warm' if warm else 'cold'} inner starts", result, inner))
     return rows
 

@@ -44,5 +44,6 @@ def test_gtsam_and_rerun_each_have_one_importer():
         for path in (REPO / package).rglob("*.py"):
             for match in pattern.finditer(path.read_text()):
                 importers[match.group(2)].add(path.relative_to(REPO).as_posix())
-    assert importers["gtsam"] <= {"backend/gtsam_adapter.py"}
+    # gtsam only inside the backend/gtsam_adapter/ package
+    assert all(path.startswith("backend/gtsam_adapter/") for path in importers["gtsam"]), importers["gtsam"]
     assert importers["rerun"] <= {"eval/recording.py"}

@@ -11,6 +11,8 @@ import pytest
 from backend import gtsam_adapter
 from backend.g2o import read_g2o
 from backend.gtsam_adapter import ROBUST_OPTIONS, optimize
+from backend.gtsam_adapter.factors import build
+from backend.gtsam_adapter.solvers import lm_params, solve_gnc
 from backend.pose_graph import Constraint, PoseGraph
 from frontend.geometry import relative, se2, se2_exp, se2_to_se3, se3, se3_exp, so3_exp
 from tests.backend.square_world import square_truth
@@ -174,9 +176,9 @@ def test_m_estimators_report_kernel_weights(outliers2d, robust) -> None:
 
 
 def test_known_inlier_odometry_is_never_down_weighted(outliers2d) -> None:
-    problem = gtsam_adapter._build(outliers2d.graph, "gnc", 1.0)
-    lm = gtsam_adapter._lm_params(100, 1e-6)
-    _, _, weights = gtsam_adapter._solve_gnc(problem, "gnc", lm, 0.99)
+    problem = build(outliers2d.graph, "gnc", 1.0)
+    lm = lm_params(100, 1e-6)
+    _, _, weights = solve_gnc(problem, "gnc", lm, 0.99)
     inliers = list(problem.inlier_index)
     assert len(inliers) == N_POSES  # 99 odometry + the anchor prior
     assert np.all(weights[inliers] == 1.0)
@@ -184,7 +186,7 @@ def test_known_inlier_odometry_is_never_down_weighted(outliers2d) -> None:
 
 def test_gnc_thresholds_are_chi_square_costs(outliers2d) -> None:
     # What setInlierCostThresholdsAtProbability sets, measured: 0.5 * chi2.ppf(p, dim) per factor.
-    problem = gtsam_adapter._build(outliers2d.graph, "gnc", 1.0)
+    problem = build(outliers2d.graph, "gnc", 1.0)
     optimizer = gtsam.GncLMOptimizer(problem.solve, problem.initial, gtsam.GncLMParams())
     optimizer.setInlierCostThresholdsAtProbability(0.99)
     np.testing.assert_allclose(optimizer.getInlierCostThresholds(), 0.5 * 11.344866730144373, rtol=1e-9)

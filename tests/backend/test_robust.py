@@ -156,11 +156,11 @@ def test_clean_graph_keeps_every_loop() -> None:
 def _switch_values(Ti: np.ndarray, Tj: np.ndarray, s: float):
     import gtsam
 
-    from backend.gtsam_adapter import _to_gtsam
+    from backend.gtsam_adapter.factors import to_gtsam
 
     values = gtsam.Values()
-    values.insert(0, _to_gtsam(Ti))
-    values.insert(1, _to_gtsam(Tj))
+    values.insert(0, to_gtsam(Ti))
+    values.insert(1, to_gtsam(Tj))
     values.insert(gtsam.symbol("s", 0), np.array([s]))
     return values
 
@@ -182,7 +182,7 @@ def test_switchable_factor_linearises_as_a_scaled_between_factor(pi, pj, z) -> N
     the numerical derivatives (right perturbation) of the whitened error."""
     import gtsam
 
-    from backend.gtsam_adapter import _switchable, _to_gtsam
+    from backend.gtsam_adapter.factors import _switchable, to_gtsam
     from frontend.geometry import se2
 
     Ti, Tj, Z, s = se2(*pi), se2(*pj), se2(*z), 0.7
@@ -192,7 +192,7 @@ def test_switchable_factor_linearises_as_a_scaled_between_factor(pi, pj, z) -> N
     factor = _switchable(c, gtsam.noiseModel.Gaussian.Information(info), key)
     values = _switch_values(Ti, Tj, s)
     A, b = factor.linearize(values).jacobian()
-    between = gtsam.BetweenFactorPose2(0, 1, _to_gtsam(Z), gtsam.noiseModel.Unit.Create(3))
+    between = gtsam.BetweenFactorPose2(0, 1, to_gtsam(Z), gtsam.noiseModel.Unit.Create(3))
     Ab, bb = between.linearize(values).jacobian()
     R = np.linalg.cholesky(info).T  # whitening: R^T R = information
     np.testing.assert_allclose(A[:, :6], R @ (s * Ab), atol=1e-9)
@@ -227,20 +227,20 @@ def test_python_lm_is_gtsams_lm(dim, max_iterations) -> None:
     """``_python_lm`` takes gtsam's steps: same iterations, same values to the last bits."""
     import gtsam
 
-    from backend import gtsam_adapter
+    from backend.gtsam_adapter.batch import _poses
+    from backend.gtsam_adapter.factors import build
+    from backend.gtsam_adapter.solvers import _python_lm, lm_params
 
     s = scenario(dim=dim)
-    problem = gtsam_adapter._build(s.graph, "switchable", 1.0)
-    lm = gtsam_adapter._lm_params(max_iterations, 1e-6)
-    ours, ours_iterations = gtsam_adapter._python_lm(problem.solve, problem.initial, lm)
+    problem = build(s.graph, "switchable", 1.0)
+    lm = lm_params(max_iterations, 1e-6)
+    ours, ours_iterations = _python_lm(problem.solve, problem.initial, lm)
     optimizer = gtsam.LevenbergMarquardtOptimizer(problem.solve, problem.initial, lm)
     theirs = optimizer.optimize()
     assert ours_iterations == optimizer.iterations() > 0
     assert ours_iterations <= max_iterations
     dim_pose = 3 if dim == 2 else 4
-    np.testing.assert_allclose(
-        gtsam_adapter._poses(ours, N, dim_pose), gtsam_adapter._poses(theirs, N, dim_pose), rtol=0, atol=1e-12
-    )
+    np.testing.assert_allclose(_poses(ours, N, dim_pose), _poses(theirs, N, dim_pose), rtol=0, atol=1e-12)
     switches = [(ours.atVector(k)[0], theirs.atVector(k)[0]) for k in problem.switch_keys]
     np.testing.assert_allclose(*np.array(switches).T, rtol=0, atol=1e-12)
     assert problem.solve.error(ours) == pytest.approx(problem.solve.error(theirs), rel=1e-12)
@@ -249,16 +249,17 @@ def test_python_lm_is_gtsams_lm(dim, max_iterations) -> None:
 def test_python_lm_on_a_consistent_graph_stops_as_gtsam_does() -> None:
     import gtsam
 
-    from backend import gtsam_adapter
+    from backend.gtsam_adapter.factors import build
+    from backend.gtsam_adapter.solvers import _python_lm, lm_params
 
     s = scenario(planted=())
     exact = tuple(
         Constraint(c.i, c.j, relative(s.truth[c.i], s.truth[c.j]), c.information, c.kind)
         for c in s.graph.constraints
     )
-    problem = gtsam_adapter._build(PoseGraph(s.truth, exact), "switchable", 1.0)
-    lm = gtsam_adapter._lm_params(100, 1e-6)
-    values, iterations = gtsam_adapter._python_lm(problem.solve, problem.initial, lm)
+    problem = build(PoseGraph(s.truth, exact), "switchable", 1.0)
+    lm = lm_params(100, 1e-6)
+    values, iterations = _python_lm(problem.solve, problem.initial, lm)
     optimizer = gtsam.LevenbergMarquardtOptimizer(problem.solve, problem.initial, lm)
     optimizer.optimize()
     # the error is round-off (~1e-28), the first step changes it by less than 1e-6 of itself
@@ -267,13 +268,14 @@ def test_python_lm_on_a_consistent_graph_stops_as_gtsam_does() -> None:
 
 
 def test_python_lm_refuses_settings_it_does_not_implement() -> None:
-    from backend import gtsam_adapter
+    from backend.gtsam_adapter.factors import build
+    from backend.gtsam_adapter.solvers import _python_lm, lm_params
 
-    problem = gtsam_adapter._build(scenario(planted=()).graph, "switchable", 1.0)
-    lm = gtsam_adapter._lm_params(10, 1e-6)
+    problem = build(scenario(planted=()).graph, "switchable", 1.0)
+    lm = lm_params(10, 1e-6)
     lm.setDiagonalDamping(True)
     with pytest.raises(ValueError, match="default damping"):
-        gtsam_adapter._python_lm(problem.solve, problem.initial, lm)
+        _python_lm(problem.solve, problem.initial, lm)
 
 
 def test_se3_helper_is_consistent() -> None:

@@ -1,0 +1,191 @@
+"""The gtsam side of a pose graph: ``PoseGraph`` constraints as factors, noise models and kernels.
+
+See the ``backend.gtsam_adapter`` docstring for the robust options and the belief.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gtsam
+import networkx as nx
+import numpy as np
+from scipy.stats import chi2
+
+from backend.pose_graph import Constraint, PoseGraph
+from frontend.geometry import se2_params
+
+SWITCH_PRIOR_SIGMA = 1.0
+"""Standard deviation of each switch variable's prior (Suenderhauf & Protzel's Xi = 1)."""
+
+ANCHOR_SIGMA = 1e-6
+"""Standard deviation [m, rad] per tangent component of the prior that anchors node 0."""
+
+MIN_BELIEF = 1e-6
+"""Floor of the belief that scales a loop's information, keeping the noise model invertible."""
+
+
+@dataclass(frozen=True)
+class Problem:
+    """The gtsam side of a pose graph.
+
+    ``solve`` is what the optimiser sees (robust kernels, belief scaling, switches, only the
+    loops kept by PCM); ``reference`` is the plain Gaussian graph of every constraint, used for
+    errors and residuals. ``loop_index`` lists the reference factor index of each loop in
+    ``PoseGraph.loops`` order; ``kept`` the loop positions present in ``solve`` and
+    ``solve_loop_index`` their factor indices there; ``inlier_index`` the solve indices of the
+    odometry and prior factors; ``switch_keys`` the switch variable of each kept loop.
+    """
+
+    solve: gtsam.NonlinearFactorGraph
+    reference: gtsam.NonlinearFactorGraph
+    initial: gtsam.Values
+    loop_index: tuple[int, ...]
+    kept: tuple[int, ...]
+    solve_loop_index: tuple[int, ...]
+    inlier_index: tuple[int, ...]
+    loop_scale: tuple[float, ...]
+    switch_keys: tuple[int, ...]
+
+
+def kernel_width(dim: int, inlier_probability: float = 0.99) -> float:
+    """Default Huber / Cauchy width ``k`` in Mahalanobis units: ``sqrt(chi2.ppf(p, dim))``."""
+    return float(np.sqrt(chi2.ppf(inlier_probability, dim)))
+
+
+def to_gtsam(T: np.ndarray):
+    """gtsam Pose2 / Pose3 from a (3, 3) / (4, 4) matrix."""
+    if T.shape == (3, 3):
+        x, y, theta = se2_params(T)
+        return gtsam.Pose2(float(x), float(y), float(theta))
+    # ClosestTo re-orthonormalises: Rot3 stores the matrix as given.
+    return gtsam.Pose3(gtsam.Rot3.ClosestTo(T[:3, :3]), np.asarray(T[:3, 3], dtype=np.float64))
+
+
+def _check_information(c: Constraint) -> None:
+    info = c.information
+    if not np.allclose(info, info.T, rtol=1e-9, atol=1e-12 * max(1.0, float(np.abs(info).max()))):
+        raise ValueError(f"constraint {c.i}-{c.j} ({c.kind}): information matrix is not symmetric")
+    try:
+        np.linalg.cholesky(info)
+    except np.linalg.LinAlgError:
+        raise ValueError(
+            f"constraint {c.i}-{c.j} ({c.kind}): information matrix is not positive definite"
+        ) from None
+
+
+def _factor(c: Constraint, noise):
+    """Between or prior factor of a constraint with the given noise model."""
+    measured = to_gtsam(c.T_i_j)
+    if c.kind == "prior":
+        cls = gtsam.PriorFactorPose2 if c.dim == 3 else gtsam.PriorFactorPose3
+        return cls(c.i, measured, noise)
+    cls = gtsam.BetweenFactorPose2 if c.dim == 3 else gtsam.BetweenFactorPose3
+    return cls(c.i, c.j, measured, noise)
+
+
+def _check_anchored(graph: PoseGraph, anchors: set[int]) -> None:
+    """Every node must be linked by constraints to an anchored node, else LM is singular."""
+    links = nx.Graph()
+    links.add_nodes_from(range(len(graph)))
+    links.add_edges_from((c.i, c.j) for c in graph.constraints if c.kind != "prior")
+    free = sorted(n for comp in nx.connected_components(links) if not comp & anchors for n in comp)
+    if free:
+        shown = ", ".join(map(str, free[:10])) + (" ..." if len(free) > 10 else "")
+        raise ValueError(f"pose graph nodes not connected to any prior or to node 0: {shown}")
+
+
+def _anchor(graph: PoseGraph) -> list[Constraint]:
+    """The tight prior on node 0 when the graph has none."""
+    if any(c.kind == "prior" for c in graph.constraints):
+        return []
+    info = np.eye(graph.dim) / ANCHOR_SIGMA**2
+    return [Constraint(0, 0, graph.poses[0], info, "prior", "anchor", 1.0)]
+
+
+def _switchable(c: Constraint, noise, switch_key: int):
+    """Loop factor whose error is ``s * Log(Z^-1 T_i^-1 T_j)``, ``s`` the switch at ``switch_key``.
+
+    The between error and its Jacobians come from a unit-noise ``BetweenFactor`` linearised at
+    the current values (so SE(2) and SE(3) share one code path); the Jacobian in ``s`` is the
+    between error itself. ``noise`` (the loop's Gaussian) whitens the product. Solve graphs
+    holding these factors with ``solvers._python_lm``: under gtsam's C++ optimiser every call pays for a
+    copy of the whole ``Values``. A closed-form SE(2) body in Python was measured slower than
+    this one (~15 us against ~9 us per linearisation; a callback doing nothing costs ~4 us).
+    """
+    between = _factor(c, gtsam.noiseModel.Unit.Create(c.dim))
+    d = c.dim
+
+    def error(_, values, jacobians):
+        s = values.atVector(switch_key)[0]
+        if jacobians is None:
+            return s * between.unwhitenedError(values)
+        A, b = between.linearize(values).jacobian()
+        e = -b  # unit noise: b = -error
+        jacobians[0], jacobians[1] = s * A[:, :d], s * A[:, d:]
+        jacobians[2] = e.reshape(d, 1)
+        return s * e
+
+    return gtsam.CustomFactor(noise, [c.i, c.j, switch_key], error)
+
+
+def _loop_noise(c: Constraint, base: str, width: float, phi: float):
+    """Noise model of a loop factor for a kernel option, and its information scale."""
+    scale = max(c.belief, MIN_BELIEF) if base in ("none", "huber", "cauchy") else 1.0
+    noise = gtsam.noiseModel.Gaussian.Information(scale * c.information)
+    if base in ("huber", "cauchy"):
+        noise = gtsam.noiseModel.Robust.Create(m_estimator(base, width), noise)
+    elif base == "dcs":
+        noise = gtsam.noiseModel.Robust.Create(_dcs(phi, c.belief), noise)
+    return noise, scale
+
+
+def _dcs(phi: float, belief: float):
+    return gtsam.noiseModel.mEstimator.DCS.Create(phi * max(belief, MIN_BELIEF))
+
+
+def build(
+    graph: PoseGraph, base: str, width: float, phi: float = 1.0, keep: np.ndarray | None = None
+) -> Problem:
+    """Factor graphs and initial values for a base option; loops with ``keep[l]`` false are left out."""
+    constraints = list(graph.constraints) + _anchor(graph)
+    _check_anchored(graph, {c.i for c in constraints if c.kind == "prior"})
+    solve, reference = gtsam.NonlinearFactorGraph(), gtsam.NonlinearFactorGraph()
+    initial = gtsam.Values()
+    for n, T in enumerate(graph.poses):
+        initial.insert(n, to_gtsam(T))
+    keep = np.ones(len(graph.loops), dtype=bool) if keep is None else keep
+    loop_index, kept, solve_loop_index, inlier_index, loop_scale, switch_keys = [], [], [], [], [], []
+    for k, c in enumerate(constraints):
+        _check_information(c)
+        gaussian = gtsam.noiseModel.Gaussian.Information(c.information)
+        reference.add(_factor(c, gaussian))
+        if c.kind != "loop":
+            inlier_index.append(solve.size())
+            solve.add(_factor(c, gaussian))
+            continue
+        position = len(loop_index)
+        loop_index.append(k)
+        noise, scale = _loop_noise(c, base, width, phi)
+        loop_scale.append(scale)
+        if not keep[position]:
+            continue
+        kept.append(position)
+        solve_loop_index.append(solve.size())
+        if base == "switchable":
+            key = gtsam.symbol("s", position)
+            switch_keys.append(key)
+            initial.insert(key, np.array([c.belief]))
+            solve.add(_switchable(c, gaussian, key))
+            prior = gtsam.noiseModel.Isotropic.Sigma(1, SWITCH_PRIOR_SIGMA)
+            solve.add(gtsam.PriorFactorVector(key, np.array([c.belief]), prior))
+        else:
+            solve.add(_factor(c, noise))
+    lists = (loop_index, kept, solve_loop_index, inlier_index, loop_scale, switch_keys)
+    return Problem(solve, reference, initial, *map(tuple, lists))
+
+
+def m_estimator(robust: str, width: float):
+    if robust == "huber":
+        return gtsam.noiseModel.mEstimator.Huber.Create(width)
+    return gtsam.noiseModel.mEstimator.Cauchy.Create(width)
