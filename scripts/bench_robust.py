@@ -12,7 +12,9 @@ against the outlier-free least-squares solve where a graph has none (intel); the
 outlier-free least-squares ATE; precision and recall of loop acceptance (a correct loop is one
 of the graph's own loops, a wrong one a planted outlier; precision is 1 when nothing is
 accepted); solve time [s]. ``--isam`` adds iSAM2 on city10000: per-step time and the final
-error against the batch solve.
+error against the batch solve. ``--isam-kernels K ...`` solves the chosen graphs, levels and seeds
+incrementally (iSAM2) with each kernel K instead of the batch grid, cached as
+``OUT/cells/isam_<graph>_<kind>_<level>_<seed>_<K>.json``.
 
 Usage::
 
@@ -35,7 +37,12 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from backend.graph_datasets import VERTIGO_GRAPHS, WHEEL_GRAPHS, BenchmarkGraph, load_vertigo, load_wheel  # noqa: E402
-from backend.gtsam_adapter import ROBUST_OPTIONS, optimize, optimize_incremental  # noqa: E402
+from backend.gtsam_adapter import (  # noqa: E402
+    INCREMENTAL_OPTIONS,
+    ROBUST_OPTIONS,
+    optimize,
+    optimize_incremental,
+)
 from backend.outliers import OUTLIER_KINDS, add_outliers  # noqa: E402
 from backend.pcm import pcm_inliers  # noqa: E402
 from eval.metrics import umeyama_alignment  # noqa: E402
@@ -242,7 +249,48 @@ def _full_row(r: dict) -> str:
     )
 
 
-def _markdown(table: list[dict], clean: dict, isam: dict | None) -> str:
+def _isam_cell(bench, truth, level, seed, kernel, kind) -> dict:
+    """One graph solved node by node with iSAM2 and one kernel: ATE, P / R and step times."""
+    graph, is_outlier = add_outliers(bench.graph, level, kind, seed)
+    result, steps = optimize_incremental(graph, kernel)
+    precision, recall = precision_recall(result.loop_accepted, is_outlier)
+    return {
+        "graph": bench.name,
+        "outliers": level,
+        "seed": seed,
+        "kernel": kernel,
+        "kind": kind,
+        "ate": ate_rmse(result.poses, truth),
+        "precision": precision,
+        "recall": recall,
+        "step_median_ms": float(np.median(steps) * 1e3),
+        "step_max_ms": float(np.max(steps) * 1e3),
+        "seconds": float(steps.sum()),
+    }
+
+
+def _isam_kernel_lines(cells: Path) -> list[str]:
+    rows = [json.loads(p.read_text()) for p in sorted(cells.glob("isam_*.json"))]
+    if not rows:
+        return []
+    lines = [
+        "## iSAM2 with each kernel",
+        "",
+        "| graph | kind | outliers | seed | kernel | ATE [m] | P | R | step median [ms] | step max [ms] "
+        "| total [s] |",
+        "|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    rows.sort(key=lambda r: (r["graph"], _kind_order(r["kind"]), r["outliers"], r["seed"], r["kernel"]))
+    lines += [
+        f"| {r['graph']} | {r['kind']} | {r['outliers']} | {r['seed']} | {r['kernel']} | {r['ate']:.4f} | "
+        f"{r['precision']:.4f} | {r['recall']:.4f} | {r['step_median_ms']:.2f} | {r['step_max_ms']:.0f} | "
+        f"{r['seconds']:.1f} |"
+        for r in rows
+    ]
+    return lines + [""]
+
+
+def _markdown(table: list[dict], clean: dict, isam: dict | None, isam_kernels: list[str] = ()) -> str:
     lines = [
         "# Robust back-end benchmark",
         "",
@@ -281,6 +329,7 @@ def _markdown(table: list[dict], clean: dict, isam: dict | None) -> str:
         ]
         lines += [_full_row(r) for r in table if r["kind"] == kind]
         lines.append("")
+    lines += isam_kernels
     if isam:
         lines += ["## iSAM2 on city10000", "", "| quantity | value |", "|---|---|"]
         lines += [f"| {k} | {v} |" for k, v in isam.items()]
@@ -330,7 +379,8 @@ def _plot(table: list[dict], path: Path) -> None:
 def _report(out: Path, plot: bool) -> None:
     table, clean = _summary(out / "cells")
     isam = _read(out / "isam_city10000.json")
-    atomic_write_text(out / "bench_robust.md", _markdown(table, clean, isam))
+    kernels = _isam_kernel_lines(out / "cells")
+    atomic_write_text(out / "bench_robust.md", _markdown(table, clean, isam, kernels))
     _write(out / "bench_robust.json", {"table": table, "clean": clean, "isam_city10000": isam})
     for kind in OUTLIER_KINDS if plot else ():
         rows = [r for r in table if r["kind"] == kind]
@@ -363,6 +413,21 @@ def _isam(data_root: Path, out: Path) -> None:
     )
 
 
+def _isam_kernels(bench: BenchmarkGraph, truth: np.ndarray, args: argparse.Namespace) -> None:
+    """The ``--isam-kernels`` mode for one graph: every level, seed and kernel asked for."""
+    for level in args.levels:
+        for seed in args.seeds if level else args.seeds[:1]:
+            for kernel in args.isam_kernels:
+                path = args.out / "cells" / f"isam_{bench.name}_{args.kind}_{level}_{seed}_{kernel}.json"
+                if not path.exists():
+                    row = _isam_cell(bench, truth, level, seed, kernel, args.kind)
+                    _write(path, row)
+                    print(f"  iSAM2 {level:5d} {seed} {kernel:8s} ATE {row['ate']:9.4f}  "
+                          f"P {row['precision']:.3f}  R {row['recall']:.3f}  {row['seconds']:7.2f} s",
+                          flush=True)  # fmt: skip
+    _report(args.out, plot=False)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run (or resume) the benchmark; see the module docstring."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -374,6 +439,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--options", nargs="+", default=list(ROBUST_OPTIONS), choices=ROBUST_OPTIONS)
     parser.add_argument("--kind", default="random", choices=OUTLIER_KINDS)
     parser.add_argument("--isam", action="store_true", help="also time iSAM2 on city10000")
+    parser.add_argument(
+        "--isam-kernels", nargs="+", default=None, choices=INCREMENTAL_OPTIONS, help="iSAM2 with each kernel"
+    )
     parser.add_argument(
         "--cell-timeout", type=float, default=900.0, help="seconds a cell may run before it is timed out"
     )
@@ -395,6 +463,9 @@ def main(argv: list[str] | None = None) -> int:
             f"{name}: {len(bench.graph)} nodes, {len(bench.graph.loops)} loops, clean ATE {clean['ate']:.4f}",
             flush=True,
         )
+        if args.isam_kernels:
+            _isam_kernels(bench, truth, args)
+            continue
         for level in args.levels:
             for seed in args.seeds if level else args.seeds[:1]:
                 for option in args.options:
