@@ -46,7 +46,7 @@ from backend.gtsam_adapter import (  # noqa: E402
 from backend.outliers import OUTLIER_KINDS, add_outliers  # noqa: E402
 from backend.pcm import pcm_inliers  # noqa: E402
 from eval.metrics import umeyama_alignment  # noqa: E402
-from frontend.atomic import atomic_write_text  # noqa: E402
+from frontend.atomic import atomic_write, atomic_write_text  # noqa: E402
 
 __all__ = ["main", "ate_rmse", "precision_recall"]
 
@@ -94,7 +94,8 @@ def _clean_reference(bench: BenchmarkGraph, cells: Path) -> dict:
     if cached is not None and (cells / f"{bench.name}_clean.npy").exists():
         return cached
     result = optimize(bench.graph, "none")
-    np.save(cells / f"{bench.name}_clean.npy", result.poses)
+    with atomic_write(cells / f"{bench.name}_clean.npy", "wb") as handle:
+        np.save(handle, result.poses)
     truth = bench.truth if bench.truth is not None else result.poses
     info = {
         "ate": ate_rmse(result.poses, truth),
@@ -105,15 +106,18 @@ def _clean_reference(bench: BenchmarkGraph, cells: Path) -> dict:
     return info
 
 
-def _pcm(graph, name: str, level: int, seed: int, cells: Path) -> tuple[np.ndarray, float]:
-    path = cells / f"pcm_{name}_{level}_{seed}.npz"
+def _pcm(graph, name: str, kind: str, level: int, seed: int, cells: Path) -> tuple[np.ndarray, float]:
+    """PCM's kept loops and its time [s], cached per graph, outlier kind, level and seed."""
+    tag = "" if kind == "random" or level == 0 else f"{kind}_"  # random: the name of the first runs
+    path = cells / f"pcm_{name}_{tag}{level}_{seed}.npz"
     if path.exists():
         data = np.load(path)
         return data["keep"], float(data["seconds"])
     tick = time.perf_counter()
     keep = pcm_inliers(graph) if graph.loops else np.zeros(0, dtype=bool)
     seconds = time.perf_counter() - tick
-    np.savez(path, keep=keep, seconds=seconds)
+    with atomic_write(path, "wb") as handle:
+        np.savez(handle, keep=keep, seconds=seconds)
     return keep, seconds
 
 
@@ -121,7 +125,7 @@ def _cell(bench, truth, level, seed, option, kind, cells) -> dict:
     graph, is_outlier = add_outliers(bench.graph, level, kind, seed)
     extra, keep = 0.0, None
     if option.startswith("pcm+"):
-        keep, extra = _pcm(graph, bench.name, level, seed, cells)
+        keep, extra = _pcm(graph, bench.name, kind, level, seed, cells)
     result = optimize(graph, option, pcm_keep=keep)
     precision, recall = precision_recall(result.loop_accepted, is_outlier)
     return {
@@ -165,10 +169,12 @@ def _summary(cells: Path) -> tuple[list[dict], dict]:
     """Rows of the cached cells averaged over seeds per (kind, graph, option, outliers)."""
     every = [json.loads(p.read_text()) for p in sorted(cells.glob("cell_*.json"))]
     timeouts: dict[tuple, int] = {}
+    limits: dict[tuple, float] = {}  # the shortest time limit a cell of the group ran past [s]
     for r in every:
         if r.get("timed_out"):
             key = (r["kind"], r["graph"], r["option"], r["outliers"])
             timeouts[key] = timeouts.get(key, 0) + 1
+            limits[key] = min(limits.get(key, np.inf), r["limit"])
     rows = [r for r in every if not r.get("timed_out")]
     clean = {p.name[: -len("_clean.json")]: json.loads(p.read_text()) for p in cells.glob("*_clean.json")}
     groups: dict[tuple, list[dict]] = {}
@@ -196,11 +202,12 @@ def _summary(cells: Path) -> tuple[list[dict], dict]:
                 "recall_min": float(np.min([r["recall"] for r in rs])),
                 "seconds": float(np.mean([r["seconds"] for r in rs])),
                 "timed_out": timeouts.pop((kind, graph, option, level), 0),
+                "limit": limits.get((kind, graph, option, level)),
             }
         )
     for (kind, graph, option, level), count in timeouts.items():  # cells that never finished
         row = {"kind": kind, "graph": graph, "option": option, "outliers": level}
-        table.append({**row, "seeds": 0, "timed_out": count})
+        table.append({**row, "seeds": 0, "timed_out": count, "limit": limits[(kind, graph, option, level)]})
     table.sort(key=lambda r: (_kind_order(r["kind"]), r["graph"], _order(r["option"]), r["outliers"]))
     return table, clean
 
@@ -218,9 +225,9 @@ def _pivot_cell(r: dict | None) -> str:
     if r is None:
         return ""
     if not r["seeds"]:
-        return "timed out"
+        return f"timed out (> {r['limit']:.0f} s)"
     ate = f"{r['ate_mean']:.3f} m" if r["ate_ratio"] is None else f"{r['ate_ratio']:.3f}"
-    late = f" ({r['timed_out']} t/o)" if r["timed_out"] else ""
+    late = f" ({r['timed_out']} t/o > {r['limit']:.0f} s)" if r["timed_out"] else ""
     return f"{ate} · {r['precision']:.3f} · {r['recall']:.3f}{late}"
 
 
@@ -239,10 +246,10 @@ def _overview(rows: list[dict], graph: str) -> list[str]:
 def _full_row(r: dict) -> str:
     head = f"| {r['graph']} | {r['option']} | {r['outliers']} | {r['seeds']} |"
     if not r["seeds"]:
-        return f"{head} timed out ({r['timed_out']} seeds) | | | | |"
+        return f"{head} timed out ({r['timed_out']} seeds, > {r['limit']:.0f} s) | | | | |"
     ratio = "" if r["ate_ratio"] is None else f"{r['ate_ratio']:.3f}"
     if r["timed_out"]:
-        ratio += f" ({r['timed_out']} seeds timed out)"
+        ratio += f" ({r['timed_out']} seeds timed out, > {r['limit']:.0f} s)"
     return (
         f"{head} {r['ate_mean']:.4f} | {ratio} | {r['precision']:.4f} ({r['precision_min']:.4f}) | "
         f"{r['recall']:.4f} ({r['recall_min']:.4f}) | {r['seconds']:.2f} |"
@@ -473,6 +480,9 @@ def main(argv: list[str] | None = None) -> int:
                     if path.exists():
                         continue
                     tick = time.perf_counter()
+                    if option.startswith("pcm+"):  # PCM once per graph, outliers and seed, outside the limit
+                        graph = add_outliers(bench.graph, level, args.kind, seed)[0]
+                        _pcm(graph, name, args.kind, level, seed, cells)
                     task = (bench, truth, level, seed, option, args.kind, cells)
                     row = _timed_cell(task, args.cell_timeout)
                     if row is None:

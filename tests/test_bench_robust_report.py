@@ -46,7 +46,7 @@ def test_summary_separates_kinds_and_counts_timeouts(tmp_path) -> None:
     assert local["seeds"] == 1 and local["ate_ratio"] == pytest.approx(4.0) and local["timed_out"] == 0
     text = bench._markdown(table, clean, None)
     assert "## random outliers: overview" in text and "## local outliers: every cell" in text
-    assert "| dcs | 1.500 · 0.750 · 1.000 (1 t/o) |" in text
+    assert "| dcs | 1.500 · 0.750 · 1.000 (1 t/o > 60 s) |" in text
     assert "| dcs | 4.000 · 0.250 · 1.000 |" in text
 
 
@@ -57,5 +57,5 @@ def test_a_cell_that_never_finished_is_listed(tmp_path) -> None:
     _cell(cells, "random", 0, ate=0.0, precision=0.0, timed_out=True)
     table, clean = bench._summary(cells)
     row = {"kind": "random", "graph": "ring", "option": "dcs", "outliers": 100}
-    assert table == [{**row, "seeds": 0, "timed_out": 1}]
-    assert "| dcs | timed out |" in bench._markdown(table, clean, None)
+    assert table == [{**row, "seeds": 0, "timed_out": 1, "limit": 60.0}]
+    assert "| dcs | timed out (> 60 s) |" in bench._markdown(table, clean, None)
