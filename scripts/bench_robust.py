@@ -360,7 +360,8 @@ def _plot(table: list[dict], path: Path) -> None:
             style = "--" if option.startswith("pcm+") else "-"
             # ATE ratio to the clean solve; without truth the ATE [m] against the clean solve
             ate = [r["ate_mean"] if r["ate_ratio"] is None else r["ate_ratio"] for r in rs]
-            kw = {"marker": ".", "color": plt.cm.tab20(_order(option) % 20)}
+            base = option.removeprefix("pcm+")  # one colour per base option; pcm+ dashed
+            kw = {"marker": ".", "color": plt.cm.tab10(_order(base) % 10)}
             axes[0, col].plot(x, ate, style, label=option, **kw)
             axes[1, col].plot(x, [r["precision"] for r in rs], style, **kw)
             axes[2, col].plot(x, [r["recall"] for r in rs], style, **kw)
@@ -372,6 +373,7 @@ def _plot(table: list[dict], path: Path) -> None:
             axes[row, col].grid(alpha=0.3)
         if all(r["ate_ratio"] is None for r in rows):  # ATE against the clean solve starts at 0
             axes[0, col].set_yscale("symlog", linthresh=1e-3)
+            axes[0, col].set_ylim(bottom=0.0)
             axes[0, col].set_ylabel("ATE vs clean solve [m]")
         else:
             axes[0, col].set_yscale("log")
