@@ -425,7 +425,7 @@ def _isam(data_root: Path, out: Path) -> None:
 def _isam_kernels(bench: BenchmarkGraph, truth: np.ndarray, args: argparse.Namespace) -> None:
     """The ``--isam-kernels`` mode for one graph: every level, seed and kernel asked for."""
     for level in args.levels:
-        for seed in args.seeds if level else args.seeds[:1]:
+        for seed in args.seeds if level else (0,):
             for kernel in args.isam_kernels:
                 path = args.out / "cells" / f"isam_{bench.name}_{args.kind}_{level}_{seed}_{kernel}.json"
                 if not path.exists():
@@ -476,7 +476,7 @@ def main(argv: list[str] | None = None) -> int:
             _isam_kernels(bench, truth, args)
             continue
         for level in args.levels:
-            for seed in args.seeds if level else args.seeds[:1]:
+            for seed in args.seeds if level else (0,):
                 for option in args.options:
                     path = cells / f"cell_{name}_{args.kind}_{level}_{seed}_{option}.json"
                     if path.exists():
