@@ -32,11 +32,12 @@ __all__ = ["register", "run", "read_candidates", "vertex_ids"]
 
 BATCH_DEFAULT = "gnc"
 INCREMENTAL_DEFAULT = "cauchy"
-"""iSAM2's default kernel (GNC has no incremental form). Measured with seed 0 (``/tmp``-style
-one-off runs of ``optimize_incremental``): on gtsam's City10000 without outliers Cauchy reaches
-ATE 0.041 m (recall 0.9996) where DCS switches 93 % of the correct loops off (ATE 23.1 m: each
-loop's first residual, after the drift since the last loop, is far above Phi = 1); on intel +
-1000 random wrong loops Cauchy gives 0.855 m and DCS 0.006 m (precision 1.0 both). Cauchy
+"""iSAM2's default kernel (GNC has no incremental form). Measured with seed 0 (``python
+scripts/bench_robust.py --out DIR --graphs city10000 --levels 0 --isam-kernels cauchy dcs``; intel
+with ``--levels 1000``): on gtsam's City10000 without outliers Cauchy reaches ATE 0.041 m (recall
+0.9996) where DCS switches 93 % of the correct loops off (ATE 23.1 m: each loop's first residual,
+after the drift since the last loop, is far above Phi = 1); on intel + 1000 random wrong loops
+Cauchy gives 0.855 m and DCS 0.006 m (precision 1.0 both). Cauchy
 degrades, DCS can fail outright, so Cauchy is the default."""
 
 _SWAP = np.array([3, 4, 5, 0, 1, 2])  # g2o (trans, rot) <-> ours (rot, trans), as backend.g2o
