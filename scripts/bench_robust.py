@@ -108,8 +108,7 @@ def _clean_reference(bench: BenchmarkGraph, cells: Path) -> dict:
 
 def _pcm(graph, name: str, kind: str, level: int, seed: int, cells: Path) -> tuple[np.ndarray, float]:
     """PCM's kept loops and its time [s], cached per graph, outlier kind, level and seed."""
-    tag = "" if kind == "random" or level == 0 else f"{kind}_"  # random: the name of the first runs
-    path = cells / f"pcm_{name}_{tag}{level}_{seed}.npz"
+    path = cells / f"pcm_{name}_{kind}_{level}_{seed}.npz"
     if path.exists():
         data = np.load(path)
         return data["keep"], float(data["seconds"])
@@ -121,22 +120,22 @@ def _pcm(graph, name: str, kind: str, level: int, seed: int, cells: Path) -> tup
     return keep, seconds
 
 
+def _scores(bench, truth, level, seed, kind, result, is_outlier) -> dict:
+    """What every cell records of a solve: where it ran, its ATE, precision and recall."""
+    precision, recall = precision_recall(result.loop_accepted, is_outlier)
+    where = {"graph": bench.name, "outliers": level, "seed": seed, "kind": kind}
+    return {**where, "ate": ate_rmse(result.poses, truth), "precision": precision, "recall": recall}
+
+
 def _cell(bench, truth, level, seed, option, kind, cells) -> dict:
     graph, is_outlier = add_outliers(bench.graph, level, kind, seed)
     extra, keep = 0.0, None
     if option.startswith("pcm+"):
         keep, extra = _pcm(graph, bench.name, kind, level, seed, cells)
     result = optimize(graph, option, pcm_keep=keep)
-    precision, recall = precision_recall(result.loop_accepted, is_outlier)
     return {
-        "graph": bench.name,
-        "outliers": level,
-        "seed": seed,
+        **_scores(bench, truth, level, seed, kind, result, is_outlier),
         "option": option,
-        "kind": kind,
-        "ate": ate_rmse(result.poses, truth),
-        "precision": precision,
-        "recall": recall,
         "seconds": result.seconds + extra,
         "iterations": result.iterations,
         "accepted": int(result.loop_accepted.sum()),
@@ -168,13 +167,10 @@ def _timed_cell(args: tuple, timeout: float) -> dict | None:
 def _summary(cells: Path) -> tuple[list[dict], dict]:
     """Rows of the cached cells averaged over seeds per (kind, graph, option, outliers)."""
     every = [json.loads(p.read_text()) for p in sorted(cells.glob("cell_*.json"))]
-    timeouts: dict[tuple, int] = {}
-    limits: dict[tuple, float] = {}  # the shortest time limit a cell of the group ran past [s]
+    late: dict[tuple, list[float]] = {}  # the time limits [s] the cells of a group ran past
     for r in every:
         if r.get("timed_out"):
-            key = (r["kind"], r["graph"], r["option"], r["outliers"])
-            timeouts[key] = timeouts.get(key, 0) + 1
-            limits[key] = min(limits.get(key, np.inf), r["limit"])
+            late.setdefault((r["kind"], r["graph"], r["option"], r["outliers"]), []).append(r["limit"])
     rows = [r for r in every if not r.get("timed_out")]
     clean = {p.name[: -len("_clean.json")]: json.loads(p.read_text()) for p in cells.glob("*_clean.json")}
     groups: dict[tuple, list[dict]] = {}
@@ -183,6 +179,7 @@ def _summary(cells: Path) -> tuple[list[dict], dict]:
     table = []
     for (kind, graph, option, level), rs in groups.items():
         ate = np.array([r["ate"] for r in rs])
+        limits = late.pop((kind, graph, option, level), [])
         table.append(
             {
                 "kind": kind,
@@ -201,13 +198,13 @@ def _summary(cells: Path) -> tuple[list[dict], dict]:
                 "recall": float(np.mean([r["recall"] for r in rs])),
                 "recall_min": float(np.min([r["recall"] for r in rs])),
                 "seconds": float(np.mean([r["seconds"] for r in rs])),
-                "timed_out": timeouts.pop((kind, graph, option, level), 0),
-                "limit": limits.get((kind, graph, option, level)),
+                "timed_out": len(limits),
+                "limit": min(limits, default=None),
             }
         )
-    for (kind, graph, option, level), count in timeouts.items():  # cells that never finished
+    for (kind, graph, option, level), limits in late.items():  # groups no cell of which finished
         row = {"kind": kind, "graph": graph, "option": option, "outliers": level}
-        table.append({**row, "seeds": 0, "timed_out": count, "limit": limits[(kind, graph, option, level)]})
+        table.append({**row, "seeds": 0, "timed_out": len(limits), "limit": min(limits)})
     table.sort(key=lambda r: (_kind_order(r["kind"]), r["graph"], _order(r["option"]), r["outliers"]))
     return table, clean
 
@@ -260,16 +257,9 @@ def _isam_cell(bench, truth, level, seed, kernel, kind) -> dict:
     """One graph solved node by node with iSAM2 and one kernel: ATE, P / R and step times."""
     graph, is_outlier = add_outliers(bench.graph, level, kind, seed)
     result, steps = optimize_incremental(graph, kernel)
-    precision, recall = precision_recall(result.loop_accepted, is_outlier)
     return {
-        "graph": bench.name,
-        "outliers": level,
-        "seed": seed,
+        **_scores(bench, truth, level, seed, kind, result, is_outlier),
         "kernel": kernel,
-        "kind": kind,
-        "ate": ate_rmse(result.poses, truth),
-        "precision": precision,
-        "recall": recall,
         "step_median_ms": float(np.median(steps) * 1e3),
         "step_max_ms": float(np.max(steps) * 1e3),
         "seconds": float(steps.sum()),
@@ -422,18 +412,22 @@ def _isam(data_root: Path, out: Path) -> None:
     )
 
 
+def _level_seeds(levels: list[int], seeds: list[int]) -> list[tuple[int, int]]:
+    """(level, seed) pairs to run: the outlier-free level once, as seed 0 (no outliers, no seed)."""
+    return [(level, seed) for level in levels for seed in (seeds if level else (0,))]
+
+
 def _isam_kernels(bench: BenchmarkGraph, truth: np.ndarray, args: argparse.Namespace) -> None:
     """The ``--isam-kernels`` mode for one graph: every level, seed and kernel asked for."""
-    for level in args.levels:
-        for seed in args.seeds if level else (0,):
-            for kernel in args.isam_kernels:
-                path = args.out / "cells" / f"isam_{bench.name}_{args.kind}_{level}_{seed}_{kernel}.json"
-                if not path.exists():
-                    row = _isam_cell(bench, truth, level, seed, kernel, args.kind)
-                    _write(path, row)
-                    print(f"  iSAM2 {level:5d} {seed} {kernel:8s} ATE {row['ate']:9.4f}  "
-                          f"P {row['precision']:.3f}  R {row['recall']:.3f}  {row['seconds']:7.2f} s",
-                          flush=True)  # fmt: skip
+    for level, seed in _level_seeds(args.levels, args.seeds):
+        for kernel in args.isam_kernels:
+            path = args.out / "cells" / f"isam_{bench.name}_{args.kind}_{level}_{seed}_{kernel}.json"
+            if not path.exists():
+                row = _isam_cell(bench, truth, level, seed, kernel, args.kind)
+                _write(path, row)
+                print(f"  iSAM2 {level:5d} {seed} {kernel:8s} ATE {row['ate']:9.4f}  "
+                      f"P {row['precision']:.3f}  R {row['recall']:.3f}  {row['seconds']:7.2f} s",
+                      flush=True)  # fmt: skip
     _report(args.out, plot=False)
 
 
@@ -475,33 +469,32 @@ def main(argv: list[str] | None = None) -> int:
         if args.isam_kernels:
             _isam_kernels(bench, truth, args)
             continue
-        for level in args.levels:
-            for seed in args.seeds if level else (0,):
-                for option in args.options:
-                    path = cells / f"cell_{name}_{args.kind}_{level}_{seed}_{option}.json"
-                    if path.exists():
-                        continue
-                    tick = time.perf_counter()
-                    if option.startswith("pcm+"):  # PCM once per graph, outliers and seed, outside the limit
-                        graph = add_outliers(bench.graph, level, args.kind, seed)[0]
-                        _pcm(graph, name, args.kind, level, seed, cells)
-                    task = (bench, truth, level, seed, option, args.kind, cells)
-                    row = _timed_cell(task, args.cell_timeout)
-                    if row is None:
-                        row = {"graph": name, "outliers": level, "seed": seed, "option": option,
-                               "kind": args.kind, "timed_out": True, "limit": args.cell_timeout}  # fmt: skip
-                        _write(path, row)
-                        print(f"  {level:5d} {seed} {option:16s} timed out after "
-                              f"{time.perf_counter() - tick:.0f} s", flush=True)  # fmt: skip
-                        _report(args.out, plot=False)
-                        continue
+        for level, seed in _level_seeds(args.levels, args.seeds):
+            for option in args.options:
+                path = cells / f"cell_{name}_{args.kind}_{level}_{seed}_{option}.json"
+                if path.exists():
+                    continue
+                tick = time.perf_counter()
+                if option.startswith("pcm+"):  # PCM once per graph, outliers and seed, outside the limit
+                    graph = add_outliers(bench.graph, level, args.kind, seed)[0]
+                    _pcm(graph, name, args.kind, level, seed, cells)
+                task = (bench, truth, level, seed, option, args.kind, cells)
+                row = _timed_cell(task, args.cell_timeout)
+                if row is None:
+                    row = {"graph": name, "outliers": level, "seed": seed, "option": option,
+                           "kind": args.kind, "timed_out": True, "limit": args.cell_timeout}  # fmt: skip
                     _write(path, row)
-                    print(
-                        f"  {level:5d} {seed} {option:16s} ATE {row['ate']:9.4f}  P {row['precision']:.3f}  "
-                        f"R {row['recall']:.3f}  {row['seconds']:7.2f} s",
-                        flush=True,
-                    )
+                    print(f"  {level:5d} {seed} {option:16s} timed out after "
+                          f"{time.perf_counter() - tick:.0f} s", flush=True)  # fmt: skip
                     _report(args.out, plot=False)
+                    continue
+                _write(path, row)
+                print(
+                    f"  {level:5d} {seed} {option:16s} ATE {row['ate']:9.4f}  P {row['precision']:.3f}  "
+                    f"R {row['recall']:.3f}  {row['seconds']:7.2f} s",
+                    flush=True,
+                )
+                _report(args.out, plot=False)
     _report(args.out, plot=True)
     return 0
 
