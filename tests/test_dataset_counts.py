@@ -54,6 +54,7 @@ CARMEN = {
     "intel": (910, 180, 14541, 500.0),
     "aces": (440, 180, 7814, 323.0),
     "csail": (406, 361, 2394, 380.0),
+    "freiburg-079": (4791, 360, 9725, 422.0),
 }
 
 
@@ -67,6 +68,14 @@ def test_carmen_counts(shared_data: Path, name: str) -> None:
     assert (info["kind"], info["frames"], info["scans"], info["beams"]) == ("carmen", scans, scans, beams)
     assert info["odometry_records"] == odometry
     assert info["path_length"] == pytest.approx(length, rel=0.01)
+
+
+def test_carmen_freiburg_079_odometry_anchors_and_clock(shared_data: Path) -> None:
+    # The README: 9725 ODOM records, 4791 of them anchor copies of the scans' poses; 1061 s.
+    info = describe(shared_data / "carmen" / "freiburg-079-corrected.log.gz")
+    assert info["odometry_anchor_records"] == 4791
+    assert info["stamp_source"] == "timestamp"
+    assert info["duration"] == pytest.approx(1061.0, abs=1.0)
 
 
 def test_carmen_csail_has_no_usable_clock(shared_data: Path) -> None:
