@@ -40,12 +40,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-
-from backend.pose_graph import Constraint, PoseGraph
-from frontend.atomic import atomic_write
-from frontend.errors import DataError
-from frontend.geometry import quat_to_rotation, rotation_to_quat, se2, se2_params, se3
-from frontend.textfile import parse_index, parse_numbers, read_lines
+from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.frontend.atomic import atomic_write
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import quat_to_rotation, rotation_to_quat, se2, se2_params, se3
+from loopgraph.frontend.textfile import parse_index, parse_numbers, read_lines
 
 __all__ = ["write_g2o", "read_g2o", "SKIPPED_TAGS"]
 

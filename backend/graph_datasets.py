@@ -24,13 +24,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from backend.g2o import read_g2o
-from backend.pcm import odometry_chain
-from backend.pose_graph import Constraint, PoseGraph
-from frontend.errors import DataError
-from frontend.geometry import se2, se3
-from frontend.textfile import parse_index, parse_numbers, read_lines
+from loopgraph.backend.g2o import read_g2o
+from loopgraph.backend.pcm import odometry_chain
+from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import se2, se3
+from loopgraph.frontend.textfile import parse_index, parse_numbers, read_lines
 
 __all__ = [
     "VERTIGO_GRAPHS",

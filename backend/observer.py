@@ -9,9 +9,8 @@ from __future__ import annotations
 from typing import Any, Protocol
 
 import numpy as np
-
-from backend.pose_graph import OptimizationResult, PoseGraph
-from frontend.types import Frame, LoopDetection, Sequence
+from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
+from loopgraph.frontend.types import Frame, LoopDetection, Sequence
 
 __all__ = ["PipelineObserver", "NullObserver"]
 

@@ -24,9 +24,8 @@ the same confidence as a correct loop. Source ``"outlier"``, belief 1.
 from __future__ import annotations
 
 import numpy as np
-
-from backend.pose_graph import Constraint, PoseGraph
-from frontend.geometry import quat_to_rotation, se2, se3
+from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.frontend.geometry import quat_to_rotation, se2, se3
 
 __all__ = ["OUTLIER_KINDS", "add_outliers"]
 

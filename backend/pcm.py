@@ -29,10 +29,9 @@ from __future__ import annotations
 
 import networkx as nx
 import numpy as np
+from loopgraph.backend.pose_graph import PoseGraph
+from loopgraph.frontend.geometry import inverse, se2_log, se3_log
 from scipy.stats import chi2
-
-from backend.pose_graph import PoseGraph
-from frontend.geometry import inverse, se2_log, se3_log
 
 __all__ = ["EXACT_LIMIT", "odometry_chain", "pairwise_consistency", "maximum_clique", "pcm_inliers"]
 

@@ -13,14 +13,13 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from backend.gtsam_adapter import ROBUST_OPTIONS, optimize
-from backend.observer import PipelineObserver
-from backend.pose_graph import OptimizationResult, PoseGraph, build_pose_graph
-from backend.topology import TopologicalMap, build_topology
-from frontend.errors import DataError
-from frontend.methods.base import LoopClosureMethod
-from frontend.types import LoopDetection, LoopHypothesis, Sequence
+from loopgraph.backend.gtsam_adapter import ROBUST_OPTIONS, optimize
+from loopgraph.backend.observer import PipelineObserver
+from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph, build_pose_graph
+from loopgraph.backend.topology import TopologicalMap, build_topology
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.methods.base import LoopClosureMethod
+from loopgraph.frontend.types import LoopDetection, LoopHypothesis, Sequence
 
 __all__ = ["BackendConfig", "PipelineResult", "run_pipeline"]
 

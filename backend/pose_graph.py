@@ -10,9 +10,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from frontend.geometry import relative
-from frontend.types import LoopHypothesis
+from loopgraph.frontend.geometry import relative
+from loopgraph.frontend.types import LoopHypothesis
 
 __all__ = [
     "CONSTRAINT_KINDS",

@@ -33,10 +33,9 @@ from pathlib import Path
 
 import networkx as nx
 import numpy as np
-
-from frontend.atomic import atomic_write
-from frontend.errors import DataError
-from frontend.geometry import se2_params, se3_to_se2
+from loopgraph.frontend.atomic import atomic_write
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import se2_params, se3_to_se2
 
 __all__ = ["TopologicalMap", "build_topology", "write_graphml", "read_graphml", "planar_poses"]
 

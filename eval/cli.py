@@ -12,8 +12,8 @@ import importlib
 import logging
 import sys
 
-from eval.commands import command_names
-from frontend.errors import DataError
+from loopgraph.eval.commands import command_names
+from loopgraph.frontend.errors import DataError
 
 __all__ = ["main", "build_parser"]
 
@@ -24,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages, show tracebacks")
     subparsers = parser.add_subparsers(dest="command", required=True)
     for name in command_names():
-        importlib.import_module(f"eval.commands.{name}").register(subparsers)
+        importlib.import_module(f"loopgraph.eval.commands.{name}").register(subparsers)
     return parser
 
 

@@ -19,7 +19,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from frontend.errors import DataError
+from loopgraph.frontend.errors import DataError
 
 __all__ = ["CONFIG_TABLES", "load_config", "dumps_toml", "as_plain"]
 

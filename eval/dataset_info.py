@@ -31,10 +31,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from frontend.datasets.inspect import describe as describe_frontend
-from frontend.datasets.inspect import detect_kind, path_length
-from frontend.errors import DataError
+from loopgraph.frontend.datasets.inspect import describe as describe_frontend
+from loopgraph.frontend.datasets.inspect import detect_kind, path_length
+from loopgraph.frontend.errors import DataError
 
 __all__ = ["G2O_TAGS", "describe", "detect_any_kind", "read_vertigo_edges"]
 
@@ -157,7 +156,7 @@ def read_vertigo_edges(path: str | Path) -> int:
 
 def _vertigo_truth(path: Path) -> dict[str, Any]:
     """Counts of the Vertigo ground-truth files beside the graph ``path`` (empty when none)."""
-    from backend.graph_datasets import read_xytheta
+    from loopgraph.backend.graph_datasets import read_xytheta
 
     candidates = (
         (path.with_name(f"{path.stem}_nodes_groundTruth.dat"),
@@ -178,7 +177,7 @@ def _vertigo_truth(path: Path) -> dict[str, Any]:
 
 
 def _describe_g2o(path: Path) -> dict[str, Any]:
-    from backend.g2o import read_g2o
+    from loopgraph.backend.g2o import read_g2o
 
     graph = read_g2o(path)
     kinds = [c.kind for c in graph.constraints]
@@ -216,7 +215,7 @@ def _data_line_count(path: Path) -> int:
 
 
 def _describe_tum(path: Path) -> dict[str, Any]:
-    from eval.trajectory_io import read_tum
+    from loopgraph.eval.trajectory_io import read_tum
 
     trajectory = read_tum(path, duplicates="last")  # the later of two equal stamps wins, as evo
     out = _trajectory_info("tum", path, trajectory.stamps, trajectory.positions)
@@ -227,14 +226,14 @@ def _describe_tum(path: Path) -> dict[str, Any]:
 
 
 def _describe_kitti(path: Path) -> dict[str, Any]:
-    from eval.trajectory_io import read_kitti
+    from loopgraph.eval.trajectory_io import read_kitti
 
     trajectory = read_kitti(path)
     return _trajectory_info("kitti", path, None, trajectory.positions)
 
 
 def _describe_euroc(path: Path) -> dict[str, Any]:
-    from eval.trajectory_io import read_euroc_csv
+    from loopgraph.eval.trajectory_io import read_euroc_csv
 
     trajectory = read_euroc_csv(path)
     return _trajectory_info("euroc", path, trajectory.stamps, trajectory.positions)

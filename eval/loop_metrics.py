@@ -24,11 +24,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from eval.metrics import check_frame_pairs
-from frontend.errors import DataError
-from frontend.textfile import read_lines
-from frontend.types import LoopDetection
+from loopgraph.eval.metrics import check_frame_pairs
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.textfile import read_lines
+from loopgraph.frontend.types import LoopDetection
 
 __all__ = [
     "loop_precision_recall",

@@ -18,10 +18,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from loopgraph.frontend.geometry import se3
+from loopgraph.frontend.types import Trajectory
 from scipy.spatial.transform import Rotation
-
-from frontend.geometry import se3
-from frontend.types import Trajectory
 
 __all__ = [
     "check_frame_pairs",

@@ -13,16 +13,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from backend.g2o import write_g2o
-from backend.pipeline import PipelineResult
-from backend.topology import write_graphml
-from eval.config_io import dumps_toml
-from eval.loop_metrics import loop_precision_recall
-from eval.metrics import ate
-from eval.trajectory_io import trajectory_from_se2, write_tum
-from frontend.atomic import atomic_write, atomic_write_text
-from frontend.types import Sequence
+from loopgraph.backend.g2o import write_g2o
+from loopgraph.backend.pipeline import PipelineResult
+from loopgraph.backend.topology import write_graphml
+from loopgraph.eval.config_io import dumps_toml
+from loopgraph.eval.loop_metrics import loop_precision_recall
+from loopgraph.eval.metrics import ate
+from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
+from loopgraph.frontend.atomic import atomic_write, atomic_write_text
+from loopgraph.frontend.types import Sequence
 
 __all__ = ["OUTPUT_FILES", "run_metrics", "write_loops_csv", "write_outputs"]
 

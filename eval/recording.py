@@ -50,11 +50,10 @@ import numpy as np
 import pyarrow.compute as pc
 import rerun as rr
 import rerun.blueprint as rrb
+from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.types import Frame, LoopDetection, Sequence
 from rerun.chunk import RrdReader
-
-from backend.pose_graph import OptimizationResult, PoseGraph
-from frontend.errors import DataError
-from frontend.types import Frame, LoopDetection, Sequence
 
 __all__ = [
     "TIMELINE_FRAME",

@@ -26,13 +26,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from eval import metrics
-from eval.loop_metrics import pr_from_labels
-from eval.trajectory_io import read_tum
-from frontend.atomic import atomic_write_text
-from frontend.errors import DataError
-from frontend.types import Trajectory
+from loopgraph.eval import metrics
+from loopgraph.eval.loop_metrics import pr_from_labels
+from loopgraph.eval.trajectory_io import read_tum
+from loopgraph.frontend.atomic import atomic_write_text
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.types import Trajectory
 
 __all__ = [
     "LEAVE_ONE_OUT_MAX",
@@ -149,8 +148,8 @@ def leave_one_out(run: RunData, limit: int = LEAVE_ONE_OUT_MAX) -> list[dict]:
         (``ate_with - ate_without``), for at most ``limit`` loops of largest weight; empty
         without a reference, a ``graph.g2o`` or accepted loops.
     """
-    from backend.g2o import read_g2o
-    from backend.gtsam_adapter import optimize
+    from loopgraph.backend.g2o import read_g2o
+    from loopgraph.backend.gtsam_adapter import optimize
 
     graph_path = run.folder / "graph.g2o"
     accepted = np.nonzero(run.loops["accepted"])[0]
@@ -200,7 +199,7 @@ def leave_one_out(run: RunData, limit: int = LEAVE_ONE_OUT_MAX) -> list[dict]:
 def _lift(poses: np.ndarray) -> np.ndarray:
     if poses.shape[1:] == (4, 4):
         return poses
-    from frontend.geometry import se2_to_se3
+    from loopgraph.frontend.geometry import se2_to_se3
 
     return se2_to_se3(poses)
 
@@ -221,7 +220,7 @@ class RunReport:
 
 def analyse_run(run: RunData, out_dir: Path, loo_limit: int = LEAVE_ONE_OUT_MAX) -> RunReport:
     """Compute a run's figures and draw its PNGs into ``out_dir`` (named ``<run>_<figure>.png``)."""
-    from eval import plots
+    from loopgraph.eval import plots
 
     accepted = np.stack([run.loops["query"], run.loops["match"]], 1)[run.loops["accepted"]]
     rejected = np.stack([run.loops["query"], run.loops["match"]], 1)[~run.loops["accepted"]]

@@ -21,12 +21,11 @@ import math
 from pathlib import Path
 
 import numpy as np
-
-from frontend.atomic import atomic_write
-from frontend.errors import DataError
-from frontend.geometry import quat_to_rotation, rotation_to_quat, se2_to_se3, se3
-from frontend.textfile import read_lines
-from frontend.types import Trajectory
+from loopgraph.frontend.atomic import atomic_write
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import quat_to_rotation, rotation_to_quat, se2_to_se3, se3
+from loopgraph.frontend.textfile import read_lines
+from loopgraph.frontend.types import Trajectory
 
 __all__ = [
     "TUM_HEADER",

@@ -18,10 +18,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.types import LaserScan
 from scipy.spatial import cKDTree
-
-from frontend.geometry import se2
-from frontend.types import LaserScan
 
 __all__ = ["IcpResult", "icp_2d", "icp_2d_multistart", "line_normals", "scan_points"]
 

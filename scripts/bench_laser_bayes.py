@@ -31,14 +31,15 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import numpy as np  # noqa: E402
+from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
 
-DATA = Path(os.environ.get("LOOPGRAPH_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data"))
+DATA = data_root()
 
 
 def bench_log(name: str) -> dict:
     """Per-scan and PCA rebuild times of one full run on a CARMEN log."""
-    from frontend.datasets.carmen_sequence import carmen_sequence
-    from frontend.methods import make_method
+    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence
+    from loopgraph.frontend.methods import make_method
 
     sequence = carmen_sequence(
         DATA / "carmen" / f"{name}-corrected.log.gz", odometry="reference+noise", seed=0
@@ -67,7 +68,7 @@ def bench_log(name: str) -> dict:
 
 def bench_pca(frames: int = 2000, beams: int = 361, dimension: int = 40) -> dict:
     """Map space for ``frames`` random scans: incremental accumulate + rebuild vs batch SVD."""
-    from frontend.laser.pca_space import ScanScatter, project
+    from loopgraph.frontend.laser.pca_space import ScanScatter, project
 
     rng = np.random.default_rng(0)
     scans = 5 + rng.random((frames, beams)) * 20

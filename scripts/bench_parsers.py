@@ -26,7 +26,6 @@ import argparse
 import gzip
 import io
 import json
-import os
 import sys
 import tempfile
 import time
@@ -34,16 +33,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-
-REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from backend.g2o import read_g2o  # noqa: E402
-from eval.trajectory_io import read_kitti, read_tum  # noqa: E402
-from frontend.datasets.carmen import parse_carmen_text, read_carmen  # noqa: E402
-from frontend.datasets.images import list_images, read_image_folder  # noqa: E402
-from frontend.datasets.loop_truth import read_loop_matrix  # noqa: E402
+from loopgraph.backend.g2o import read_g2o
+from loopgraph.eval.trajectory_io import read_kitti, read_tum
+from loopgraph.frontend.datasets.carmen import parse_carmen_text, read_carmen
+from loopgraph.frontend.datasets.data_root import data_root
+from loopgraph.frontend.datasets.images import list_images, read_image_folder
+from loopgraph.frontend.datasets.loop_truth import read_loop_matrix
 
 __all__ = [
     "bench_carmen",
@@ -52,15 +47,9 @@ __all__ = [
     "bench_mat",
     "bench_trajectory",
     "best_time",
-    "data_root",
     "gtsam_3d_graphs",
     "main",
 ]
-
-
-def data_root() -> Path:
-    """``$LOOPGRAPH_DATA`` if set, else ``../shared/data`` beside the repository."""
-    return Path(os.environ.get("LOOPGRAPH_DATA", REPO.parent / "shared" / "data"))
 
 
 def best_time(function: Callable[[], object], repeat: int) -> float:
@@ -243,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("bench_parsers.json"))
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args(argv)
-    root = args.data or data_root()
+    root = data_root(args.data)
     if not root.is_dir():
         print(f"data root {root} not found (set LOOPGRAPH_DATA or pass --data)", file=sys.stderr)
         return 2

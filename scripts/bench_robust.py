@@ -26,27 +26,28 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-
-REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from backend.graph_datasets import VERTIGO_GRAPHS, WHEEL_GRAPHS, BenchmarkGraph, load_vertigo, load_wheel  # noqa: E402
-from backend.gtsam_adapter import (  # noqa: E402
+from loopgraph.backend.graph_datasets import (
+    VERTIGO_GRAPHS,
+    WHEEL_GRAPHS,
+    BenchmarkGraph,
+    load_vertigo,
+    load_wheel,
+)
+from loopgraph.backend.gtsam_adapter import (
     INCREMENTAL_OPTIONS,
     ROBUST_OPTIONS,
     optimize,
     optimize_incremental,
 )
-from backend.outliers import OUTLIER_KINDS, add_outliers  # noqa: E402
-from backend.pcm import pcm_inliers  # noqa: E402
-from eval.metrics import umeyama_alignment  # noqa: E402
-from frontend.atomic import atomic_write, atomic_write_text  # noqa: E402
+from loopgraph.backend.outliers import OUTLIER_KINDS, add_outliers
+from loopgraph.backend.pcm import pcm_inliers
+from loopgraph.eval.metrics import umeyama_alignment
+from loopgraph.frontend.atomic import atomic_write, atomic_write_text
+from loopgraph.frontend.datasets.data_root import data_root
 
 __all__ = ["main", "ate_rmse", "precision_recall"]
 
@@ -435,7 +436,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run (or resume) the benchmark; see the module docstring."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("bench_out"))
-    parser.add_argument("--data-root", type=Path, default=REPO.parent / "shared" / "data")
+    parser.add_argument("--data-root", type=Path, default=None, help="data root (default $LOOPGRAPH_DATA)")
     parser.add_argument("--graphs", nargs="+", default=list(GRAPHS), choices=GRAPHS)
     parser.add_argument("--levels", nargs="+", type=int, default=list(LEVELS))
     parser.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS))
@@ -450,6 +451,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--report", action="store_true", help="only rewrite the summary and plot")
     args = parser.parse_args(argv)
+    args.data_root = data_root(args.data_root)
     cells = args.out / "cells"
     cells.mkdir(parents=True, exist_ok=True)
     if args.report:

@@ -42,13 +42,13 @@ for _path in (REPO, REPO / "scripts"):
 
 import gtsam  # noqa: E402
 from bench_robust import ate_rmse  # noqa: E402
+from loopgraph.backend import gtsam_adapter as ga  # noqa: E402
+from loopgraph.backend.graph_datasets import VERTIGO_GRAPHS, load_vertigo  # noqa: E402
+from loopgraph.backend.gtsam_adapter import batch, factors, solvers  # noqa: E402
+from loopgraph.backend.outliers import add_outliers  # noqa: E402
+from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph  # noqa: E402
+from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
 from scipy.stats import chi2  # noqa: E402
-
-from backend import gtsam_adapter as ga  # noqa: E402
-from backend.graph_datasets import VERTIGO_GRAPHS, load_vertigo  # noqa: E402
-from backend.gtsam_adapter import batch, factors, solvers  # noqa: E402
-from backend.outliers import add_outliers  # noqa: E402
-from backend.pose_graph import OptimizationResult, PoseGraph  # noqa: E402
 
 __all__ = ["main"]
 
@@ -221,7 +221,7 @@ def _print(rows: list[Row], truth: np.ndarray, is_outlier: np.ndarray) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run one (graph, outliers, option) block; see the module docstring."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data-root", type=Path, default=REPO.parent / "shared" / "data")
+    parser.add_argument("--data-root", type=Path, default=None, help="data root (default $LOOPGRAPH_DATA)")
     parser.add_argument("--graph", default="intel", choices=tuple(VERTIGO_GRAPHS))
     parser.add_argument("--outliers", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
@@ -230,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-before", action="store_true", help="switchable: skip the slow old path")
     parser.add_argument("--gnc-settings", action="store_true", help="gnc: also candidate settings")
     args = parser.parse_args(argv)
-    bench = load_vertigo(args.graph, args.data_root / "posegraphs")
+    bench = load_vertigo(args.graph, data_root(args.data_root) / "posegraphs")
     graph, is_outlier = add_outliers(bench.graph, args.outliers, "random", args.seed)
     truth = bench.truth if bench.truth is not None else ga.optimize(bench.graph, "none").poses
     print(f"{args.graph} + {args.outliers} outliers (seed {args.seed}): {len(graph)} poses, "

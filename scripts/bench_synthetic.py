@@ -17,8 +17,8 @@ import platform
 import time
 from pathlib import Path
 
-from frontend.atomic import atomic_write_text
-from frontend.datasets import synthetic
+from loopgraph.frontend.atomic import atomic_write_text
+from loopgraph.frontend.datasets import synthetic
 
 __all__ = ["main", "run_benchmark"]
 

@@ -18,14 +18,15 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from loopgraph.frontend.datasets.data_root import data_root
 
-DATA = Path(os.environ.get("LOOPGRAPH_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data"))
+DATA = data_root()
+
 LOGS = ("intel", "aces", "csail")
 LAMBDAS = (5, 20, 40, 80, 150)
 
@@ -33,11 +34,11 @@ LAMBDAS = (5, 20, 40, 80, 150)
 def run_case(case: dict) -> dict:
     """One pipeline run; returns the case with its metrics."""
     logging.disable(logging.WARNING)
-    from backend.pipeline import BackendConfig, run_pipeline
-    from eval.outputs import run_metrics
-    from frontend.datasets import load_sequence
-    from frontend.geometry import relative, se2_params
-    from frontend.methods import make_method
+    from loopgraph.backend.pipeline import BackendConfig, run_pipeline
+    from loopgraph.eval.outputs import run_metrics
+    from loopgraph.frontend.datasets import load_sequence
+    from loopgraph.frontend.geometry import relative, se2_params
+    from loopgraph.frontend.methods import make_method
 
     if case["log"] == "synthetic":
         sequence, _ = load_sequence("synthetic", {"seed": case["seed"]})

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
-from eval.loop_metrics import evaluate_loops, ibow_lcd_scores, read_ibow_lcd
-from frontend.datasets.loop_truth import read_loop_matrix
+from loopgraph.eval.loop_metrics import evaluate_loops, ibow_lcd_scores, read_ibow_lcd
+from loopgraph.frontend.datasets.data_root import data_root
+from loopgraph.frontend.datasets.loop_truth import read_loop_matrix
 
-REPO = Path(__file__).resolve().parents[1]
 MIN_CONSECUTIVE = 5
 MIN_INLIERS = 85
 
@@ -50,12 +49,12 @@ def reference_rows(data: Path, tolerances: list[int]) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--data", type=Path, default=Path(os.environ.get("LOOPGRAPH_DATA", REPO.parent / "shared" / "data"))
+        "--data", type=Path, default=None
     )
     parser.add_argument("--tolerance", type=int, nargs="+", default=[0, 1, 2, 5, 10])
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    rows = reference_rows(args.data, args.tolerance)
+    rows = reference_rows(data_root(args.data), args.tolerance)
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0

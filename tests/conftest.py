@@ -6,13 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def data_root() -> Path:
-    """``LOOPGRAPH_DATA`` if set, else ``../shared/data`` beside the checkout."""
-    return Path(os.environ.get("LOOPGRAPH_DATA", REPO.parent / "shared" / "data"))
+from loopgraph.frontend.datasets.data_root import data_root
 
 
 @pytest.fixture(scope="session")

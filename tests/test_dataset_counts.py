@@ -10,15 +10,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from backend.g2o import read_g2o
-from backend.graph_datasets import read_xytheta
-from eval.dataset_info import describe, read_vertigo_edges
-from eval.trajectory_io import read_kitti, read_tum
-from frontend.datasets.carmen import read_carmen
-from frontend.datasets.images import read_lip6_outdoor
-from frontend.datasets.loop_truth import read_loop_matrix
-from frontend.errors import DataError
+from loopgraph.backend.g2o import read_g2o
+from loopgraph.backend.graph_datasets import read_xytheta
+from loopgraph.eval.dataset_info import describe, read_vertigo_edges
+from loopgraph.eval.trajectory_io import read_kitti, read_tum
+from loopgraph.frontend.datasets.carmen import read_carmen
+from loopgraph.frontend.datasets.images import read_lip6_outdoor
+from loopgraph.frontend.datasets.loop_truth import read_loop_matrix
+from loopgraph.frontend.errors import DataError
 
 
 def test_lip6_outdoor_angeli(shared_data: Path) -> None:

@@ -7,10 +7,9 @@ import os
 
 import numpy as np
 import pytest
-
-from eval.cli import main
-from eval.outputs import OUTPUT_FILES
-from eval.recording import read_recording_summary
+from loopgraph.eval.cli import main
+from loopgraph.eval.outputs import OUTPUT_FILES
+from loopgraph.eval.recording import read_recording_summary
 
 
 @pytest.fixture(scope="module")
@@ -79,8 +78,8 @@ def test_written_config_reproduces_the_run(demo, tmp_path):
 
 @pytest.mark.parametrize("case", ["missing", "corrupt", "empty"])
 def test_bad_dataset_is_one_line_and_leaves_no_output(case, tmp_path, capsys):
-    from frontend.datasets.folder import write_dataset
-    from frontend.datasets.synthetic import SyntheticConfig, generate
+    from loopgraph.frontend.datasets.folder import write_dataset
+    from loopgraph.frontend.datasets.synthetic import SyntheticConfig, generate
 
     dataset = tmp_path / "data"
     if case != "missing":

@@ -24,18 +24,17 @@ import scipy.io
 import scipy.sparse
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from backend.g2o import read_g2o
-from backend.graph_datasets import read_xytheta
-from eval.dataset_info import describe, read_vertigo_edges
-from eval.trajectory_io import read_euroc_csv, read_kitti, read_tum
-from frontend.datasets.carmen import parse_carmen_text, read_carmen
-from frontend.datasets.folder import read_dataset, write_dataset
-from frontend.datasets.images import decode_image, read_image_csv
-from frontend.datasets.loop_truth import read_loop_matrix, read_loop_pairs
-from frontend.errors import DataError
-from frontend.geometry import se2
-from frontend.types import Frame, LaserScan, Sequence
+from loopgraph.backend.g2o import read_g2o
+from loopgraph.backend.graph_datasets import read_xytheta
+from loopgraph.eval.dataset_info import describe, read_vertigo_edges
+from loopgraph.eval.trajectory_io import read_euroc_csv, read_kitti, read_tum
+from loopgraph.frontend.datasets.carmen import parse_carmen_text, read_carmen
+from loopgraph.frontend.datasets.folder import read_dataset, write_dataset
+from loopgraph.frontend.datasets.images import decode_image, read_image_csv
+from loopgraph.frontend.datasets.loop_truth import read_loop_matrix, read_loop_pairs
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.types import Frame, LaserScan, Sequence
 
 FUZZ = settings(
     derandomize=True,

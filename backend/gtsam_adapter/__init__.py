@@ -119,10 +119,10 @@ Modules
     ``optimize_incremental`` (iSAM2).
 """
 
-from backend.gtsam_adapter.batch import BASE_OPTIONS, ROBUST_OPTIONS, optimize
-from backend.gtsam_adapter.factors import ANCHOR_SIGMA, MIN_BELIEF, SWITCH_PRIOR_SIGMA, kernel_width
-from backend.gtsam_adapter.incremental import INCREMENTAL_OPTIONS, optimize_incremental
-from backend.gtsam_adapter.solvers import GNC_COST_TOL
+from loopgraph.backend.gtsam_adapter.batch import BASE_OPTIONS, ROBUST_OPTIONS, optimize
+from loopgraph.backend.gtsam_adapter.factors import ANCHOR_SIGMA, MIN_BELIEF, SWITCH_PRIOR_SIGMA, kernel_width
+from loopgraph.backend.gtsam_adapter.incremental import INCREMENTAL_OPTIONS, optimize_incremental
+from loopgraph.backend.gtsam_adapter.solvers import GNC_COST_TOL
 
 __all__ = [
     "ROBUST_OPTIONS",

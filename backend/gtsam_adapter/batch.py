@@ -9,11 +9,10 @@ import time
 
 import gtsam
 import numpy as np
+from loopgraph.backend.gtsam_adapter.factors import MIN_BELIEF, Problem, build, kernel_width, m_estimator
+from loopgraph.backend.gtsam_adapter.solvers import lm_params, solve_gnc, solve_lm
+from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from scipy.stats import chi2
-
-from backend.gtsam_adapter.factors import MIN_BELIEF, Problem, build, kernel_width, m_estimator
-from backend.gtsam_adapter.solvers import lm_params, solve_gnc, solve_lm
-from backend.pose_graph import OptimizationResult, PoseGraph
 
 BASE_OPTIONS = ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
 ROBUST_OPTIONS = BASE_OPTIONS + tuple(f"pcm+{name}" for name in BASE_OPTIONS)
@@ -127,7 +126,7 @@ def optimize(
     if use_pcm and pcm_keep is not None:
         keep = np.asarray(pcm_keep, dtype=bool).reshape(n_loops)
     elif use_pcm and n_loops:
-        from backend.pcm import pcm_inliers
+        from loopgraph.backend.pcm import pcm_inliers
 
         keep = pcm_inliers(graph, pcm_probability)
     problem = build(graph, base, width, dcs_phi, keep)

@@ -10,10 +10,9 @@ from dataclasses import dataclass
 import gtsam
 import networkx as nx
 import numpy as np
+from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.frontend.geometry import se2_params
 from scipy.stats import chi2
-
-from backend.pose_graph import Constraint, PoseGraph
-from frontend.geometry import se2_params
 
 SWITCH_PRIOR_SIGMA = 1.0
 """Standard deviation of each switch variable's prior (Suenderhauf & Protzel's Xi = 1)."""

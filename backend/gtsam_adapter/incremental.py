@@ -9,12 +9,11 @@ import time
 
 import gtsam
 import numpy as np
+from loopgraph.backend.gtsam_adapter.batch import check_arguments, make_result
+from loopgraph.backend.gtsam_adapter.factors import build, kernel_width, to_gtsam
+from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
+from loopgraph.frontend.geometry import relative
 from scipy.stats import chi2
-
-from backend.gtsam_adapter.batch import check_arguments, make_result
-from backend.gtsam_adapter.factors import build, kernel_width, to_gtsam
-from backend.pose_graph import OptimizationResult, PoseGraph
-from frontend.geometry import relative
 
 INCREMENTAL_OPTIONS = ("none", "huber", "cauchy", "dcs")
 

@@ -16,8 +16,7 @@ from collections.abc import Iterator
 
 import gtsam
 import numpy as np
-
-from backend.gtsam_adapter.factors import Problem
+from loopgraph.backend.gtsam_adapter.factors import Problem
 
 GNC_COST_TOL = 1e-8
 """GNC's relative cost tolerance between outer iterations (see "GNC stopping" in the package

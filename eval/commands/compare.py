@@ -28,7 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write the report; print its path and any worse-than-odometry warning."""
-    from eval.report import LEAVE_ONE_OUT_MAX, write_report
+    from loopgraph.eval.report import LEAVE_ONE_OUT_MAX, write_report
 
     if args.out is None:
         if len(args.runs) > 1:

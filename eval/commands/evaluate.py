@@ -57,7 +57,7 @@ def evaluate_pair(est, ref, *, align="se3", n_to_align=None, delta=1.0, delta_un
         rmse, mean, median, std, min, max; ``kitti_drift`` (see ``eval.metrics.kitti_drift``)
         computed on the aligned estimate; ``poses`` (N).
     """
-    from eval import metrics
+    from loopgraph.eval import metrics
 
     if delta_unit == "frames":
         delta = int(delta)
@@ -84,8 +84,8 @@ def evaluate_pair(est, ref, *, align="se3", n_to_align=None, delta=1.0, delta_un
 
 
 def _load(args: argparse.Namespace):
-    from eval import metrics
-    from eval.trajectory_io import read_trajectory
+    from loopgraph.eval import metrics
+    from loopgraph.eval.trajectory_io import read_trajectory
 
     ref_format = args.ref_format or args.format
     est = read_trajectory(args.est, args.format, args.est_times)

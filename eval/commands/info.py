@@ -46,7 +46,7 @@ def format_description(description: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Describe one dataset on standard output."""
-    from eval.dataset_info import describe
+    from loopgraph.eval.dataset_info import describe
 
     description = describe(args.path)
     print(json.dumps(description) if args.json else format_description(description))

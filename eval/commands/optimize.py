@@ -70,9 +70,9 @@ def vertex_ids(path: Path) -> np.ndarray:
 
 
 def _candidate(values: np.ndarray, dim: int, index: dict[int, int], path: Path, line: int):
-    from backend.pose_graph import Constraint
-    from frontend.errors import DataError
-    from frontend.geometry import quat_to_rotation, se2, se3
+    from loopgraph.backend.pose_graph import Constraint
+    from loopgraph.frontend.errors import DataError
+    from loopgraph.frontend.geometry import quat_to_rotation, se2, se3
 
     n_pose, n_info = (3, 6) if dim == 3 else (7, 21)
     if len(values) not in (2 + n_pose + n_info, 3 + n_pose + n_info):
@@ -111,7 +111,7 @@ def read_candidates(path: Path, ids: np.ndarray, dim: int) -> list:
     dim : int
         Tangent dimension of the graph: 3 (SE(2)) or 6 (SE(3)).
     """
-    from frontend.errors import DataError
+    from loopgraph.frontend.errors import DataError
 
     index = {int(v): k for k, v in enumerate(ids)}
     try:
@@ -136,10 +136,10 @@ def read_candidates(path: Path, ids: np.ndarray, dim: int) -> list:
 
 
 def _write_outputs(out: Path, graph, result, ids: np.ndarray) -> dict:
-    from backend.g2o import write_g2o
-    from eval.trajectory_io import trajectory_from_se2, write_tum
-    from frontend.atomic import atomic_write, atomic_write_text
-    from frontend.types import Trajectory
+    from loopgraph.backend.g2o import write_g2o
+    from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
+    from loopgraph.frontend.atomic import atomic_write, atomic_write_text
+    from loopgraph.frontend.types import Trajectory
 
     loops = graph.loops
     accepted = iter(result.loop_accepted)
@@ -173,8 +173,8 @@ def _write_outputs(out: Path, graph, result, ids: np.ndarray) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Optimise one pose graph into an output folder."""
-    from backend.graph_datasets import pose_graph_format, read_pose_graph
-    from backend.gtsam_adapter import ROBUST_OPTIONS, optimize, optimize_incremental
+    from loopgraph.backend.graph_datasets import pose_graph_format, read_pose_graph
+    from loopgraph.backend.gtsam_adapter import ROBUST_OPTIONS, optimize, optimize_incremental
 
     robust = args.robust or (INCREMENTAL_DEFAULT if args.incremental else BATCH_DEFAULT)
     if robust not in ROBUST_OPTIONS:

@@ -30,12 +30,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Process one dataset into an output folder."""
-    from backend.pipeline import BackendConfig, run_pipeline
-    from eval.config_io import as_plain, load_config
-    from eval.outputs import write_outputs
-    from eval.progress import ProgressBar
-    from frontend.datasets import load_sequence
-    from frontend.methods import config_from_mapping, make_method
+    from loopgraph.backend.pipeline import BackendConfig, run_pipeline
+    from loopgraph.eval.config_io import as_plain, load_config
+    from loopgraph.eval.outputs import write_outputs
+    from loopgraph.eval.progress import ProgressBar
+    from loopgraph.frontend.datasets import load_sequence
+    from loopgraph.frontend.methods import config_from_mapping, make_method
 
     config = load_config(args.config) if args.config else {"dataset": {}, "method": {}, "backend": {}}
     dataset_options = dict(config["dataset"])
@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         observers.append(ProgressBar(len(sequence)))
     recorder = None
     if args.save is not None:
-        from eval.recording import RerunRecorder
+        from loopgraph.eval.recording import RerunRecorder
 
         args.save.parent.mkdir(parents=True, exist_ok=True)
         recorder = RerunRecorder(args.save)

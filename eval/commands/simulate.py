@@ -18,8 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Render the world and write it."""
-    from frontend.datasets.folder import write_dataset
-    from frontend.datasets.synthetic import SyntheticConfig, generate
+    from loopgraph.frontend.datasets.folder import write_dataset
+    from loopgraph.frontend.datasets.synthetic import SyntheticConfig, generate
 
     options = {k: v for k, v in (("seed", args.seed), ("frames", args.frames)) if v is not None}
     sequence = generate(SyntheticConfig(**options))

@@ -7,7 +7,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from frontend.errors import DataError
+from loopgraph.frontend.errors import DataError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

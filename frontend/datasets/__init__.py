@@ -6,9 +6,9 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from frontend.config import config_from_mapping
-from frontend.errors import DataError
-from frontend.types import Sequence
+from loopgraph.frontend.config import config_from_mapping
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.types import Sequence
 
 __all__ = ["load_sequence"]
 
@@ -37,7 +37,7 @@ def load_sequence(
     """
     options = dict(options or {})
     if str(spec) == "synthetic":
-        from frontend.datasets.synthetic import SyntheticConfig, generate
+        from loopgraph.frontend.datasets.synthetic import SyntheticConfig, generate
 
         config = config_from_mapping(SyntheticConfig, options)
         return generate(config), {"kind": "synthetic", **dataclasses.asdict(config)}
@@ -49,15 +49,15 @@ def load_sequence(
     if options:
         raise DataError(path, f"options {sorted(options)} do not apply to a dataset folder")
     if path.is_dir():
-        from frontend.datasets.folder import read_dataset
+        from loopgraph.frontend.datasets.folder import read_dataset
 
         return read_dataset(path), {"kind": "folder", "path": str(path.resolve())}
     raise DataError(path, "not a dataset: expected a folder written by 'loopgraph simulate' or a CARMEN log")
 
 
 def _load_carmen(path: Path, options: dict[str, Any]) -> tuple[Sequence, dict[str, Any]]:
-    from frontend.datasets.carmen_sequence import carmen_sequence, with_loop_truth
-    from frontend.datasets.odometry_noise import OdometryNoise
+    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence, with_loop_truth
+    from loopgraph.frontend.datasets.odometry_noise import OdometryNoise
 
     noise_keys = [k for k in options if k.startswith("noise_")]
     noise_options = {k.removeprefix("noise_"): options.pop(k) for k in noise_keys}

@@ -21,11 +21,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from frontend.datasets.carmen import CarmenLaser, CarmenLog, read_carmen
-from frontend.datasets.odometry_noise import OdometryNoise, reference_plus_noise
-from frontend.geometry import relative, se2, se2_params
-from frontend.types import Frame, LaserScan, Sequence
+from loopgraph.frontend.datasets.carmen import CarmenLaser, CarmenLog, read_carmen
+from loopgraph.frontend.datasets.odometry_noise import OdometryNoise, reference_plus_noise
+from loopgraph.frontend.geometry import relative, se2, se2_params
+from loopgraph.frontend.types import Frame, LaserScan, Sequence
 
 __all__ = [
     "CARMEN_LOOP_MIN_GAP",
@@ -285,7 +284,7 @@ def with_loop_truth(
     min_gap : int
         ``loop_truth_from_poses`` smallest frame gap.
     """
-    from frontend.datasets.loop_truth import loop_truth_from_poses
+    from loopgraph.frontend.datasets.loop_truth import loop_truth_from_poses
 
     positions = np.array([f.ground_truth[:2, -1] for f in sequence.frames])
     truth = loop_truth_from_poses(positions, radius, min_gap)

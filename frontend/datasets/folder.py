@@ -30,11 +30,10 @@ from typing import Any
 
 import cv2
 import numpy as np
-
-from frontend.datasets.lazy import LazyFrames
-from frontend.errors import DataError
-from frontend.geometry import se2, se2_params
-from frontend.types import Frame, LaserScan, Sequence
+from loopgraph.frontend.datasets.lazy import LazyFrames
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import se2, se2_params
+from loopgraph.frontend.types import Frame, LaserScan, Sequence
 
 __all__ = ["FORMAT", "FRAMES_HEADER", "write_dataset", "read_dataset", "FolderFrames"]
 

@@ -21,12 +21,11 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-
-from frontend.datasets.lazy import LazyFrames
-from frontend.datasets.loop_truth import read_loop_matrix, read_loop_pairs
-from frontend.errors import DataError
-from frontend.geometry import se2
-from frontend.types import CAMERA_MODELS, Frame, Sequence
+from loopgraph.frontend.datasets.lazy import LazyFrames
+from loopgraph.frontend.datasets.loop_truth import read_loop_matrix, read_loop_pairs
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.types import CAMERA_MODELS, Frame, Sequence
 
 __all__ = [
     "IMAGE_EXTENSIONS",

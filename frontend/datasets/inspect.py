@@ -32,8 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from frontend.errors import DataError
+from loopgraph.frontend.errors import DataError
 
 __all__ = ["FRONTEND_KINDS", "describe", "detect_kind", "loop_counts", "path_length"]
 
@@ -92,7 +91,7 @@ def detect_kind(path: str | Path) -> str | None:
             return "dataset-folder"
         if (path / "images").is_dir() and (path / _LIP6_FILES["angeli"]).is_file():
             return "lip6-outdoor"
-        from frontend.datasets.images import IMAGE_EXTENSIONS
+        from loopgraph.frontend.datasets.images import IMAGE_EXTENSIONS
 
         if any(p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS for p in path.iterdir()):
             return "image-folder"
@@ -129,14 +128,14 @@ def describe(path: str | Path) -> dict[str, Any]:
 
 
 def _image_size(file: Path) -> list[int]:
-    from frontend.datasets.images import decode_image
+    from loopgraph.frontend.datasets.images import decode_image
 
     image = decode_image(file)
     return [int(image.shape[1]), int(image.shape[0])]
 
 
 def _synthetic(_spec: str | Path) -> dict[str, Any]:
-    from frontend.datasets.synthetic import FRAME_PERIOD, SyntheticConfig, generate, route_poses
+    from loopgraph.frontend.datasets.synthetic import FRAME_PERIOD, SyntheticConfig, generate, route_poses
 
     config = SyntheticConfig()
     sequence = generate(config)
@@ -164,7 +163,7 @@ def _csv_columns(path: Path, columns: tuple[int, ...]) -> np.ndarray:
 
 
 def _folder(path: str | Path) -> dict[str, Any]:
-    from frontend.datasets.folder import read_dataset
+    from loopgraph.frontend.datasets.folder import read_dataset
 
     folder = Path(path)
     sequence = read_dataset(folder)
@@ -193,7 +192,7 @@ def _folder(path: str | Path) -> dict[str, Any]:
 
 
 def _lip6(path: str | Path) -> dict[str, Any]:
-    from frontend.datasets.images import read_lip6_outdoor
+    from loopgraph.frontend.datasets.images import read_lip6_outdoor
 
     root = Path(path)
     sequence = read_lip6_outdoor(root, truth="angeli")
@@ -217,7 +216,7 @@ def _lip6(path: str | Path) -> dict[str, Any]:
 
 
 def _image_folder(path: str | Path) -> dict[str, Any]:
-    from frontend.datasets.images import read_image_folder
+    from loopgraph.frontend.datasets.images import read_image_folder
 
     sequence = read_image_folder(path)
     return {
@@ -231,8 +230,8 @@ def _image_folder(path: str | Path) -> dict[str, Any]:
 
 
 def _carmen(path: str | Path) -> dict[str, Any]:
-    from frontend.datasets.carmen import read_carmen
-    from frontend.datasets.carmen_sequence import carmen_sequence
+    from loopgraph.frontend.datasets.carmen import read_carmen
+    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence
 
     carmen = read_carmen(path)
     sequence = carmen_sequence(path)
@@ -258,7 +257,7 @@ def _carmen(path: str | Path) -> dict[str, Any]:
 
 
 def _loop_matrix(path: str | Path) -> dict[str, Any]:
-    from frontend.datasets.loop_truth import read_loop_matrix
+    from loopgraph.frontend.datasets.loop_truth import read_loop_matrix
 
     truth = read_loop_matrix(path)
     return {"kind": "loop-matrix", "path": str(path), "frames": int(len(truth)), **loop_counts(truth)}

@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from collections.abc import Sequence as SequenceABC
 from typing import overload
 
-from frontend.types import Frame
+from loopgraph.frontend.types import Frame
 
 __all__ = ["LazyFrames"]
 

@@ -26,8 +26,7 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-
-from frontend.errors import DataError
+from loopgraph.frontend.errors import DataError
 
 __all__ = ["loadable_variables"]
 

@@ -34,12 +34,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-
-from frontend.datasets import synthetic_render as render
-from frontend.datasets.lazy import LazyFrames
-from frontend.datasets.loop_truth import loop_truth_from_poses
-from frontend.geometry import se2, se2_params, wrap_angle
-from frontend.types import Frame, LaserScan, Sequence
+from loopgraph.frontend.datasets import synthetic_render as render
+from loopgraph.frontend.datasets.lazy import LazyFrames
+from loopgraph.frontend.datasets.loop_truth import loop_truth_from_poses
+from loopgraph.frontend.geometry import se2, se2_params, wrap_angle
+from loopgraph.frontend.types import Frame, LaserScan, Sequence
 
 __all__ = [
     "FRAME_PERIOD",

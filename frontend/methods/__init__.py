@@ -10,13 +10,13 @@ import importlib
 from collections.abc import Mapping
 from typing import Any
 
-from frontend.methods.base import LoopClosureMethod, config_from_mapping
+from loopgraph.frontend.methods.base import LoopClosureMethod, config_from_mapping
 
 __all__ = ["REGISTRY", "LoopClosureMethod", "method_class", "make_method", "config_from_mapping"]
 
 REGISTRY: dict[str, str] = {
-    "fs": "frontend.methods.fourier_signature:FourierSignatureMethod",
-    "laser-bayes": "frontend.methods.laser_bayes:LaserBayesMethod",
+    "fs": "loopgraph.frontend.methods.fourier_signature:FourierSignatureMethod",
+    "laser-bayes": "loopgraph.frontend.methods.laser_bayes:LaserBayesMethod",
 }
 
 

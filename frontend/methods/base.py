@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
-from frontend.config import config_from_mapping
-from frontend.types import Frame, LoopDetection, LoopHypothesis
+from loopgraph.frontend.config import config_from_mapping
+from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["LoopClosureMethod", "config_from_mapping"]
 

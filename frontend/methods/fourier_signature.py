@@ -28,15 +28,14 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-
-from frontend.descriptors.fourier_signature import (
+from loopgraph.frontend.descriptors.fourier_signature import (
     fourier_signature,
     relative_heading,
     signature_distance,
     signature_magnitudes,
 )
-from frontend.geometry import se2
-from frontend.types import Frame, LoopDetection, LoopHypothesis
+from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["FourierSignatureConfig", "FourierSignatureMethod"]
 

@@ -114,12 +114,9 @@ import time
 from typing import ClassVar
 
 import numpy as np
-from scipy.spatial import cKDTree
-from scipy.stats import chi2
-
-from frontend.geometry import relative, se3_to_se2
-from frontend.laser.config import LaserBayesConfig
-from frontend.laser.markov import (
+from loopgraph.frontend.geometry import relative, se3_to_se2
+from loopgraph.frontend.laser.config import LaserBayesConfig
+from loopgraph.frontend.laser.markov import (
     combine_levels,
     entropy,
     mix_uniform,
@@ -129,13 +126,15 @@ from frontend.laser.markov import (
     shift_prediction,
     submap_update,
 )
-from frontend.laser.pca_space import MapSpace, ScanScatter, project
-from frontend.laser.segmentation import Segmenter
-from frontend.laser.submap_model import log_observation_likelihood, submap_models
-from frontend.laser.verification import cycle_error, planar_chi2, translation_condition
-from frontend.laser.wavelet import haar_approximation
-from frontend.scan_matching import IcpResult, icp_2d_multistart, line_normals, scan_points
-from frontend.types import Frame, LoopDetection, LoopHypothesis
+from loopgraph.frontend.laser.pca_space import MapSpace, ScanScatter, project
+from loopgraph.frontend.laser.segmentation import Segmenter
+from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
+from loopgraph.frontend.laser.verification import cycle_error, planar_chi2, translation_condition
+from loopgraph.frontend.laser.wavelet import haar_approximation
+from loopgraph.frontend.scan_matching import IcpResult, icp_2d_multistart, line_normals, scan_points
+from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
+from scipy.spatial import cKDTree
+from scipy.stats import chi2
 
 __all__ = ["LaserBayesConfig", "LaserBayesMethod"]
 

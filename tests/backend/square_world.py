@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-
-from frontend.geometry import se2
+from loopgraph.frontend.geometry import se2
 
 
 def square_truth(n: int, side: float = 10.0) -> np.ndarray:

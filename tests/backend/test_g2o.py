@@ -5,11 +5,10 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
-
-from backend.g2o import read_g2o, write_g2o
-from backend.pose_graph import Constraint, PoseGraph
-from frontend.errors import DataError
-from frontend.geometry import relative, se2, se3, so3_exp
+from loopgraph.backend.g2o import read_g2o, write_g2o
+from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import relative, se2, se3, so3_exp
 
 
 def random_information(rng: np.random.Generator, dim: int) -> np.ndarray:

@@ -5,11 +5,16 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
-
-from backend.g2o import write_g2o
-from backend.graph_datasets import pose_graph_format, read_city10000, read_edge3, read_pose_graph, read_toro
-from frontend.errors import DataError
-from frontend.geometry import se2_params
+from loopgraph.backend.g2o import write_g2o
+from loopgraph.backend.graph_datasets import (
+    pose_graph_format,
+    read_city10000,
+    read_edge3,
+    read_pose_graph,
+    read_toro,
+)
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import se2_params
 
 
 @pytest.mark.parametrize("name", ["w100.graph", "w10000.graph"])

@@ -5,9 +5,9 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 import pytest
+from loopgraph.backend import pcm
+from loopgraph.backend.pose_graph import Constraint
 
-from backend import pcm
-from backend.pose_graph import Constraint
 from tests.backend.test_robust import scenario
 
 
@@ -78,7 +78,7 @@ def test_missing_odometry_is_refused() -> None:
 
 
 def test_reversed_odometry_and_loops_give_the_same_decision() -> None:
-    from frontend.geometry import inverse
+    from loopgraph.frontend.geometry import inverse
 
     s = scenario()
     flipped = []

@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from loopgraph.backend.gtsam_adapter import BASE_OPTIONS, ROBUST_OPTIONS, SWITCH_PRIOR_SIGMA, optimize
+from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.frontend.geometry import relative, se2_exp, se2_to_se3, se3_exp
 
-from backend.gtsam_adapter import BASE_OPTIONS, ROBUST_OPTIONS, SWITCH_PRIOR_SIGMA, optimize
-from backend.pose_graph import Constraint, PoseGraph
-from frontend.geometry import relative, se2_exp, se2_to_se3, se3_exp
 from tests.backend.square_world import square_truth
 
 # Two and a half laps of a 10 m square in 1 m steps; a loop every 4th pose of laps 2+ back to
@@ -155,8 +155,7 @@ def test_clean_graph_keeps_every_loop() -> None:
 
 def _switch_values(Ti: np.ndarray, Tj: np.ndarray, s: float):
     import gtsam
-
-    from backend.gtsam_adapter.factors import to_gtsam
+    from loopgraph.backend.gtsam_adapter.factors import to_gtsam
 
     values = gtsam.Values()
     values.insert(0, to_gtsam(Ti))
@@ -181,9 +180,8 @@ def test_switchable_factor_linearises_as_a_scaled_between_factor(pi, pj, z) -> N
     """Whitened Jacobians: s * J_between for the poses, the between error for s; and they are
     the numerical derivatives (right perturbation) of the whitened error."""
     import gtsam
-
-    from backend.gtsam_adapter.factors import _switchable, to_gtsam
-    from frontend.geometry import se2
+    from loopgraph.backend.gtsam_adapter.factors import _switchable, to_gtsam
+    from loopgraph.frontend.geometry import se2
 
     Ti, Tj, Z, s = se2(*pi), se2(*pj), se2(*z), 0.7
     info = np.array([[40.0, 5.0, 1.0], [5.0, 30.0, -2.0], [1.0, -2.0, 900.0]])
@@ -226,10 +224,9 @@ def _delta(values, step: np.ndarray):
 def test_python_lm_is_gtsams_lm(dim, max_iterations) -> None:
     """``_python_lm`` takes gtsam's steps: same iterations, same values to the last bits."""
     import gtsam
-
-    from backend.gtsam_adapter.batch import _poses
-    from backend.gtsam_adapter.factors import build
-    from backend.gtsam_adapter.solvers import _python_lm, lm_params
+    from loopgraph.backend.gtsam_adapter.batch import _poses
+    from loopgraph.backend.gtsam_adapter.factors import build
+    from loopgraph.backend.gtsam_adapter.solvers import _python_lm, lm_params
 
     s = scenario(dim=dim)
     problem = build(s.graph, "switchable", 1.0)
@@ -248,9 +245,8 @@ def test_python_lm_is_gtsams_lm(dim, max_iterations) -> None:
 
 def test_python_lm_on_a_consistent_graph_stops_as_gtsam_does() -> None:
     import gtsam
-
-    from backend.gtsam_adapter.factors import build
-    from backend.gtsam_adapter.solvers import _python_lm, lm_params
+    from loopgraph.backend.gtsam_adapter.factors import build
+    from loopgraph.backend.gtsam_adapter.solvers import _python_lm, lm_params
 
     s = scenario(planted=())
     exact = tuple(
@@ -268,8 +264,8 @@ def test_python_lm_on_a_consistent_graph_stops_as_gtsam_does() -> None:
 
 
 def test_python_lm_refuses_settings_it_does_not_implement() -> None:
-    from backend.gtsam_adapter.factors import build
-    from backend.gtsam_adapter.solvers import _python_lm, lm_params
+    from loopgraph.backend.gtsam_adapter.factors import build
+    from loopgraph.backend.gtsam_adapter.solvers import _python_lm, lm_params
 
     problem = build(scenario(planted=()).graph, "switchable", 1.0)
     lm = lm_params(10, 1e-6)
@@ -296,7 +292,7 @@ def test_se3_helper_is_consistent() -> None:
 )
 def test_vertigo_truth_is_in_vertex_order(shared_data, name, edges) -> None:
     """True poses k must be g2o vertex k: their relative poses reproduce the true edges."""
-    from backend.graph_datasets import VERTIGO_GRAPHS, load_vertigo
+    from loopgraph.backend.graph_datasets import VERTIGO_GRAPHS, load_vertigo
 
     root = shared_data / "posegraphs"
     bench = load_vertigo(name, root)
@@ -313,7 +309,7 @@ def test_vertigo_truth_is_in_vertex_order(shared_data, name, edges) -> None:
 
 def test_sphere2500_reads_as_gtsam_reads_it() -> None:
     gtsam = pytest.importorskip("gtsam")
-    from backend.graph_datasets import read_edge3
+    from loopgraph.backend.graph_datasets import read_edge3
 
     path = gtsam.findExampleDataFile("sphere2500.txt")
     graph = read_edge3(path)
@@ -329,7 +325,7 @@ def test_sphere2500_reads_as_gtsam_reads_it() -> None:
 
 def test_city10000_graph_and_truth() -> None:
     gtsam = pytest.importorskip("gtsam")
-    from backend.graph_datasets import load_wheel
+    from loopgraph.backend.graph_datasets import load_wheel
 
     bench = load_wheel(
         "city10000",

@@ -9,20 +9,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from backend.gtsam_adapter import optimize
-from backend.pose_graph import build_pose_graph
-from eval.metrics import ate
-from eval.trajectory_io import trajectory_from_se2
-from frontend.datasets.loop_truth import loop_truth_from_poses
-from frontend.datasets.synthetic import (
+from loopgraph.backend.gtsam_adapter import optimize
+from loopgraph.backend.pose_graph import build_pose_graph
+from loopgraph.eval.metrics import ate
+from loopgraph.eval.trajectory_io import trajectory_from_se2
+from loopgraph.frontend.datasets.loop_truth import loop_truth_from_poses
+from loopgraph.frontend.datasets.synthetic import (
     SyntheticConfig,
     ground_truth_poses,
     odometry_poses,
     self_similar_pairs,
 )
-from frontend.geometry import relative, se2, se2_params, wrap_angle
-from frontend.types import LoopHypothesis
+from loopgraph.frontend.geometry import relative, se2, se2_params, wrap_angle
+from loopgraph.frontend.types import LoopHypothesis
 
 CONFIG = SyntheticConfig()
 ODOMETRY_SIGMAS = np.array([0.02, 0.02, 0.01])

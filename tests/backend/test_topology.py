@@ -5,10 +5,15 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 import pytest
-
-from backend.topology import TopologicalMap, build_topology, planar_poses, read_graphml, write_graphml
-from frontend.errors import DataError
-from frontend.geometry import se2, se2_to_se3
+from loopgraph.backend.topology import (
+    TopologicalMap,
+    build_topology,
+    planar_poses,
+    read_graphml,
+    write_graphml,
+)
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import se2, se2_to_se3
 
 
 def line(xs, y=0.0, theta=0.0) -> np.ndarray:

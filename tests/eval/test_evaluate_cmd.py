@@ -6,12 +6,11 @@ import json
 
 import numpy as np
 import pytest
-
-from eval import metrics
-from eval.cli import main
-from eval.trajectory_io import write_kitti, write_tum
-from frontend.geometry import se3, so3_exp
-from frontend.types import Trajectory
+from loopgraph.eval import metrics
+from loopgraph.eval.cli import main
+from loopgraph.eval.trajectory_io import write_kitti, write_tum
+from loopgraph.frontend.geometry import se3, so3_exp
+from loopgraph.frontend.types import Trajectory
 
 KEYS = {"rmse", "mean", "median", "std", "min", "max"}
 

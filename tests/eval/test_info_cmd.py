@@ -11,16 +11,15 @@ import cv2
 import numpy as np
 import pytest
 import scipy.io
-
-from backend.g2o import write_g2o
-from backend.pose_graph import Constraint, PoseGraph
-from eval.cli import main
-from eval.commands.info import format_description
-from eval.dataset_info import describe, detect_any_kind
-from eval.trajectory_io import write_kitti, write_tum
-from frontend.datasets.folder import write_dataset
-from frontend.geometry import se2, se3, so3_exp
-from frontend.types import Frame, LaserScan, Sequence, Trajectory
+from loopgraph.backend.g2o import write_g2o
+from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.eval.cli import main
+from loopgraph.eval.commands.info import format_description
+from loopgraph.eval.dataset_info import describe, detect_any_kind
+from loopgraph.eval.trajectory_io import write_kitti, write_tum
+from loopgraph.frontend.datasets.folder import write_dataset
+from loopgraph.frontend.geometry import se2, se3, so3_exp
+from loopgraph.frontend.types import Frame, LaserScan, Sequence, Trajectory
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from eval import loop_metrics as lm
-from frontend.errors import DataError
-from frontend.types import LoopDetection, LoopHypothesis
+from loopgraph.eval import loop_metrics as lm
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.types import LoopDetection, LoopHypothesis
 
 
 def _truth(n: int, pairs) -> np.ndarray:
@@ -97,7 +96,7 @@ def test_ibow_parser(tmp_path):
 
 def test_ibow_reference_row(shared_data):
     """The reference row of iBoW-LCD on Lip6 Outdoor is reproducible (scripts/ibow_reference.py)."""
-    from frontend.datasets.loop_truth import read_loop_matrix
+    from loopgraph.frontend.datasets.loop_truth import read_loop_matrix
 
     truth = read_loop_matrix(shared_data / "lip6_outdoor" / "groundtruth_angeli2008.mat")
     out = lm.read_ibow_lcd(shared_data / "lip6_outdoor" / "ibow_lcd_loops.txt")

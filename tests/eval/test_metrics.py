@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from eval import loop_metrics, metrics
-from frontend.geometry import se2, se3, so3_exp
-from frontend.types import Trajectory
+from loopgraph.eval import loop_metrics, metrics
+from loopgraph.frontend.geometry import se2, se3, so3_exp
+from loopgraph.frontend.types import Trajectory
 
 
 def _random_rotation(rng: np.random.Generator, d: int) -> np.ndarray:

@@ -14,9 +14,8 @@ import os
 
 import numpy as np
 import pytest
-
-from eval import metrics
-from eval.trajectory_io import read_trajectory
+from loopgraph.eval import metrics
+from loopgraph.eval.trajectory_io import read_trajectory
 
 try:
     from evo.core import metrics as evo_metrics

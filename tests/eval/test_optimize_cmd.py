@@ -8,11 +8,11 @@ import json
 import gtsam
 import numpy as np
 import pytest
+from loopgraph.backend.g2o import read_g2o, write_g2o
+from loopgraph.eval.cli import main
+from loopgraph.eval.commands.optimize import read_candidates, vertex_ids
+from loopgraph.frontend.errors import DataError
 
-from backend.g2o import read_g2o, write_g2o
-from eval.cli import main
-from eval.commands.optimize import read_candidates, vertex_ids
-from frontend.errors import DataError
 from tests.backend.test_robust import scenario
 
 OUTPUTS = ("optimized.g2o", "trajectory.tum", "loops.csv", "metrics.json")
@@ -100,7 +100,7 @@ def test_bad_robust_name_is_a_usage_error(tmp_path, capsys) -> None:
 
 
 def test_optimize_reads_a_toro_graph(tmp_path) -> None:
-    from backend.graph_datasets import read_toro
+    from loopgraph.backend.graph_datasets import read_toro
 
     path = gtsam.findExampleDataFile("w100.graph")
     out = tmp_path / "out"

@@ -13,12 +13,11 @@ from types import SimpleNamespace
 import networkx as nx
 import numpy as np
 import pytest
-
-from backend.pose_graph import OptimizationResult, build_pose_graph
-from eval import recording
-from frontend.errors import DataError
-from frontend.geometry import relative, se2
-from frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
+from loopgraph.backend.pose_graph import OptimizationResult, build_pose_graph
+from loopgraph.eval import recording
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import relative, se2
+from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
 
 N_FRAMES = 20
 REPO = Path(__file__).resolve().parents[2]
@@ -235,8 +234,8 @@ def test_frame_without_odometry_logs_only_its_image(tmp_path):
 
 
 def test_ground_truth_is_drawn_from_the_first_odometry_pose(tmp_path):
-    from frontend.geometry import se2
-    from frontend.types import Frame
+    from loopgraph.frontend.geometry import se2
+    from loopgraph.frontend.types import Frame
 
     offset = se2(10.0, -4.0, 0.7)  # world frame of the reference vs the odometry frame
     recorder = recording.RerunRecorder(tmp_path / "r.rrd")

@@ -5,11 +5,10 @@ from __future__ import annotations
 import json
 
 import numpy as np
-
-from eval.cli import main
-from eval.report import write_report
-from eval.trajectory_io import trajectory_from_se2, write_tum
-from frontend.geometry import se2
+from loopgraph.eval.cli import main
+from loopgraph.eval.report import write_report
+from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
+from loopgraph.frontend.geometry import se2
 
 N = 120
 
@@ -74,12 +73,11 @@ def test_reference_option_and_leave_one_out_skipped_without_graph(tmp_path):
 
 def test_recording_holds_similarity_diagnostics_and_scored_labels(tmp_path):
     """The .rrd read back: similarity image values, per-method diagnostics, weight / score labels."""
+    from loopgraph.backend.pose_graph import OptimizationResult, build_pose_graph
+    from loopgraph.eval import recording
+    from loopgraph.frontend.geometry import relative
+    from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
     from rerun.chunk import RrdReader
-
-    from backend.pose_graph import OptimizationResult, build_pose_graph
-    from eval import recording
-    from frontend.geometry import relative
-    from frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
 
     n = 8
     odo = np.stack([se2(float(k), 0.0, 0.0) for k in range(n)])
@@ -124,12 +122,12 @@ def test_recording_holds_similarity_diagnostics_and_scored_labels(tmp_path):
 
 
 def test_leave_one_out_measures_what_the_closing_loop_bought(tmp_path):
-    from backend.g2o import write_g2o
-    from backend.pose_graph import build_pose_graph
-    from eval.report import leave_one_out, load_run
-    from frontend.datasets.odometry_noise import OdometryNoise, reference_plus_noise
-    from frontend.geometry import relative
-    from frontend.types import LoopHypothesis
+    from loopgraph.backend.g2o import write_g2o
+    from loopgraph.backend.pose_graph import build_pose_graph
+    from loopgraph.eval.report import leave_one_out, load_run
+    from loopgraph.frontend.datasets.odometry_noise import OdometryNoise, reference_plus_noise
+    from loopgraph.frontend.geometry import relative
+    from loopgraph.frontend.types import LoopHypothesis
 
     folder = tmp_path / "run"
     _run(folder, 0.002, True)

@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from eval import metrics
-from eval.trajectory_io import read_euroc_csv, read_kitti, read_trajectory, read_tum, write_kitti, write_tum
-from frontend.errors import DataError
-from frontend.geometry import se3, so3_exp
-from frontend.types import Trajectory
+from loopgraph.eval import metrics
+from loopgraph.eval.trajectory_io import (
+    read_euroc_csv,
+    read_kitti,
+    read_trajectory,
+    read_tum,
+    write_kitti,
+    write_tum,
+)
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import se3, so3_exp
+from loopgraph.frontend.types import Trajectory
 
 
 def _traj(n=12, seed=0):
@@ -60,7 +66,7 @@ def test_euroc_reader(tmp_path):
     # Written as TUM (x y z w) and read back: the same rotation.
     write_tum(tmp_path / "t.tum", t)
     np.testing.assert_allclose(read_tum(tmp_path / "t.tum").poses, t.poses, atol=1e-15)
-    from frontend.geometry import quat_to_rotation
+    from loopgraph.frontend.geometry import quat_to_rotation
 
     np.testing.assert_allclose(t.poses[0, :3, :3], quat_to_rotation(q / np.linalg.norm(q)), atol=1e-15)
     f.write_text("1,2,3\n")

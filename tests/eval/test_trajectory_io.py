@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from eval import trajectory_io
-from frontend.errors import DataError
-from frontend.geometry import se2, se3, so3_exp
-from frontend.types import Trajectory
+from loopgraph.eval import trajectory_io
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import se2, se3, so3_exp
+from loopgraph.frontend.types import Trajectory
 
 
 def _random_trajectory(n: int, seed: int = 0) -> Trajectory:

@@ -9,13 +9,12 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from loopgraph.frontend.datasets.carmen import CarmenLog, parse_carmen_text, read_carmen
+from loopgraph.frontend.datasets.carmen_sequence import beam_angles, carmen_sequence
+from loopgraph.frontend.datasets.odometry_noise import OdometryNoise, reference_plus_noise
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import relative, se2, se2_params, wrap_angle
 from scipy.spatial import cKDTree
-
-from frontend.datasets.carmen import CarmenLog, parse_carmen_text, read_carmen
-from frontend.datasets.carmen_sequence import beam_angles, carmen_sequence
-from frontend.datasets.odometry_noise import OdometryNoise, reference_plus_noise
-from frontend.errors import DataError
-from frontend.geometry import relative, se2, se2_params, wrap_angle
 
 TINY = """\
 # message formats defined: PARAM SYNC ODOM FLASER
@@ -370,7 +369,7 @@ def test_odometry_ate(sequences, key):
 
 def test_reference_plus_noise_on_intel(shared_data, caplog):
     path = shared_data / "carmen" / "intel-corrected.log.gz"
-    with caplog.at_level(logging.WARNING, logger="frontend.datasets.carmen"):
+    with caplog.at_level(logging.WARNING, logger="loopgraph.frontend.datasets.carmen"):
         first = carmen_sequence(path, odometry="reference+noise", seed=0)
     assert "ODOM records sorted by time" in caplog.text
     assert first.provenance["seed"] == 0

@@ -7,12 +7,11 @@ import shutil
 
 import numpy as np
 import pytest
-
-from frontend.datasets import synthetic as syn
-from frontend.datasets.folder import FRAMES_HEADER, read_dataset, write_dataset
-from frontend.errors import DataError
-from frontend.geometry import se2, se2_params
-from frontend.types import Frame, LaserScan, Sequence
+from loopgraph.frontend.datasets import synthetic as syn
+from loopgraph.frontend.datasets.folder import FRAMES_HEADER, read_dataset, write_dataset
+from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.geometry import se2, se2_params
+from loopgraph.frontend.types import Frame, LaserScan, Sequence
 
 CONFIG = syn.SyntheticConfig(frames=20, occluders=3, illumination_change=0.3)
 

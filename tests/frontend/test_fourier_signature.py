@@ -2,8 +2,7 @@
 
 import numpy as np
 import pytest
-
-from frontend.descriptors.fourier_signature import (
+from loopgraph.frontend.descriptors.fourier_signature import (
     fourier_signature,
     relative_heading,
     signature_distance,

@@ -3,8 +3,7 @@
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from frontend import geometry as g
+from loopgraph.frontend import geometry as g
 
 finite = st.floats(-50.0, 50.0, allow_nan=False)
 angle = st.floats(-np.pi + 1e-6, np.pi - 1e-6, allow_nan=False)

@@ -6,8 +6,7 @@ import cv2
 import numpy as np
 import pytest
 import scipy.io
-
-from frontend.datasets.images import (
+from loopgraph.frontend.datasets.images import (
     LazyImageFrames,
     decode_image,
     list_images,
@@ -15,7 +14,7 @@ from frontend.datasets.images import (
     read_image_folder,
     read_lip6_outdoor,
 )
-from frontend.errors import DataError
+from loopgraph.frontend.errors import DataError
 
 
 def _write_images(folder, names, shape=(6, 8)):

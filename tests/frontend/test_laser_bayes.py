@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-
-from frontend.geometry import relative, se2, se2_params
-from frontend.methods import make_method
-from frontend.methods.laser_bayes import LaserBayesConfig, LaserBayesMethod
-from frontend.types import Frame, LaserScan
+from loopgraph.frontend.geometry import relative, se2, se2_params
+from loopgraph.frontend.methods import make_method
+from loopgraph.frontend.methods.laser_bayes import LaserBayesConfig, LaserBayesMethod
+from loopgraph.frontend.types import Frame, LaserScan
 
 ANGLES = np.linspace(-np.pi, np.pi, 181)
 
@@ -146,8 +145,12 @@ def test_needs_a_scan_and_a_fixed_beam_count():
 
 
 def test_carmen_loop_truth_from_reference_poses():
-    from frontend.datasets.carmen_sequence import CARMEN_LOOP_MIN_GAP, CARMEN_LOOP_RADIUS, with_loop_truth
-    from frontend.types import Sequence
+    from loopgraph.frontend.datasets.carmen_sequence import (
+        CARMEN_LOOP_MIN_GAP,
+        CARMEN_LOOP_RADIUS,
+        with_loop_truth,
+    )
+    from loopgraph.frontend.types import Sequence
 
     xs = [0.0] * 3 + [100.0] * (CARMEN_LOOP_MIN_GAP - 3) + [1.0]  # last frame: CARMEN_LOOP_MIN_GAP
     frames = tuple(Frame(k, float(k), ground_truth=se2(x, 0.0, 0.0)) for k, x in enumerate(xs))

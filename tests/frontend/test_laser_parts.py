@@ -2,8 +2,7 @@
 
 import numpy as np
 import pytest
-
-from frontend.laser.markov import (
+from loopgraph.frontend.laser.markov import (
     combine_levels,
     entropy,
     mix_uniform,
@@ -13,10 +12,14 @@ from frontend.laser.markov import (
     shift_prediction,
     submap_update,
 )
-from frontend.laser.pca_space import ScanScatter, project
-from frontend.laser.segmentation import Segmenter, heading_change
-from frontend.laser.submap_model import log_observation_likelihood, observation_likelihood, submap_models
-from frontend.laser.wavelet import haar_approximation
+from loopgraph.frontend.laser.pca_space import ScanScatter, project
+from loopgraph.frontend.laser.segmentation import Segmenter, heading_change
+from loopgraph.frontend.laser.submap_model import (
+    log_observation_likelihood,
+    observation_likelihood,
+    submap_models,
+)
+from loopgraph.frontend.laser.wavelet import haar_approximation
 
 
 def test_haar_lengths_and_values():

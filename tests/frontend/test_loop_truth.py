@@ -10,8 +10,7 @@ import scipy.io
 import scipy.sparse
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from frontend.datasets.loop_truth import (
+from loopgraph.frontend.datasets.loop_truth import (
     compare_loop_truth,
     implied_radius,
     loop_truth_from_poses,
@@ -19,7 +18,7 @@ from frontend.datasets.loop_truth import (
     read_loop_matrix,
     read_loop_pairs,
 )
-from frontend.errors import DataError
+from loopgraph.frontend.errors import DataError
 
 
 def _kitti_ground_plane(path) -> np.ndarray:
@@ -104,7 +103,7 @@ def test_normalise_folds_every_orientation():
 def test_normalise_takes_the_union_of_unmirrored_triangles(caplog):
     mixed = np.zeros((4, 4))
     mixed[2, 0] = mixed[1, 3] = 1.0
-    with caplog.at_level("WARNING", logger="frontend.datasets.loop_truth"):
+    with caplog.at_level("WARNING", logger="loopgraph.frontend.datasets.loop_truth"):
         folded = normalise_loop_matrix(mixed)
     assert {tuple(p) for p in np.argwhere(folded)} == {(2, 0), (3, 1)}
     assert "taking their union" in caplog.text

@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
-
-from frontend.geometry import se2
-from frontend.methods import REGISTRY, LoopClosureMethod, make_method, method_class
-from frontend.types import Frame, LaserScan
+from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.methods import REGISTRY, LoopClosureMethod, make_method, method_class
+from loopgraph.frontend.types import Frame, LaserScan
 
 METHODS = sorted(REGISTRY)
 

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-
-from frontend.geometry import se2, se2_params
-from frontend.laser.verification import translation_condition
-from frontend.scan_matching import icp_2d, icp_2d_multistart, scan_points
-from frontend.types import LaserScan
+from loopgraph.frontend.geometry import se2, se2_params
+from loopgraph.frontend.laser.verification import translation_condition
+from loopgraph.frontend.scan_matching import icp_2d, icp_2d_multistart, scan_points
+from loopgraph.frontend.types import LaserScan
 
 
 def _room(n=400, seed=0):

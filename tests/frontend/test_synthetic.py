@@ -11,10 +11,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-
-from frontend.datasets import synthetic as syn
-from frontend.datasets import synthetic_render as render
-from frontend.geometry import se2_params, wrap_angle
+from loopgraph.frontend.datasets import synthetic as syn
+from loopgraph.frontend.datasets import synthetic_render as render
+from loopgraph.frontend.geometry import se2_params, wrap_angle
 
 SMALL = syn.SyntheticConfig(frames=12)
 QUIET = dict(odometry_translation_noise=0.0, odometry_rotation_noise=0.0, heading_bias=0.0)
