@@ -40,6 +40,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
 from loopgraph.frontend.atomic import atomic_write
 from loopgraph.frontend.errors import DataError

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from loopgraph.backend.g2o import read_g2o
 from loopgraph.backend.pcm import odometry_chain
 from loopgraph.backend.pose_graph import Constraint, PoseGraph

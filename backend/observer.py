@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any, Protocol
 
 import numpy as np
+
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.frontend.types import Frame, LoopDetection, Sequence
 

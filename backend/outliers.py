@@ -24,6 +24,7 @@ the same confidence as a correct loop. Source ``"outlier"``, belief 1.
 from __future__ import annotations
 
 import numpy as np
+
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
 from loopgraph.frontend.geometry import quat_to_rotation, se2, se3
 

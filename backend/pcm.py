@@ -29,9 +29,10 @@ from __future__ import annotations
 
 import networkx as nx
 import numpy as np
+from scipy.stats import chi2
+
 from loopgraph.backend.pose_graph import PoseGraph
 from loopgraph.frontend.geometry import inverse, se2_log, se3_log
-from scipy.stats import chi2
 
 __all__ = ["EXACT_LIMIT", "odometry_chain", "pairwise_consistency", "maximum_clique", "pcm_inliers"]
 

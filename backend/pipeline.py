@@ -13,6 +13,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from loopgraph.backend.gtsam_adapter import ROBUST_OPTIONS, optimize
 from loopgraph.backend.observer import PipelineObserver
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph, build_pose_graph

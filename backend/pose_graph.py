@@ -10,6 +10,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from loopgraph.frontend.geometry import relative
 from loopgraph.frontend.types import LoopHypothesis
 

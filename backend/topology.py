@@ -33,6 +33,7 @@ from pathlib import Path
 
 import networkx as nx
 import numpy as np
+
 from loopgraph.frontend.atomic import atomic_write
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import se2_params, se3_to_se2

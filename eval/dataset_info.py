@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from loopgraph.frontend.datasets.inspect import describe as describe_frontend
 from loopgraph.frontend.datasets.inspect import detect_kind, path_length
 from loopgraph.frontend.errors import DataError

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from loopgraph.eval.metrics import check_frame_pairs
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.textfile import read_lines

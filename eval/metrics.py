@@ -18,9 +18,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
+
 from loopgraph.frontend.geometry import se3
 from loopgraph.frontend.types import Trajectory
-from scipy.spatial.transform import Rotation
 
 __all__ = [
     "check_frame_pairs",

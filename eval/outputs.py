@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from loopgraph.backend.g2o import write_g2o
 from loopgraph.backend.pipeline import PipelineResult
 from loopgraph.backend.topology import write_graphml

@@ -12,9 +12,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from loopgraph.frontend.atomic import atomic_write_bytes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from loopgraph.frontend.atomic import atomic_write_bytes
 
 __all__ = ["save_figure", "plot_trajectories", "plot_error_along_path", "plot_segment_drift", "plot_pr_curve"]
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from loopgraph.frontend.types import Trajectory
 
 __all__ = ["ProcrustesResult", "procrustes", "shape_difference", "trajectory_shape_difference"]

@@ -50,10 +50,11 @@ import numpy as np
 import pyarrow.compute as pc
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.chunk import RrdReader
+
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.types import Frame, LoopDetection, Sequence
-from rerun.chunk import RrdReader
 
 __all__ = [
     "TIMELINE_FRAME",

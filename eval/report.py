@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from loopgraph.eval import metrics
 from loopgraph.eval.loop_metrics import pr_from_labels
 from loopgraph.eval.trajectory_io import read_tum

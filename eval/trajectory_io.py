@@ -21,6 +21,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+
 from loopgraph.frontend.atomic import atomic_write
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import quat_to_rotation, rotation_to_quat, se2_to_se3, se3

@@ -18,9 +18,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
+
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.types import LaserScan
-from scipy.spatial import cKDTree
 
 __all__ = ["IcpResult", "icp_2d", "icp_2d_multistart", "line_normals", "scan_points"]
 

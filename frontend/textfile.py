@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
 from loopgraph.frontend.errors import DataError
 
 __all__ = ["read_lines", "parse_numbers", "parse_index"]

@@ -33,6 +33,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+
 from loopgraph.backend.g2o import read_g2o
 from loopgraph.eval.trajectory_io import read_kitti, read_tum
 from loopgraph.frontend.datasets.carmen import parse_carmen_text, read_carmen

@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from loopgraph.backend.graph_datasets import (
     VERTIGO_GRAPHS,
     WHEEL_GRAPHS,

@@ -42,13 +42,14 @@ for _path in (REPO, REPO / "scripts"):
 
 import gtsam  # noqa: E402
 from bench_robust import ate_rmse  # noqa: E402
+from scipy.stats import chi2  # noqa: E402
+
 from loopgraph.backend import gtsam_adapter as ga  # noqa: E402
 from loopgraph.backend.graph_datasets import VERTIGO_GRAPHS, load_vertigo  # noqa: E402
 from loopgraph.backend.gtsam_adapter import batch, factors, solvers  # noqa: E402
 from loopgraph.backend.outliers import add_outliers  # noqa: E402
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph  # noqa: E402
 from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
-from scipy.stats import chi2  # noqa: E402
 
 __all__ = ["main"]
 

@@ -23,6 +23,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+
 from loopgraph.frontend.datasets.data_root import data_root
 
 DATA = data_root()

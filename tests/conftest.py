@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
+
 from loopgraph.frontend.datasets.data_root import data_root
 
 

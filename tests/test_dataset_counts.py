@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from loopgraph.backend.g2o import read_g2o
 from loopgraph.backend.graph_datasets import read_xytheta
 from loopgraph.eval.dataset_info import describe, read_vertigo_edges

@@ -7,6 +7,7 @@ import os
 
 import numpy as np
 import pytest
+
 from loopgraph.eval.cli import main
 from loopgraph.eval.outputs import OUTPUT_FILES
 from loopgraph.eval.recording import read_recording_summary

@@ -24,6 +24,7 @@ import scipy.io
 import scipy.sparse
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
 from loopgraph.backend.g2o import read_g2o
 from loopgraph.backend.graph_datasets import read_xytheta
 from loopgraph.eval.dataset_info import describe, read_vertigo_edges

@@ -9,10 +9,11 @@ import time
 
 import gtsam
 import numpy as np
+from scipy.stats import chi2
+
 from loopgraph.backend.gtsam_adapter.factors import MIN_BELIEF, Problem, build, kernel_width, m_estimator
 from loopgraph.backend.gtsam_adapter.solvers import lm_params, solve_gnc, solve_lm
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
-from scipy.stats import chi2
 
 BASE_OPTIONS = ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
 ROBUST_OPTIONS = BASE_OPTIONS + tuple(f"pcm+{name}" for name in BASE_OPTIONS)

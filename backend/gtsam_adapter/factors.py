@@ -10,9 +10,10 @@ from dataclasses import dataclass
 import gtsam
 import networkx as nx
 import numpy as np
+from scipy.stats import chi2
+
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
 from loopgraph.frontend.geometry import se2_params
-from scipy.stats import chi2
 
 SWITCH_PRIOR_SIGMA = 1.0
 """Standard deviation of each switch variable's prior (Suenderhauf & Protzel's Xi = 1)."""

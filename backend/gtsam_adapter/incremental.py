@@ -9,11 +9,12 @@ import time
 
 import gtsam
 import numpy as np
+from scipy.stats import chi2
+
 from loopgraph.backend.gtsam_adapter.batch import check_arguments, make_result
 from loopgraph.backend.gtsam_adapter.factors import build, kernel_width, to_gtsam
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.frontend.geometry import relative
-from scipy.stats import chi2
 
 INCREMENTAL_OPTIONS = ("none", "huber", "cauchy", "dcs")
 

@@ -16,6 +16,7 @@ from collections.abc import Iterator
 
 import gtsam
 import numpy as np
+
 from loopgraph.backend.gtsam_adapter.factors import Problem
 
 GNC_COST_TOL = 1e-8

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 from loopgraph.frontend.errors import DataError
 
 __all__ = ["CarmenLaser", "CarmenLog", "parse_carmen_text", "read_carmen"]

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from loopgraph.frontend.datasets.carmen import CarmenLaser, CarmenLog, read_carmen
 from loopgraph.frontend.datasets.odometry_noise import OdometryNoise, reference_plus_noise
 from loopgraph.frontend.geometry import relative, se2, se2_params

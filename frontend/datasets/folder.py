@@ -30,6 +30,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+
 from loopgraph.frontend.datasets.lazy import LazyFrames
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import se2, se2_params

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
 from loopgraph.frontend.datasets.lazy import LazyFrames
 from loopgraph.frontend.datasets.loop_truth import read_loop_matrix, read_loop_pairs
 from loopgraph.frontend.errors import DataError

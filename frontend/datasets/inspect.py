@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from loopgraph.frontend.errors import DataError
 
 __all__ = ["FRONTEND_KINDS", "describe", "detect_kind", "loop_counts", "path_length"]

@@ -19,10 +19,11 @@ from pathlib import Path
 import numpy as np
 import scipy.io
 import scipy.sparse
-from loopgraph.frontend.datasets.mat_structure import loadable_variables
-from loopgraph.frontend.errors import DataError
 from scipy.io.matlab import MatReadError
 from scipy.spatial import cKDTree
+
+from loopgraph.frontend.datasets.mat_structure import loadable_variables
+from loopgraph.frontend.errors import DataError
 
 __all__ = [
     "compare_loop_truth",

@@ -26,6 +26,7 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+
 from loopgraph.frontend.errors import DataError
 
 __all__ = ["loadable_variables"]

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from loopgraph.frontend.geometry import relative, se2, se2_params, wrap_angle
 
 __all__ = ["OdometryNoise", "reference_plus_noise"]

@@ -34,6 +34,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+
 from loopgraph.frontend.datasets import synthetic_render as render
 from loopgraph.frontend.datasets.lazy import LazyFrames
 from loopgraph.frontend.datasets.loop_truth import loop_truth_from_poses

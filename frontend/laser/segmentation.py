@@ -18,6 +18,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+
 from loopgraph.frontend.laser.wavelet import scan_dissimilarity
 
 __all__ = ["SegmentStep", "Segmenter", "heading_change"]

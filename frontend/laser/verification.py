@@ -7,6 +7,7 @@ whether an ICP alignment becomes a loop constraint.
 from __future__ import annotations
 
 import numpy as np
+
 from loopgraph.frontend.geometry import relative, se2_params, wrap_angle
 
 __all__ = ["cycle_error", "planar_chi2", "translation_condition"]

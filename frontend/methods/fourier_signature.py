@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
+
 from loopgraph.frontend.descriptors.fourier_signature import (
     fourier_signature,
     relative_heading,

@@ -114,6 +114,9 @@ import time
 from typing import ClassVar
 
 import numpy as np
+from scipy.spatial import cKDTree
+from scipy.stats import chi2
+
 from loopgraph.frontend.geometry import relative, se3_to_se2
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.markov import (
@@ -133,8 +136,6 @@ from loopgraph.frontend.laser.verification import cycle_error, planar_chi2, tran
 from loopgraph.frontend.laser.wavelet import haar_approximation
 from loopgraph.frontend.scan_matching import IcpResult, icp_2d_multistart, line_normals, scan_points
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
-from scipy.spatial import cKDTree
-from scipy.stats import chi2
 
 __all__ = ["LaserBayesConfig", "LaserBayesMethod"]
 

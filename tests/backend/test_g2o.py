@@ -5,6 +5,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
+
 from loopgraph.backend.g2o import read_g2o, write_g2o
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
 from loopgraph.frontend.errors import DataError

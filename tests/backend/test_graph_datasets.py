@@ -5,6 +5,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
+
 from loopgraph.backend.g2o import write_g2o
 from loopgraph.backend.graph_datasets import (
     pose_graph_format,

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 import pytest
+
 from loopgraph.backend import gtsam_adapter
 from loopgraph.backend.g2o import read_g2o
 from loopgraph.backend.gtsam_adapter import ROBUST_OPTIONS, optimize
@@ -14,7 +15,6 @@ from loopgraph.backend.gtsam_adapter.factors import build
 from loopgraph.backend.gtsam_adapter.solvers import lm_params, solve_gnc
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
 from loopgraph.frontend.geometry import relative, se2, se2_exp, se2_to_se3, se3, se3_exp, so3_exp
-
 from tests.backend.square_world import square_truth
 
 # Simulated run: 2.5 laps of a 10 m square in 1 m steps (40 poses a lap), a loop every 4th pose

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from loopgraph.backend.gtsam_adapter import INCREMENTAL_OPTIONS, optimize, optimize_incremental
 
+from loopgraph.backend.gtsam_adapter import INCREMENTAL_OPTIONS, optimize, optimize_incremental
 from tests.backend.test_robust import scenario
 
 # Stated tolerance: after the final updates iSAM2's positions are within 1 mm of batch LM and

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from loopgraph.backend.outliers import OUTLIER_KINDS, add_outliers
 
+from loopgraph.backend.outliers import OUTLIER_KINDS, add_outliers
 from tests.backend.test_robust import scenario
 
 

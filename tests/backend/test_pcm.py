@@ -5,9 +5,9 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 import pytest
+
 from loopgraph.backend import pcm
 from loopgraph.backend.pose_graph import Constraint
-
 from tests.backend.test_robust import scenario
 
 

@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+
 from loopgraph.backend.gtsam_adapter import BASE_OPTIONS, ROBUST_OPTIONS, SWITCH_PRIOR_SIGMA, optimize
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
 from loopgraph.frontend.geometry import relative, se2_exp, se2_to_se3, se3_exp
-
 from tests.backend.square_world import square_truth
 
 # Two and a half laps of a 10 m square in 1 m steps; a loop every 4th pose of laps 2+ back to
@@ -155,6 +155,7 @@ def test_clean_graph_keeps_every_loop() -> None:
 
 def _switch_values(Ti: np.ndarray, Tj: np.ndarray, s: float):
     import gtsam
+
     from loopgraph.backend.gtsam_adapter.factors import to_gtsam
 
     values = gtsam.Values()
@@ -180,6 +181,7 @@ def test_switchable_factor_linearises_as_a_scaled_between_factor(pi, pj, z) -> N
     """Whitened Jacobians: s * J_between for the poses, the between error for s; and they are
     the numerical derivatives (right perturbation) of the whitened error."""
     import gtsam
+
     from loopgraph.backend.gtsam_adapter.factors import _switchable, to_gtsam
     from loopgraph.frontend.geometry import se2
 
@@ -224,6 +226,7 @@ def _delta(values, step: np.ndarray):
 def test_python_lm_is_gtsams_lm(dim, max_iterations) -> None:
     """``_python_lm`` takes gtsam's steps: same iterations, same values to the last bits."""
     import gtsam
+
     from loopgraph.backend.gtsam_adapter.batch import _poses
     from loopgraph.backend.gtsam_adapter.factors import build
     from loopgraph.backend.gtsam_adapter.solvers import _python_lm, lm_params
@@ -245,6 +248,7 @@ def test_python_lm_is_gtsams_lm(dim, max_iterations) -> None:
 
 def test_python_lm_on_a_consistent_graph_stops_as_gtsam_does() -> None:
     import gtsam
+
     from loopgraph.backend.gtsam_adapter.factors import build
     from loopgraph.backend.gtsam_adapter.solvers import _python_lm, lm_params
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from loopgraph.backend.gtsam_adapter import optimize
 from loopgraph.backend.pose_graph import build_pose_graph
 from loopgraph.eval.metrics import ate

@@ -5,6 +5,7 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 import pytest
+
 from loopgraph.backend.topology import (
     TopologicalMap,
     build_topology,

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from loopgraph.eval import metrics
 from loopgraph.eval.cli import main
 from loopgraph.eval.trajectory_io import write_kitti, write_tum

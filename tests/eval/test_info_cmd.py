@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 import scipy.io
+
 from loopgraph.backend.g2o import write_g2o
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
 from loopgraph.eval.cli import main

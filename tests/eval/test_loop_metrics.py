@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from loopgraph.eval import loop_metrics as lm
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.types import LoopDetection, LoopHypothesis

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from loopgraph.eval import loop_metrics, metrics
 from loopgraph.frontend.geometry import se2, se3, so3_exp
 from loopgraph.frontend.types import Trajectory

@@ -14,6 +14,7 @@ import os
 
 import numpy as np
 import pytest
+
 from loopgraph.eval import metrics
 from loopgraph.eval.trajectory_io import read_trajectory
 

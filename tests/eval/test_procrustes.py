@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.spatial import procrustes as scipy_procrustes
+
 from loopgraph.eval.procrustes import procrustes, shape_difference, trajectory_shape_difference
 from loopgraph.frontend.geometry import se3
 from loopgraph.frontend.types import Trajectory
-from scipy.spatial import procrustes as scipy_procrustes
 
 
 @settings(max_examples=40, deadline=None)

@@ -13,6 +13,7 @@ from types import SimpleNamespace
 import networkx as nx
 import numpy as np
 import pytest
+
 from loopgraph.backend.pose_graph import OptimizationResult, build_pose_graph
 from loopgraph.eval import recording
 from loopgraph.frontend.errors import DataError

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+
 from loopgraph.eval.cli import main
 from loopgraph.eval.report import write_report
 from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
@@ -73,11 +74,12 @@ def test_reference_option_and_leave_one_out_skipped_without_graph(tmp_path):
 
 def test_recording_holds_similarity_diagnostics_and_scored_labels(tmp_path):
     """The .rrd read back: similarity image values, per-method diagnostics, weight / score labels."""
+    from rerun.chunk import RrdReader
+
     from loopgraph.backend.pose_graph import OptimizationResult, build_pose_graph
     from loopgraph.eval import recording
     from loopgraph.frontend.geometry import relative
     from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
-    from rerun.chunk import RrdReader
 
     n = 8
     odo = np.stack([se2(float(k), 0.0, 0.0) for k in range(n)])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from loopgraph.eval import metrics
 from loopgraph.eval.trajectory_io import (
     read_euroc_csv,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from loopgraph.eval import trajectory_io
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import se2, se3, so3_exp

@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scipy.spatial import cKDTree
+
 from loopgraph.frontend.datasets.carmen import CarmenLog, parse_carmen_text, read_carmen
 from loopgraph.frontend.datasets.carmen_sequence import beam_angles, carmen_sequence
 from loopgraph.frontend.datasets.odometry_noise import OdometryNoise, reference_plus_noise
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import relative, se2, se2_params, wrap_angle
-from scipy.spatial import cKDTree
 
 TINY = """\
 # message formats defined: PARAM SYNC ODOM FLASER

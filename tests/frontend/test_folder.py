@@ -7,6 +7,7 @@ import shutil
 
 import numpy as np
 import pytest
+
 from loopgraph.frontend.datasets import synthetic as syn
 from loopgraph.frontend.datasets.folder import FRAMES_HEADER, read_dataset, write_dataset
 from loopgraph.frontend.errors import DataError

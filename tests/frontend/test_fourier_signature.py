@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from loopgraph.frontend.descriptors.fourier_signature import (
     fourier_signature,
     relative_heading,

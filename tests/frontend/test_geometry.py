@@ -3,6 +3,7 @@
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from loopgraph.frontend import geometry as g
 
 finite = st.floats(-50.0, 50.0, allow_nan=False)

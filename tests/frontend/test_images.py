@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 import scipy.io
+
 from loopgraph.frontend.datasets.images import (
     LazyImageFrames,
     decode_image,

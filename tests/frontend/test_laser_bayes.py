@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from loopgraph.frontend.geometry import relative, se2, se2_params
 from loopgraph.frontend.methods import make_method
 from loopgraph.frontend.methods.laser_bayes import LaserBayesConfig, LaserBayesMethod

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from loopgraph.frontend.laser.markov import (
     combine_levels,
     entropy,

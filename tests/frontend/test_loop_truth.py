@@ -10,6 +10,7 @@ import scipy.io
 import scipy.sparse
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
 from loopgraph.frontend.datasets.loop_truth import (
     compare_loop_truth,
     implied_radius,

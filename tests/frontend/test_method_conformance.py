@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.methods import REGISTRY, LoopClosureMethod, make_method, method_class
 from loopgraph.frontend.types import Frame, LaserScan

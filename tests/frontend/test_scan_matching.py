@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from loopgraph.frontend.geometry import se2, se2_params
 from loopgraph.frontend.laser.verification import translation_condition
 from loopgraph.frontend.scan_matching import icp_2d, icp_2d_multistart, scan_points

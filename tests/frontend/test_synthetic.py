@@ -11,6 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+
 from loopgraph.frontend.datasets import synthetic as syn
 from loopgraph.frontend.datasets import synthetic_render as render
 from loopgraph.frontend.geometry import se2_params, wrap_angle
