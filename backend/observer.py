@@ -35,7 +35,8 @@ class PipelineObserver(Protocol):
         """The topological map (``backend.topology.TopologicalMap``) was derived."""
 
     def on_finished(self, outputs: dict[str, Any]) -> None:
-        """All outputs are written; ``outputs`` maps names to paths and metrics."""
+        """The run is complete; ``outputs`` is what the pipeline's ``finish`` returned (for
+        ``loopgraph.process``: ``metrics`` and, when written, ``out``), else empty."""
 
 
 class NullObserver:

@@ -1,7 +1,8 @@
 """The processing pipeline: frames → loop-closure method → pose graph → solve → topology.
 
 Pure orchestration: every stage is a library call, every event goes to the observers
-(``backend.observer``), and nothing is written here — ``eval.outputs`` writes the results.
+(``backend.observer``), and nothing is written here: the caller's ``finish`` (``loopgraph.process``
+passes one that writes ``eval.outputs``) runs before the observers hear ``on_finished``.
 Every frame is a keyframe in this version (no keyframe selection yet).
 """
 
@@ -9,52 +10,24 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from loopgraph.backend.gtsam_adapter import ROBUST_OPTIONS, optimize
+from loopgraph.backend.config import BackendConfig
 from loopgraph.backend.observer import PipelineObserver
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph, build_pose_graph
+from loopgraph.backend.solve import solve
 from loopgraph.backend.topology import TopologicalMap, build_topology
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.methods.base import LoopClosureMethod
 from loopgraph.frontend.types import LoopDetection, LoopHypothesis, Sequence
 
-__all__ = ["BackendConfig", "PipelineResult", "run_pipeline"]
+__all__ = ["BackendConfig", "PipelineResult", "run_pipeline"]  # BackendConfig: from backend.config
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class BackendConfig:
-    """Parameters of the back end.
-
-    Attributes
-    ----------
-    robust : str
-        Robust option of ``backend.gtsam_adapter.optimize``.
-    odometry_sigmas : tuple of float
-        Standard deviation of one odometry increment (x [m], y [m], theta [rad]).
-    max_iterations : int
-        Solver iteration limit.
-    place_radius : float
-        Radius of a place of the topological map [m].
-    """
-
-    robust: str = "gnc"
-    odometry_sigmas: tuple[float, float, float] = (0.02, 0.02, 0.01)
-    max_iterations: int = 100
-    place_radius: float = 1.5
-
-    def __post_init__(self) -> None:
-        if self.robust not in ROBUST_OPTIONS:
-            raise ValueError(f"unknown robust option {self.robust!r}; available: {', '.join(ROBUST_OPTIONS)}")
-        if len(self.odometry_sigmas) != 3 or min(self.odometry_sigmas) <= 0:
-            raise ValueError(f"odometry_sigmas must be three positive numbers, got {self.odometry_sigmas}")
-        if self.max_iterations < 1 or self.place_radius <= 0:
-            raise ValueError("max_iterations must be >= 1 and place_radius > 0")
 
 
 @dataclass(frozen=True)
@@ -113,16 +86,31 @@ def _source(sequence: Sequence) -> str:
 def run_pipeline(
     sequence: Sequence,
     method: LoopClosureMethod,
-    config: BackendConfig = BackendConfig(),
+    config: BackendConfig | None = None,
     observers: Iterable[PipelineObserver] = (),
+    finish: Callable[[PipelineResult], Mapping[str, Any]] | None = None,
 ) -> PipelineResult:
     """Process ``sequence`` with ``method`` and the back end.
+
+    Parameters
+    ----------
+    sequence : Sequence
+        Frames with odometry.
+    method : LoopClosureMethod
+    config : BackendConfig, optional
+        Default ``BackendConfig()``.
+    observers : iterable of PipelineObserver
+        Each hears every event, ``on_finished`` last.
+    finish : callable, optional
+        Called with the result before ``on_finished``; what it returns (e.g. the written
+        outputs and their metrics) is what the observers get in ``on_finished``.
 
     Raises
     ------
     DataError
         The sequence is empty or a frame lacks odometry.
     """
+    config = config if config is not None else BackendConfig()
     observers = tuple(observers)
     if len(sequence) == 0:
         raise DataError(_source(sequence), "empty sequence: no frames")
@@ -148,7 +136,7 @@ def run_pipeline(
     odometry_arr = np.asarray(odometry, dtype=np.float64)
     graph = build_pose_graph(odometry_arr, np.asarray(config.odometry_sigmas), hypotheses, stamps_arr)
     log.info("pose graph: %d nodes, %d loop candidates", len(graph), len(graph.loops))
-    result = optimize(graph, config.robust, max_iterations=config.max_iterations)
+    result = solve(graph, config)
     _notify(observers, "on_optimized", graph, result)
     backend_done = time.perf_counter()
 
@@ -164,7 +152,10 @@ def run_pipeline(
         "topology": end - backend_done,
         "total": end - start,
     }
-    return PipelineResult(
+    run = PipelineResult(
         stamps_arr, odometry_arr, result.poses, ground_truth, detections, hypotheses, graph, result,
         topology, timing,
     )
+    outputs = dict(finish(run)) if finish is not None else {}
+    _notify(observers, "on_finished", outputs)
+    return run

@@ -1,6 +1,7 @@
 """Write a processed run into its output folder and measure it.
 
-Files (each written atomically, all of them only after the whole run succeeded):
+Files (each written atomically, all of them only after the whole run succeeded; the caller
+stages the folder, ``eval.run_folder``):
 ``trajectory_optimized.tum``, ``trajectory_odometry.tum``, ``trajectory_ground_truth.tum`` (when
 the dataset has ground truth), ``loops.csv``, ``graph.g2o``,
 ``topology.graphml``, ``config.toml`` and ``metrics.json``.
@@ -16,15 +17,16 @@ import numpy as np
 
 from loopgraph.backend.g2o import write_g2o
 from loopgraph.backend.pipeline import PipelineResult
+from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.backend.topology import write_graphml
-from loopgraph.eval.config_io import dumps_toml
 from loopgraph.eval.loop_metrics import loop_precision_recall
 from loopgraph.eval.metrics import ate
+from loopgraph.eval.run_config import RunConfig, dumps_run_config
 from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
 from loopgraph.frontend.atomic import atomic_write, atomic_write_text
 from loopgraph.frontend.types import Sequence
 
-__all__ = ["OUTPUT_FILES", "run_metrics", "write_loops_csv", "write_outputs"]
+__all__ = ["OUTPUT_FILES", "LOOPS_HEADER", "run_metrics", "write_loops_csv", "write_outputs"]
 
 OUTPUT_FILES = {
     "trajectory_optimized": "trajectory_optimized.tum",
@@ -79,43 +81,61 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
     return metrics
 
 
-def write_loops_csv(path: Path, run: PipelineResult, truth: np.ndarray | None) -> None:
-    """One row per loop candidate the back end saw.
+LOOPS_HEADER = "query,match,score,accepted,weight,residual,correct"
 
-    Columns: query, match, score (the method's), accepted (the back end's decision: 1/0),
-    weight (final robust weight), residual (Mahalanobis norm), and ``correct`` (1/0 against the
-    ground truth, empty without one).
+
+def write_loops_csv(
+    path: Path,
+    graph: PoseGraph,
+    result: OptimizationResult,
+    truth: np.ndarray | None = None,
+    ids: np.ndarray | None = None,
+) -> None:
+    """One row per loop candidate the back end saw: the ``loops.csv`` of ``process`` and ``optimize``.
+
+    Columns: query (the loop's later node ``j``), match (its earlier node ``i``), score (the
+    method's belief), accepted (the back end's decision: 1/0), weight (final robust weight),
+    residual (Mahalanobis norm), and ``correct`` (1/0 against the ground truth, empty without).
+
+    Parameters
+    ----------
+    graph : PoseGraph
+    result : OptimizationResult
+        Its solution (per-loop arrays in ``graph.loops`` order).
+    truth : ndarray, shape (N, N), bool, optional
+        Ground-truth loop matrix ``truth[query, match]``.
+    ids : ndarray, shape (N,), int, optional
+        Vertex id of each node (a g2o file's own numbering); default the node index.
     """
-    result = run.result
+    ids = np.arange(len(graph)) if ids is None else np.asarray(ids)
     with atomic_write(path) as out:
-        out.write("query,match,score,accepted,weight,residual,correct\n")
-        for k, c in enumerate(run.graph.loops):
+        out.write(LOOPS_HEADER + "\n")
+        for k, c in enumerate(graph.loops):
             correct = "" if truth is None else str(int(truth[c.j, c.i]))
             out.write(
-                f"{c.j},{c.i},{c.belief:.6f},{int(result.loop_accepted[k])},"
+                f"{ids[c.j]},{ids[c.i]},{c.belief:.6f},{int(result.loop_accepted[k])},"
                 f"{result.loop_weights[k]:.6f},{result.loop_residuals[k]:.6f},{correct}\n"
             )
 
 
 def write_outputs(
-    out_dir: str | Path,
-    sequence: Sequence,
-    run: PipelineResult,
-    effective_config: dict[str, Any],
-    loop_tolerance: int = 0,
+    out_dir: str | Path, sequence: Sequence, run: PipelineResult, config: RunConfig
 ) -> dict[str, Any]:
-    """Write every output file into ``out_dir`` (created if needed); return the metrics."""
+    """Write every output file into the existing folder ``out_dir``; return the metrics.
+
+    ``config`` is the run's configuration: written as ``config.toml``; its
+    ``outputs.loop_tolerance`` scores the loops.
+    """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    metrics = run_metrics(sequence, run, loop_tolerance)
+    metrics = run_metrics(sequence, run, config.outputs.loop_tolerance)
     files = {name: out / filename for name, filename in OUTPUT_FILES.items()}
     if run.ground_truth is not None:
         write_tum(files["trajectory_ground_truth"], trajectory_from_se2(run.stamps, run.ground_truth))
     write_tum(files["trajectory_optimized"], trajectory_from_se2(run.stamps, run.optimized))
     write_tum(files["trajectory_odometry"], trajectory_from_se2(run.stamps, run.odometry))
-    write_loops_csv(files["loops"], run, sequence.loop_truth)
+    write_loops_csv(files["loops"], run.graph, run.result, sequence.loop_truth)
     write_g2o(run.graph, files["graph"], poses=run.optimized)
     write_graphml(run.topology, files["topology"])
-    atomic_write_text(files["config"], dumps_toml(effective_config))
+    atomic_write_text(files["config"], dumps_run_config(config))
     atomic_write_text(files["metrics"], json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     return metrics

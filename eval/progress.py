@@ -15,8 +15,9 @@ class ProgressBar:
     Off a terminal (logs, CI) it prints a line at every tenth of the run instead.
     """
 
-    def __init__(self, total: int, stream: TextIO | None = None, width: int = 30) -> None:
-        self.total = max(int(total), 1)
+    def __init__(self, total: int | None = None, stream: TextIO | None = None, width: int = 30) -> None:
+        # None: the sequence's length, told by the pipeline's on_start
+        self.total = max(int(total), 1) if total is not None else None
         self.stream = stream if stream is not None else sys.stderr
         self.width = width
         self.done = 0
@@ -24,6 +25,12 @@ class ProgressBar:
         self._start = time.perf_counter()
         self._tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self._last_tenth = -1
+
+    def on_start(self, sequence, config) -> None:
+        """Take the frame count from the sequence unless one was given."""
+        if self.total is None:
+            self.total = max(len(sequence), 1)
+        self._start = time.perf_counter()
 
     def _line(self) -> str:
         fraction = min(self.done / self.total, 1.0)
@@ -34,6 +41,8 @@ class ProgressBar:
 
     def on_detection(self, detection) -> None:
         """Count the frame and its accepted loops, redraw."""
+        if self.total is None:
+            self.total = 1
         self.done += 1
         self.loops += len(detection.accepted)
         if self._tty:

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from loopgraph.backend.config import INCREMENTAL_OPTIONS, ROBUST_OPTIONS
 from loopgraph.backend.graph_datasets import (
     VERTIGO_GRAPHS,
     WHEEL_GRAPHS,
@@ -38,14 +39,10 @@ from loopgraph.backend.graph_datasets import (
     load_vertigo,
     load_wheel,
 )
-from loopgraph.backend.gtsam_adapter import (
-    INCREMENTAL_OPTIONS,
-    ROBUST_OPTIONS,
-    optimize,
-    optimize_incremental,
-)
+from loopgraph.backend.gtsam_adapter import optimize, optimize_incremental
 from loopgraph.backend.outliers import OUTLIER_KINDS, add_outliers
 from loopgraph.backend.pcm import pcm_inliers
+from loopgraph.backend.solve import solve_robust
 from loopgraph.eval.metrics import umeyama_alignment
 from loopgraph.frontend.atomic import atomic_write, atomic_write_text
 from loopgraph.frontend.datasets.data_root import data_root
@@ -134,7 +131,7 @@ def _cell(bench, truth, level, seed, option, kind, cells) -> dict:
     extra, keep = 0.0, None
     if option.startswith("pcm+"):
         keep, extra = _pcm(graph, bench.name, kind, level, seed, cells)
-    result = optimize(graph, option, pcm_keep=keep)
+    result = solve_robust(graph, option, keep=keep)
     return {
         **_scores(bench, truth, level, seed, kind, result, is_outlier),
         "option": option,

@@ -6,8 +6,8 @@ plus ``Values`` at ``PoseGraph.poses``; the solution comes back as numpy ``(N, 3
 ``(N, 4, 4)``. A graph without a prior is anchored by a tight prior (sigma ``ANCHOR_SIGMA``) on
 node 0 at its initial pose.
 
-Robust options (``ROBUST_OPTIONS``)
------------------------------------
+Robust options (``BASE_OPTIONS``)
+---------------------------------
 ``"none"``
     Batch Levenberg--Marquardt, every loop kept (weight 1, accepted).
 ``"huber"``, ``"cauchy"``
@@ -51,11 +51,10 @@ Robust options (``ROBUST_OPTIONS``)
     ``getWeights()`` (computed at GNC's last iterate); accepted means weight > 0.5. TLS weights
     end binary. Geman--McClure's end at ``(c / (c + 0.5 r^2))^2`` for threshold ``c``, so
     weight > 0.5 is a stricter gate, ``0.5 r^2 < 0.414 c``: r < 2.17 for SE(2), 2.64 for SE(3).
-``"pcm+NAME"``
-    Pairwise consistency maximisation (``backend.pcm``, Mangelson et al. 2018) first: loops
-    outside the maximum clique of pairwise-consistent loops are dropped (weight 0, not
-    accepted), the rest are solved with ``NAME``; ``pcm_probability`` (0.99) sets the pairwise
-    chi-square gate. Residuals of dropped loops are still reported at the solution.
+Outlier rejection
+    A stage before the solve (``backend.rejection``, e.g. PCM) passes ``keep``: loops it
+    rejected are left out of the factor graph (weight 0, not accepted); their residuals are
+    still reported at the solution. The ``"pcm+NAME"`` spelling lives in ``backend.solve``.
 
 Belief
 ------
@@ -119,13 +118,12 @@ Modules
     ``optimize_incremental`` (iSAM2).
 """
 
-from loopgraph.backend.gtsam_adapter.batch import BASE_OPTIONS, ROBUST_OPTIONS, optimize
+from loopgraph.backend.gtsam_adapter.batch import BASE_OPTIONS, optimize
 from loopgraph.backend.gtsam_adapter.factors import ANCHOR_SIGMA, MIN_BELIEF, SWITCH_PRIOR_SIGMA, kernel_width
 from loopgraph.backend.gtsam_adapter.incremental import INCREMENTAL_OPTIONS, optimize_incremental
 from loopgraph.backend.gtsam_adapter.solvers import GNC_COST_TOL
 
 __all__ = [
-    "ROBUST_OPTIONS",
     "BASE_OPTIONS",
     "INCREMENTAL_OPTIONS",
     "ANCHOR_SIGMA",

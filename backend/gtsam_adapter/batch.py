@@ -11,12 +11,10 @@ import gtsam
 import numpy as np
 from scipy.stats import chi2
 
+from loopgraph.backend.config import BASE_OPTIONS
 from loopgraph.backend.gtsam_adapter.factors import MIN_BELIEF, Problem, build, kernel_width, m_estimator
 from loopgraph.backend.gtsam_adapter.solvers import lm_params, solve_gnc, solve_lm
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
-
-BASE_OPTIONS = ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
-ROBUST_OPTIONS = BASE_OPTIONS + tuple(f"pcm+{name}" for name in BASE_OPTIONS)
 
 
 def _poses(values: gtsam.Values, n: int, dim: int) -> np.ndarray:
@@ -25,8 +23,8 @@ def _poses(values: gtsam.Values, n: int, dim: int) -> np.ndarray:
 
 
 def check_arguments(graph: PoseGraph, robust: str, max_iterations: int, inlier_probability: float) -> None:
-    if robust not in ROBUST_OPTIONS:
-        raise ValueError(f"unknown robust option {robust!r}; choose one of {', '.join(ROBUST_OPTIONS)}")
+    if robust not in BASE_OPTIONS:
+        raise ValueError(f"unknown robust option {robust!r}; choose one of {', '.join(BASE_OPTIONS)}")
     if len(graph) == 0:
         raise ValueError("cannot optimise a pose graph with zero nodes")
     if max_iterations < 1:
@@ -38,7 +36,7 @@ def check_arguments(graph: PoseGraph, robust: str, max_iterations: int, inlier_p
 def _loop_outcome(problem: Problem, base: str, values: gtsam.Values, gnc_weights: np.ndarray | None,
                   residuals: np.ndarray, beliefs: np.ndarray, width: float, phi: float,
                   gate: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """Weight and accepted flag of every loop (see the package docstring); PCM-dropped loops get 0."""
+    """Weight and accepted flag of every loop (see the package docstring); rejected loops get 0."""
     weights, accepted = np.zeros(len(residuals)), np.zeros(len(residuals), dtype=bool)
     kept = np.asarray(problem.kept, dtype=int)
     r, b = residuals[kept], np.maximum(beliefs[kept], MIN_BELIEF)
@@ -62,11 +60,6 @@ def _loop_outcome(problem: Problem, base: str, values: gtsam.Values, gnc_weights
     return weights, accepted
 
 
-def _split(robust: str) -> tuple[bool, str]:
-    """(PCM first?, base option) of a robust name."""
-    return (True, robust[4:]) if robust.startswith("pcm+") else (False, robust)
-
-
 def optimize(
     graph: PoseGraph,
     robust: str = "gnc",
@@ -76,8 +69,7 @@ def optimize(
     inlier_probability: float = 0.99,
     kernel_k: float | None = None,
     dcs_phi: float = 1.0,
-    pcm_probability: float = 0.99,
-    pcm_keep: np.ndarray | None = None,
+    keep: np.ndarray | None = None,
 ) -> OptimizationResult:
     """Optimise a pose graph, optionally robust to wrong loop closures.
 
@@ -86,7 +78,7 @@ def optimize(
     graph : PoseGraph
         Initial poses ``(N, 3, 3)`` or ``(N, 4, 4)`` and constraints; N >= 1.
     robust : str
-        One of ``ROBUST_OPTIONS`` (see the package docstring).
+        One of ``BASE_OPTIONS`` (see the package docstring).
     max_iterations : int
         Levenberg--Marquardt iteration limit (per LM solve inside GNC).
     relative_error_tol : float
@@ -98,17 +90,16 @@ def optimize(
         Huber / Cauchy width in Mahalanobis units; default ``kernel_width(dim, inlier_probability)``.
     dcs_phi : float
         DCS ``Phi`` [squared Mahalanobis units], > 0.
-    pcm_probability : float
-        Chi-square probability of PCM's pairwise gate (``"pcm+"`` options only).
-    pcm_keep : ndarray, shape (L,), bool, optional
-        PCM's decision when already made (``backend.pcm.pcm_inliers`` on this graph), e.g. by a
-        benchmark running several ``"pcm+"`` options on one graph; not timed then.
+    keep : ndarray, shape (L,), bool, optional
+        Loops (in ``graph.loops`` order) an outlier-rejection stage kept (``backend.rejection``);
+        the others are left out of the solve (weight 0, not accepted, residual still reported).
+        Default: every loop.
 
     Returns
     -------
     OptimizationResult
         Poses in the input's shape; per-loop weights, flags and Mahalanobis residuals in
-        ``graph.loops`` order; errors of the reference Gaussian graph. ``seconds`` includes PCM.
+        ``graph.loops`` order; errors of the reference Gaussian graph.
 
     Raises
     ------
@@ -120,16 +111,10 @@ def optimize(
     width = kernel_width(graph.dim, inlier_probability) if kernel_k is None else float(kernel_k)
     if not width > 0.0 or not dcs_phi > 0.0:
         raise ValueError(f"kernel_k and dcs_phi must be positive, got {kernel_k} and {dcs_phi}")
-    use_pcm, base = _split(robust)
+    base = robust
     start = time.perf_counter()
     n_loops = len(graph.loops)
-    keep = np.ones(n_loops, dtype=bool)
-    if use_pcm and pcm_keep is not None:
-        keep = np.asarray(pcm_keep, dtype=bool).reshape(n_loops)
-    elif use_pcm and n_loops:
-        from loopgraph.backend.pcm import pcm_inliers
-
-        keep = pcm_inliers(graph, pcm_probability)
+    keep = np.ones(n_loops, dtype=bool) if keep is None else np.asarray(keep, dtype=bool).reshape(n_loops)
     problem = build(graph, base, width, dcs_phi, keep)
     lm = lm_params(max_iterations, relative_error_tol)
     gnc_weights = None

@@ -11,12 +11,11 @@ import gtsam
 import numpy as np
 from scipy.stats import chi2
 
+from loopgraph.backend.config import INCREMENTAL_OPTIONS
 from loopgraph.backend.gtsam_adapter.batch import check_arguments, make_result
 from loopgraph.backend.gtsam_adapter.factors import build, kernel_width, to_gtsam
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.frontend.geometry import relative
-
-INCREMENTAL_OPTIONS = ("none", "huber", "cauchy", "dcs")
 
 
 def _isam_params(relinearize_threshold: float, relinearize_skip: int) -> gtsam.ISAM2Params:

@@ -14,7 +14,8 @@ A first line that does not start with a number is a header; ``#`` lines are comm
 
 Writes into ``--out``: ``optimized.g2o`` (the optimised poses with the odometry and the
 accepted loops), ``trajectory.tum`` (node k at stamp k [s]; 2D lifted to z = 0), ``loops.csv``
-(``i,j,accepted,weight,residual`` per loop candidate, vertex ids of the input) and
+(``eval.outputs.write_loops_csv``'s columns per loop candidate: query = the edge's second vertex,
+match = its first, as vertex ids of the input) and
 ``metrics.json`` (``seconds``, ``loops_accepted`` and the solve's other figures).
 """
 
@@ -22,23 +23,15 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import io
-import json
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["register", "run", "read_candidates", "vertex_ids"]
+from loopgraph.backend.config import BATCH_DEFAULT, INCREMENTAL_DEFAULT, BackendConfig
 
-BATCH_DEFAULT = "gnc"
-INCREMENTAL_DEFAULT = "cauchy"
-"""iSAM2's default kernel (GNC has no incremental form). Measured with seed 0 (``python
-scripts/bench_robust.py --out DIR --graphs city10000 --levels 0 --isam-kernels cauchy dcs``; intel
-with ``--levels 1000``): on gtsam's City10000 without outliers Cauchy reaches ATE 0.041 m (recall
-0.9996) where DCS switches 93 % of the correct loops off (ATE 23.1 m: each loop's first residual,
-after the drift since the last loop, is far above Phi = 1); on intel + 1000 random wrong loops
-Cauchy gives 0.855 m and DCS 0.006 m (precision 1.0 both). Cauchy
-degrades, DCS can fail outright, so Cauchy is the default."""
+__all__ = ["register", "run", "read_candidates", "vertex_ids"]
 
 _SWAP = np.array([3, 4, 5, 0, 1, 2])  # g2o (trans, rot) <-> ours (rot, trans), as backend.g2o
 
@@ -52,10 +45,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help=f"robust option (default {BATCH_DEFAULT}, {INCREMENTAL_DEFAULT} with --incremental)",
     )
-    cmd.add_argument("--out", required=True, type=Path, help="output folder")
+    cmd.add_argument("--out", required=True, type=Path, help="output folder (must be empty or new)")
+    cmd.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    cmd.add_argument(
+        "--config", type=Path, default=None, help="TOML with a [backend] table (every solver option)"
+    )
     cmd.add_argument("--candidates", type=Path, default=None, help="CSV of extra loop candidates")
     cmd.add_argument("--incremental", action="store_true", help="solve node by node with iSAM2")
-    cmd.add_argument("--max-iterations", type=int, default=100, help="Levenberg-Marquardt iteration limit")
+    cmd.add_argument(
+        "--max-iterations", type=int, default=None, help="Levenberg-Marquardt iteration limit (100)"
+    )
     cmd.set_defaults(handler=run)
 
 
@@ -135,64 +134,37 @@ def read_candidates(path: Path, ids: np.ndarray, dim: int) -> list:
     return constraints
 
 
-def _write_outputs(out: Path, graph, result, ids: np.ndarray) -> dict:
-    from loopgraph.backend.g2o import write_g2o
-    from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
-    from loopgraph.frontend.atomic import atomic_write, atomic_write_text
-    from loopgraph.frontend.types import Trajectory
-
-    loops = graph.loops
-    accepted = iter(result.loop_accepted)
-    kept = [c for c in graph.constraints if c.kind != "loop" or next(accepted)]
-    write_g2o(graph.with_constraints(kept), out / "optimized.g2o", poses=result.poses)
-    if graph.dim == 3:
-        trajectory = trajectory_from_se2(graph.stamps, result.poses)
-    else:
-        trajectory = Trajectory(graph.stamps, result.poses)
-    write_tum(out / "trajectory.tum", trajectory)
-    with atomic_write(out / "loops.csv", "w") as handle:
-        handle.write("i,j,accepted,weight,residual\n")
-        for c, ok, w, r in zip(
-            loops, result.loop_accepted, result.loop_weights, result.loop_residuals, strict=True
-        ):
-            handle.write(f"{ids[c.i]},{ids[c.j]},{int(ok)},{w:.6g},{r:.6g}\n")
-    metrics = {
-        "robust": result.robust,
-        "nodes": len(graph),
-        "dim": 2 if graph.dim == 3 else 3,
-        "loops": len(loops),
-        "loops_accepted": int(result.loop_accepted.sum()),
-        "seconds": result.seconds,
-        "iterations": result.iterations,
-        "initial_error": result.initial_error,
-        "final_error": result.final_error,
-    }
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
-    return metrics
-
-
 def run(args: argparse.Namespace) -> int:
     """Optimise one pose graph into an output folder."""
-    from loopgraph.backend.graph_datasets import pose_graph_format, read_pose_graph
-    from loopgraph.backend.gtsam_adapter import ROBUST_OPTIONS, optimize, optimize_incremental
+    from loopgraph.eval.api import optimize
+    from loopgraph.eval.config_io import read_toml
+    from loopgraph.frontend.config import ConfigError, config_from_mapping
+    from loopgraph.frontend.errors import DataError
 
-    robust = args.robust or (INCREMENTAL_DEFAULT if args.incremental else BATCH_DEFAULT)
-    if robust not in ROBUST_OPTIONS:
-        raise ValueError(f"unknown robust option {robust!r}; choose one of {', '.join(ROBUST_OPTIONS)}")
-    file_format = pose_graph_format(args.graph)
-    graph = read_pose_graph(args.graph, file_format)
-    # the other formats number their vertices 0 .. N-1 (their readers check or assume it)
-    ids = vertex_ids(args.graph) if file_format == "g2o" else np.arange(len(graph))
-    if args.candidates is not None:
-        extra = read_candidates(args.candidates, ids, graph.dim)
-        graph = graph.with_constraints(list(graph.constraints) + extra)
-    if args.incremental:
-        result, _ = optimize_incremental(graph, robust)
-    else:
-        result = optimize(graph, robust, max_iterations=args.max_iterations)
-    args.out.mkdir(parents=True, exist_ok=True)
-    metrics = _write_outputs(args.out, graph, result, ids)
-    print(f"outputs: {args.out.resolve()}")
+    config = None
+    if args.config is not None:
+        tables = read_toml(args.config)
+        unknown = sorted(set(tables) - {"backend"})
+        if unknown:
+            raise DataError(
+                args.config, f"unknown table(s) {', '.join(unknown)}; optimize reads [backend] only"
+            )
+        try:
+            config = config_from_mapping(BackendConfig, tables.get("backend", {}), "backend")
+        except ConfigError as exc:
+            raise DataError(args.config, str(exc)) from None
+    if args.max_iterations is not None:
+        config = dataclasses.replace(config or BackendConfig(), max_iterations=args.max_iterations)
+    result = optimize(
+        args.graph,
+        robust=args.robust,
+        config=config,
+        candidates=args.candidates,
+        incremental=True if args.incremental else None,
+        out=args.out,
+        overwrite=args.overwrite,
+    )
+    print(f"outputs: {result.out.resolve()}")
     for key in ("nodes", "loops", "loops_accepted", "seconds", "final_error"):
-        print(f"  {key:16s} {metrics[key]}")
+        print(f"  {key:16s} {result.metrics[key]}")
     return 0

@@ -1,4 +1,8 @@
-"""``loopgraph process``: detect loops, optimise, derive the topological map, write outputs."""
+"""``loopgraph process``: detect loops, optimise, derive the topological map, write outputs.
+
+A thin shell over ``loopgraph.process``: the options on the command line go on top of the
+``--config`` file's (which alone names the dataset when no DATASET is given).
+"""
 
 from __future__ import annotations
 
@@ -10,14 +14,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add this command's parser."""
     proc = subparsers.add_parser("process", help="detect loops, optimise, build the topological map")
     proc.add_argument(
-        "dataset", help="'synthetic', a dataset folder written by 'simulate', or a CARMEN .log[.gz]"
+        "dataset",
+        nargs="?",
+        default=None,
+        help="'synthetic', a dataset folder written by 'simulate', or a CARMEN .log[.gz] "
+        "(default: the --config file's dataset, else synthetic)",
     )
     proc.add_argument("--method", default=None, help="loop-closure method (default fs)")
     proc.add_argument("--robust", default=None, help="robust back-end option (default gnc)")
-    proc.add_argument("--out", required=True, type=Path, help="output folder")
+    proc.add_argument("--out", required=True, type=Path, help="output folder (must be empty or new)")
+    proc.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     proc.add_argument("--save", type=Path, default=None, help="also write a rerun recording (.rrd)")
     proc.add_argument(
-        "--config", type=Path, default=None, help="TOML run config ([dataset] [method] [backend])"
+        "--config", type=Path, default=None, help="run configuration (a run's config.toml reproduces it)"
     )
     proc.add_argument("--seed", type=int, default=None, help="dataset seed (synthetic world, odometry noise)")
     proc.add_argument("--frames", type=int, default=None, help="synthetic world frames")
@@ -30,55 +39,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Process one dataset into an output folder."""
-    from loopgraph.backend.pipeline import BackendConfig, run_pipeline
-    from loopgraph.eval.config_io import as_plain, load_config
-    from loopgraph.eval.outputs import write_outputs
+    from loopgraph.eval.api import _run_config, process
     from loopgraph.eval.progress import ProgressBar
-    from loopgraph.frontend.datasets import load_sequence
-    from loopgraph.frontend.methods import config_from_mapping, make_method
+    from loopgraph.eval.run_config import with_overrides
 
-    config = load_config(args.config) if args.config else {"dataset": {}, "method": {}, "backend": {}}
-    dataset_options = dict(config["dataset"])
-    for key in ("seed", "frames", "odometry"):
-        if getattr(args, key) is not None:
-            dataset_options[key] = getattr(args, key)
-    method_options = dict(config["method"])
-    method_name = args.method or method_options.pop("name", "fs")
-    method_options.pop("name", None)
-    backend_options = dict(config["backend"])
-    if args.robust:
-        backend_options["robust"] = args.robust
-
-    sequence, dataset_config = load_sequence(args.dataset, dataset_options)
-    method = make_method(method_name, method_options)
-    backend = config_from_mapping(BackendConfig, backend_options)
-    observers: list = []
-    if not args.no_progress:
-        observers.append(ProgressBar(len(sequence)))
-    recorder = None
-    if args.save is not None:
-        from loopgraph.eval.recording import RerunRecorder
-
-        args.save.parent.mkdir(parents=True, exist_ok=True)
-        recorder = RerunRecorder(args.save)
-        observers.append(recorder)
-
-    try:
-        run = run_pipeline(sequence, method, backend, observers)
-    except BaseException:
-        if recorder is not None:
-            recorder.abort()
-        raise
-    effective = {
-        "seed": dataset_config.get("seed", 0),
-        "dataset": dataset_config,
-        "method": {"name": method.name, **as_plain(method.config)},
-        "backend": as_plain(backend),
+    options = {
+        key: getattr(args, key) for key in ("seed", "frames", "odometry") if getattr(args, key) is not None
     }
-    metrics = write_outputs(args.out, sequence, run, effective)
-    if recorder is not None:
-        recorder.on_finished({"metrics": metrics, "out": str(args.out)})
-    _print_summary(args.out, metrics, args.save)
+    # the configuration is resolved here once, so that the progress bar knows the frame count
+    config = with_overrides(
+        _run_config(args.config),
+        dataset=args.dataset,
+        method=args.method,
+        robust=args.robust,
+        dataset_options=options,
+    )
+    observers = [] if args.no_progress else [ProgressBar(None)]
+    result = process(
+        config=config, out=args.out, overwrite=args.overwrite, recording=args.save, observers=observers
+    )
+    _print_summary(result.out, result.metrics, result.recording)
     return 0
 
 

@@ -1,80 +1,140 @@
-"""Dataset readers and the synthetic world; ``load_sequence`` picks one from a path or name."""
+"""Dataset readers and the synthetic world; ``DatasetConfig`` names one, ``open_dataset`` reads it.
+
+A dataset is given by its *source*: ``"synthetic"`` (the embedded world), a dataset folder
+written by ``loopgraph simulate`` or a CARMEN log (``.log`` / ``.log.gz``). Its options are the
+config dataclass of that kind (``SyntheticConfig``, ``CarmenConfig``; folders take none), so a
+``[dataset]`` table of a run configuration is ``source`` plus that dataclass's fields.
+"""
 
 from __future__ import annotations
 
-import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from loopgraph.frontend.config import config_from_mapping
+from loopgraph.frontend.config import ConfigError, config_from_mapping
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.types import Sequence
 
-__all__ = ["load_sequence"]
+__all__ = [
+    "DATASET_KINDS",
+    "DatasetConfig",
+    "dataset_kind",
+    "dataset_config",
+    "open_dataset",
+    "load_sequence",
+]
+
+DATASET_KINDS = ("synthetic", "folder", "carmen")
 
 
-def load_sequence(
-    spec: str | Path, options: dict[str, Any] | None = None
-) -> tuple[Sequence, dict[str, Any]]:
-    """Open the dataset named by ``spec``.
+def dataset_kind(source: str | Path) -> str:
+    """``"synthetic"``, ``"carmen"`` or ``"folder"`` by the source's name (not checked on disk)."""
+    if str(source) == "synthetic":
+        return "synthetic"
+    if str(source).endswith((".log", ".log.gz")):
+        return "carmen"
+    return "folder"
 
-    Parameters
+
+def _options_type(kind: str) -> type | None:
+    if kind == "synthetic":
+        from loopgraph.frontend.datasets.synthetic import SyntheticConfig
+
+        return SyntheticConfig
+    if kind == "carmen":
+        from loopgraph.frontend.datasets.carmen_sequence import CarmenConfig
+
+        return CarmenConfig
+    return None
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """Which dataset a run reads, and how.
+
+    Attributes
     ----------
-    spec : str or path
-        ``"synthetic"`` for the embedded world, a dataset folder written by
-        ``frontend.datasets.folder.write_dataset`` (``loopgraph simulate``), or a CARMEN log
-        (``.log`` / ``.log.gz``).
-    options : dict
-        Reader options: ``SyntheticConfig`` fields for the synthetic world; for CARMEN logs
-        ``odometry`` (``"log"``, ``"log-increments"`` or ``"reference+noise"``), ``seed``,
-        ``fov`` and ``noise_<field>`` for each ``OdometryNoise`` field; none for folders.
-
-    Returns
-    -------
-    sequence : Sequence
-    effective : dict
-        The options in force, for the run's ``config.toml``.
+    source : str
+        ``"synthetic"``, or the path of a ``simulate`` folder or a CARMEN log (absolute once
+        resolved by ``dataset_config``, so that a run's ``config.toml`` works from anywhere).
+    options : SyntheticConfig or CarmenConfig or None
+        The reader's options for this kind of source (None for a folder).
     """
-    options = dict(options or {})
-    if str(spec) == "synthetic":
-        from loopgraph.frontend.datasets.synthetic import SyntheticConfig, generate
 
-        config = config_from_mapping(SyntheticConfig, options)
-        return generate(config), {"kind": "synthetic", **dataclasses.asdict(config)}
-    path = Path(spec)
+    source: str = "synthetic"
+    options: Any = None
+
+    @property
+    def kind(self) -> str:
+        """``"synthetic"``, ``"carmen"`` or ``"folder"``."""
+        return dataset_kind(self.source)
+
+    @property
+    def seed(self) -> int:
+        """The seed of the dataset's random draws (0 when it has none)."""
+        return int(getattr(self.options, "seed", 0))
+
+    def __post_init__(self) -> None:
+        expected = _options_type(self.kind)
+        if expected is None and self.options is not None:
+            raise ConfigError(f"[dataset] a dataset folder takes no options, got {self.options!r}")
+        if expected is not None and not isinstance(self.options, expected):
+            object.__setattr__(self, "options", config_from_mapping(expected, None, "dataset"))
+
+
+def dataset_config(source: str | Path = "synthetic", options: dict[str, Any] | None = None) -> DatasetConfig:
+    """The ``DatasetConfig`` of ``source`` with ``options`` (a ``[dataset]`` table without ``source``).
+
+    Raises
+    ------
+    ConfigError
+        An option the source's kind does not have (naming the key and the allowed ones).
+    """
+    kind = dataset_kind(source)
+    source = "synthetic" if kind == "synthetic" else str(Path(source).expanduser().resolve())
+    options_type = _options_type(kind)
+    if options_type is None:
+        if options:
+            raise ConfigError(
+                f"unknown key(s) {', '.join(f'dataset.{k}' for k in sorted(options))}; "
+                "a dataset folder takes no options (allowed in [dataset]: source)"
+            )
+        return DatasetConfig(source, None)
+    return DatasetConfig(source, config_from_mapping(options_type, options, "dataset"))
+
+
+def open_dataset(config: DatasetConfig) -> Sequence:
+    """Read (or generate) the dataset ``config`` names.
+
+    Raises
+    ------
+    DataError
+        The source does not exist or is not a dataset (naming the path).
+    """
+    if config.kind == "synthetic":
+        from loopgraph.frontend.datasets.synthetic import generate
+
+        return generate(config.options)
+    path = Path(config.source)
     if not path.exists():
         raise DataError(path, "no such dataset folder or file")
-    if path.is_file() and path.name.endswith((".log", ".log.gz")):
-        return _load_carmen(path, options)
-    if options:
-        raise DataError(path, f"options {sorted(options)} do not apply to a dataset folder")
+    if config.kind == "carmen" and path.is_file():
+        from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence, with_loop_truth
+
+        opts = config.options
+        noise = opts.noise if opts.odometry == "reference+noise" else None
+        return with_loop_truth(
+            carmen_sequence(path, odometry=opts.odometry, noise=noise, seed=opts.seed, fov=opts.fov)
+        )
     if path.is_dir():
         from loopgraph.frontend.datasets.folder import read_dataset
 
-        return read_dataset(path), {"kind": "folder", "path": str(path.resolve())}
+        return read_dataset(path)
     raise DataError(path, "not a dataset: expected a folder written by 'loopgraph simulate' or a CARMEN log")
 
 
-def _load_carmen(path: Path, options: dict[str, Any]) -> tuple[Sequence, dict[str, Any]]:
-    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence, with_loop_truth
-    from loopgraph.frontend.datasets.odometry_noise import OdometryNoise
-
-    noise_keys = [k for k in options if k.startswith("noise_")]
-    noise_options = {k.removeprefix("noise_"): options.pop(k) for k in noise_keys}
-    odometry = options.pop("odometry", "log")
-    seed = int(options.pop("seed", 0))
-    fov = options.pop("fov", None)
-    if options:
-        known = "odometry, seed, fov, noise_*"
-        raise DataError(path, f"unknown CARMEN option(s) {sorted(options)}; known: {known}")
-    noise = config_from_mapping(OdometryNoise, noise_options) if odometry == "reference+noise" else None
-    if noise_options and noise is None:
-        raise DataError(path, "noise_* options apply only with odometry = \"reference+noise\"")
-    sequence = with_loop_truth(carmen_sequence(path, odometry=odometry, noise=noise, seed=seed, fov=fov))
-    effective: dict[str, Any] = {"kind": "carmen", "path": str(path.resolve()), "odometry": odometry}
-    effective["seed"] = seed
-    if fov is not None:
-        effective["fov"] = fov
-    if noise is not None:
-        effective.update({f"noise_{k}": v for k, v in dataclasses.asdict(noise).items()})
-    return sequence, effective
+def load_sequence(spec: str | Path, options: dict[str, Any] | None = None) -> tuple[Sequence, DatasetConfig]:
+    """``open_dataset(dataset_config(spec, options))`` and the config it used."""
+    config = dataset_config(spec, options)
+    return open_dataset(config), config

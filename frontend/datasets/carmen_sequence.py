@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,7 @@ from loopgraph.frontend.geometry import relative, se2, se2_params
 from loopgraph.frontend.types import Frame, LaserScan, Sequence
 
 __all__ = [
+    "CarmenConfig",
     "CARMEN_LOOP_MIN_GAP",
     "CARMEN_LOOP_RADIUS",
     "beam_angles",
@@ -38,6 +40,36 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 _ODOMETRY_MODES = ("log", "log-increments", "reference+noise")
+
+
+@dataclass(frozen=True)
+class CarmenConfig:
+    """How a CARMEN log becomes a ``Sequence`` (the ``[dataset]`` options of a CARMEN run).
+
+    Attributes
+    ----------
+    odometry : {"log", "log-increments", "reference+noise"}
+        Where each frame's odometry comes from (see the module docstring).
+    seed : int
+        Noise seed for ``"reference+noise"`` (>= 0).
+    fov : float or None
+        Laser field of view [rad]; None: PARAM ``laser_front_laser_fov`` if present, else pi.
+    noise : OdometryNoise
+        Error model of ``"reference+noise"`` (ignored by the other modes).
+    """
+
+    odometry: str = "log"
+    seed: int = 0
+    fov: float | None = None
+    noise: OdometryNoise = field(default_factory=OdometryNoise)
+
+    def __post_init__(self) -> None:
+        if self.odometry not in _ODOMETRY_MODES:
+            raise ValueError(f"odometry must be one of {', '.join(_ODOMETRY_MODES)}, got {self.odometry!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if self.fov is not None and not 0 < float(self.fov) <= 2 * np.pi:
+            raise ValueError(f"fov must be in (0, 2 pi] rad, got {self.fov}")
 _REPAIR_STEP = 1e-3  # [s] spacing given to a scan stamp that runs backwards
 
 

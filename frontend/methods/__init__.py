@@ -7,7 +7,6 @@ that importing the package stays cheap.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Mapping
 from typing import Any
 
 from loopgraph.frontend.methods.base import LoopClosureMethod, config_from_mapping
@@ -30,7 +29,9 @@ def method_class(name: str) -> type:
     return getattr(importlib.import_module(module), cls)
 
 
-def make_method(name: str, options: Mapping[str, Any] | None = None) -> LoopClosureMethod:
-    """Instantiate method ``name`` with its config built from ``options``."""
+def make_method(name: str, options: Any = None) -> LoopClosureMethod:
+    """Instantiate method ``name`` with ``options``: its ``Config``, or a mapping built into one."""
     cls = method_class(name)
-    return cls(config_from_mapping(cls.Config, options))
+    if isinstance(options, cls.Config):
+        return cls(options)
+    return cls(config_from_mapping(cls.Config, options, "method"))

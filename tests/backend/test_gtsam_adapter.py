@@ -9,11 +9,13 @@ import numpy as np
 import pytest
 
 from loopgraph.backend import gtsam_adapter
+from loopgraph.backend.config import ROBUST_OPTIONS
 from loopgraph.backend.g2o import read_g2o
-from loopgraph.backend.gtsam_adapter import ROBUST_OPTIONS, optimize
+from loopgraph.backend.gtsam_adapter import optimize
 from loopgraph.backend.gtsam_adapter.factors import build
 from loopgraph.backend.gtsam_adapter.solvers import lm_params, solve_gnc
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.backend.solve import solve_robust
 from loopgraph.frontend.geometry import relative, se2, se2_exp, se2_to_se3, se3, se3_exp, so3_exp
 from tests.backend.square_world import square_truth
 
@@ -196,7 +198,7 @@ def test_gnc_thresholds_are_chi_square_costs(outliers2d) -> None:
 @pytest.mark.parametrize("robust", ROBUST_OPTIONS)
 def test_consistent_graph_has_zero_residuals(dim, robust) -> None:
     s = simulate(dim=dim, noise=False)
-    result = optimize(s.graph, robust)
+    result = solve_robust(s.graph, robust)
     np.testing.assert_allclose(result.poses, s.truth, atol=1e-8)
     assert np.all(result.loop_residuals < 1e-6)
     assert result.final_error < 1e-10

@@ -7,8 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from loopgraph.backend.gtsam_adapter import BASE_OPTIONS, ROBUST_OPTIONS, SWITCH_PRIOR_SIGMA, optimize
+from loopgraph.backend.config import BASE_OPTIONS, ROBUST_OPTIONS
+from loopgraph.backend.gtsam_adapter import SWITCH_PRIOR_SIGMA
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.backend.solve import solve_robust
 from loopgraph.frontend.geometry import relative, se2_exp, se2_to_se3, se3_exp
 from tests.backend.square_world import square_truth
 
@@ -74,14 +76,14 @@ def planted() -> Scenario:
 @pytest.fixture(scope="module")
 def clean_ate() -> float:
     s = scenario(planted=())
-    return ate(optimize(s.graph, "none").poses, s.truth)
+    return ate(solve_robust(s.graph, "none").poses, s.truth)
 
 
 def test_option_names() -> None:
     assert BASE_OPTIONS == ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
     assert ROBUST_OPTIONS == BASE_OPTIONS + tuple("pcm+" + b for b in BASE_OPTIONS)
     with pytest.raises(ValueError, match="unknown robust option"):
-        optimize(scenario(planted=()).graph, "pcm+pcm+gnc")
+        solve_robust(scenario(planted=()).graph, "pcm+pcm+gnc")
 
 
 ROBUST_WINNERS = ("dcs", "switchable", "gnc", "gnc-gm") + tuple("pcm+" + b for b in BASE_OPTIONS)
@@ -89,7 +91,7 @@ ROBUST_WINNERS = ("dcs", "switchable", "gnc", "gnc-gm") + tuple("pcm+" + b for b
 
 @pytest.mark.parametrize("robust", ROBUST_WINNERS)
 def test_rejects_exactly_the_planted_loops(planted, clean_ate, robust) -> None:
-    result = optimize(planted.graph, robust)
+    result = solve_robust(planted.graph, robust)
     np.testing.assert_array_equal(result.loop_accepted, ~planted.is_outlier)
     # DCS, switches and Geman-McClure also down-weight some correct loops a little
     assert ate(result.poses, planted.truth) < 2.0 * clean_ate
@@ -98,14 +100,14 @@ def test_rejects_exactly_the_planted_loops(planted, clean_ate, robust) -> None:
 
 @pytest.mark.parametrize("robust", ["none", "huber"])
 def test_least_squares_and_huber_are_wrecked(planted, clean_ate, robust) -> None:
-    result = optimize(planted.graph, robust)
+    result = solve_robust(planted.graph, robust)
     assert ate(result.poses, planted.truth) > 2.5 * clean_ate
     if robust == "none":
         assert result.loop_accepted.all() and np.all(result.loop_weights == 1.0)
 
 
 def test_switch_values_follow_the_closed_form(planted) -> None:
-    result = optimize(planted.graph, "switchable")
+    result = solve_robust(planted.graph, "switchable")
     # at the optimum each switch is belief / (1 + sigma^2 r^2)
     expected = 1.0 / (1.0 + SWITCH_PRIOR_SIGMA**2 * result.loop_residuals**2)
     np.testing.assert_allclose(result.loop_weights, expected, atol=2e-3)
@@ -116,38 +118,38 @@ def test_switch_prior_mean_is_the_belief(planted) -> None:
         Constraint(c.i, c.j, c.T_i_j, c.information, c.kind, c.source, 0.5 if c.kind == "loop" else 1.0)
         for c in planted.graph.constraints
     )
-    result = optimize(planted.graph.with_constraints(doubtful), "switchable")
+    result = solve_robust(planted.graph.with_constraints(doubtful), "switchable")
     expected = 0.5 / (1.0 + SWITCH_PRIOR_SIGMA**2 * result.loop_residuals**2)
     np.testing.assert_allclose(result.loop_weights, expected, atol=2e-3)
     assert not result.loop_accepted[planted.is_outlier].any()
 
 
 def test_dcs_weights_are_the_scale_formula(planted) -> None:
-    result = optimize(planted.graph, "dcs", dcs_phi=2.0)
+    result = solve_robust(planted.graph, "dcs", dcs_phi=2.0)
     r2 = result.loop_residuals**2
     np.testing.assert_allclose(result.loop_weights, np.minimum(1.0, 4.0 / (2.0 + r2)), rtol=1e-9)
 
 
 def test_pcm_drops_are_reported_with_residuals(planted) -> None:
-    result = optimize(planted.graph, "pcm+none")
+    result = solve_robust(planted.graph, "pcm+none")
     assert np.all(result.loop_weights[planted.is_outlier] == 0.0)
     assert np.all(result.loop_residuals[planted.is_outlier] > 10.0)
     keep = np.ones(len(planted.is_outlier), dtype=bool)
-    given = optimize(planted.graph, "pcm+none", pcm_keep=keep)  # a given decision is used as is
+    given = solve_robust(planted.graph, "pcm+none", keep=keep)  # a given decision is used as is
     assert given.loop_accepted.all()
 
 
 def test_3d_graph_with_planted_loops() -> None:
     s = scenario(dim=3)
     for robust in ("switchable", "pcm+gnc", "dcs"):
-        result = optimize(s.graph, robust)
+        result = solve_robust(s.graph, robust)
         np.testing.assert_array_equal(result.loop_accepted, ~s.is_outlier, err_msg=robust)
 
 
 def test_clean_graph_keeps_every_loop() -> None:
     s = scenario(planted=())
     for robust in ROBUST_OPTIONS:
-        assert optimize(s.graph, robust).loop_accepted.all(), robust
+        assert solve_robust(s.graph, robust).loop_accepted.all(), robust
 
 
 # --- the switchable factor and the Python-driven LM that solves it ------------------------------

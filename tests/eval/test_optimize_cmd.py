@@ -31,7 +31,7 @@ def test_optimize_writes_every_output(tmp_path, dim) -> None:
     assert main(["optimize", str(tmp_path / "graph.g2o"), "--robust", "pcm+gnc", "--out", str(out)]) == 0
     assert all((out / name).is_file() for name in OUTPUTS)
     rows = _loops_csv(out / "loops.csv")
-    assert [(int(r["i"]), int(r["j"])) for r in rows] == [(c.i, c.j) for c in s.graph.loops]
+    assert [(int(r["match"]), int(r["query"])) for r in rows] == [(c.i, c.j) for c in s.graph.loops]
     np.testing.assert_array_equal([r["accepted"] == "1" for r in rows], ~s.is_outlier)
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["loops_accepted"] == int((~s.is_outlier).sum()) and metrics["seconds"] > 0
@@ -107,5 +107,5 @@ def test_optimize_reads_a_toro_graph(tmp_path) -> None:
     assert main(["optimize", path, "--robust", "none", "--out", str(out)]) == 0
     graph = read_toro(path)
     rows = _loops_csv(out / "loops.csv")
-    assert [(int(r["i"]), int(r["j"])) for r in rows] == [(c.i, c.j) for c in graph.loops]
+    assert [(int(r["match"]), int(r["query"])) for r in rows] == [(c.i, c.j) for c in graph.loops]
     assert len(read_g2o(out / "optimized.g2o")) == len(graph)

@@ -92,5 +92,5 @@ def test_reset_clears(method):
 def test_unknown_method_and_option_are_errors():
     with pytest.raises(ValueError, match="unknown method"):
         make_method("nope")
-    with pytest.raises(ValueError, match="unknown option"):
+    with pytest.raises(ValueError, match="unknown key"):
         make_method(METHODS[0], {"no_such_option": 1})

@@ -1,0 +1,138 @@
+"""The back end's configuration: one frozen dataclass, the ``[backend]`` table of a run config.
+
+Every option of the back end is here: the solver's robust option and its parameters, the
+outlier-rejection stage before it, batch or incremental (iSAM2) solving, the odometry noise the
+pose graph states and the topological map's place radius.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from loopgraph.backend.rejection import REJECTIONS
+
+__all__ = [
+    "BATCH_DEFAULT",
+    "INCREMENTAL_DEFAULT",
+    "BASE_OPTIONS",
+    "INCREMENTAL_OPTIONS",
+    "ROBUST_OPTIONS",
+    "BackendConfig",
+    "split_robust",
+]
+
+# The solver's options, here so that they are known without importing gtsam (the adapter uses them).
+BASE_OPTIONS = ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
+INCREMENTAL_OPTIONS = ("none", "huber", "cauchy", "dcs")
+ROBUST_OPTIONS = BASE_OPTIONS + tuple(f"pcm+{name}" for name in BASE_OPTIONS)
+"""What ``--robust`` accepts: a solver option, or ``pcm+NAME`` for PCM rejection, then ``NAME``."""
+
+BATCH_DEFAULT = "gnc"
+INCREMENTAL_DEFAULT = "cauchy"
+"""iSAM2's default kernel (GNC has no incremental form). Measured with seed 0 (``python
+scripts/bench_robust.py --out DIR --graphs city10000 --levels 0 --isam-kernels cauchy dcs``; intel
+with ``--levels 1000``): on gtsam's City10000 without outliers Cauchy reaches ATE 0.041 m (recall
+0.9996) where DCS switches 93 % of the correct loops off (ATE 23.1 m: each loop's first residual,
+after the drift since the last loop, is far above Phi = 1); on intel + 1000 random wrong loops
+Cauchy gives 0.855 m and DCS 0.006 m (precision 1.0 both). Cauchy degrades, DCS can fail
+outright, so Cauchy is the default."""
+
+
+def split_robust(name: str) -> tuple[str, str]:
+    """(rejection stage, solver option) of a ``--robust`` spelling: ``"pcm+gnc"`` -> ("pcm", "gnc")."""
+    if name not in ROBUST_OPTIONS:
+        raise ValueError(f"unknown robust option {name!r}; choose one of {', '.join(ROBUST_OPTIONS)}")
+    return ("pcm", name[4:]) if name.startswith("pcm+") else ("none", name)
+
+
+@dataclass(frozen=True)
+class BackendConfig:
+    """Parameters of the back end (see ``backend.gtsam_adapter`` for what each option does).
+
+    Attributes
+    ----------
+    robust : str or None
+        Solver option, one of ``BASE_OPTIONS`` (``INCREMENTAL_OPTIONS`` with ``incremental``).
+        ``"pcm+NAME"`` is accepted and stored as ``robust = NAME, rejection = "pcm"``. None:
+        ``BATCH_DEFAULT``, or ``INCREMENTAL_DEFAULT`` when ``incremental``.
+    rejection : str
+        Outlier-rejection stage before the solve: ``"none"`` or ``"pcm"`` (``backend.rejection``).
+    pcm_probability : float
+        Chi-square probability of PCM's pairwise gate.
+    incremental : bool
+        Solve node by node with iSAM2 instead of batch Levenberg--Marquardt.
+    odometry_sigmas : tuple of float
+        Standard deviation of one odometry increment (x [m], y [m], theta [rad]).
+    max_iterations : int
+        Levenberg--Marquardt iteration limit (per LM solve inside GNC).
+    relative_error_tol : float
+        LM stops when the relative decrease of the error falls below this.
+    inlier_probability : float
+        Chi-square probability of the inlier gate (GNC thresholds, kernel widths, acceptance).
+    kernel_k : float or None
+        Huber / Cauchy width [Mahalanobis units]; None: the chi-square width.
+    dcs_phi : float
+        DCS ``Phi`` [squared Mahalanobis units].
+    relinearize_threshold : float
+        iSAM2 relinearisation threshold [m, rad] (``incremental`` only).
+    relinearize_skip : int
+        iSAM2 checks for relinearisation every this many updates.
+    final_updates : int
+        Extra iSAM2 updates after the last node.
+    place_radius : float
+        Radius of a place of the topological map [m].
+    """
+
+    robust: str | None = None
+    rejection: str = "none"
+    pcm_probability: float = 0.99
+    incremental: bool = False
+    odometry_sigmas: tuple[float, float, float] = (0.02, 0.02, 0.01)
+    max_iterations: int = 100
+    relative_error_tol: float = 1e-6
+    inlier_probability: float = 0.99
+    kernel_k: float | None = None
+    dcs_phi: float = 1.0
+    relinearize_threshold: float = 0.01
+    relinearize_skip: int = 1
+    final_updates: int = 5
+    place_radius: float = 1.5
+
+    def __post_init__(self) -> None:
+        robust = self.robust
+        if robust is None:
+            robust = INCREMENTAL_DEFAULT if self.incremental else BATCH_DEFAULT
+        rejection, base = split_robust(robust)
+        if rejection != "none":
+            if self.rejection not in ("none", rejection):
+                raise ValueError(f"robust {robust!r} and rejection {self.rejection!r} disagree")
+            object.__setattr__(self, "rejection", rejection)
+        object.__setattr__(self, "robust", base)
+        object.__setattr__(self, "odometry_sigmas", tuple(float(s) for s in self.odometry_sigmas))
+        if self.rejection not in REJECTIONS:
+            raise ValueError(f"unknown rejection {self.rejection!r}; choose one of {', '.join(REJECTIONS)}")
+        if self.incremental and base not in INCREMENTAL_OPTIONS:
+            raise ValueError(
+                f"robust {base!r} has no incremental form; with incremental choose one of "
+                f"{', '.join(INCREMENTAL_OPTIONS)}"
+            )
+        if self.incremental and self.rejection != "none":
+            raise ValueError("outlier rejection runs on the whole graph; it needs incremental = false")
+        if len(self.odometry_sigmas) != 3 or min(self.odometry_sigmas) <= 0:
+            raise ValueError(f"odometry_sigmas must be three positive numbers, got {self.odometry_sigmas}")
+        if self.max_iterations < 1 or self.place_radius <= 0:
+            raise ValueError("max_iterations must be >= 1 and place_radius > 0")
+        for name in ("pcm_probability", "inlier_probability"):
+            if not 0.0 < getattr(self, name) < 1.0:
+                raise ValueError(f"{name} must be in (0, 1), got {getattr(self, name)}")
+        if self.kernel_k is not None and not self.kernel_k > 0:
+            raise ValueError(f"kernel_k must be positive, got {self.kernel_k}")
+        if not self.dcs_phi > 0 or not self.relative_error_tol > 0:
+            raise ValueError("dcs_phi and relative_error_tol must be positive")
+        if self.relinearize_skip < 1 or self.final_updates < 0 or not self.relinearize_threshold > 0:
+            raise ValueError("relinearize_skip must be >= 1, final_updates >= 0, relinearize_threshold > 0")
+
+    @property
+    def label(self) -> str:
+        """The ``--robust`` spelling of the rejection and solver pair (``"pcm+gnc"``, ``"cauchy"``)."""
+        return f"{self.rejection}+{self.robust}" if self.rejection != "none" else str(self.robust)
