@@ -6,6 +6,7 @@ temporary folder; a fresh interpreter started elsewhere then imports from it.
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -33,10 +34,15 @@ def test_pyproject_lists_every_package_folder():
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("wheel")
+    # built from a copy, so that setuptools' build/ and egg-info never land in the checkout
+    source, out = tmp_path_factory.mktemp("source"), tmp_path_factory.mktemp("wheel")
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(REPO / name, source / name)
+    for name in ("loopgraph", "frontend", "backend", "eval"):
+        shutil.copytree(REPO / name, source / name, ignore=shutil.ignore_patterns("__pycache__"))
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out)]
-        + [str(REPO)],
+        + [str(source)],
         check=True,
         capture_output=True,
     )
