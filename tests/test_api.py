@@ -74,7 +74,8 @@ def test_in_memory_run_equals_the_written_one(demo) -> None:
 def test_config_alone_reproduces_the_run_byte_for_byte(demo, tmp_path: Path) -> None:
     result, _ = demo
     new = tmp_path / "again"
-    assert main(["process", "--config", str(result.out / "config.toml"), "--out", str(new), "--no-progress"]) == 0
+    args = ["process", "--config", str(result.out / "config.toml"), "--out", str(new), "--no-progress"]
+    assert main(args) == 0
     for name in ("config.toml", "loops.csv", "graph.g2o", "topology.graphml", "trajectory_optimized.tum"):
         assert (new / name).read_bytes() == (result.out / name).read_bytes(), name
 
