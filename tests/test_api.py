@@ -108,7 +108,8 @@ def test_bad_out_is_reported_before_any_processing(tmp_path: Path, capsys) -> No
     code = main(["process", str(tmp_path / "missing"), "--out", str(blocker / "run"), "--no-progress"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and "is a file" in err and "\n" not in err
-    assert main(["process", "synthetic", "--out", str(tmp_path / "ok"), "--save", str(blocker / "r.rrd")]) == 2
+    save = ["--save", str(blocker / "r.rrd")]
+    assert main(["process", "synthetic", "--out", str(tmp_path / "ok"), *save]) == 2
     assert not (tmp_path / "ok").exists()
 
 
