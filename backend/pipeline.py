@@ -23,9 +23,10 @@ from loopgraph.backend.solve import solve
 from loopgraph.backend.topology import TopologicalMap, build_topology
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.methods.base import LoopClosureMethod
-from loopgraph.frontend.types import LoopDetection, LoopHypothesis, Sequence
+from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
 
-__all__ = ["BackendConfig", "PipelineResult", "run_pipeline"]  # BackendConfig: from backend.config
+# BackendConfig: from backend.config, re-exported for the pipeline's callers
+__all__ = ["BackendConfig", "FrontendResult", "PipelineResult", "run_frontend", "run_pipeline"]
 
 log = logging.getLogger(__name__)
 
@@ -83,6 +84,70 @@ def _source(sequence: Sequence) -> str:
     return str(sequence.provenance.get("path", sequence.name))
 
 
+@dataclass(frozen=True)
+class FrontendResult:
+    """What the loop-closure method made of a sequence (``loopgraph detect`` stops here).
+
+    Attributes
+    ----------
+    stamps : ndarray, shape (N,)
+        Frame times [s].
+    detections : list of LoopDetection
+        The method's answer to each query frame (every scored candidate).
+    hypotheses : list of LoopHypothesis
+        The method's final loop decisions (``finish``).
+    frame_seconds : ndarray, shape (N,)
+        Wall time of each ``observe`` call [s]: reading the frame's data, features and
+        retrieval included.
+    finish_seconds : float
+        Wall time of ``finish`` [s].
+    """
+
+    stamps: np.ndarray
+    detections: list[LoopDetection]
+    hypotheses: list[LoopHypothesis]
+    frame_seconds: np.ndarray
+    finish_seconds: float
+
+
+def run_frontend(
+    sequence: Sequence,
+    method: LoopClosureMethod,
+    observers: Iterable[PipelineObserver] = (),
+    on_frame: Callable[[Frame], None] | None = None,
+) -> FrontendResult:
+    """Feed every frame of ``sequence`` to ``method``; the observers hear each frame and answer.
+
+    ``on_frame`` (the pipeline's odometry check) runs on each frame before the method sees it.
+
+    Raises
+    ------
+    DataError
+        The sequence is empty.
+    """
+    observers = tuple(observers)
+    if len(sequence) == 0:
+        raise DataError(_source(sequence), "empty sequence: no frames")
+    stamps, seconds = [], []
+    detections: list[LoopDetection] = []
+    for frame in sequence.frames:
+        if on_frame is not None:
+            on_frame(frame)
+        stamps.append(frame.stamp)
+        _notify(observers, "on_frame", frame, frame.odometry)
+        tick = time.perf_counter()
+        detection = method.observe(frame)
+        seconds.append(time.perf_counter() - tick)
+        detections.append(detection)
+        _notify(observers, "on_detection", detection)
+    tick = time.perf_counter()
+    hypotheses = method.finish()
+    finish_seconds = time.perf_counter() - tick
+    return FrontendResult(
+        np.asarray(stamps, dtype=np.float64), detections, hypotheses, np.asarray(seconds), finish_seconds
+    )
+
+
 def run_pipeline(
     sequence: Sequence,
     method: LoopClosureMethod,
@@ -112,27 +177,21 @@ def run_pipeline(
     """
     config = config if config is not None else BackendConfig()
     observers = tuple(observers)
-    if len(sequence) == 0:
-        raise DataError(_source(sequence), "empty sequence: no frames")
     start = time.perf_counter()
     _notify(observers, "on_start", sequence, {"backend": config, "method": method.config})
+    odometry, truth = [], []
 
-    stamps, odometry, truth = [], [], []
-    detections: list[LoopDetection] = []
-    for frame in sequence.frames:
+    def collect(frame: Frame) -> None:
         if frame.odometry is None:
             raise DataError(_source(sequence), f"frame {frame.index} has no odometry")
-        stamps.append(frame.stamp)
         odometry.append(frame.odometry)
         truth.append(frame.ground_truth)
-        _notify(observers, "on_frame", frame, frame.odometry)
-        detection = method.observe(frame)
-        detections.append(detection)
-        _notify(observers, "on_detection", detection)
-    hypotheses = method.finish()
+
+    front = run_frontend(sequence, method, observers, collect)
+    detections, hypotheses = front.detections, front.hypotheses
     frontend_done = time.perf_counter()
 
-    stamps_arr = np.asarray(stamps, dtype=np.float64)
+    stamps_arr = front.stamps
     odometry_arr = np.asarray(odometry, dtype=np.float64)
     graph = build_pose_graph(odometry_arr, np.asarray(config.odometry_sigmas), hypotheses, stamps_arr)
     log.info("pose graph: %d nodes, %d loop candidates", len(graph), len(graph.loops))

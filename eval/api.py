@@ -1,4 +1,4 @@
-"""The library API that ``loopgraph``'s CLI wraps: ``process``, ``optimize``, ``evaluate``.
+"""The library API that ``loopgraph``'s CLI wraps: ``process``, ``detect``, ``optimize``, ``evaluate``.
 
 Each function takes plain arguments or the typed configuration, returns its result as a frozen
 dataclass, and writes files only when given an output folder (staged and renamed into place,
@@ -25,7 +25,16 @@ from loopgraph.frontend.atomic import atomic_write_text
 from loopgraph.frontend.datasets import open_dataset
 from loopgraph.frontend.types import Sequence, Trajectory
 
-__all__ = ["ProcessResult", "OptimizeResult", "process", "optimize", "evaluate", "RECORDING_NAME"]
+__all__ = [
+    "ProcessResult",
+    "DetectResult",
+    "OptimizeResult",
+    "process",
+    "detect",
+    "optimize",
+    "evaluate",
+    "RECORDING_NAME",
+]
 
 RECORDING_NAME = "recording.rrd"
 
@@ -187,6 +196,103 @@ def _is_within(path: Path, folder: Path) -> bool:
     except ValueError:
         return False
     return True
+
+
+@dataclass(frozen=True)
+class DetectResult:
+    """What ``detect`` returns.
+
+    Attributes
+    ----------
+    config : RunConfig
+        The configuration the run used (its ``dataset``, ``method`` and ``detect`` tables).
+    sequence : Sequence
+    frontend : FrontendResult
+        Every detection, the method's final hypotheses and per-frame timing.
+    truth : ndarray, shape (N, N), bool, or None
+        The ground truth it was scored against.
+    evaluation : LoopEvaluation or None
+        The precision / recall curve (None without ground truth).
+    metrics : dict
+        ``metrics.json``'s figures.
+    out : Path or None
+    """
+
+    config: RunConfig
+    sequence: Sequence
+    frontend: Any
+    truth: np.ndarray | None
+    evaluation: Any
+    metrics: dict[str, Any]
+    out: Path | None = None
+
+
+def detect(
+    dataset: str | Path | None = None,
+    *,
+    method: str | None = None,
+    config: RunConfig | str | Path | Mapping | None = None,
+    dataset_options: Mapping[str, Any] | None = None,
+    truth: str | Path | None = None,
+    tolerance: int | None = None,
+    min_gap: int | None = None,
+    out: str | Path | None = None,
+    overwrite: bool = False,
+    observers: Iterable[Any] = (),
+) -> DetectResult:
+    """Run only the loop-closure method on a sequence (no odometry needed) and score it.
+
+    Parameters
+    ----------
+    dataset, method, config, dataset_options, out, overwrite, observers
+        As for ``process``; any sequence with images or scans (Lip6 Outdoor, an image folder,
+        a ``simulate`` folder, ``"synthetic"``, a CARMEN log).
+    truth : path, optional
+        Ground-truth loop matrix or pair list (default: the dataset's own, see ``eval.detect``).
+    tolerance, min_gap : int, optional
+        Override the configuration's ``[detect]`` scoring (frames).
+
+    Returns
+    -------
+    DetectResult
+    """
+    from loopgraph.backend.pipeline import run_frontend
+    from loopgraph.eval.detect import detect_metrics, loop_truth_for, write_detections
+    from loopgraph.frontend.methods import make_method
+
+    run_config = with_overrides(
+        _run_config(config), dataset=dataset, method=method, dataset_options=dataset_options
+    )
+    changes = {
+        k: v for k, v in (("truth", truth), ("tolerance", tolerance), ("min_gap", min_gap)) if v is not None
+    }
+    if changes:
+        if "truth" in changes:
+            changes["truth"] = str(changes["truth"])
+        run_config = dataclasses.replace(run_config, detect=dataclasses.replace(run_config.detect, **changes))
+    out_path = check_output_folder(out, overwrite) if out is not None else None
+    sequence = open_dataset(run_config.dataset)
+    truth_matrix, source = loop_truth_for(sequence, run_config.detect)
+    method_obj = make_method(run_config.method.name, run_config.method.options)
+    observers = tuple(observers)
+    for observer in observers:
+        if hasattr(observer, "on_start"):
+            observer.on_start(sequence, {"method": method_obj.config})
+    front = run_frontend(sequence, method_obj, observers)
+    metrics, evaluation = detect_metrics(front, truth_matrix, run_config.detect, source)
+    metrics = {"method": run_config.method.name, "dataset": sequence.name, **metrics}
+    if out_path is not None:
+        from loopgraph.eval.run_config import dumps_run_config
+
+        with staged_folder(out_path, overwrite) as stage:
+            title = f"{run_config.method.name} on {sequence.name}"
+            write_detections(stage, front, metrics, evaluation, title)
+            atomic_write_text(stage / "config.toml", dumps_run_config(run_config))
+    outputs = {"metrics": metrics, **({"out": str(out_path)} if out_path is not None else {})}
+    for observer in observers:
+        if hasattr(observer, "on_finished"):
+            observer.on_finished(outputs)
+    return DetectResult(run_config, sequence, front, truth_matrix, evaluation, metrics, out_path)
 
 
 @dataclass(frozen=True)

@@ -127,12 +127,23 @@ def plot_segment_drift(
     return save_figure(fig, path)
 
 
-def plot_pr_curve(path: str | Path, title: str, curves: dict[str, tuple[np.ndarray, np.ndarray]]) -> Path:
-    """Precision against recall, one curve per label: ``{label: (recall (T,), precision (T,))}``."""
+def plot_pr_curve(
+    path: str | Path,
+    title: str,
+    curves: dict[str, tuple[np.ndarray, np.ndarray]],
+    points: dict[str, tuple[float, float]] | None = None,
+) -> Path:
+    """Precision against recall, one curve per label: ``{label: (recall (T,), precision (T,))}``.
+
+    ``points`` marks single ``(recall, precision)`` points by label (e.g. recall at 100 %
+    precision).
+    """
     fig = Figure(figsize=(4.8, 4.2))
     ax = fig.add_subplot()
     for label, (recall, precision) in curves.items():
         ax.plot(np.r_[0.0, recall], np.r_[1.0, precision], lw=1.2, label=label, drawstyle="steps-post")
+    for label, (recall, precision) in (points or {}).items():
+        ax.plot([recall], [precision], "o", ms=6, mfc="none", mew=1.5, label=label)
     ax.set_xlim(0, 1.02)
     ax.set_ylim(0, 1.02)
     ax.set_xlabel("recall")

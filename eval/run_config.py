@@ -19,6 +19,9 @@ RUN/config.toml --out NEW`` repeats the run without naming the dataset again. Th
     [outputs]                # OutputConfig
     loop_tolerance = 0
 
+    [detect]                 # eval.detect.DetectConfig (loopgraph detect's scoring)
+    tolerance = 0
+
 Every table is optional. An unknown table or key is a ``ConfigError`` naming it and the allowed
 ones; so is a value the dataclass rejects.
 """
@@ -33,6 +36,7 @@ from typing import Any
 
 from loopgraph.backend.config import BackendConfig
 from loopgraph.eval.config_io import as_plain, dumps_toml, read_toml
+from loopgraph.eval.detect import DetectConfig
 from loopgraph.frontend.config import ConfigError, config_from_mapping
 from loopgraph.frontend.datasets import DatasetConfig, dataset_config, dataset_kind
 from loopgraph.frontend.errors import DataError
@@ -48,7 +52,7 @@ __all__ = [
     "with_overrides",
 ]
 
-RUN_TABLES = ("dataset", "method", "backend", "outputs")
+RUN_TABLES = ("dataset", "method", "backend", "outputs", "detect")
 DEFAULT_METHOD = "fs"
 
 
@@ -110,12 +114,17 @@ class OutputConfig:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Everything a ``process`` run depends on (the seed is the dataset's)."""
+    """Everything a ``process`` or ``detect`` run depends on (the seed is the dataset's).
+
+    ``detect`` is read by ``loopgraph detect`` only (how its candidates are scored); ``backend``
+    and ``outputs`` by ``loopgraph process`` only.
+    """
 
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
     method: MethodConfig = field(default_factory=MethodConfig)
     backend: BackendConfig = field(default_factory=BackendConfig)
     outputs: OutputConfig = field(default_factory=OutputConfig)
+    detect: DetectConfig = field(default_factory=DetectConfig)
 
     @property
     def seed(self) -> int:
@@ -155,6 +164,7 @@ def run_config_from_mapping(data: Mapping[str, Any]) -> RunConfig:
         method=MethodConfig(name, method),
         backend=config_from_mapping(BackendConfig, _table(data, "backend"), "backend"),
         outputs=config_from_mapping(OutputConfig, _table(data, "outputs"), "outputs"),
+        detect=config_from_mapping(DetectConfig, _table(data, "detect"), "detect"),
     )
 
 
@@ -178,6 +188,7 @@ def as_tables(config: RunConfig) -> dict[str, Any]:
     tables["method"] = {"name": config.method.name, **as_plain(config.method.options)}
     tables["backend"] = as_plain(config.backend)
     tables["outputs"] = as_plain(config.outputs)
+    tables["detect"] = as_plain(config.detect)
     return tables
 
 
@@ -224,4 +235,4 @@ def with_overrides(
     if robust is not None:
         # a new robust spelling replaces the old rejection + solver pair as a whole
         backend = dataclasses.replace(backend, robust=robust, rejection="none")
-    return RunConfig(new_dataset, new_method, backend, config.outputs)
+    return RunConfig(new_dataset, new_method, backend, config.outputs, config.detect)

@@ -6,6 +6,8 @@ The library API (the CLI ``loopgraph`` wraps it)::
 
     run = loopgraph.process("synthetic", method="fs", out="out/demo")   # or config="RUN/config.toml"
     print(run.metrics["ate_rmse_optimized"], run.out)
+    found = loopgraph.detect("path/to/lip6_outdoor", method="fs", tolerance=10, min_gap=40)
+    print(found.metrics["recall_at_100_precision"])
     solved = loopgraph.optimize("graph.g2o", robust="gnc")
     figures = loopgraph.evaluate("est.tum", "ref.tum", align="se3")
 
@@ -32,6 +34,8 @@ __all__ = [
 
 _EXPORTS = {
     "process": "loopgraph.eval.api",
+    "detect": "loopgraph.eval.api",
+    "DetectResult": "loopgraph.eval.api",
     "optimize": "loopgraph.eval.api",
     "evaluate": "loopgraph.eval.api",
     "ProcessResult": "loopgraph.eval.api",

@@ -1,9 +1,11 @@
 """Dataset readers and the synthetic world; ``DatasetConfig`` names one, ``open_dataset`` reads it.
 
 A dataset is given by its *source*: ``"synthetic"`` (the embedded world), a dataset folder
-written by ``loopgraph simulate`` or a CARMEN log (``.log`` / ``.log.gz``). Its options are the
-config dataclass of that kind (``SyntheticConfig``, ``CarmenConfig``; folders take none), so a
-``[dataset]`` table of a run configuration is ``source`` plus that dataclass's fields.
+written by ``loopgraph simulate``, a CARMEN log (``.log`` / ``.log.gz``), the Lip6 Outdoor folder
+or a plain folder of images. Its options are the config dataclass of that kind
+(``SyntheticConfig``, ``CarmenConfig``, ``Lip6Config``, ``ImageFolderConfig``; a ``simulate``
+folder takes none), so a ``[dataset]`` table of a run configuration is ``source`` plus that
+dataclass's fields.
 """
 
 from __future__ import annotations
@@ -19,22 +21,78 @@ from loopgraph.frontend.types import Sequence
 __all__ = [
     "DATASET_KINDS",
     "DatasetConfig",
+    "Lip6Config",
+    "ImageFolderConfig",
     "dataset_kind",
     "dataset_config",
     "open_dataset",
     "load_sequence",
 ]
 
-DATASET_KINDS = ("synthetic", "folder", "carmen")
+DATASET_KINDS = ("synthetic", "folder", "carmen", "lip6-outdoor", "image-folder")
+
+
+@dataclass(frozen=True)
+class Lip6Config:
+    """Options of the Lip6 Outdoor reader.
+
+    Attributes
+    ----------
+    truth : {"angeli", "tsintotas", "none"}
+        Loop ground truth: the authors' original or Tsintotas' looser superset.
+    """
+
+    truth: str = "angeli"
+
+    def __post_init__(self) -> None:
+        if self.truth not in ("angeli", "tsintotas", "none"):
+            raise ValueError(f"truth must be angeli, tsintotas or none, got {self.truth!r}")
+
+
+@dataclass(frozen=True)
+class ImageFolderConfig:
+    """Options of a plain image folder (``frontend.datasets.images.read_image_folder``).
+
+    Attributes
+    ----------
+    camera : str
+        Camera model of every image (``frontend.types.CAMERA_MODELS``).
+    csv : str
+        Per-image timestamps and poses (empty: none).
+    loop_truth : str
+        ``.mat`` loop matrix or ``query,match`` pair list (empty: none).
+    """
+
+    camera: str = "pinhole"
+    csv: str = ""
+    loop_truth: str = ""
+
+    def __post_init__(self) -> None:
+        from loopgraph.frontend.types import CAMERA_MODELS
+
+        if self.camera not in CAMERA_MODELS:
+            raise ValueError(f"camera must be one of {', '.join(CAMERA_MODELS)}, got {self.camera!r}")
+        # absolute, so that a run's config.toml works from any folder
+        for name in ("csv", "loop_truth"):
+            if getattr(self, name):
+                object.__setattr__(self, name, str(Path(getattr(self, name)).expanduser().resolve()))
 
 
 def dataset_kind(source: str | Path) -> str:
-    """``"synthetic"``, ``"carmen"`` or ``"folder"`` by the source's name (not checked on disk)."""
+    """The kind of ``source`` (one of ``DATASET_KINDS``), by its name and, for folders, contents.
+
+    A folder that does not exist (or holds nothing known) counts as a ``simulate`` folder, whose
+    reader then names the problem.
+    """
     if str(source) == "synthetic":
         return "synthetic"
     if str(source).endswith((".log", ".log.gz")):
         return "carmen"
-    return "folder"
+    from loopgraph.frontend.datasets.inspect import detect_kind
+
+    path = Path(source)
+    kind = detect_kind(path) if path.is_dir() else None
+    return kind if kind in ("lip6-outdoor", "image-folder") else "folder"
 
 
 def _options_type(kind: str) -> type | None:
@@ -46,7 +104,7 @@ def _options_type(kind: str) -> type | None:
         from loopgraph.frontend.datasets.carmen_sequence import CarmenConfig
 
         return CarmenConfig
-    return None
+    return {"lip6-outdoor": Lip6Config, "image-folder": ImageFolderConfig}.get(kind)
 
 
 @dataclass(frozen=True)
@@ -67,7 +125,7 @@ class DatasetConfig:
 
     @property
     def kind(self) -> str:
-        """``"synthetic"``, ``"carmen"`` or ``"folder"``."""
+        """One of ``DATASET_KINDS``."""
         return dataset_kind(self.source)
 
     @property
@@ -126,6 +184,21 @@ def open_dataset(config: DatasetConfig) -> Sequence:
         noise = opts.noise if opts.odometry == "reference+noise" else None
         return with_loop_truth(
             carmen_sequence(path, odometry=opts.odometry, noise=noise, seed=opts.seed, fov=opts.fov)
+        )
+    if config.kind == "lip6-outdoor":
+        from loopgraph.frontend.datasets.images import read_lip6_outdoor
+
+        truth = config.options.truth
+        return read_lip6_outdoor(path, truth=None if truth == "none" else truth)
+    if config.kind == "image-folder":
+        from loopgraph.frontend.datasets.images import read_image_folder
+
+        opts = config.options
+        return read_image_folder(
+            path,
+            camera=opts.camera,
+            csv=Path(opts.csv) if opts.csv else None,
+            loop_truth=Path(opts.loop_truth) if opts.loop_truth else None,
         )
     if path.is_dir():
         from loopgraph.frontend.datasets.folder import read_dataset
