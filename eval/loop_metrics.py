@@ -1,21 +1,31 @@
 """Loop-detection quality over the score: precision / recall curves, AUC, recall at 100 % precision.
 
-One decision per query frame, as usual for appearance-based loop closure: each query keeps its
-best-scoring candidate match; at a threshold ``thr`` the query *claims* a loop when that score
-is ``>= thr``. A claim is a true positive when the ground truth has a loop between the query and
-a frame within ``tolerance`` frames of the claimed match, and a false positive otherwise (also
-when the query does revisit some place but the claimed match is wrong). Recall divides the true
-positives by the number of queries that have a loop in the ground truth.
+The convention, one for every source (our methods' detections, a ``loops.csv``, an external
+detector's output such as iBoW-LCD), all scored by ``evaluate_loops``:
+
+- Ground truth is the project's lower-triangular ``(N, N)`` boolean matrix (``truth[q, m]``:
+  frame q revisits frame m); ``frontend.datasets.loop_truth`` reads published matrices and
+  derives one from poses. With ``min_gap`` (e.g. 40: "matches more than 40 frames back")
+  candidates and ground-truth entries with ``q - m <= min_gap`` are both ignored.
+- Every query frame with a ground-truth loop counts in the recall's denominator, whether the
+  method answered it or not.
+- Scores are finite and ``>= 0``; higher means more confident, and 0 means "no loop". A query
+  the method gave no answer for (no candidate, or an external output that never verified its
+  candidate) has score 0, never NaN and never dropped: without a candidate it claims nothing at
+  any threshold (a false negative when it has a loop); an unverified candidate keeps its match
+  and claims only at the threshold 0, the end of the curve where everything proposed is taken.
+- One decision per query frame, as usual for appearance-based loop closure: each query keeps its
+  best-scoring candidate match; at a threshold ``thr`` the query *claims* a loop when it has a
+  candidate scoring ``>= thr``. A claim is a true positive when the ground truth has a loop
+  between the query and a frame within ``tolerance`` frames of the claimed match, and a false
+  positive otherwise (also when the query does revisit some place but the claimed match is
+  wrong).
 
 Inputs are ``LoopDetection`` objects (their scored candidates), a CSV of ``query, match,
 score`` rows (``loops.csv`` of a run qualifies), or the per-frame output file of iBoW-LCD
-(Garcia-Fidalgo & Ortiz 2018), parsed by ``read_ibow_lcd``.
-
-Ground truth is the project's lower-triangular ``(N, N)`` boolean matrix (``truth[q, m]``: frame q
-revisits frame m); ``frontend.datasets.loop_truth`` reads published matrices and derives one
-from poses.
+(Garcia-Fidalgo & Ortiz 2018), parsed by ``read_ibow_lcd`` and turned into candidates by
+``ibow_lcd_scores``.
 """
-
 from __future__ import annotations
 
 import csv
@@ -37,6 +47,7 @@ __all__ = [
     "IbowLcdOutput",
     "near_truth",
     "best_per_query",
+    "truth_beyond_gap",
     "detection_scores",
     "read_scores_csv",
     "evaluate_loops",
@@ -68,7 +79,7 @@ def near_truth(truth: np.ndarray, tolerance: int = 0) -> np.ndarray:
 
 
 def best_per_query(
-    queries: np.ndarray, matches: np.ndarray, scores: np.ndarray, n: int
+    queries: np.ndarray, matches: np.ndarray, scores: np.ndarray, n: int, min_gap: int | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The best-scoring match of every frame.
 
@@ -77,16 +88,18 @@ def best_per_query(
     queries, matches : ndarray, shape (K,), int
         Candidate pairs, indices in ``[0, n)``; a query may appear several times.
     scores : ndarray, shape (K,)
-        Higher means more confident (any finite scale).
+        Finite and ``>= 0``, higher means more confident; 0 means "no loop".
     n : int
         Number of frames.
+    min_gap : int or None
+        Ignore candidates with ``query - match <= min_gap`` [frames]; None keeps every candidate.
 
     Returns
     -------
     match : ndarray, shape (n,), int
-        Best match per frame, -1 where the frame has no candidate.
-    score : ndarray, shape (n,)
-        Its score, NaN where there is none. Ties keep the first candidate given.
+        Best match per frame, -1 where the frame has no (kept) candidate.
+    score : ndarray, shape (n,), float64
+        Its score, 0 where there is none. Ties keep the first candidate given.
     """
     q = np.asarray(queries, dtype=np.int64).reshape(-1)
     m = np.asarray(matches, dtype=np.int64).reshape(-1)
@@ -99,8 +112,13 @@ def best_per_query(
         raise ValueError(f"a query or match index lies outside [0, {n})")
     if not np.all(np.isfinite(s)):
         raise ValueError("scores contain NaN or inf")
+    if np.any(s < 0):
+        raise ValueError("scores must be >= 0 (0 means no loop)")
+    if min_gap is not None:
+        keep = q - m > _check_gap(min_gap)
+        q, m, s = q[keep], m[keep], s[keep]
     best_match = np.full(n, -1, dtype=np.int64)
-    best_score = np.full(n, np.nan)
+    best_score = np.zeros(n)
     # Stable sort by descending score: the first row of each query is its best candidate.
     order = np.argsort(-s, kind="stable")
     first = np.unique(q[order], return_index=True)[1]
@@ -108,6 +126,25 @@ def best_per_query(
     best_match[q[rows]] = m[rows]
     best_score[q[rows]] = s[rows]
     return best_match, best_score
+
+
+def _check_gap(min_gap: int) -> int:
+    if isinstance(min_gap, bool) or int(min_gap) != min_gap or min_gap < 0:
+        raise ValueError(f"min_gap must be a non-negative integer or None, got {min_gap!r}")
+    return int(min_gap)
+
+
+def truth_beyond_gap(truth: np.ndarray, min_gap: int | None = None) -> np.ndarray:
+    """The ground truth without the loops ``q - m <= min_gap``, shape (N, N), bool (a copy).
+
+    None returns the matrix unchanged (still a copy).
+    """
+    truth = np.array(truth, copy=True)
+    if min_gap is not None:
+        n = truth.shape[0]
+        gap = np.arange(n)[:, None] - np.arange(n)[None, :]
+        truth[gap <= _check_gap(min_gap)] = False
+    return truth
 
 
 def detection_scores(detections: Iterable[LoopDetection]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -158,13 +195,14 @@ class LoopEvaluation:
     match : ndarray, shape (N,), int
         Best claimed match per frame (-1: no candidate).
     score : ndarray, shape (N,)
-        Its score (NaN: no candidate).
+        Its score (0: no candidate).
     correct : ndarray, shape (N,), bool
         The best match is a true loop within the tolerance.
     has_loop : ndarray, shape (N,), bool
-        The frame revisits some place in the ground truth.
+        The frame revisits some place in the ground truth (beyond ``min_gap``).
     thresholds : ndarray, shape (T,)
-        Distinct candidate scores, descending; the curve has one point per threshold.
+        Distinct best scores of the queries that have a candidate, descending; the curve has
+        one point per threshold.
     precision, recall : ndarray, shape (T,)
         At each threshold (precision 1 when nothing is claimed).
     true_positives, false_positives : ndarray, shape (T,), int
@@ -178,6 +216,8 @@ class LoopEvaluation:
         The lowest threshold reaching it (NaN when there is none).
     tolerance : int
         The ±frames tolerance on the match.
+    min_gap : int or None
+        Candidates and true loops with ``query - match <= min_gap`` were ignored.
     """
 
     match: np.ndarray
@@ -194,6 +234,7 @@ class LoopEvaluation:
     recall_at_full_precision: float
     threshold_at_full_precision: float
     tolerance: int
+    min_gap: int | None = None
 
     @property
     def queries_with_loops(self) -> int:
@@ -204,9 +245,10 @@ class LoopEvaluation:
         """Outcome of every frame at ``threshold``, shape (N,), strings from ``OUTCOMES``.
 
         ``TP`` claimed and right; ``FP`` claimed and wrong (also a wrong match at a true revisit);
-        ``FN`` a true revisit not claimed; ``TN`` no revisit and nothing claimed.
+        ``FN`` a true revisit not claimed; ``TN`` no revisit and nothing claimed. A frame without
+        a candidate claims nothing at any threshold.
         """
-        claimed = np.nan_to_num(self.score, nan=-np.inf) >= threshold
+        claimed = (self.match >= 0) & (self.score >= threshold)
         out = np.where(self.has_loop, "FN", "TN").astype("<U2")
         out[claimed] = np.where(self.correct[claimed], "TP", "FP")
         return out
@@ -217,6 +259,7 @@ class LoopEvaluation:
             "queries_with_loops": self.queries_with_loops,
             "queries_with_candidates": int(np.count_nonzero(self.match >= 0)),
             "tolerance_frames": self.tolerance,
+            "min_gap_frames": self.min_gap,
             "auc": self.auc,
             "average_precision": self.average_precision,
             "recall_at_100_precision": self.recall_at_full_precision,
@@ -224,12 +267,10 @@ class LoopEvaluation:
         }
 
 
-def _curve(score: np.ndarray, correct: np.ndarray, n_loops: int):
-    """Thresholds (T,), TP (T,), FP (T,) for the frames that have a candidate."""
-    has = ~np.isnan(score)
-    s, c = score[has], correct[has]
-    order = np.argsort(-s, kind="stable")
-    s, c = s[order], c[order]
+def _curve(score: np.ndarray, correct: np.ndarray):
+    """Thresholds (T,), TP (T,), FP (T,) of scored claims; ``score`` and ``correct`` shape (K,)."""
+    order = np.argsort(-score, kind="stable")
+    s, c = score[order], correct[order]
     tp, fp = np.cumsum(c), np.cumsum(~c)
     # The curve point of a threshold counts every claim scoring at least as much: the last of a tie.
     last = np.r_[np.nonzero(np.diff(s))[0], len(s) - 1] if len(s) else np.zeros(0, np.int64)
@@ -237,32 +278,41 @@ def _curve(score: np.ndarray, correct: np.ndarray, n_loops: int):
 
 
 def evaluate_loops(
-    queries: np.ndarray, matches: np.ndarray, scores: np.ndarray, truth: np.ndarray, tolerance: int = 0
+    queries: np.ndarray,
+    matches: np.ndarray,
+    scores: np.ndarray,
+    truth: np.ndarray,
+    tolerance: int = 0,
+    min_gap: int | None = None,
 ) -> LoopEvaluation:
     """Precision / recall over the score of candidate pairs against a ground-truth matrix.
 
     Parameters
     ----------
     queries, matches, scores : ndarray, shape (K,)
-        Candidate pairs and their scores (see ``best_per_query``).
+        Candidate pairs and their scores (see ``best_per_query``); queries absent here are
+        queries without an answer (score 0, no claim).
     truth : ndarray, shape (N, N), bool
         Ground-truth loop matrix.
     tolerance : int
         A claimed match within this many frames of a true one counts as right.
+    min_gap : int or None
+        Ignore candidates and true loops with ``query - match <= min_gap`` [frames].
 
     Returns
     -------
     LoopEvaluation
     """
+    truth = truth_beyond_gap(truth, min_gap)
     near = near_truth(truth, tolerance)
     n = near.shape[0]
-    match, score = best_per_query(queries, matches, scores, n)
-    claimed = match >= 0
+    match, score = best_per_query(queries, matches, scores, n, min_gap)
+    answered = match >= 0
     correct = np.zeros(n, dtype=bool)
-    correct[claimed] = near[np.nonzero(claimed)[0], match[claimed]]
-    has_loop = np.asarray(truth).any(axis=1)
+    correct[answered] = near[np.nonzero(answered)[0], match[answered]]
+    has_loop = truth.any(axis=1)
     n_loops = int(has_loop.sum())
-    thresholds, tp, fp = _curve(score, correct, n_loops)
+    thresholds, tp, fp = _curve(score[answered], correct[answered])
     claims = tp + fp
     precision = np.where(claims > 0, tp / np.maximum(claims, 1), 1.0)
     recall = tp / n_loops if n_loops else np.ones(len(tp))
@@ -290,14 +340,18 @@ def evaluate_loops(
         recall_at_full_precision=r100,
         threshold_at_full_precision=t100,
         tolerance=int(tolerance),
+        min_gap=None if min_gap is None else int(min_gap),
     )
 
 
 def evaluate_detections(
-    detections: Iterable[LoopDetection], truth: np.ndarray, tolerance: int = 0
+    detections: Iterable[LoopDetection], truth: np.ndarray, tolerance: int = 0, min_gap: int | None = None
 ) -> LoopEvaluation:
-    """``evaluate_loops`` on the scored candidates of a method's ``LoopDetection`` objects."""
-    return evaluate_loops(*detection_scores(detections), truth, tolerance)
+    """``evaluate_loops`` on the scored candidates of a method's ``LoopDetection`` objects.
+
+    A detection without candidates is a query without an answer (score 0).
+    """
+    return evaluate_loops(*detection_scores(detections), truth, tolerance, min_gap)
 
 
 def pr_from_labels(scores: np.ndarray, correct: np.ndarray) -> dict:
@@ -322,7 +376,7 @@ def pr_from_labels(scores: np.ndarray, correct: np.ndarray) -> dict:
     if s.shape != c.shape:
         raise ValueError(f"scores and labels must have one length, got {s.shape} and {c.shape}")
     n_true = int(c.sum())
-    thresholds, tp, fp = _curve(s, c, n_true)
+    thresholds, tp, fp = _curve(s, c)
     precision = np.where(tp + fp > 0, tp / np.maximum(tp + fp, 1), 1.0)
     recall = tp / n_true if n_true else np.ones(len(tp))
     r_prev, p_prev = np.r_[0.0, recall[:-1]], np.r_[1.0, precision[:-1]]
@@ -416,19 +470,32 @@ def ibow_lcd_scores(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Candidate pairs ``(queries, matches, scores)`` of an iBoW-LCD run, scored by RANSAC inliers.
 
+    Every frame with an island and a match before it is a candidate, its island's best frame the
+    match. Its score is the inlier count when iBoW-LCD verified it, and 0 ("no loop", see the
+    module docstring) when it did not: no inlier, or, with ``min_consecutive``, a run of
+    overlapping islands too short for iBoW-LCD's temporal-consistency gate. Such a frame is not
+    dropped: it claims its match only at the threshold 0.
+
     Parameters
     ----------
     output : IbowLcdOutput
     min_consecutive : int or None
-        Keep only frames whose run of consecutive overlapping islands exceeds this (iBoW-LCD's
-        temporal-consistency gate, ``min_consecutive_loops``); None keeps every frame with an
-        island and a match before it.
+        iBoW-LCD's ``min_consecutive_loops``: a frame counts as verified only when its run of
+        consecutive overlapping islands exceeds this; None applies no temporal gate.
+
+    Returns
+    -------
+    queries, matches : ndarray, shape (K,), int
+    scores : ndarray, shape (K,), float64
+        Inliers, or 0 where unverified.
     """
-    keep = output.has_island & (output.match < np.arange(len(output))) & (output.inliers > 0)
+    candidate = output.has_island & (output.match < np.arange(len(output)))
+    verified = output.inliers > 0
     if min_consecutive is not None:
-        keep &= output.consecutive() > min_consecutive
-    queries = np.nonzero(keep)[0]
-    return queries, output.match[keep], output.inliers[keep].astype(np.float64)
+        verified &= output.consecutive() > min_consecutive
+    queries = np.nonzero(candidate)[0]
+    scores = np.where(verified, output.inliers, 0).astype(np.float64)
+    return queries, output.match[candidate], scores[candidate]
 
 
 def loop_precision_recall(accepted_pairs: np.ndarray, truth: np.ndarray, tolerance: int = 0) -> dict:

@@ -37,6 +37,69 @@ def test_hand_computed_curve():
     assert out[5] == "TP" and out[6] == "FP" and out[7] == "FN" and out[8] == "FP" and out[0] == "TN"
 
 
+def test_convention_on_eight_frames_by_hand():
+    """Unanswered query, unverified (score 0) candidate and ``min_gap``, worked out by hand.
+
+    Truth: 5->1, 6->2, 7->3 and 4->3 (gap 1). Candidates (query, match, score): (5,1,.9) right,
+    (5,0,.3) worse and ignored, (6,5,.8) gap 1, (6,2,0) right but unverified, (3,0,.6) wrong,
+    (4,3,.95) gap 1; frame 7 has no answer.
+
+    min_gap=2: 4->3 and the gap-1 candidates drop out. Queries with a loop: 5, 6, 7 (3).
+    Best per query: 3 (0, .6) FP, 5 (1, .9) TP, 6 (2, 0) TP, 7 none (score 0, FN everywhere).
+    thresholds .9, .6, 0 -> TP 1, 1, 2; FP 0, 1, 1; P 1, 1/2, 2/3; R 1/3, 1/3, 2/3.
+    AUC = 1/3 (1 + 1)/2 + 0 + 1/3 (1/2 + 2/3)/2 = 19/36; AP = 1/3 + 1/3 * 2/3 = 5/9; R@100P 1/3.
+
+    min_gap=None: 4->3 counts (4 queries); 6's best is (5, .8), wrong.
+    thresholds .95, .9, .8, .6 -> TP 1, 2, 2, 2; FP 0, 0, 1, 2; P 1, 1, 2/3, 1/2;
+    R 1/4, 1/2, 1/2, 1/2. AUC = 1/4 + 1/4 = 1/2 = AP; R@100P 1/2 at .9.
+    """
+    truth = _truth(8, [(5, 1), (6, 2), (7, 3), (4, 3)])
+    q = np.array([5, 5, 6, 6, 3, 4])
+    m = np.array([1, 0, 5, 2, 0, 3])
+    s = np.array([0.9, 0.3, 0.8, 0.0, 0.6, 0.95])
+    e = lm.evaluate_loops(q, m, s, truth, tolerance=0, min_gap=2)
+    assert e.queries_with_loops == 3
+    np.testing.assert_array_equal(e.match, [-1, -1, -1, 0, -1, 1, 2, -1])
+    np.testing.assert_array_equal(e.score, [0, 0, 0, 0.6, 0, 0.9, 0, 0])
+    np.testing.assert_array_equal(e.thresholds, [0.9, 0.6, 0.0])
+    np.testing.assert_array_equal(e.true_positives, [1, 1, 2])
+    np.testing.assert_array_equal(e.false_positives, [0, 1, 1])
+    np.testing.assert_allclose(e.precision, [1, 1 / 2, 2 / 3])
+    np.testing.assert_allclose(e.recall, [1 / 3, 1 / 3, 2 / 3])
+    assert e.auc == pytest.approx(19 / 36)
+    assert e.average_precision == pytest.approx(5 / 9)
+    assert e.recall_at_full_precision == pytest.approx(1 / 3) and e.threshold_at_full_precision == 0.9
+    assert list(e.outcomes(0.0)) == ["TN", "TN", "TN", "FP", "TN", "TP", "TP", "FN"]
+    assert e.summary()["min_gap_frames"] == 2
+
+    e = lm.evaluate_loops(q, m, s, truth, tolerance=0)
+    assert e.queries_with_loops == 4
+    np.testing.assert_array_equal(e.thresholds, [0.95, 0.9, 0.8, 0.6])
+    np.testing.assert_array_equal(e.true_positives, [1, 2, 2, 2])
+    np.testing.assert_array_equal(e.false_positives, [0, 0, 1, 2])
+    np.testing.assert_allclose(e.precision, [1, 1, 2 / 3, 1 / 2])
+    np.testing.assert_allclose(e.recall, [1 / 4, 1 / 2, 1 / 2, 1 / 2])
+    assert e.auc == pytest.approx(1 / 2) and e.average_precision == pytest.approx(1 / 2)
+    assert e.recall_at_full_precision == pytest.approx(1 / 2) and e.threshold_at_full_precision == 0.9
+
+
+def test_detections_without_candidates_score_zero_and_count_in_recall():
+    truth = _truth(8, [(6, 1), (7, 2)])
+    dets = [LoopDetection(6, candidates=(LoopHypothesis(6, 1, 0.7, "x"),)), LoopDetection(7)]
+    e = lm.evaluate_detections(dets, truth)
+    assert e.score[7] == 0.0 and e.match[7] == -1 and not np.isnan(e.score).any()
+    np.testing.assert_allclose(e.recall, [0.5])
+    assert e.outcomes(0.0)[7] == "FN"
+
+
+def test_negative_scores_and_bad_gap_are_rejected():
+    truth = _truth(4, [(3, 0)])
+    with pytest.raises(ValueError, match=">= 0"):
+        lm.evaluate_loops([3], [0], [-0.1], truth)
+    with pytest.raises(ValueError, match="min_gap"):
+        lm.evaluate_loops([3], [0], [0.5], truth, min_gap=-1)
+
+
 def test_tolerance_widens_the_match():
     truth = _truth(10, [(8, 2)])
     assert lm.evaluate_loops([8], [4], [1.0], truth, tolerance=1).recall_at_full_precision == 0.0
@@ -89,7 +152,12 @@ def test_ibow_parser(tmp_path):
     np.testing.assert_array_equal(out.consecutive(), [0, 0, 0, 1, 2])
     q, m, s = lm.ibow_lcd_scores(out)
     np.testing.assert_array_equal(q, [3, 4])
-    np.testing.assert_array_equal(lm.ibow_lcd_scores(out, min_consecutive=1)[0], [4])
+    np.testing.assert_array_equal(s, [90, 10])
+    # frame 3's run of islands (1) does not pass the gate: kept, unverified, score 0
+    q, m, s = lm.ibow_lcd_scores(out, min_consecutive=1)
+    np.testing.assert_array_equal(q, [3, 4])
+    np.testing.assert_array_equal(m, [1, 1])
+    np.testing.assert_array_equal(s, [0, 10])
     (tmp_path / "bad.txt").write_text("1 2 3\n")
     with pytest.raises(DataError, match=r"bad.txt:1"):
         lm.read_ibow_lcd(tmp_path / "bad.txt")
@@ -102,9 +170,15 @@ def test_ibow_reference_row(shared_data):
     truth = read_loop_matrix(shared_data / "lip6_outdoor" / "groundtruth_angeli2008.mat")
     out = lm.read_ibow_lcd(shared_data / "lip6_outdoor" / "ibow_lcd_loops.txt")
     assert len(out) == truth.shape[0] == 1063
-    e = lm.evaluate_loops(*lm.ibow_lcd_scores(out), truth, tolerance=10)
+    e = lm.evaluate_loops(*lm.ibow_lcd_scores(out), truth, tolerance=10, min_gap=40)
     assert e.queries_with_loops == 603
     assert e.recall_at_full_precision == pytest.approx(571 / 603)
+    # 427 frames have an island but no inlier: score 0, so they claim only at the end of the curve
+    # (589 of the 603 queries then have a right match; dropping them would leave 582 and AUC 0.965)
+    assert np.count_nonzero(lm.ibow_lcd_scores(out)[2] == 0) == 427
+    assert e.thresholds[-1] == 0 and e.true_positives[-1] == 589
+    assert e.auc == pytest.approx(0.97428, abs=5e-5)
+    assert e.average_precision == pytest.approx(0.97184, abs=5e-5)
     assert lm.evaluate_loops(*lm.ibow_lcd_scores(out), truth, 0).recall_at_full_precision == pytest.approx(
         5 / 603
     )
