@@ -19,6 +19,8 @@ __all__ = [
     "fourier_signature",
     "signature_magnitudes",
     "signature_distance",
+    "squared_distances",
+    "signature_score",
     "relative_heading",
 ]
 
@@ -84,7 +86,10 @@ def signature_magnitudes(signature: np.ndarray, normalize: bool = True) -> np.nd
 
 
 def signature_distance(query: np.ndarray, database: np.ndarray) -> np.ndarray:
-    """Euclidean distance of eq. 1 between one magnitude vector and many.
+    """Euclidean distance of eq. 1 between one magnitude vector and many, element-wise (exact).
+
+    The reference formula; it builds an ``(M, D)`` difference, so a retrieval over a growing
+    database uses ``squared_distances`` instead.
 
     Parameters
     ----------
@@ -97,6 +102,62 @@ def signature_distance(query: np.ndarray, database: np.ndarray) -> np.ndarray:
     """
     database = np.atleast_2d(database)
     return np.sqrt(np.maximum(((database - query) ** 2).sum(axis=1), 0.0))
+
+
+def squared_distances(
+    query: np.ndarray, database: np.ndarray, database_sq_norms: np.ndarray, query_sq_norm: float | None = None
+) -> np.ndarray:
+    """Squared distance of eq. 1, ``|q - d|^2 = |q|^2 + |d|^2 - 2 q.d``, by one matrix-vector product.
+
+    No ``(M, D)`` temporary: the cost is one pass over ``database``. The expansion loses the
+    difference's leading bits when ``q`` and ``d`` are close (absolute error about
+    ``1e-16 (|q|^2 + |d|^2)``, so a distance near 0 comes out about 1e-8 instead of 0); the result
+    is clipped at 0.
+
+    Parameters
+    ----------
+    query : ndarray, shape (D,)
+    database : ndarray, shape (M, D)
+        A view is fine (e.g. the used rows of a preallocated matrix).
+    database_sq_norms : ndarray, shape (M,)
+        ``|d|^2`` of each row, computed once when the row was stored.
+    query_sq_norm : float or None
+        ``|q|^2``; computed when None.
+
+    Returns
+    -------
+    ndarray, shape (M,), float64
+    """
+    q_sq = float(query @ query) if query_sq_norm is None else float(query_sq_norm)
+    return np.maximum(q_sq + database_sq_norms - 2.0 * (database @ query), 0.0)
+
+
+def signature_score(squared: np.ndarray, query_sq_norm: float, normalize: bool = True) -> np.ndarray:
+    """Similarity in [0, 1] from the squared eq. 1 distances of one query, decreasing in the distance.
+
+    Parameters
+    ----------
+    squared : ndarray, shape (M,)
+        ``D^2`` to each database frame.
+    query_sq_norm : float
+        ``|q|^2`` of the query's magnitude vector.
+    normalize : bool
+        Whether the magnitudes are unit-norm (``signature_magnitudes``).
+
+    Returns
+    -------
+    ndarray, shape (M,)
+        Unit-norm magnitudes: ``1 - D^2 / 2``, their cosine similarity (non-negative vectors, so in
+        [0, 1]; clipped against rounding). Raw magnitudes (the paper's): ``1 / (1 + D^2 / (2
+        |q|^2))``, the distance relative to the query's own magnitude, so that the scale does not
+        depend on the image size or exposure. Both read ``1 - D^2 / (2 |q|^2)`` to first order, so
+        a score threshold such as 0.985 means about the same relative distance (0.17) in both, and
+        the raw score never clips: it keeps eq. 1's order for every candidate.
+    """
+    if normalize:
+        return np.clip(1.0 - squared / 2.0, 0.0, 1.0)
+    scale = 2.0 * query_sq_norm if query_sq_norm > 0 else 2.0  # an all-black query: absolute scale
+    return 1.0 / (1.0 + squared / scale)
 
 
 def relative_heading(

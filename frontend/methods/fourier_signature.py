@@ -8,8 +8,17 @@ translation zero with the covariance of a place's radius (a global descriptor sa
 not where in it).
 
 Score: ``1 - D^2 / 2`` where ``D`` is eq. 1's distance between unit-norm magnitude vectors,
-i.e. their cosine similarity, in [0, 1] because magnitudes are non-negative. It ranks
-candidates exactly as eq. 1's similarity ``S = 1 / D`` does.
+i.e. their cosine similarity, in [0, 1] because magnitudes are non-negative. With raw magnitudes
+(``normalize=False``, the paper's) it is ``1 / (1 + D^2 / (2 |q|^2))``, the distance relative to
+the query's magnitude ``|q|`` (``descriptors.fourier_signature.signature_score``). Either ranks a
+query's candidates exactly as eq. 1's similarity ``S = 1 / D`` does.
+
+Cost per query: ``D^2 = |q|^2 + |d|^2 - 2 q.d`` with the database norms stored once, so one
+matrix-vector product over the stored magnitudes (a preallocated matrix growing geometrically)
+and a linear-time selection of the best candidates; nothing of size (frames, D) is copied.
+
+The descriptor assumes a 360 degree equirectangular panorama (every row periodic); given frames of
+another camera model (Lip6 Outdoor is pinhole) it still runs, and logs one warning per run.
 
 Deviations from the paper, and why:
 
@@ -24,6 +33,7 @@ Deviations from the paper, and why:
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -32,13 +42,16 @@ import numpy as np
 from loopgraph.frontend.descriptors.fourier_signature import (
     fourier_signature,
     relative_heading,
-    signature_distance,
     signature_magnitudes,
+    signature_score,
+    squared_distances,
 )
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
-__all__ = ["FourierSignatureConfig", "FourierSignatureMethod"]
+__all__ = ["FourierSignatureConfig", "FourierSignatureMethod", "top_candidates"]
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -56,7 +69,7 @@ class FourierSignatureConfig:
     exclusion_window : int
         Frames just before the query that are never candidates [frames].
     min_score : float
-        Accept the nearest neighbour when its score (cosine similarity) is at least this.
+        Accept the nearest neighbour when its score (see the module docstring) is at least this.
     min_sharpness : float
         Reject a match whose phase correlation peak is weaker than this (in [0, 1]).
     candidates : int
@@ -104,63 +117,120 @@ class FourierSignatureMethod:
         self.reset()
 
     def reset(self) -> None:
-        """Forget every inserted frame."""
-        self._indices: list[int] = []
+        """Forget every inserted frame (and re-arm the camera-model warning)."""
+        self._count = 0
+        self._frame_indices = np.empty(0, dtype=np.int64)  # (capacity,), [:_count] in use
+        self._magnitudes = np.empty((0, 0))  # (capacity, D), rows [:_count] in use
+        self._sq_norms = np.empty(0)  # (capacity,), |row|^2
         self._signatures: list[np.ndarray] = []
-        self._magnitudes = np.empty((0, 0))  # (capacity, D), rows [:len(_indices)] in use
         self._accepted: list[LoopHypothesis] = []
+        self._warned_camera = False
 
     def _information(self) -> np.ndarray:
         c = self.config
         return np.diag([c.translation_sigma**-2, c.translation_sigma**-2, c.heading_sigma**-2])
 
+    def _check_camera(self, frame: Frame) -> None:
+        if frame.camera != "equirectangular" and not self._warned_camera:
+            self._warned_camera = True
+            _log.warning(
+                "method fs assumes 360-degree equirectangular panoramas (each row periodic); frame %d "
+                "is %r: its magnitudes are not heading-invariant and the heading from phase is meaningless",
+                frame.index,
+                frame.camera,
+            )
+
+    def _rank(self, magnitudes: np.ndarray, sq_norm: float, index: int):
+        """The best stored frames for a query, ``(slots, distances, scores)``, shape (C,) each.
+
+        Only frames at least ``exclusion_window`` before ``index``; best first, ties by slot.
+        """
+        c, n = self.config, self._count
+        eligible = np.flatnonzero(self._frame_indices[:n] <= index - c.exclusion_window)
+        if not len(eligible):
+            return eligible, np.empty(0), np.empty(0)
+        squared = squared_distances(magnitudes, self._magnitudes[:n], self._sq_norms[:n], sq_norm)[eligible]
+        scores = signature_score(squared, sq_norm, c.normalize)
+        best = top_candidates(scores, c.candidates)
+        return eligible[best], np.sqrt(squared[best]), scores[best]
+
     def observe(self, frame: Frame) -> LoopDetection:
         """Score ``frame`` against the frames before the exclusion window, then insert it."""
         if frame.image is None:
             raise ValueError(f"method fs needs a panorama, frame {frame.index} has no image")
+        self._check_camera(frame)
         c = self.config
         signature = fourier_signature(frame.image, c.components, c.rows)
         magnitudes = signature_magnitudes(signature, c.normalize)
+        if self._count and len(magnitudes) != self._magnitudes.shape[1]:
+            raise ValueError(
+                f"frame {frame.index}: descriptor of {len(magnitudes)} values, earlier frames "
+                f"{self._magnitudes.shape[1]}; method fs needs one image size"
+            )
+        sq_norm = float(magnitudes @ magnitudes)
         candidates: list[LoopHypothesis] = []
         accepted: list[LoopHypothesis] = []
         diagnostics: dict[str, float] = {}
-        eligible = np.flatnonzero(np.asarray(self._indices, dtype=int) <= frame.index - c.exclusion_window)
-        if len(eligible):
-            distances = signature_distance(magnitudes, self._magnitudes[eligible])
-            scores = np.clip(1.0 - distances**2 / 2.0, 0.0, 1.0)
-            order = np.argsort(-scores, kind="stable")[: c.candidates]
-            for rank, k in enumerate(order):
-                slot = eligible[k]
-                evidence = {"distance": float(distances[k]), "rank": float(rank)}
-                T = info = None
-                if rank == 0:
-                    dtheta, sharpness = relative_heading(signature, self._signatures[slot])
-                    evidence.update(dtheta=dtheta, sharpness=sharpness)
-                    T, info = se2(0.0, 0.0, dtheta), self._information()
-                hyp = LoopHypothesis(
-                    frame.index, self._indices[slot], float(scores[k]), self.name, evidence, T, info
-                )
-                candidates.append(hyp)
+        slots, distances, scores = self._rank(magnitudes, sq_norm, frame.index)
+        for rank, slot in enumerate(slots):
+            evidence = {"distance": float(distances[rank]), "rank": float(rank)}
+            T = info = None
+            if rank == 0:
+                dtheta, sharpness = relative_heading(signature, self._signatures[slot])
+                evidence.update(dtheta=dtheta, sharpness=sharpness)
+                T, info = se2(0.0, 0.0, dtheta), self._information()
+            match, score = int(self._frame_indices[slot]), float(scores[rank])
+            candidates.append(LoopHypothesis(frame.index, match, score, self.name, evidence, T, info))
+        if candidates:
             best = candidates[0]
             diagnostics = {"best_score": best.score, "best_distance": best.evidence["distance"]}
             if best.score >= c.min_score and best.evidence["sharpness"] >= c.min_sharpness:
                 accepted.append(best)
                 self._accepted.append(best)
-        self._indices.append(frame.index)
-        self._signatures.append(signature)
-        self._store(magnitudes)
+        self._store(frame.index, signature, magnitudes, sq_norm)
         return LoopDetection(frame.index, tuple(candidates), tuple(accepted), diagnostics)
 
-    def _store(self, magnitudes: np.ndarray) -> None:
-        """Append a row to the magnitude matrix, doubling its capacity when full."""
-        n = len(self._indices) - 1
-        if n >= len(self._magnitudes) or self._magnitudes.shape[1] != len(magnitudes):
-            grown = np.empty((max(64, 2 * len(self._magnitudes)), len(magnitudes)))
-            if n:
-                grown[:n] = self._magnitudes[:n]
-            self._magnitudes = grown
+    def _store(self, index: int, signature: np.ndarray, magnitudes: np.ndarray, sq_norm: float) -> None:
+        """Append a frame, doubling the capacity of the preallocated arrays when full."""
+        n = self._count
+        if n >= len(self._magnitudes) or self._magnitudes.shape[1] != len(magnitudes):  # full, or first
+            capacity = max(64, 2 * len(self._magnitudes))
+            self._magnitudes = _grown(self._magnitudes[:n], (capacity, len(magnitudes)))
+            self._sq_norms = _grown(self._sq_norms[:n], (capacity,))
+            self._frame_indices = _grown(self._frame_indices[:n], (capacity,))
         self._magnitudes[n] = magnitudes
+        self._sq_norms[n] = sq_norm
+        self._frame_indices[n] = index
+        self._signatures.append(signature)
+        self._count = n + 1
 
     def finish(self) -> list[LoopHypothesis]:
         """Every hypothesis accepted online (this method decides per query)."""
         return list(self._accepted)
+
+
+def _grown(used: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """A new array of ``shape`` whose leading rows are a copy of ``used`` (rest uninitialised)."""
+    out = np.empty(shape, dtype=used.dtype)
+    if len(used):
+        out[: len(used)] = used
+    return out
+
+
+def top_candidates(scores: np.ndarray, k: int) -> np.ndarray:
+    """Positions of the ``k`` highest scores, best first, ties by position, shape (min(k, M),).
+
+    The same as ``np.argsort(-scores, kind="stable")[:k]`` in linear time (a partition finds the
+    k-th largest value, then only the scores at least that large are sorted).
+
+    Parameters
+    ----------
+    scores : ndarray, shape (M,), no NaN
+    k : int, >= 1
+    """
+    m = len(scores)
+    if m <= k:
+        return np.argsort(-scores, kind="stable")
+    kth = np.partition(scores, m - k)[m - k]
+    pool = np.flatnonzero(scores >= kth)  # every tie of the k-th value, in position order
+    return pool[np.argsort(-scores[pool], kind="stable")[:k]]
