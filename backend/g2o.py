@@ -47,7 +47,7 @@ from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import quat_to_rotation, rotation_to_quat, se2, se2_params, se3
 from loopgraph.frontend.textfile import parse_index, parse_numbers, read_lines
 
-__all__ = ["write_g2o", "read_g2o", "SKIPPED_TAGS"]
+__all__ = ["write_g2o", "read_g2o", "SKIPPED_TAGS", "information_from_upper", "information_to_upper"]
 
 SKIPPED_TAGS = ("FIX",)
 """Tags read and ignored besides every ``PARAMS_*`` tag."""
@@ -55,20 +55,47 @@ SKIPPED_TAGS = ("FIX",)
 # (fields after the tag, ids included; dimension) per tag
 _VERTEX = {"VERTEX_SE2": (4, 2), "VERTEX_SE3:QUAT": (8, 3)}
 _EDGE = {"EDGE_SE2": (11, 2), "EDGE_SE3:QUAT": (30, 3)}
-_SWAP = np.array([3, 4, 5, 0, 1, 2])  # ours <-> g2o order; its own inverse
+_SWAP = np.array([3, 4, 5, 0, 1, 2])  # (trans, rot) <-> (rot, trans); its own inverse
 _FMT = "%.17g"
 
 
-def _upper(info: np.ndarray) -> np.ndarray:
-    """Upper triangle of a square matrix, row by row."""
+def information_from_upper(values: np.ndarray, size: int, *, translation_first: bool = False) -> np.ndarray:
+    """Symmetric information matrix from its upper triangle, row by row.
+
+    The one reader of upper-triangle information for every pose-graph text format (g2o, EDGE3,
+    the ``loopgraph optimize`` candidate CSV).
+
+    Parameters
+    ----------
+    values : ndarray, shape (size * (size + 1) // 2,)
+        The upper triangle, row by row.
+    size : int
+        Matrix size: 3 (SE(2)) or 6 (SE(3)).
+    translation_first : bool
+        The values are in g2o's SE(3) order ``(x, y, z, qx, qy, qz)``; the two 3x3 blocks are
+        swapped into ours, ``(rx, ry, rz, x, y, z)``. Only with ``size`` 6.
+
+    Returns
+    -------
+    ndarray, shape (size, size)
+    """
+    info = np.zeros((size, size))
+    info[np.triu_indices(size)] = values
+    info = info + np.triu(info, 1).T
+    return _swapped(info) if translation_first else info
+
+
+def information_to_upper(info: np.ndarray, *, translation_first: bool = False) -> np.ndarray:
+    """Upper triangle, row by row, of an information matrix: the inverse of ``information_from_upper``."""
+    if translation_first:
+        info = _swapped(info)
     return info[np.triu_indices(len(info))]
 
 
-def _from_upper(values: np.ndarray, n: int) -> np.ndarray:
-    """Symmetric (n, n) matrix from its row-by-row upper triangle."""
-    info = np.zeros((n, n))
-    info[np.triu_indices(n)] = values
-    return info + np.triu(info, 1).T
+def _swapped(info: np.ndarray) -> np.ndarray:
+    if info.shape != (6, 6):
+        raise ValueError(f"the (trans, rot) block swap needs a 6x6 matrix, got {info.shape}")
+    return info[np.ix_(_SWAP, _SWAP)]
 
 
 def _numbers(values: Sequence[float]) -> str:
@@ -83,10 +110,9 @@ def _pose_fields(T: np.ndarray) -> np.ndarray:
 
 
 def _edge_line(c: Constraint) -> str:
-    if c.dim == 3:
-        return f"EDGE_SE2 {c.i} {c.j} {_numbers(_pose_fields(c.T_i_j))} {_numbers(_upper(c.information))}"
-    info = c.information[np.ix_(_SWAP, _SWAP)]
-    return f"EDGE_SE3:QUAT {c.i} {c.j} {_numbers(_pose_fields(c.T_i_j))} {_numbers(_upper(info))}"
+    tag = "EDGE_SE2" if c.dim == 3 else "EDGE_SE3:QUAT"
+    info = information_to_upper(c.information, translation_first=c.dim == 6)
+    return f"{tag} {c.i} {c.j} {_numbers(_pose_fields(c.T_i_j))} {_numbers(info)}"
 
 
 def write_g2o(graph: PoseGraph, path: str | Path, poses: np.ndarray | None = None) -> None:
@@ -120,12 +146,6 @@ def _pose(values: np.ndarray, dim: int, path: Path, line: int) -> np.ndarray:
     if np.linalg.norm(values[3:]) < 1e-12:
         raise DataError(path, "quaternion of zero norm", line)
     return se3(quat_to_rotation(values[3:]), values[:3])
-
-
-def _information(values: np.ndarray, dim: int) -> np.ndarray:
-    if dim == 2:
-        return _from_upper(values, 3)
-    return _from_upper(values, 6)[np.ix_(_SWAP, _SWAP)]
 
 
 def read_g2o(path: str | Path) -> PoseGraph:
@@ -179,7 +199,8 @@ def read_g2o(path: str | Path) -> PoseGraph:
         values = parse_numbers(rest[2:], path, number)
         n_pose = 3 if dim == 2 else 7
         T = _pose(values[:n_pose], dim, path, number)
-        edges.append((number, i, j, T, _information(values[n_pose:], dim)))
+        info = information_from_upper(values[n_pose:], 3 * (dim - 1), translation_first=dim == 3)
+        edges.append((number, i, j, T, info))
     if not vertices:
         raise DataError(path, "no VERTEX_SE2 or VERTEX_SE3:QUAT lines")
     ids = sorted(vertices)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from loopgraph.backend.g2o import read_g2o
+from loopgraph.backend.g2o import information_from_upper, read_g2o
 from loopgraph.backend.pcm import odometry_chain
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
 from loopgraph.frontend.errors import DataError
@@ -173,9 +173,7 @@ def read_edge3(path: str | Path) -> PoseGraph:
             raise DataError(path, "expected EDGE3 with 29 fields", number)
         i, j = parse_index(parts[1], path, number), parse_index(parts[2], path, number)
         v = parse_numbers(parts[3:], path, number)
-        info = np.zeros((6, 6))
-        info[np.triu_indices(6)] = v[6:]
-        info = info + np.triu(info, 1).T
+        info = information_from_upper(v[6:], 6)  # already (rot, trans): no block swap
         kind = "odometry" if abs(i - j) == 1 else "loop"
         constraints.append(Constraint(i, j, se3(_ypr(*v[3:6]), v[:3]), info, kind, "edge3", 1.0))
     if not constraints:

@@ -40,8 +40,6 @@ after the drift since the last loop, is far above Phi = 1); on intel + 1000 rand
 Cauchy gives 0.855 m and DCS 0.006 m (precision 1.0 both). Cauchy
 degrades, DCS can fail outright, so Cauchy is the default."""
 
-_SWAP = np.array([3, 4, 5, 0, 1, 2])  # g2o (trans, rot) <-> ours (rot, trans), as backend.g2o
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add this command's parser."""
@@ -70,6 +68,7 @@ def vertex_ids(path: Path) -> np.ndarray:
 
 
 def _candidate(values: np.ndarray, dim: int, index: dict[int, int], path: Path, line: int):
+    from loopgraph.backend.g2o import information_from_upper
     from loopgraph.backend.pose_graph import Constraint
     from loopgraph.frontend.errors import DataError
     from loopgraph.frontend.geometry import quat_to_rotation, se2, se3
@@ -83,15 +82,8 @@ def _candidate(values: np.ndarray, dim: int, index: dict[int, int], path: Path, 
     if any(v not in index for v in ids) or ids[0] == ids[1]:
         raise DataError(path, f"candidate {ids[0]}-{ids[1]} refers to an unknown vertex or to itself", line)
     pose = values[2 : 2 + n_pose]
-    size = 3 if dim == 3 else 6
-    info = np.zeros((size, size))
-    info[np.triu_indices(size)] = values[2 + n_pose : 2 + n_pose + n_info]
-    info = info + np.triu(info, 1).T
-    if dim == 3:
-        T = se2(*pose)
-    else:
-        T = se3(quat_to_rotation(pose[3:]), pose[:3])
-        info = info[np.ix_(_SWAP, _SWAP)]
+    info = information_from_upper(values[2 + n_pose : 2 + n_pose + n_info], dim, translation_first=dim == 6)
+    T = se2(*pose) if dim == 3 else se3(quat_to_rotation(pose[3:]), pose[:3])
     belief = float(values[2 + n_pose + n_info]) if len(values) > 2 + n_pose + n_info else 1.0
     try:
         return Constraint(index[ids[0]], index[ids[1]], T, info, "loop", "candidates", belief)
