@@ -3,6 +3,8 @@
 Used where a dataset has real sensor data but no usable raw odometry (the CARMEN corrected
 logs): the reference increments between frames are corrupted by the standard odometry motion
 model plus systematic heading and scale biases, so that loop closure has drift to correct.
+``sample_motion_model`` is that model's sampling step alone; the synthetic world's wheel
+odometry (``frontend.datasets.synthetic``) draws its noise with it too.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import numpy as np
 
 from loopgraph.frontend.geometry import relative, se2, se2_params, wrap_angle
 
-__all__ = ["OdometryNoise", "reference_plus_noise"]
+__all__ = ["OdometryNoise", "reference_plus_noise", "sample_motion_model"]
 
 
 @dataclass(frozen=True)
@@ -67,14 +69,70 @@ class OdometryNoise:
             raise ValueError(f"OdometryNoise.scale_bias must be > -1, got {self.scale_bias}")
 
 
-def _motion_noise_std(noise: OdometryNoise, rot1, trans, rot2):
-    fold1 = np.minimum(np.abs(rot1), np.pi - np.abs(rot1))
-    fold2 = np.minimum(np.abs(rot2), np.pi - np.abs(rot2))
-    return (
-        noise.alpha1 * fold1 + noise.alpha2 * trans,
-        noise.alpha3 * trans + noise.alpha4 * (fold1 + fold2),
-        noise.alpha1 * fold2 + noise.alpha2 * trans,
-    )
+def _fold(rot: np.ndarray, fold: bool) -> np.ndarray:
+    """|rot|, folded to [0, pi/2] when ``fold`` (reversing is not a half turn of noise)."""
+    return np.minimum(np.abs(rot), np.pi - np.abs(rot)) if fold else np.abs(rot)
+
+
+def sample_motion_model(
+    dx: np.ndarray,
+    dy: np.ndarray,
+    dtheta: np.ndarray,
+    noise: OdometryNoise,
+    rng: np.random.Generator,
+    *,
+    fold_rotations: bool = True,
+    bias_before: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One noisy draw of the odometry motion model for each true increment.
+
+    Each increment is split into ``rot1, trans, rot2`` (``rot1`` is 0 below
+    ``noise.min_translation``), and each part gets zero-mean Gaussian noise of standard deviation
+    ``alpha1*|rot| + alpha2*trans`` (rotations) and ``alpha3*trans + alpha4*(|rot1| + |rot2|)``
+    (translation), see ``OdometryNoise``. The translation is then scaled by ``1 + scale_bias``
+    and ``heading_bias * trans`` is added to the heading, the share ``bias_before`` of it to
+    ``rot1`` and the rest to ``rot2``. Chaining the parts into poses is the caller's: the callers
+    compose differently (matrices or accumulated headings) and their numbers must not change.
+
+    Callers:
+
+    - ``reference_plus_noise`` (CARMEN ``reference+noise``): its ``OdometryNoise``, the
+      defaults ``fold_rotations=True`` and ``bias_before=0.5``, ``default_rng(seed)``.
+    - the synthetic world's odometry: ``alpha1 = r``, ``alpha2 = 0.1 r`` (``r`` its
+      ``odometry_rotation_noise``), ``alpha3`` its ``odometry_translation_noise``, ``alpha4 = 0``,
+      its ``heading_bias``, ``scale_bias = 0``, ``min_translation = 1e-12``;
+      ``fold_rotations=False``, ``bias_before=0.0`` (the whole bias after the translation).
+
+    Parameters
+    ----------
+    dx, dy, dtheta : ndarray, shape (M,)
+        True increments in the frame of the pose before [m, m, rad]; ``dtheta`` in [-pi, pi].
+    noise : OdometryNoise
+        Noise and bias parameters.
+    rng : numpy.random.Generator
+        Source of the ``(M, 3)`` standard normal draws (columns: rot1, trans, rot2).
+    fold_rotations : bool
+        Fold rotations to [0, pi/2] in the noise terms (as ROS AMCL does).
+    bias_before : float
+        Share of the heading bias applied before the translation.
+
+    Returns
+    -------
+    rot1, trans, rot2 : ndarray, shape (M,)
+        The noisy first rotation [rad], translation [m] and second rotation [rad].
+    """
+    trans = np.hypot(dx, dy)
+    rot1 = np.where(trans < noise.min_translation, 0.0, np.arctan2(dy, dx))
+    rot2 = wrap_angle(dtheta - rot1)
+    fold1, fold2 = _fold(rot1, fold_rotations), _fold(rot2, fold_rotations)
+    std1 = noise.alpha1 * fold1 + noise.alpha2 * trans
+    std_t = noise.alpha3 * trans + noise.alpha4 * (fold1 + fold2)
+    std2 = noise.alpha1 * fold2 + noise.alpha2 * trans
+    z = rng.standard_normal((len(trans), 3))
+    rot1_hat = rot1 + std1 * z[:, 0] + bias_before * noise.heading_bias * trans
+    trans_hat = (trans + std_t * z[:, 1]) * (1.0 + noise.scale_bias)
+    rot2_hat = rot2 + std2 * z[:, 2] + (1.0 - bias_before) * noise.heading_bias * trans
+    return rot1_hat, trans_hat, rot2_hat
 
 
 def reference_plus_noise(poses: np.ndarray, noise: OdometryNoise, seed: int = 0) -> np.ndarray:
@@ -99,15 +157,8 @@ def reference_plus_noise(poses: np.ndarray, noise: OdometryNoise, seed: int = 0)
     if poses.ndim != 3 or poses.shape[1:] != (3, 3) or len(poses) == 0:
         raise ValueError(f"poses must have shape (N, 3, 3), got {poses.shape}")
     dx, dy, dtheta = se2_params(relative(poses[:-1], poses[1:])).T
+    rot1_hat, trans_hat, rot2_hat = sample_motion_model(dx, dy, dtheta, noise, np.random.default_rng(seed))
     trans = np.hypot(dx, dy)
-    rot1 = np.where(trans < noise.min_translation, 0.0, np.arctan2(dy, dx))
-    rot2 = wrap_angle(dtheta - rot1)
-    std1, std_t, std2 = _motion_noise_std(noise, rot1, trans, rot2)
-    z = np.random.default_rng(seed).standard_normal((len(trans), 3))
-    bias = 0.5 * noise.heading_bias * trans
-    rot1_hat = rot1 + std1 * z[:, 0] + bias
-    trans_hat = (trans + std_t * z[:, 1]) * (1.0 + noise.scale_bias)
-    rot2_hat = rot2 + std2 * z[:, 2] + bias
     zeros = np.zeros_like(trans)
     steps = se2(zeros, zeros, rot1_hat) @ se2(trans_hat, zeros, zeros) @ se2(zeros, zeros, rot2_hat)
     # a translation below min_translation keeps its true direction (rot1 = 0 would lose it)

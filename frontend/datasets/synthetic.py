@@ -38,6 +38,7 @@ import numpy as np
 from loopgraph.frontend.datasets import synthetic_render as render
 from loopgraph.frontend.datasets.lazy import LazyFrames
 from loopgraph.frontend.datasets.loop_truth import loop_truth_from_poses
+from loopgraph.frontend.datasets.odometry_noise import OdometryNoise, sample_motion_model
 from loopgraph.frontend.geometry import se2, se2_params, wrap_angle
 from loopgraph.frontend.types import Frame, LaserScan, Sequence
 
@@ -338,17 +339,14 @@ def _odometry(seed: int, step: float, trans: float, rot: float, bias: float) -> 
     c, s = np.cos(truth[:-1, 2]), np.sin(truth[:-1, 2])
     fwd, side = c * dx + s * dy, -s * dx + c * dy  # increments in the previous body frame
     dtheta = wrap_angle(np.diff(truth[:, 2]))
-    dist = np.hypot(fwd, side)
-    rot1 = np.where(dist > 1e-12, np.arctan2(side, fwd), 0.0)
-    rot2 = wrap_angle(dtheta - rot1)
-    # Odometry motion model (rotate, translate, rotate); errors grow with the motion.
-    noise = _rng(seed, "odometry").standard_normal((len(dist), 3))
-    rot1 = rot1 + noise[:, 0] * (rot * np.abs(rot1) + 0.1 * rot * dist)
-    dist_n = dist + noise[:, 1] * (trans * dist)
-    rot2 = rot2 + noise[:, 2] * (rot * np.abs(rot2) + 0.1 * rot * dist) + bias * dist
+    # the odometry motion model, unfolded rotations and the whole heading bias after the translation
+    model = OdometryNoise(alpha1=rot, alpha2=0.1 * rot, alpha3=trans, alpha4=0.0, heading_bias=bias,
+                          scale_bias=0.0, min_translation=1e-12)  # fmt: skip
+    rot1, dist_n, rot2 = sample_motion_model(fwd, side, dtheta, model, _rng(seed, "odometry"),
+                                             fold_rotations=False, bias_before=0.0)  # fmt: skip
     out = np.zeros_like(truth)
     theta = 0.0
-    for k in range(len(dist)):  # sequential: each step starts from the drifted heading
+    for k in range(len(dist_n)):  # sequential: each step starts from the drifted heading
         heading = theta + rot1[k]
         out[k + 1, 0] = out[k, 0] + dist_n[k] * np.cos(heading)
         out[k + 1, 1] = out[k, 1] + dist_n[k] * np.sin(heading)
