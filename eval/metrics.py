@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from loopgraph.frontend.geometry import se3
+from loopgraph.frontend.geometry import se2_to_se3, se3
 from loopgraph.frontend.types import Trajectory
 
 __all__ = [
@@ -36,6 +36,7 @@ __all__ = [
     "align",
     "position_errors",
     "ate",
+    "ate_rmse",
     "rpe_pairs",
     "rpe_errors",
     "rpe",
@@ -297,6 +298,34 @@ def ate(est: Trajectory, ref: Trajectory, align: str = "se3", n_to_align: int | 
         Fit the alignment on the first poses only (see ``align``).
     """
     return ErrorStats.from_errors(position_errors(est, ref, align, n_to_align))
+
+
+def ate_rmse(poses: np.ndarray, truth: np.ndarray) -> float:
+    """ATE RMSE [m] of a pose stack against the true one, after the best rigid alignment.
+
+    For pose graphs, whose nodes have no stamps: node k of ``poses`` is node k of ``truth``.
+
+    Parameters
+    ----------
+    poses, truth : ndarray, shape (N, 3, 3) or (N, 4, 4)
+        Estimated and true ``T_world_node``; SE(2) is aligned in the plane (``"se2"``), SE(3)
+        rigidly (``"se3"``).
+
+    Returns
+    -------
+    float
+        ``ate(...).rmse``; NaN when the estimate holds NaN or inf (a diverged solve).
+    """
+    poses, truth = np.asarray(poses, dtype=np.float64), np.asarray(truth, dtype=np.float64)
+    if poses.shape != truth.shape or poses.ndim != 3 or poses.shape[1:] not in ((3, 3), (4, 4)):
+        raise ValueError(f"need two (N, 3, 3) or (N, 4, 4) stacks of one shape: {poses.shape}, {truth.shape}")
+    if not np.all(np.isfinite(poses)):
+        return float("nan")
+    stamps = np.arange(len(poses), dtype=np.float64)
+    if poses.shape[1] == 3:
+        est, ref = Trajectory(stamps, se2_to_se3(poses)), Trajectory(stamps, se2_to_se3(truth))
+        return ate(est, ref, "se2").rmse
+    return ate(Trajectory(stamps, poses), Trajectory(stamps, truth), "se3").rmse
 
 
 def path_distances(traj: Trajectory) -> np.ndarray:
