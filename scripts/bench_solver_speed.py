@@ -28,28 +28,21 @@ from __future__ import annotations
 
 import argparse
 import re
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import gtsam
 import numpy as np
+from scipy.stats import chi2
 
-REPO = Path(__file__).resolve().parents[1]
-for _path in (REPO, REPO / "scripts"):
-    if str(_path) not in sys.path:
-        sys.path.insert(0, str(_path))
-
-import gtsam  # noqa: E402
-from bench_robust import ate_rmse  # noqa: E402
-from scipy.stats import chi2  # noqa: E402
-
-from loopgraph.backend import gtsam_adapter as ga  # noqa: E402
-from loopgraph.backend.graph_datasets import VERTIGO_GRAPHS, load_vertigo  # noqa: E402
-from loopgraph.backend.gtsam_adapter import batch, factors, solvers  # noqa: E402
-from loopgraph.backend.outliers import add_outliers  # noqa: E402
-from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph  # noqa: E402
-from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
+from loopgraph.backend import gtsam_adapter as ga
+from loopgraph.backend.graph_datasets import VERTIGO_GRAPHS, load_vertigo
+from loopgraph.backend.gtsam_adapter import batch, factors, solvers
+from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
+from loopgraph.eval.benchmarking.wrong_loops import add_outliers
+from loopgraph.eval.metrics import ate_rmse
+from loopgraph.frontend.datasets.data_root import data_root
 
 __all__ = ["main"]
 

@@ -1,11 +1,11 @@
-"""Outlier generator: seeded, the three kinds, the returned mask."""
+"""Wrong-loop (outlier) generator: seeded, the three kinds, the returned mask."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from loopgraph.backend.outliers import OUTLIER_KINDS, add_outliers
+from loopgraph.eval.benchmarking.wrong_loops import OUTLIER_KINDS, add_outliers
 from tests.backend.test_robust import scenario
 
 

@@ -1,6 +1,6 @@
-"""Wrong loop closures planted in a pose graph, after the evaluation scheme that Suenderhauf &
-Protzel describe for switchable constraints (ICRA 2012; "Switchable constraints vs.
-max-mixture models vs. RRR", ICRA 2013). Written from that description, not from their code.
+"""Wrong loop closures (outliers) added to a pose graph for benchmarks, after the evaluation
+scheme that Suenderhauf & Protzel describe for switchable constraints (ICRA 2012; "Switchable
+constraints vs. max-mixture models vs. RRR", ICRA 2013). Written from that description, not from their code.
 
 Kinds (``OUTLIER_KINDS``)
 -------------------------
