@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from loopgraph.eval import metrics
+from loopgraph.eval import alignment, association, metrics
+from loopgraph.eval.kitti_drift import KITTI_LENGTHS, kitti_drift
 from loopgraph.eval.loop_metrics import pr_from_labels
 from loopgraph.eval.trajectory_io import read_tum
 from loopgraph.frontend.atomic import atomic_write_text
@@ -114,8 +115,8 @@ def load_run(folder: str | Path, reference: str | Path | None = None) -> RunData
         ref = read_tum(ref_path)
         if len(ref) != len(optimized):
             # A reference of another length is matched by time stamp.
-            optimized, ref_o = metrics.associate(optimized, ref, max_diff=0.01)
-            odometry, ref = metrics.associate(odometry, ref_o, max_diff=0.01)
+            optimized, ref_o = association.associate(optimized, ref, max_diff=0.01)
+            odometry, ref = association.associate(odometry, ref_o, max_diff=0.01)
     metrics_path = folder / "metrics.json"
     run_metrics = json.loads(metrics_path.read_text(encoding="utf-8")) if metrics_path.is_file() else {}
     return RunData(
@@ -126,7 +127,7 @@ def load_run(folder: str | Path, reference: str | Path | None = None) -> RunData
 def segment_lengths(path_length: float) -> tuple[float, ...]:
     """KITTI's 100 … 800 m when the run is long enough, else 8 lengths up to half the path [m]."""
     if path_length >= 1600.0:
-        return metrics.KITTI_LENGTHS
+        return KITTI_LENGTHS
     step = path_length / 16.0
     return tuple(float(f"{step * k:.3g}") for k in range(1, 9)) if step > 0 else ()
 
@@ -238,7 +239,7 @@ def analyse_run(run: RunData, out_dir: Path, loo_limit: int = LEAVE_ONE_OUT_MAX)
         ref = run.reference
         xy = {
             "reference": ref.positions[:, :2],
-            **{k: metrics.align(t, ref, _ALIGN).positions[:, :2] for k, t in curves.items()},
+            **{k: alignment.align(t, ref, _ALIGN).positions[:, :2] for k, t in curves.items()},
         }
         ates = {k: metrics.ate(t, ref, _ALIGN) for k, t in curves.items()}
         summary.update({f"ate_rmse_{k}": v.rmse for k, v in ates.items()})
@@ -247,7 +248,7 @@ def analyse_run(run: RunData, out_dir: Path, loo_limit: int = LEAVE_ONE_OUT_MAX)
         lengths = segment_lengths(float(dist[-1]))
         drift = {"lengths": lengths}
         for k, t in curves.items():
-            d = metrics.kitti_drift(metrics.align(t, ref, _ALIGN), ref, lengths, step=1)
+            d = kitti_drift(alignment.align(t, ref, _ALIGN), ref, lengths, step=1)
             drift[k] = [d["per_length"].get(float(v), {}).get("t_err_percent", np.nan) for v in lengths]
             summary[f"drift_percent_{k}"] = d["t_err_percent"]
         for k, t in curves.items():

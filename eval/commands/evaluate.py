@@ -47,17 +47,18 @@ def evaluate_pair(est, ref, *, align="se3", n_to_align=None, delta=1.0, delta_un
     ----------
     est, ref : Trajectory
         Associated estimate and reference (equal length N).
-    align, n_to_align : see ``eval.metrics.align``.
+    align, n_to_align : see ``eval.alignment.align``.
     delta, delta_unit, all_pairs : see ``eval.metrics.rpe_pairs``.
 
     Returns
     -------
     dict
         ``ate`` [m], ``rpe`` (translation, [m]), ``rpe_rotation_deg`` [deg]: each a dict of
-        rmse, mean, median, std, min, max; ``kitti_drift`` (see ``eval.metrics.kitti_drift``)
+        rmse, mean, median, std, min, max; ``kitti_drift`` (see ``eval.kitti_drift``)
         computed on the aligned estimate; ``poses`` (N).
     """
-    from loopgraph.eval import metrics
+    from loopgraph.eval import alignment, metrics
+    from loopgraph.eval.kitti_drift import kitti_drift
 
     if delta_unit == "frames":
         delta = int(delta)
@@ -68,8 +69,8 @@ def evaluate_pair(est, ref, *, align="se3", n_to_align=None, delta=1.0, delta_un
         "align": align,
         "n_to_align": n_to_align,
     }
-    moved = metrics.align(est, ref, align, n_to_align)
-    drift = metrics.kitti_drift(moved, ref)
+    moved = alignment.align(est, ref, align, n_to_align)
+    drift = kitti_drift(moved, ref)
     drift["per_length"] = {str(int(k)): v for k, v in drift["per_length"].items()}
     return {
         "poses": len(est),
@@ -84,7 +85,7 @@ def evaluate_pair(est, ref, *, align="se3", n_to_align=None, delta=1.0, delta_un
 
 
 def _load(args: argparse.Namespace):
-    from loopgraph.eval import metrics
+    from loopgraph.eval import association
     from loopgraph.eval.trajectory_io import read_trajectory
 
     ref_format = args.ref_format or args.format
@@ -102,7 +103,7 @@ def _load(args: argparse.Namespace):
                 f"{len(est)} and {len(ref)} poses"
             )
         return est, ref
-    return metrics.associate(est, ref, max_diff=args.max_diff, offset=args.offset)
+    return association.associate(est, ref, max_diff=args.max_diff, offset=args.offset)
 
 
 def _table(result: dict) -> str:

@@ -9,6 +9,7 @@ import pytest
 
 from loopgraph.eval import metrics
 from loopgraph.eval.cli import main
+from loopgraph.eval.kitti_drift import KITTI_LENGTHS, kitti_drift
 from loopgraph.eval.trajectory_io import write_kitti, write_tum
 from loopgraph.frontend.geometry import se3, so3_exp
 from loopgraph.frontend.types import Trajectory
@@ -59,12 +60,12 @@ def test_kitti_drift_of_a_scaled_run():
     pos = np.c_[np.arange(n, dtype=float), np.zeros(n), np.zeros(n)]
     ref = Trajectory(np.arange(n, dtype=float), se3(np.tile(np.eye(3), (n, 1, 1)), pos))
     est = Trajectory(ref.stamps, se3(ref.poses[:, :3, :3], 1.01 * pos))
-    d = metrics.kitti_drift(est, ref)
+    d = kitti_drift(est, ref)
     # Each segment spans the first frame past the length: (L + 1) m of reference, error 0.01 (L + 1).
     expected = np.mean(
         [
             0.01 * (length + 1) / length
-            for length in metrics.KITTI_LENGTHS
+            for length in KITTI_LENGTHS
             for _ in range(0, n, 10)
             if _ + length + 1 < n
         ]

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from loopgraph.eval import loop_metrics, metrics
+from loopgraph.eval import alignment, loop_metrics, metrics
 from loopgraph.frontend.geometry import se2, se3, so3_exp
 from loopgraph.frontend.types import Trajectory
 
@@ -45,7 +45,7 @@ def test_umeyama_recovers_a_known_similarity(seed, d, n, with_scale):
     t = rng.normal(scale=10.0, size=d)
     s = rng.uniform(0.2, 5.0) if with_scale else 1.0
     dst = s * src @ R.T + t
-    R_est, t_est, s_est = metrics.umeyama_alignment(src, dst, with_scale=with_scale)
+    R_est, t_est, s_est = alignment.umeyama_alignment(src, dst, with_scale=with_scale)
     np.testing.assert_allclose(R_est, R, atol=1e-9)
     np.testing.assert_allclose(t_est, t, atol=1e-8)
     assert s_est == pytest.approx(s, rel=1e-10)
@@ -56,15 +56,15 @@ def test_umeyama_never_returns_a_reflection():
     rng = np.random.default_rng(3)
     src = rng.normal(size=(30, 3))
     dst = src * np.array([1.0, 1.0, -1.0])  # a mirror image: best orthogonal map is a reflection
-    R, _, _ = metrics.umeyama_alignment(src, dst)
+    R, _, _ = alignment.umeyama_alignment(src, dst)
     assert np.linalg.det(R) == pytest.approx(1.0)
 
 
 def test_umeyama_rejects_bad_input():
     with pytest.raises(ValueError, match="shape"):
-        metrics.umeyama_alignment(np.zeros((4, 3)), np.zeros((5, 3)))
+        alignment.umeyama_alignment(np.zeros((4, 3)), np.zeros((5, 3)))
     with pytest.raises(ValueError, match="scale"):
-        metrics.umeyama_alignment(np.ones((4, 3)), np.ones((4, 3)), with_scale=True)
+        alignment.umeyama_alignment(np.ones((4, 3)), np.ones((4, 3)), with_scale=True)
 
 
 def test_ate_is_zero_after_se3_alignment_of_a_rigid_copy():
@@ -73,7 +73,7 @@ def test_ate_is_zero_after_se3_alignment_of_a_rigid_copy():
     est = _moved(ref, T)
     assert metrics.ate(est, ref, align="se3").rmse < 1e-9
     assert metrics.ate(est, ref, align="none").rmse > 1.0
-    aligned = metrics.align(est, ref, "se3")
+    aligned = alignment.align(est, ref, "se3")
     np.testing.assert_allclose(aligned.poses, ref.poses, atol=1e-9)
     np.testing.assert_array_equal(aligned.stamps, est.stamps)
 
@@ -84,7 +84,7 @@ def test_sim3_recovers_scale_and_se3_does_not():
     est = _moved(ref, T, scale=0.25)
     assert metrics.ate(est, ref, align="sim3").max < 1e-9
     assert metrics.ate(est, ref, align="se3").rmse > 0.1
-    np.testing.assert_allclose(metrics.align(est, ref, "sim3").poses, ref.poses, atol=1e-9)
+    np.testing.assert_allclose(alignment.align(est, ref, "sim3").poses, ref.poses, atol=1e-9)
 
 
 def test_se2_alignment_moves_only_x_y_and_yaw():
@@ -98,7 +98,7 @@ def test_se2_alignment_moves_only_x_y_and_yaw():
     ref = Trajectory(np.arange(n, dtype=float), ref_poses)
     yaw = se3(so3_exp(np.array([0.0, 0.0, 0.8])), np.array([3.0, -4.0, 0.0]))
     est = _moved(ref, yaw)
-    aligned = metrics.align(est, ref, "se2")
+    aligned = alignment.align(est, ref, "se2")
     np.testing.assert_allclose(aligned.poses, ref.poses, atol=1e-9)
     # A shift in z is out of reach of the planar alignment but not of the rigid one.
     lifted = _moved(ref, se3(np.eye(3), np.array([0.0, 0.0, 2.0])))
@@ -109,11 +109,11 @@ def test_se2_alignment_moves_only_x_y_and_yaw():
 def test_align_checks_mode_and_length():
     ref = _random_trajectory(10)
     with pytest.raises(ValueError, match="mode"):
-        metrics.align(ref, ref, "affine")
+        alignment.align(ref, ref, "affine")
     short = Trajectory(ref.stamps[:5], ref.poses[:5])
     with pytest.raises(ValueError, match="same length"):
-        metrics.align(short, ref, "se3")
-    assert metrics.align(ref, ref, "none") is ref
+        alignment.align(short, ref, "se3")
+    assert alignment.align(ref, ref, "none") is ref
 
 
 def test_error_stats_on_a_hand_computed_example():

@@ -15,7 +15,7 @@ import os
 import numpy as np
 import pytest
 
-from loopgraph.eval import metrics
+from loopgraph.eval import association, metrics
 from loopgraph.eval.trajectory_io import read_trajectory
 
 try:
@@ -62,7 +62,7 @@ def _loaded(root: str, index: int):
     ours_ref, ours_est = read_trajectory(ref_path, fmt), read_trajectory(est_path, fmt)
     if fmt == "tum":
         evo_ref, evo_est = evo_sync.associate_trajectories(evo_ref, evo_est, max_diff=0.01)
-        ours_est, ours_ref = metrics.associate(ours_est, ours_ref, max_diff=0.01)
+        ours_est, ours_ref = association.associate(ours_est, ours_ref, max_diff=0.01)
     return ours_est, ours_ref, evo_est, evo_ref
 
 
@@ -137,7 +137,7 @@ def test_association_equals_evo(shared_data, max_diff, offset):
         evo_ref, evo_est = evo_sync.associate_trajectories(
             evo_ref, evo_est, max_diff=max_diff, offset_2=offset
         )
-        est, ref = metrics.associate(
+        est, ref = association.associate(
             read_trajectory(tum / est_name), read_trajectory(tum / ref_name), max_diff=max_diff, offset=offset
         )
         assert len(est) == evo_est.num_poses

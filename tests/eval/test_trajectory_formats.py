@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from loopgraph.eval import metrics
+from loopgraph.eval import association
 from loopgraph.eval.trajectory_io import (
     read_euroc_csv,
     read_kitti,
@@ -89,7 +89,7 @@ def test_associate_tolerance_and_offset():
     ref = Trajectory(np.arange(5.0), poses)
     est = Trajectory(np.arange(5.0)[:3] + 10.004, poses[:3])
     with pytest.raises(ValueError, match="no matching"):
-        metrics.associate(est, ref)
-    a, b = metrics.associate(est, ref, max_diff=0.01, offset=-10.0)
+        association.associate(est, ref)
+    a, b = association.associate(est, ref, max_diff=0.01, offset=-10.0)
     np.testing.assert_array_equal(b.stamps, [0, 1, 2])
     assert len(a) == 3
