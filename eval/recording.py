@@ -4,37 +4,8 @@ This is the only module of loopgraph that imports rerun. ``RerunRecorder`` imple
 ``backend.observer.PipelineObserver`` on an explicit ``rerun.RecordingStream`` (never the global
 one) and writes an ``.rrd`` file that appears only when the run has finished.
 
-Entity paths (all positions are x, y [m] in the odometry frame; ``world`` carries a static
-mirror transform so that the 2-D view, which draws y downwards, shows the map with y up):
-
-==========================  ====================================================================
-``world/odometry``          odometry trajectory so far (LineStrips2D), every frame
-``world/robot``             current odometry position (Points2D), every frame
-``world/ground_truth``      ground-truth trajectory (LineStrips2D, static), at the end, if known,
-                            moved rigidly so that its first pose is the first odometry pose
-``world/candidates``        segments from the query to its accepted matches at odometry positions,
-                            labelled with the score (LineStrips2D), every detection
-``world/optimized``         optimised trajectory (LineStrips2D), every solve
-``world/loops/accepted``    loop constraints kept by the solve, green, labelled
-                            ``i-j w=weight s=score`` (the method's score is the constraint's belief)
-``world/loops/rejected``    loop constraints rejected by the solve, thin translucent red, same labels
-``world/topology``          topological map as GraphNodes + GraphEdges (for the graph view)
-``world/topology/places``   the same places as Points2D (for the 2-D map view)
-``world/topology/edges``    the same edges as LineStrips2D, traversals grey and loops green
-``camera/panorama``         the frame's image (JPEG-compressed), every ``image_every`` frames
-``plots/loop_score``        best candidate score per query (Scalars)
-``plots/accepted``          number of loops accepted so far (Scalars)
-``plots/diagnostics/<key>`` every finite numeric ``LoopDetection.diagnostics`` entry (Scalars), per
-                            detection: Dempster-Shafer masses, posteriors, best distances ...
-``plots/posterior/<name>``  every ``LoopDetection.distributions`` vector (BarChart), per detection:
-                            e.g. laser-bayes' posteriors over submaps and topological nodes
-``analysis/similarity``     similarity matrix (Image, grey, row = query, column = match, white =
-                            score 1) of every scored candidate, at the end; block-max pooled to at
-                            most ``SIMILARITY_MAX_SIDE`` pixels a side
-==========================  ====================================================================
-
-Timelines: ``frame`` (sequence: frame index) and ``time`` (duration: frame stamp [s]). Events
-after the frames (solve, topology, end) are logged at the last frame.
+Entity paths, timelines and colours are ``eval.recording_layout``'s (its docstring lists what
+is logged where). Events after the frames (solve, topology, end) are logged at the last frame.
 """
 
 from __future__ import annotations
@@ -53,31 +24,41 @@ import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
+from loopgraph.eval.recording_layout import (
+    ACCEPTED_COLOUR,
+    ACCEPTED_COUNT,
+    CANDIDATE_COLOUR,
+    CANDIDATES,
+    DIAGNOSTICS,
+    GROUND_TRUTH,
+    GROUND_TRUTH_COLOUR,
+    LOOP_RADII,
+    LOOP_SCORE,
+    LOOPS_ACCEPTED,
+    LOOPS_REJECTED,
+    ODOMETRY,
+    ODOMETRY_COLOUR,
+    OPTIMIZED,
+    OPTIMIZED_COLOUR,
+    PANORAMA,
+    PLACE_COLOUR,
+    POSTERIORS,
+    REJECTED_COLOUR,
+    ROBOT,
+    SIMILARITY,
+    TIMELINE_FRAME,
+    TIMELINE_TIME,
+    TOPOLOGY,
+    TOPOLOGY_EDGES,
+    TOPOLOGY_PLACES,
+    TRAVERSAL_COLOUR,
+    WORLD,
+    similarity_image,
+)
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.types import Frame, LoopDetection, Sequence
 
 __all__ = [
-    "TIMELINE_FRAME",
-    "TIMELINE_TIME",
-    "WORLD",
-    "ODOMETRY",
-    "ROBOT",
-    "GROUND_TRUTH",
-    "CANDIDATES",
-    "OPTIMIZED",
-    "LOOPS_ACCEPTED",
-    "LOOPS_REJECTED",
-    "TOPOLOGY",
-    "TOPOLOGY_PLACES",
-    "TOPOLOGY_EDGES",
-    "PANORAMA",
-    "LOOP_SCORE",
-    "ACCEPTED_COUNT",
-    "DIAGNOSTICS",
-    "SIMILARITY",
-    "SIMILARITY_MAX_SIDE",
-    "ENTITY_PATHS",
-    "similarity_image",
     "RerunRecorder",
     "default_blueprint",
     "read_recording_summary",
@@ -85,44 +66,7 @@ __all__ = [
     "read_recording_stores",
 ]
 
-TIMELINE_FRAME = "frame"
-TIMELINE_TIME = "time"
-
-WORLD = "world"
-ODOMETRY = "world/odometry"
-ROBOT = "world/robot"
-GROUND_TRUTH = "world/ground_truth"
-CANDIDATES = "world/candidates"
-OPTIMIZED = "world/optimized"
-LOOPS_ACCEPTED = "world/loops/accepted"
-LOOPS_REJECTED = "world/loops/rejected"
-TOPOLOGY = "world/topology"
-TOPOLOGY_PLACES = "world/topology/places"
-TOPOLOGY_EDGES = "world/topology/edges"
-PANORAMA = "camera/panorama"
-LOOP_SCORE = "plots/loop_score"
-ACCEPTED_COUNT = "plots/accepted"
-DIAGNOSTICS = "plots/diagnostics"
-POSTERIORS = "plots/posterior"
-SIMILARITY = "analysis/similarity"
-SIMILARITY_MAX_SIDE = 2048
-
-# Fixed paths; the per-key diagnostics below DIAGNOSTICS depend on the method.
-ENTITY_PATHS = (
-    WORLD, ODOMETRY, ROBOT, GROUND_TRUTH, CANDIDATES, OPTIMIZED, LOOPS_ACCEPTED, LOOPS_REJECTED,
-    TOPOLOGY, TOPOLOGY_PLACES, TOPOLOGY_EDGES, PANORAMA, LOOP_SCORE, ACCEPTED_COUNT, SIMILARITY,
-)
-
-_ODOMETRY_COLOUR = (80, 140, 230)
-_GROUND_TRUTH_COLOUR = (160, 160, 160)
-_OPTIMIZED_COLOUR = (240, 160, 40)
-_CANDIDATE_COLOUR = (230, 200, 40)
-_ACCEPTED_COLOUR = (40, 190, 70)
-_REJECTED_COLOUR = (220, 50, 50, 70)  # translucent: rejected candidates can be hundreds
-_TRAVERSAL_COLOUR = (150, 150, 150)
-_PLACE_COLOUR = (170, 80, 200)
 _JPEG_QUALITY = 85
-_LOOP_RADII = {True: 0.05, False: 0.015}  # line half-widths [m] of accepted / rejected loops
 _WORLD_Y_UP = rr.Transform3D(scale=[1.0, -1.0, 1.0])
 
 
@@ -156,22 +100,6 @@ def _discard(stream: rr.RecordingStream, tmp: Path) -> None:
     stream.disconnect()
     with contextlib.suppress(FileNotFoundError):
         os.unlink(tmp)
-
-
-def similarity_image(scores: dict[tuple[int, int], float], n: int) -> np.ndarray:
-    """Grey image (S, S) uint8 of candidate scores in [0, 1]: row query, column match.
-
-    Pixels cover ``ceil(n / SIMILARITY_MAX_SIDE)`` frames a side and show the highest score in
-    their block (so a long run stays a bounded image); S = ``ceil(n / block)``.
-    """
-    block = max(1, -(-n // SIMILARITY_MAX_SIDE))
-    side = -(-n // block)
-    image = np.zeros((side, side), dtype=np.float64)
-    if scores:
-        keys = np.array(list(scores), dtype=np.int64)
-        values = np.clip(np.fromiter(scores.values(), dtype=np.float64, count=len(scores)), 0.0, 1.0)
-        np.maximum.at(image, (keys[:, 0] // block, keys[:, 1] // block), values)
-    return np.round(255.0 * image).astype(np.uint8)
 
 
 def _segments(positions: np.ndarray, pairs: list[tuple[int, int]]) -> list[np.ndarray]:
@@ -301,8 +229,8 @@ class RerunRecorder:
             xy = _xy(T_odom_body)
             self._odometry_xy[frame.index] = xy
             self._odometry_path.append(xy)
-            self._log(ODOMETRY, rr.LineStrips2D([np.stack(self._odometry_path)], colors=[_ODOMETRY_COLOUR]))
-            self._log(ROBOT, rr.Points2D([xy], colors=[_ODOMETRY_COLOUR], radii=[0.15]))
+            self._log(ODOMETRY, rr.LineStrips2D([np.stack(self._odometry_path)], colors=[ODOMETRY_COLOUR]))
+            self._log(ROBOT, rr.Points2D([xy], colors=[ODOMETRY_COLOUR], radii=[0.15]))
         if frame.image is not None and self._frames % self.image_every == 0:
             colour_model = "RGB" if frame.image.ndim == 3 else "L"
             self._log(PANORAMA, rr.Image(frame.image, color_model=colour_model).compress(_JPEG_QUALITY))
@@ -334,7 +262,7 @@ class RerunRecorder:
         self._log(
             CANDIDATES,
             rr.LineStrips2D(
-                strips, colors=[_CANDIDATE_COLOUR] * len(strips), labels=[f"{h.score:.2f}" for h in known]
+                strips, colors=[CANDIDATE_COLOUR] * len(strips), labels=[f"{h.score:.2f}" for h in known]
             ),
         )
 
@@ -360,8 +288,8 @@ class RerunRecorder:
             )
         positions = _xy(result.poses)
         self._set_time(self._last_index)
-        self._log(OPTIMIZED, rr.LineStrips2D([positions], colors=[_OPTIMIZED_COLOUR]))
-        kinds = ((LOOPS_ACCEPTED, True, _ACCEPTED_COLOUR), (LOOPS_REJECTED, False, _REJECTED_COLOUR))
+        self._log(OPTIMIZED, rr.LineStrips2D([positions], colors=[OPTIMIZED_COLOUR]))
+        kinds = ((LOOPS_ACCEPTED, True, ACCEPTED_COLOUR), (LOOPS_REJECTED, False, REJECTED_COLOUR))
         for entity, keep, colour in kinds:
             chosen = [k for k in range(len(loops)) if accepted[k] == keep]
             pairs = [(loops[k].i, loops[k].j) for k in chosen]
@@ -372,7 +300,7 @@ class RerunRecorder:
                     _segments(positions, pairs),
                     colors=[colour] * len(pairs),
                     labels=labels,
-                    radii=[_LOOP_RADII[keep]] * len(pairs),
+                    radii=[LOOP_RADII[keep]] * len(pairs),
                 ),
             )
 
@@ -394,14 +322,14 @@ class RerunRecorder:
         labels = [f"{n} ({len(graph.nodes[n].get('members', ()))})" for n in nodes]
         row = {n: k for k, n in enumerate(nodes)}
         edges = list(graph.edges(data="kind"))
-        colours = [_ACCEPTED_COLOUR if kind == "loop" else _TRAVERSAL_COLOUR for _, _, kind in edges]
+        colours = [ACCEPTED_COLOUR if kind == "loop" else TRAVERSAL_COLOUR for _, _, kind in edges]
         self._set_time(self._last_index)
         self._log(
             TOPOLOGY,
-            rr.GraphNodes(ids, positions=positions, labels=labels, colors=[_PLACE_COLOUR] * len(ids)),
+            rr.GraphNodes(ids, positions=positions, labels=labels, colors=[PLACE_COLOUR] * len(ids)),
             rr.GraphEdges([(str(u), str(v)) for u, v, _ in edges], graph_type="undirected"),
         )
-        self._log(TOPOLOGY_PLACES, rr.Points2D(positions, labels=ids, colors=[_PLACE_COLOUR] * len(ids)))
+        self._log(TOPOLOGY_PLACES, rr.Points2D(positions, labels=ids, colors=[PLACE_COLOUR] * len(ids)))
         self._log(
             TOPOLOGY_EDGES,
             rr.LineStrips2D(_segments(positions, [(row[u], row[v]) for u, v, _ in edges]), colors=colours),
@@ -423,7 +351,7 @@ class RerunRecorder:
             # Static: the reference is shown at every time, not only after the run.
             self._log(
                 GROUND_TRUTH,
-                rr.LineStrips2D([self._ground_truth_in_odometry()], colors=[_GROUND_TRUTH_COLOUR]),
+                rr.LineStrips2D([self._ground_truth_in_odometry()], colors=[GROUND_TRUTH_COLOUR]),
                 static=True,
             )
         if self._similarity:

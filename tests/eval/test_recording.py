@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from loopgraph.backend.pose_graph import OptimizationResult, build_pose_graph
-from loopgraph.eval import recording
+from loopgraph.eval import recording, recording_layout
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import relative, se2
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
@@ -112,17 +112,17 @@ def test_recording_is_renamed_into_place_without_leftovers(rrd):
 
 def test_every_entity_path_is_present_with_expected_row_counts(rrd):
     read = recording.read_recording_summary(rrd)
-    assert read["entities"] == set(recording.ENTITY_PATHS)
+    assert read["entities"] == set(recording_layout.ENTITY_PATHS)
     summary = read["counts"]
-    assert summary[recording.PANORAMA] == N_FRAMES
-    assert summary[recording.ODOMETRY] == N_FRAMES
-    assert summary[recording.ROBOT] == N_FRAMES
-    assert summary[recording.LOOP_SCORE] == N_FRAMES - 10
-    assert summary[recording.ACCEPTED_COUNT] == N_FRAMES - 10
-    assert summary[recording.CANDIDATES] == N_FRAMES - 10
-    logged_once = set(recording.ENTITY_PATHS) - {
-        recording.PANORAMA, recording.ODOMETRY, recording.ROBOT,
-        recording.LOOP_SCORE, recording.ACCEPTED_COUNT, recording.CANDIDATES,
+    assert summary[recording_layout.PANORAMA] == N_FRAMES
+    assert summary[recording_layout.ODOMETRY] == N_FRAMES
+    assert summary[recording_layout.ROBOT] == N_FRAMES
+    assert summary[recording_layout.LOOP_SCORE] == N_FRAMES - 10
+    assert summary[recording_layout.ACCEPTED_COUNT] == N_FRAMES - 10
+    assert summary[recording_layout.CANDIDATES] == N_FRAMES - 10
+    logged_once = set(recording_layout.ENTITY_PATHS) - {
+        recording_layout.PANORAMA, recording_layout.ODOMETRY, recording_layout.ROBOT,
+        recording_layout.LOOP_SCORE, recording_layout.ACCEPTED_COUNT, recording_layout.CANDIDATES,
     }
     for once in sorted(logged_once):
         assert summary[once] == 1, once
@@ -132,16 +132,16 @@ def test_strip_and_instance_counts(rrd):
     def instances(entity, component=STRIPS):
         return recording.read_recording_instances(rrd, entity, component)
 
-    assert instances(recording.LOOPS_ACCEPTED) == [2]
-    assert instances(recording.LOOPS_REJECTED) == [1]
-    assert instances(recording.TOPOLOGY_EDGES) == [4]
-    assert instances(recording.TOPOLOGY_PLACES, "Points2D:positions") == [4]
-    assert instances(recording.TOPOLOGY, "GraphNodes:node_ids") == [4]
-    assert instances(recording.TOPOLOGY, "GraphEdges:edges") == [4]
+    assert instances(recording_layout.LOOPS_ACCEPTED) == [2]
+    assert instances(recording_layout.LOOPS_REJECTED) == [1]
+    assert instances(recording_layout.TOPOLOGY_EDGES) == [4]
+    assert instances(recording_layout.TOPOLOGY_PLACES, "Points2D:positions") == [4]
+    assert instances(recording_layout.TOPOLOGY, "GraphNodes:node_ids") == [4]
+    assert instances(recording_layout.TOPOLOGY, "GraphEdges:edges") == [4]
     accepted_at = {15, 17, 19}
-    assert instances(recording.CANDIDATES) == [int(k in accepted_at) for k in range(10, N_FRAMES)]
-    assert instances(recording.ODOMETRY) == [1] * N_FRAMES
-    assert instances(recording.PANORAMA, "EncodedImage:blob") == [1] * N_FRAMES
+    assert instances(recording_layout.CANDIDATES) == [int(k in accepted_at) for k in range(10, N_FRAMES)]
+    assert instances(recording_layout.ODOMETRY) == [1] * N_FRAMES
+    assert instances(recording_layout.PANORAMA, "EncodedImage:blob") == [1] * N_FRAMES
 
 
 def test_blueprint_is_stored_with_the_recording(rrd):
@@ -153,7 +153,8 @@ def test_blueprint_is_stored_with_the_recording(rrd):
 def test_image_every_thins_the_images(tmp_path):
     path = tmp_path / "thin.rrd"
     _run(path, image_every=3, application_id="thin")
-    assert recording.read_recording_summary(path)["counts"][recording.PANORAMA] == len(range(0, N_FRAMES, 3))
+    counts = recording.read_recording_summary(path)["counts"]
+    assert counts[recording_layout.PANORAMA] == len(range(0, N_FRAMES, 3))
 
 
 def test_missing_folder_is_reported_before_any_work(tmp_path):
@@ -219,7 +220,7 @@ def test_a_dropped_or_abandoned_recorder_leaves_no_file(tmp_path):
 def test_only_the_recorder_imports_rerun():
     script = (
         "import sys\n"
-        "from eval import metrics, trajectory_io\n"
+        "from eval import metrics, recording_layout, trajectory_io\n"
         "assert 'rerun' not in sys.modules, 'rerun imported'\n"
         "from eval import recording\n"
         "assert 'rerun' in sys.modules\n"
@@ -231,7 +232,7 @@ def test_frame_without_odometry_logs_only_its_image(tmp_path):
     path = tmp_path / "images.rrd"
     with recording.RerunRecorder(path) as recorder:
         recorder.on_frame(Frame(0, 0.0, image=np.zeros((4, 8), np.uint8), camera="pinhole"), None)
-    assert recording.read_recording_summary(path)["counts"] == {recording.PANORAMA: 1}
+    assert recording.read_recording_summary(path)["counts"] == {recording_layout.PANORAMA: 1}
 
 
 def test_ground_truth_is_drawn_from_the_first_odometry_pose(tmp_path):
@@ -256,9 +257,9 @@ def test_distributions_are_recorded_as_bar_charts_per_detection(tmp_path):
         for k in range(3):
             recorder.on_detection(LoopDetection(k, distributions={"nodes": nodes} if k else {}))
     counts = recording.read_recording_summary(path)["counts"]
-    assert counts[f"{recording.POSTERIORS}/nodes"] == 2
+    assert counts[f"{recording_layout.POSTERIORS}/nodes"] == 2
     # one tensor (the whole vector) per row
-    entity = f"{recording.POSTERIORS}/nodes"
+    entity = f"{recording_layout.POSTERIORS}/nodes"
     assert recording.read_recording_instances(path, entity, "BarChart:values") == [1, 1]
 
 

@@ -77,7 +77,7 @@ def test_recording_holds_similarity_diagnostics_and_scored_labels(tmp_path):
     from rerun.chunk import RrdReader
 
     from loopgraph.backend.pose_graph import OptimizationResult, build_pose_graph
-    from loopgraph.eval import recording
+    from loopgraph.eval import recording, recording_layout
     from loopgraph.frontend.geometry import relative
     from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
 
@@ -104,17 +104,17 @@ def test_recording_holds_similarity_diagnostics_and_scored_labels(tmp_path):
     )
     rec.on_finished({})
     summary = recording.read_recording_summary(path)
-    assert summary["counts"][f"{recording.DIAGNOSTICS}/belief_mass"] == 2
-    assert f"{recording.DIAGNOSTICS}/flag" not in summary["entities"]
+    assert summary["counts"][f"{recording_layout.DIAGNOSTICS}/belief_mass"] == 2
+    assert f"{recording_layout.DIAGNOSTICS}/flag" not in summary["entities"]
     values, labels, image = [], [], None
     for chunk in RrdReader(path).stream():
         batch = chunk.to_record_batch()
         name = chunk.entity_path.lstrip("/")
-        if name == f"{recording.DIAGNOSTICS}/belief_mass":
+        if name == f"{recording_layout.DIAGNOSTICS}/belief_mass":
             values += [v[0] for v in batch.column("Scalars:scalars").to_pylist()]
-        if name == recording.LOOPS_ACCEPTED and "LineStrips2D:labels" in batch.schema.names:
+        if name == recording_layout.LOOPS_ACCEPTED and "LineStrips2D:labels" in batch.schema.names:
             labels += batch.column("LineStrips2D:labels").to_pylist()[0]
-        if name == recording.SIMILARITY and "Image:buffer" in batch.schema.names:
+        if name == recording_layout.SIMILARITY and "Image:buffer" in batch.schema.names:
             image = np.array(batch.column("Image:buffer").to_pylist()[0][0], dtype=np.uint8).reshape(n, n)
     assert sorted(values) == [1.5, 1.75]
     assert labels == ["1-7 w=0.90 s=0.80"]
