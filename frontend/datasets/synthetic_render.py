@@ -1,10 +1,11 @@
-"""Procedural textures and ray casting of the synthetic world's building.
+"""The synthetic world's building and its ray casting: walls, panoramas and laser ranges.
 
 A floor plan is a set of axis-aligned rectangular zones (corridors and rooms, on a 0.2 m grid in
 a 40 m x 30 m area) plus doors; walls are the zone boundaries, each side of a wall with its own
 texture. World coordinates are metres, x east, y north; headings are counter-clockwise from x.
 Zones that share a template get the same wall, floor and ceiling textures relative to the zone,
-so the copies of a place look the same (``frontend.datasets.synthetic`` holds the plan).
+so the copies of a place look the same (``frontend.datasets.synthetic`` holds the plan,
+``frontend.datasets.synthetic_textures`` paints the textures).
 
 Camera model (equirectangular panorama, ``W`` x ``H`` pixels): column ``c`` looks along the
 bearing ``-2 pi c / W`` in the robot frame, i.e. clockwise from the forward x axis (column 0
@@ -16,12 +17,20 @@ floor, walls are ``WALL_HEIGHT`` high. The default 512 x 128 gives square 0.703 
 
 from __future__ import annotations
 
-import colorsys
-import zlib
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
+
+from loopgraph.frontend.datasets.synthetic_textures import (
+    FLOOR_PPM,
+    MIP_SIGMAS,
+    WALL_PPM,
+    key_seed,
+    mip_stack,
+    occluder_texture,
+    surface_patch,
+    wall_strip,
+)
 
 __all__ = [
     "CAMERA_HEIGHT",
@@ -47,13 +56,9 @@ OCCLUDER_RADIUS = 0.25  # m
 OCCLUDER_HEIGHT = 1.75  # m
 _GRID = 0.2  # m, every wall and door lies on this grid
 _SIZE = (40.0, 30.0)  # m, extent of the plan
-_WALL_PPM = 40.0  # wall texels per metre
-_FLOOR_PPM = 25.0  # floor and ceiling texels per metre
-_WALL_ROWS = int(round(WALL_HEIGHT * _WALL_PPM))
-_MIP_SIGMAS = (0.0, 1.0, 2.0, 4.0)  # blur of each texture level [texels]; level l for 2**l texels/pixel
+_WALL_ROWS = int(round(WALL_HEIGHT * WALL_PPM))
 _FOG = 0.025  # brightness loss per metre of distance
 _LIGHT = np.array([0.6, 0.8])  # direction the walls are lit from, for per-face shading
-_GLYPHS = "ABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-+#"
 
 
 @dataclass(frozen=True)
@@ -144,11 +149,6 @@ class World:
     zone_grid: np.ndarray
 
 
-def _key_seed(seed: int, *parts) -> list[int]:
-    """Stable generator entropy from the seed and a key (str hash() is salted per process)."""
-    return [int(seed)] + [zlib.crc32(str(p).encode()) for p in parts]
-
-
 def _cells(v: float) -> int:
     return int(round(v / _GRID))
 
@@ -216,176 +216,6 @@ def _build_walls(zones, doors):
     return grid, seg_a, seg_e, np.array([s[2] for s in segments]), np.array([s[3] for s in segments]), faces
 
 
-def _colour(rng, sat=(0.1, 0.5), val=(0.5, 0.85)) -> np.ndarray:
-    rgb = colorsys.hsv_to_rgb(rng.uniform(), rng.uniform(*sat), rng.uniform(*val))
-    return np.array(rgb, dtype=np.float32) * 255.0
-
-
-def _smooth_noise(rng, h: int, w: int, cell: int) -> np.ndarray:
-    """Band-limited noise, shape (h, w), roughly unit variance, feature size ``cell`` texels."""
-    coarse = rng.standard_normal((h // cell + 3, w // cell + 3)).astype(np.float32)
-    big = cv2.resize(coarse, (coarse.shape[1] * cell, coarse.shape[0] * cell), interpolation=cv2.INTER_CUBIC)
-    return big[cell : cell + h, cell : cell + w]
-
-
-def _text(rng, n: int) -> str:
-    return "".join(rng.choice(list(_GLYPHS), n))
-
-
-def _wall_base(style_rng, h: int, w: int) -> np.ndarray:
-    """Paint and pattern of one zone's walls, float32 (h, w, 3); the style follows ``style_rng``."""
-    base, other = _colour(style_rng), _colour(style_rng, (0.2, 0.7), (0.3, 0.8))
-    img = np.empty((h, w, 3), np.float32)
-    img[:] = base
-    yy, xx = np.mgrid[0:h, 0:w]
-    pattern = style_rng.choice(["plain", "brick", "stripes", "tiles", "panels", "dado"])
-    if pattern == "brick":
-        bw, bh = int(style_rng.integers(14, 22)), int(style_rng.integers(6, 9))
-        row = yy // bh
-        shifted = xx + (row % 2) * (bw // 2)
-        jitter = style_rng.normal(1.0, 0.12, 4096).astype(np.float32)
-        img *= jitter[(row * 977 + shifted // bw * 131) % 4096][..., None]
-        img[(yy % bh == 0) | (shifted % bw == 0)] = other * 0.5 + 110
-    elif pattern == "stripes":
-        period = int(style_rng.integers(6, 18))
-        img[(xx % period) < period // 2] = 0.7 * base + 0.3 * other
-    elif pattern == "tiles":
-        size = int(style_rng.integers(10, 16))
-        jitter = style_rng.normal(1.0, 0.08, 4096).astype(np.float32)
-        img *= jitter[(yy // size * 613 + xx // size * 37) % 4096][..., None]
-        img[(yy % size == 0) | (xx % size == 0)] *= 0.6
-    elif pattern == "panels":
-        width = int(style_rng.integers(18, 30))
-        grain = cv2.resize(style_rng.standard_normal((h // 12 + 1, w)).astype(np.float32), (w, h))
-        img *= (1.0 + 0.1 * grain)[..., None]
-        img[xx % width == 0] *= 0.5
-    elif pattern == "dado":
-        rail = int(style_rng.integers(50, 64))
-        img[yy > rail] = other
-        img[(yy >= rail - 2) & (yy <= rail + 1)] = 0.5 * base
-    img *= (1.0 + 0.1 * _smooth_noise(style_rng, h, w, 24))[..., None]
-    return img
-
-
-def _decorate(rng, img: np.ndarray) -> None:
-    """Draw posters, notice boards, doors, signs and paint blobs along a strip (in place, uint8)."""
-    h, w = img.shape[:2]
-    ppm = _WALL_PPM
-    x = int(rng.uniform(0.1, 1.0) * ppm)
-    colour = lambda *a: tuple(float(c) for c in _colour(rng, *a))  # noqa: E731
-    while x < w - int(0.3 * ppm):
-        kind = rng.choice(["poster", "board", "door", "sign", "blobs", "poster"])
-        ew = int(rng.uniform(0.4, 1.1) * ppm) if kind != "sign" else int(0.35 * ppm)
-        ew = min(ew, w - x - 2)
-        if kind == "door":
-            ew, top = int(0.9 * ppm), h - int(2.05 * ppm)
-            cv2.rectangle(img, (x, top), (x + ew, h - 1), colour((0.2, 0.6), (0.25, 0.5)), -1)
-            cv2.rectangle(img, (x, top), (x + ew, h - 1), colour((0, 0.2), (0.7, 0.9)), 2)
-            cv2.circle(img, (x + ew - 6, h - int(1.0 * ppm)), 2, (230, 230, 200), -1)
-            cv2.putText(img, _text(rng, 3), (x + 8, top + 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (240,) * 3, 1)
-        elif kind == "blobs":
-            for _ in range(int(rng.integers(3, 8))):
-                centre = (int(x + rng.uniform(0, ew)), int(rng.uniform(0.3, 0.8) * h))
-                axes = (int(rng.uniform(3, 14)), int(rng.uniform(3, 14)))
-                cv2.ellipse(img, centre, axes, rng.uniform(0, 180), 0, 360, colour((0.4, 1), (0.3, 1)), -1)
-        else:
-            eh = int(rng.uniform(0.4, 0.9) * ppm) if kind != "sign" else int(0.2 * ppm)
-            bottom = h - int(rng.uniform(0.9, 1.4) * ppm)
-            top = max(bottom - eh, 2)
-            back = (colour((0.1, 0.4), (0.4, 0.6)) if kind == "board" else colour((0.3, 1.0), (0.4, 1.0)))
-            cv2.rectangle(img, (x, top), (x + ew, bottom), back, -1)
-            cv2.rectangle(img, (x, top), (x + ew, bottom), colour((0, 0.3), (0.1, 0.4)), 2)
-            items = int(rng.integers(4, 10)) if kind == "board" else int(rng.integers(2, 6))
-            for _ in range(items if kind != "sign" else 0):
-                px = int(x + rng.uniform(2, max(ew - 10, 3)))
-                py = int(rng.uniform(top + 2, max(bottom - 8, top + 3)))
-                sw, sh = int(rng.uniform(4, 14)), int(rng.uniform(4, 12))
-                if kind == "board":  # papers pinned on a board
-                    cv2.rectangle(img, (px, py), (px + sw, py + sh), (235, 232, 220), -1)
-                    cv2.line(img, (px + 1, py + 3), (px + sw - 1, py + 3), (40, 40, 60), 1)
-                elif rng.uniform() < 0.5:
-                    cv2.circle(img, (px, py), sw // 2 + 1, colour((0.5, 1), (0.2, 1)), -1)
-                else:
-                    cv2.rectangle(img, (px, py), (px + sw, py + sh), colour((0.5, 1), (0.2, 1)), -1)
-            for line in range(int(rng.integers(1, 3))):
-                scale = rng.uniform(0.3, 0.5)
-                org = (x + 3, min(top + 12 + 12 * line, bottom - 3))
-                cv2.putText(img, _text(rng, max(ew // 9, 2)), org, cv2.FONT_HERSHEY_SIMPLEX, scale,
-                            colour((0, 0.6), (0, 0.3)), 1, cv2.LINE_AA)
-        x += ew + int(rng.uniform(0.2, 1.6) * ppm)
-
-
-def _wall_strip(seed: int, template: str, key, length_px: int) -> np.ndarray:
-    """Texture of one wall face line, uint8 (_WALL_ROWS, length_px, 3), row 0 at the top."""
-    h = _WALL_ROWS
-    img = _wall_base(np.random.default_rng(_key_seed(seed, "style", template)), h, length_px)
-    img = np.clip(img, 0, 255).astype(np.uint8)
-    _decorate(np.random.default_rng(_key_seed(seed, "decor", *key)), img)
-    shade = np.ones(h, np.float32)
-    shade[-4:] = 0.35  # skirting board
-    shade[:6] = np.linspace(0.7, 1.0, 6)  # shadow under the ceiling
-    return np.clip(img * shade[:, None, None], 0, 255).astype(np.uint8)
-
-
-def _surface_patch(rng, h: int, w: int, ceiling: bool, room: bool) -> np.ndarray:
-    """Floor or ceiling of one zone, uint8 (h, w, 3), in zone coordinates (row = y)."""
-    yy, xx = np.mgrid[0:h, 0:w]
-    tile = 15  # 0.6 m at 25 texels per metre
-    if ceiling:
-        img = np.full((h, w, 3), rng.uniform(185, 215), np.float32)
-        lit = ((xx // tile) % int(rng.integers(3, 5)) == 1) & ((yy // tile) % int(rng.integers(2, 4)) == 1)
-        img[lit] = 255.0
-        img[(yy % tile == 0) | (xx % tile == 0)] *= 0.7
-    elif room:  # planks 0.2 m wide, random joints
-        img = np.empty((h, w, 3), np.float32)
-        img[:] = _colour(rng, (0.3, 0.6), (0.35, 0.6))
-        row = yy // 5
-        joint = (xx + (rng.integers(0, 40, 4096)[row % 4096])) // int(rng.integers(25, 45))
-        img *= rng.normal(1.0, 0.1, 4096).astype(np.float32)[(row * 53 + joint * 11) % 4096][..., None]
-        img[yy % 5 == 0] *= 0.75
-    else:  # two-tone floor tiles
-        img = np.empty((h, w, 3), np.float32)
-        first, second = _colour(rng, (0.0, 0.3), (0.4, 0.7)), _colour(rng, (0.0, 0.3), (0.4, 0.7))
-        checker = ((yy // tile + xx // tile) % 2 == 0)[..., None]
-        img[:] = np.where(checker, first, second)
-        img[(yy % tile == 0) | (xx % tile == 0)] *= 0.6
-    img *= (1.0 + 0.05 * rng.standard_normal((h, w)).astype(np.float32))[..., None]
-    img = np.clip(img, 0, 255).astype(np.uint8)
-    if ceiling:  # ventilation grilles
-        for _ in range(int(h * w / 4000)):
-            cx, cy = int(rng.uniform(0, w)), int(rng.uniform(0, h))
-            cv2.rectangle(img, (cx, cy), (cx + 8, cy + 8), (120, 120, 125), -1)
-            for k in range(1, 8, 2):
-                cv2.line(img, (cx + 1, cy + k), (cx + 7, cy + k), (60, 60, 60), 1)
-    else:  # scuffs and stains
-        for _ in range(int(h * w / 1500)):
-            centre = (int(rng.uniform(0, w)), int(rng.uniform(0, h)))
-            axes = (int(rng.uniform(1, 5)), int(rng.uniform(1, 3)))
-            stain = tuple(float(c) for c in _colour(rng, (0.0, 0.4), (0.15, 0.6)))
-            cv2.ellipse(img, centre, axes, rng.uniform(0, 180), 0, 360, stain, -1)
-    return img
-
-
-def _occluder_texture(rng) -> np.ndarray:
-    """A people-like pillar: trousers, shirt, skin and hair, uint8 (R_o, A_o, 3), row 0 at the top."""
-    h, w = int(OCCLUDER_HEIGHT * _WALL_PPM), int(np.ceil(2 * np.pi * OCCLUDER_RADIUS * _WALL_PPM))
-    z = OCCLUDER_HEIGHT - (np.arange(h) + 0.5) / _WALL_PPM
-    img = np.empty((h, w, 3), np.float32)
-    img[z < 0.85] = _colour(rng, (0.2, 0.7), (0.15, 0.5))
-    img[(z >= 0.85) & (z < 1.45)] = _colour(rng, (0.4, 1.0), (0.4, 1.0))
-    img[z >= 1.45] = (205, 160, 130)
-    img[(z >= 1.62)] = _colour(rng, (0.3, 0.7), (0.05, 0.3))
-    img[(z >= 0.95) & (z < 1.35) & (np.arange(h) % 6 < 3)] *= 0.7  # shirt stripes
-    img *= (1.0 + 0.08 * _smooth_noise(rng, h, w, 4))[..., None]
-    return np.clip(img, 0, 255).astype(np.uint8)
-
-
-def _mip_stack(image: np.ndarray) -> np.ndarray:
-    """Blur levels of an image for distance-dependent sampling, flattened to (L * rows * cols, 3)."""
-    levels = [image if s == 0 else cv2.GaussianBlur(image, (0, 0), s) for s in _MIP_SIGMAS]
-    return np.ascontiguousarray(np.stack(levels).reshape(-1, 3))
-
-
 def build_world(seed: int, zones: tuple[Zone, ...], doors: tuple, copies: tuple[CopyPlace, ...],
                 occluder_textures: int = 8) -> World:
     """Build the walls of a floor plan and all its textures for ``seed`` (a fraction of a second).
@@ -421,9 +251,9 @@ def build_world(seed: int, zones: tuple[Zone, ...], doors: tuple, copies: tuple[
         line = _cells(float((seg_a[s] - zone.offset) @ np.abs(n)))
         key = (zone.template, int(np.abs(n[1])), line, int(n.sum()))
         if key not in strips:
-            width = int(np.ceil(np.ptp(corners) * _WALL_PPM)) + 1
+            width = int(np.ceil(np.ptp(corners) * WALL_PPM)) + 1
             strips[key] = (sum(v.shape[1] + 8 for _, v in strips.values()),
-                           _wall_strip(seed, zone.template, key, width))
+                           wall_strip(seed, zone.template, key, _WALL_ROWS, width))
         u0.append(float((seg_a[s] - zone.offset) @ right - corners.min()))
         du.append(float(seg_e[s] @ right))
         offset.append(strips[key][0])
@@ -431,21 +261,22 @@ def build_world(seed: int, zones: tuple[Zone, ...], doors: tuple, copies: tuple[
         shade.append(0.78 + 0.2 * float(n @ _LIGHT))
     gap = np.zeros((_WALL_ROWS, 8, 3), np.uint8)  # margin so blur does not mix neighbouring strips
     atlas = np.concatenate([part for _, img in strips.values() for part in (img, gap)], 1)
-    h, w = int(_SIZE[1] * _FLOOR_PPM), int(_SIZE[0] * _FLOOR_PPM)
+    h, w = int(_SIZE[1] * FLOOR_PPM), int(_SIZE[0] * FLOOR_PPM)
     floor, ceiling = np.zeros((h, w, 3), np.uint8), np.zeros((h, w, 3), np.uint8)
     for zone in zones:
-        x0, y0, x1, y1 = (int(round(v * _FLOOR_PPM)) for v in zone.rect)
-        ox, oy = (int(round(v * _FLOOR_PPM)) for v in zone.offset)
+        x0, y0, x1, y1 = (int(round(v * FLOOR_PPM)) for v in zone.rect)
+        ox, oy = (int(round(v * FLOOR_PPM)) for v in zone.offset)
         for target, is_ceiling in ((floor, False), (ceiling, True)):
-            rng = np.random.default_rng(_key_seed(seed, "surface", zone.template, int(is_ceiling)))
-            target[y0 + oy : y1 + oy, x0 + ox : x1 + ox] = _surface_patch(
+            rng = np.random.default_rng(key_seed(seed, "surface", zone.template, int(is_ceiling)))
+            target[y0 + oy : y1 + oy, x0 + ox : x1 + ox] = surface_patch(
                 rng, y1 - y0, x1 - x0, is_ceiling, zone.kind == "room")
-    occluders = np.stack([_occluder_texture(np.random.default_rng(_key_seed(seed, "occluder", k)))
-                          for k in range(occluder_textures)])
+    occluders = np.stack([occluder_texture(np.random.default_rng(key_seed(seed, "occluder", k)),
+                                           OCCLUDER_HEIGHT, OCCLUDER_RADIUS)
+                          for k in range(occluder_textures)])  # fmt: skip
     arrays = dict(seg_a=seg_a, seg_e=seg_e, face_left=face_left, face_right=face_right,
                   face_u0=np.array(u0), face_du=np.array(du), face_offset=np.array(offset),
                   face_length=np.array(length), face_shade=np.array(shade, np.float32),
-                  atlas=_mip_stack(atlas), floor=_mip_stack(floor), ceiling=_mip_stack(ceiling),
+                  atlas=mip_stack(atlas), floor=mip_stack(floor), ceiling=mip_stack(ceiling),
                   occluder_textures=occluders, zone_grid=grid)
     for array in arrays.values():
         array.setflags(write=False)
@@ -500,7 +331,7 @@ def _hit_occluders(origin, directions, occluders):
 
 def _levels(footprint: np.ndarray) -> np.ndarray:
     """Texture level for a pixel covering ``footprint`` texels."""
-    return np.clip(np.floor(np.log2(np.maximum(footprint, 1e-6) / 0.75)), 0, len(_MIP_SIGMAS) - 1).astype(int)
+    return np.clip(np.floor(np.log2(np.maximum(footprint, 1e-6) / 0.75)), 0, len(MIP_SIGMAS) - 1).astype(int)
 
 
 def render_view(
@@ -531,21 +362,21 @@ def render_view(
     face = np.where(left, world.face_left[seg], world.face_right[seg])
     tan_e = np.tan(VFOV_HALF * (1.0 - (2.0 * np.arange(height) + 1.0) / height))
     z = CAMERA_HEIGHT + t[None, :] * tan_e[:, None]  # (H, W) height of the wall point seen
-    u = np.clip(((world.face_u0[face] + s * world.face_du[face]) * _WALL_PPM).astype(int), 0,
+    u = np.clip(((world.face_u0[face] + s * world.face_du[face]) * WALL_PPM).astype(int), 0,
                 world.face_length[face] - 1) + world.face_offset[face]
-    v = np.clip(((WALL_HEIGHT - z) * _WALL_PPM).astype(int), 0, _WALL_ROWS - 1)
-    level = _levels(t * dphi * _WALL_PPM)
+    v = np.clip(((WALL_HEIGHT - z) * WALL_PPM).astype(int), 0, _WALL_ROWS - 1)
+    level = _levels(t * dphi * WALL_PPM)
     rgb = world.atlas[(level * _WALL_ROWS + v) * world.atlas_width + u].astype(np.float32)
     rgb *= (world.face_shade[face] / (1.0 + _FOG * t))[None, :, None]
     mh, mw = world.map_shape
     for rows, surface, rise in ((tan_e < 0, world.floor, -CAMERA_HEIGHT),
                                 (tan_e > 0, world.ceiling, WALL_HEIGHT - CAMERA_HEIGHT)):
         dist = rise / tan_e[rows]  # (rows,) horizontal distance of the floor / ceiling point
-        px = np.clip(((x + dist[:, None] * dirs[:, 0]) * _FLOOR_PPM).astype(int), 0, mw - 1)
-        py = np.clip(((y + dist[:, None] * dirs[:, 1]) * _FLOOR_PPM).astype(int), 0, mh - 1)
+        px = np.clip(((x + dist[:, None] * dirs[:, 0]) * FLOOR_PPM).astype(int), 0, mw - 1)
+        py = np.clip(((y + dist[:, None] * dirs[:, 1]) * FLOOR_PPM).astype(int), 0, mh - 1)
         # Pixel footprint: tangential dist * dphi, radial d(dist)/d(elevation) * pixel height.
         radial = (rise**2 + dist**2) / abs(rise) * (2.0 * VFOV_HALF / height)
-        lv = _levels(np.sqrt(dist * dphi * radial) * _FLOOR_PPM)
+        lv = _levels(np.sqrt(dist * dphi * radial) * FLOOR_PPM)
         colour = surface[(lv[:, None] * mh + py) * mw + px].astype(np.float32)
         colour *= (0.95 / (1.0 + 2.0 * _FOG * dist))[:, None, None]
         plane = (z[rows] < 0) if rise < 0 else (z[rows] > WALL_HEIGHT)
@@ -559,7 +390,7 @@ def render_view(
             _, rows_o, cols_o, _ = textures.shape
             tex = np.asarray(occluders)[k, 2].astype(int) % len(textures)  # (W,)
             col = ((angle % (2 * np.pi)) / (2 * np.pi) * cols_o).astype(int) % cols_o
-            row = np.clip(((OCCLUDER_HEIGHT - z_o) * _WALL_PPM).astype(int), 0, rows_o - 1)
+            row = np.clip(((OCCLUDER_HEIGHT - z_o) * WALL_PPM).astype(int), 0, rows_o - 1)
             facing = 0.55 + 0.45 * np.abs(np.cos(angle - bearing))
             pix = textures[tex[None, :], row, col[None, :]].astype(np.float32)
             rgb = np.where(hit[..., None], pix * facing[None, :, None], rgb)
