@@ -19,6 +19,7 @@ from pathlib import Path
 
 from loopgraph.frontend.atomic import atomic_write_text
 from loopgraph.frontend.datasets import synthetic
+from loopgraph.frontend.datasets.synthetic_plan import route_capacity
 
 __all__ = ["main", "run_benchmark"]
 
@@ -39,7 +40,7 @@ def run_benchmark(frames: int = 200, seed: int = 0) -> dict:
         and the frames per second (``*_fps``), plus the machine and settings.
     """
     synthetic.synthetic_world.cache_clear()
-    config = synthetic.SyntheticConfig(seed=seed, frames=min(frames, synthetic.route_capacity(0.35)))
+    config = synthetic.SyntheticConfig(seed=seed, frames=min(frames, route_capacity(0.35)))
     n = config.frames
     start = time.perf_counter()
     synthetic.synthetic_world(seed)
@@ -62,7 +63,7 @@ def run_benchmark(frames: int = 200, seed: int = 0) -> dict:
     for name, seconds in timings.items():
         figures[f"{name}_seconds"] = seconds
         figures[f"{name}_fps"] = _rate(n, seconds)
-    route = synthetic.route_capacity(config.step)
+    route = route_capacity(config.step)
     figures["default_route_frames"] = route
     figures["default_route_seconds_estimate"] = route / figures["frame_fps"]
     figures["machine"] = {"python": platform.python_version(), "cpus": os.cpu_count(),

@@ -1,7 +1,7 @@
 """The embedded default dataset: a seeded synthetic indoor run that needs no files.
 
 A wheeled robot drives a smooth route through a building of corridors and rooms (about
-40 m x 30 m, ``floor_plan``; rendered by ``frontend.datasets.synthetic_render``) in which two
+40 m x 30 m, ``synthetic_plan.floor_plan``; rendered by ``frontend.datasets.synthetic_render``) in which two
 places exist twice, with the same geometry and textures, and records, per frame:
 
 - an equirectangular RGB panorama (column ``c`` looks along ``-2 pi c / W``, clockwise from
@@ -14,7 +14,7 @@ places exist twice, with the same geometry and textures, and records, per frame:
   the odometry motion model noise and a systematic heading bias;
 - the ground-truth pose ``T_world_body``; stamps are ``FRAME_PERIOD`` = 0.5 s apart.
 
-The route (``ROUTE``, 242 m, 692 frames at the default 0.35 m step) leaves room C, laps the
+The route (``synthetic_plan.ROUTE``, 242 m, 692 frames at the default 0.35 m step) leaves room C, laps the
 west loop counter-clockwise, drives its west and south corridors again 0.4 m to the side, visits
 twin room B and the east loop, laps the west loop clockwise 0.4 m off the centre lines and ends
 back in the door of room C. It enters copy room A twice and its twin B once and drives both
@@ -39,18 +39,17 @@ from loopgraph.frontend.datasets import synthetic_render as render
 from loopgraph.frontend.datasets.lazy import LazyFrames
 from loopgraph.frontend.datasets.loop_truth import loop_truth_from_poses
 from loopgraph.frontend.datasets.odometry_noise import OdometryNoise, sample_motion_model
+from loopgraph.frontend.datasets.synthetic_plan import floor_plan, route_at_step, route_capacity
 from loopgraph.frontend.geometry import se2, se2_params, wrap_angle
 from loopgraph.frontend.types import Frame, LaserScan, Sequence
 
 __all__ = [
     "FRAME_PERIOD",
     "GENERATOR",
-    "ROUTE",
     "SyntheticConfig",
     "SyntheticFrames",
     "beam_angles",
     "config_from_provenance",
-    "floor_plan",
     "generate",
     "ground_truth_poses",
     "illumination",
@@ -59,7 +58,6 @@ __all__ = [
     "render_frame",
     "render_panorama",
     "render_scan",
-    "route_capacity",
     "route_poses",
     "self_similar_pairs",
     "synthetic_world",
@@ -67,7 +65,6 @@ __all__ = [
 
 GENERATOR = "loopgraph.synthetic"
 FRAME_PERIOD = 0.5  # s between frames
-_TURN_RADIUS = 0.9  # m, largest radius of the arcs that round the route's corners
 _OCCLUDER_TRACKS = (  # corridor centre lines the pillars walk along, world [m]
     ((5.4, 6.0), (34.6, 6.0)),
     ((20.0, 5.4), (20.0, 24.6)),
@@ -75,81 +72,6 @@ _OCCLUDER_TRACKS = (  # corridor centre lines the pillars walk along, world [m]
     ((6.0, 5.4), (6.0, 24.6)),
     ((34.0, 5.4), (34.0, 24.6)),
 )
-
-# Waypoints [m] of the route; corners are rounded by arcs, the robot drives at a constant step.
-_ROOM_A_CCW = ((11.6, 3.6), (13.2, 2.8), (12.6, 1.2), (10.4, 1.2), (9.8, 2.8), (11.6, 3.6))
-_ROOM_A_CW = ((11.6, 3.6), (9.9, 3.0), (10.6, 1.3), (12.4, 1.3), (13.1, 3.0), (11.6, 3.6))
-_ROOM_B_CCW = tuple((x + 17.0, y) for x, y in _ROOM_A_CCW)  # the same template path in twin room B
-ROUTE = (
-    # lap 1: out of room C (never revisited, so the run starts nowhere a later pass approaches
-    # from behind), west loop counter-clockwise on the centre lines, through room A
-    (12.6, 27.8), (12.6, 24.0), (6.0, 24.0), (6.0, 6.0), (11.6, 6.0), *_ROOM_A_CCW, (11.6, 6.0),
-    (20.0, 6.0), (20.0, 24.0), (6.0, 24.0),
-    # lap 2: west corridor and south corridor again, shifted 0.4 m, twin room B, east loop
-    (6.0, 13.0), (6.4, 9.5), (6.4, 6.4), (28.6, 6.4), *_ROOM_B_CCW, (28.6, 6.0), (34.0, 6.0),
-    (34.0, 23.6), (20.4, 23.6),
-    # lap 3: west loop clockwise, 0.4 m off the centre lines, room A the other way round, and
-    # back through the door of room C where the run began
-    (20.4, 5.6), (11.6, 5.6), *_ROOM_A_CW, (11.6, 5.6), (5.6, 5.6), (5.6, 24.4), (12.6, 24.4),
-    (12.6, 26.6),
-)
-
-
-def _zone(name, rect, kind="corridor", template=None, offset=(0.0, 0.0)) -> render.Zone:
-    return render.Zone(name, template or name, kind, rect, offset)
-
-
-def floor_plan() -> tuple[tuple[render.Zone, ...], tuple, tuple[render.CopyPlace, ...]]:
-    """The fixed building: zones, doors and self-similar places.
-
-    A ring corridor (centre lines x = 6, x = 34, y = 6, y = 24, 2.4 m wide) split by a middle
-    corridor (x = 20) into two loops; rooms A and B (south) are copies, each with the corridor
-    stretch in front of it; the west and east corridor stretches y = 10 .. 20 are copies.
-
-    Returns
-    -------
-    zones : tuple of synthetic_render.Zone
-    doors : tuple of ((x0, y0), (x1, y1))
-        Openings in room walls, world coordinates [m].
-    copies : tuple of synthetic_render.CopyPlace
-    """
-    zones = (
-        _zone("corridor-south-west", (4.8, 4.8, 8.0, 7.2)),
-        _zone("front-a", (0.0, 4.8, 7.0, 7.2), template="front", offset=(8.0, 0.0)),
-        _zone("corridor-south", (15.0, 4.8, 25.0, 7.2)),
-        _zone("front-b", (0.0, 4.8, 7.0, 7.2), template="front", offset=(25.0, 0.0)),
-        _zone("corridor-south-east", (32.0, 4.8, 35.2, 7.2)),
-        _zone("corridor-west-south", (4.8, 7.2, 7.2, 10.0)),
-        _zone("side-a", (0.0, 10.0, 2.4, 20.0), template="side", offset=(4.8, 0.0)),
-        _zone("corridor-west-north", (4.8, 20.0, 7.2, 22.8)),
-        _zone("corridor-east-south", (32.8, 7.2, 35.2, 10.0)),
-        _zone("side-b", (0.0, 10.0, 2.4, 20.0), template="side", offset=(32.8, 0.0)),
-        _zone("corridor-east-north", (32.8, 20.0, 35.2, 22.8)),
-        _zone("corridor-middle-south", (18.8, 7.2, 21.2, 15.0)),
-        _zone("corridor-middle-north", (18.8, 15.0, 21.2, 22.8)),
-        _zone("corridor-north-west", (4.8, 22.8, 13.0, 25.2)),
-        _zone("corridor-north", (13.0, 22.8, 27.0, 25.2)),
-        _zone("corridor-north-east", (27.0, 22.8, 35.2, 25.2)),
-        _zone("room-a", (1.0, 0.4, 6.0, 4.8), "room", template="room", offset=(8.0, 0.0)),
-        _zone("room-b", (1.0, 0.4, 6.0, 4.8), "room", template="room", offset=(25.0, 0.0)),
-        _zone("room-c", (11.0, 25.2, 19.0, 29.6), "room"),
-        _zone("room-d", (10.8, 12.0, 18.8, 18.4), "room"),
-        _zone("room-e", (21.2, 12.0, 30.0, 20.0), "room"),
-    )
-    doors = (
-        ((11.0, 4.8), (12.2, 4.8)),  # room A; room B's door sits at the same template position
-        ((28.0, 4.8), (29.2, 4.8)),
-        ((12.0, 25.2), (13.2, 25.2)),
-        ((16.8, 25.2), (18.0, 25.2)),
-        ((18.8, 16.8), (18.8, 18.0)),
-        ((21.2, 12.6), (21.2, 13.8)),
-    )
-    copies = (
-        render.CopyPlace("room-and-front", (("room-a", "front-a"), ("room-b", "front-b"))),
-        render.CopyPlace("side-corridor", (("side-a",), ("side-b",))),
-    )
-    return zones, doors, copies
-
 
 def _whole(value) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
@@ -260,69 +182,9 @@ def synthetic_world(seed: int) -> render.World:
     return render.build_world(int(seed), *floor_plan())
 
 
-def _route_pieces(points: np.ndarray, radius: float) -> list[tuple]:
-    """Straight lines and corner arcs of the waypoint polyline.
-
-    Returns ``("line", start, direction, length)`` and ``("arc", centre, radius, heading0, turn)``
-    pieces, the arc radius shrunk where the legs are too short for ``radius``.
-    """
-    legs = np.diff(points, axis=0)
-    lengths = np.linalg.norm(legs, axis=1)
-    units = legs / lengths[:, None]
-    pieces, current = [], points[0]
-    for i in range(1, len(points) - 1):
-        u1, u2 = units[i - 1], units[i]
-        turn = float(np.arctan2(u1[0] * u2[1] - u1[1] * u2[0], u1 @ u2))
-        if abs(turn) < 1e-9:
-            continue
-        half = np.tan(abs(turn) / 2.0)
-        cut = min(radius * half, 0.45 * lengths[i - 1], 0.45 * lengths[i])
-        start, r = points[i] - u1 * cut, cut / half
-        pieces.append(("line", current, u1, float(np.linalg.norm(start - current))))
-        sign = np.sign(turn)
-        centre = start + sign * r * np.array([-u1[1], u1[0]])
-        pieces.append(("arc", centre, r, float(np.arctan2(u1[1], u1[0])), turn))
-        current = points[i] + u2 * cut
-    pieces.append(("line", current, units[-1], float(np.linalg.norm(points[-1] - current))))
-    return pieces
-
-
-@functools.lru_cache(maxsize=8)
-def _route(step: float) -> np.ndarray:
-    """``(x, y, theta)`` of every frame the route holds at ``step`` [m], shape (M, 3), read-only."""
-    pieces = _route_pieces(np.asarray(ROUTE, dtype=float), _TURN_RADIUS)
-    lengths = np.array([p[3] if p[0] == "line" else p[2] * abs(p[4]) for p in pieces])
-    ends = np.cumsum(lengths)
-    s = np.arange(int(np.floor(ends[-1] / step + 1e-9)) + 1) * step
-    index = np.minimum(np.searchsorted(ends, s, side="right"), len(pieces) - 1)
-    local = s - (ends[index] - lengths[index])
-    out = np.empty((len(s), 3))
-    for k, piece in enumerate(pieces):
-        sel = index == k
-        if piece[0] == "line":
-            _, start, direction, _ = piece
-            out[sel, :2] = start + local[sel, None] * direction
-            out[sel, 2] = np.arctan2(direction[1], direction[0])
-        else:
-            _, centre, r, heading0, turn = piece
-            sign = np.sign(turn)
-            heading = heading0 + sign * local[sel] / r
-            out[sel, 0] = centre[0] + sign * r * np.sin(heading)
-            out[sel, 1] = centre[1] - sign * r * np.cos(heading)
-            out[sel, 2] = heading
-    out[:, 2] = wrap_angle(out[:, 2])
-    out.setflags(write=False)
-    return out
-
-
-def route_capacity(step: float) -> int:
-    """How many frames the route holds at ``step`` [m] between frames."""
-    return len(_route(float(step)))
-
-
 def route_poses(config: SyntheticConfig) -> np.ndarray:
     """True ``(x, y, theta)`` of each frame [m, m, rad], shape (N, 3)."""
-    return np.array(_route(float(config.step))[: config.frames])
+    return np.array(route_at_step(float(config.step))[: config.frames])
 
 
 def ground_truth_poses(config: SyntheticConfig = SyntheticConfig()) -> np.ndarray:
@@ -334,7 +196,7 @@ def ground_truth_poses(config: SyntheticConfig = SyntheticConfig()) -> np.ndarra
 @functools.lru_cache(maxsize=8)
 def _odometry(seed: int, step: float, trans: float, rot: float, bias: float) -> np.ndarray:
     """Odometry ``(x, y, theta)`` over the whole route, shape (M, 3), read-only."""
-    truth = _route(step)
+    truth = route_at_step(step)
     dx, dy = np.diff(truth[:, 0]), np.diff(truth[:, 1])
     c, s = np.cos(truth[:-1, 2]), np.sin(truth[:-1, 2])
     fwd, side = c * dx + s * dy, -s * dx + c * dy  # increments in the previous body frame
@@ -491,7 +353,7 @@ def render_frame(config: SyntheticConfig, index: int) -> Frame:
     """Frame ``index`` with its noisy panorama and scan, odometry and ground truth."""
     if not 0 <= index < config.frames:
         raise IndexError(f"frame {index} out of range for {config.frames} frames")
-    truth = _route(float(config.step))[index]
+    truth = route_at_step(float(config.step))[index]
     stamp = index * FRAME_PERIOD
     image = render_panorama(config, truth, stamp).astype(np.float32)
     gain, gamma = illumination(config, index)

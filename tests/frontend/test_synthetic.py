@@ -14,6 +14,7 @@ import pytest
 
 from loopgraph.frontend.datasets import synthetic as syn
 from loopgraph.frontend.datasets import synthetic_render as render
+from loopgraph.frontend.datasets.synthetic_plan import route_capacity
 from loopgraph.frontend.geometry import se2_params, wrap_angle
 
 SMALL = syn.SyntheticConfig(frames=12)
@@ -71,7 +72,7 @@ def test_another_seed_gives_other_noise_and_textures():
 def test_shapes_dtypes_and_lazy_access(default_sequence):
     seq = default_sequence
     n = len(seq)
-    assert n == syn.SyntheticConfig().frames == syn.route_capacity(0.35)
+    assert n == syn.SyntheticConfig().frames == route_capacity(0.35)
     assert seq.sensors == ("image", "scan", "odometry", "ground_truth")
     assert seq.loop_truth.shape == (n, n) and seq.loop_truth.dtype == bool
     assert seq.provenance["generator"] == "loopgraph.synthetic" and seq.provenance["seed"] == 0
