@@ -6,11 +6,21 @@ whether an ICP alignment becomes a loop constraint.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from loopgraph.frontend.geometry import relative, se2_params, wrap_angle
+from loopgraph.frontend.laser.config import LaserBayesConfig
 
-__all__ = ["cycle_error", "planar_chi2", "translation_condition"]
+__all__ = [
+    "cycle_error",
+    "planar_chi2",
+    "translation_condition",
+    "icp_fit_accepted",
+    "odometry_chi2",
+    "cycle_chi2",
+]
 
 
 def translation_condition(information: np.ndarray) -> float:
@@ -34,3 +44,58 @@ def cycle_error(
     odometry poses ``odo_*`` (each (3, 3)).
     """
     return relative(T_m1_q1 @ relative(odo_q1, odo_q2), relative(odo_m1, odo_m2) @ T_m2_q2)
+
+
+def icp_fit_accepted(res, config: LaserBayesConfig) -> bool:
+    """Whether an ICP result (``scan_matching.IcpResult``) passes the fitness and degeneracy bounds.
+
+    Converged, inlier fraction at least ``icp_min_inliers``, RMSE at most ``icp_max_rmse``,
+    translation at most ``icp_max_translation`` and translation condition at most
+    ``icp_max_condition``.
+    """
+    c = config
+    return bool(
+        res.converged
+        and res.inlier_fraction >= c.icp_min_inliers
+        and res.rmse <= c.icp_max_rmse
+        and np.linalg.norm(res.T_target_source[:2, 2]) <= c.icp_max_translation
+        and translation_condition(res.information) <= c.icp_max_condition
+    )
+
+
+def odometry_chi2(
+    T_odom_query: np.ndarray, T_odom_match: np.ndarray, path: float, T_match_query: np.ndarray,
+    config: LaserBayesConfig,
+) -> float:
+    """Squared Mahalanobis distance of ``T_match_query`` from the odometry's relative pose.
+
+    The odometry's relative pose between the two scans, ``path`` [m] driven apart, has sigmas
+    ``odometry_sigma_xy * path + odometry_sigma_xy_quadratic * path**2`` and
+    ``odometry_sigma_theta * path``, each at least ``odometry_sigma_floor``.
+    """
+    c = config
+    s_xy = c.odometry_sigma_xy * path + c.odometry_sigma_xy_quadratic * path**2
+    s_xy = max(float(c.odometry_sigma_floor[0]), s_xy)
+    s_th = max(float(c.odometry_sigma_floor[1]), c.odometry_sigma_theta * path)
+    return planar_chi2(relative(relative(T_odom_match, T_odom_query), T_match_query), s_xy, s_th)
+
+
+def cycle_chi2(
+    first: tuple[int, int, np.ndarray], second: tuple[int, int, np.ndarray],
+    odometry: Sequence[np.ndarray | None], path: Sequence[float], sigma: Sequence[float],
+) -> float:
+    """Squared Mahalanobis error of the cycle closed by two matches and the odometry between them.
+
+    ``first`` and ``second`` are ``(query slot, match slot, T_match_query)``; ``odometry`` and
+    ``path`` hold each slot's odometry pose (None if unknown) and distance driven [m]. The cycle
+    ``T_m1_q1 T_q1_q2 (T_m1_m2 T_m2_q2)^-1`` is the identity when both matches are right; its
+    sigmas are ``a + b L`` [m] and ``c + d L`` [rad] for ``sigma = (a, b, c, d)`` and the path
+    ``L`` along both legs. NaN when a slot has no odometry.
+    """
+    (q1, m1, T1), (q2, m2, T2) = first, second
+    if any(odometry[k] is None for k in (q1, m1, q2, m2)):
+        return float("nan")
+    error = cycle_error(T1, T2, odometry[q1], odometry[q2], odometry[m1], odometry[m2])
+    length = abs(path[q2] - path[q1]) + abs(path[m2] - path[m1])
+    a, b, cc, d = (float(v) for v in sigma)
+    return planar_chi2(error, a + b * length, cc + d * length)

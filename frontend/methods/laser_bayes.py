@@ -117,7 +117,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.stats import chi2
 
-from loopgraph.frontend.geometry import relative, se3_to_se2
+from loopgraph.frontend.geometry import se3_to_se2
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.markov import (
     combine_levels,
@@ -132,7 +132,7 @@ from loopgraph.frontend.laser.markov import (
 from loopgraph.frontend.laser.pca_space import MapSpace, ScanScatter, project
 from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
-from loopgraph.frontend.laser.verification import cycle_error, planar_chi2, translation_condition
+from loopgraph.frontend.laser.verification import cycle_chi2, icp_fit_accepted, odometry_chi2
 from loopgraph.frontend.laser.wavelet import haar_approximation
 from loopgraph.frontend.scan_matching import IcpResult, icp_2d_multistart, line_normals, scan_points
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
@@ -276,37 +276,16 @@ class LaserBayesMethod:
 
     # ------------------------------------------------------------------------------ decision
     def odometry_chi2(self, slot_query: int, slot_match: int, T_match_query: np.ndarray) -> float:
-        """Squared Mahalanobis distance of ``T_match_query`` from the odometry's relative pose.
-
-        The odometry's relative pose between the two scans has sigmas ``odometry_sigma_xy`` and
-        ``odometry_sigma_theta`` per metre driven between them (at least ``odometry_sigma_floor``);
-        NaN when a scan has no odometry.
-        """
-        c = self.config
+        """``verification.odometry_chi2`` between two stored scans; NaN when one has no odometry."""
         odo_q, odo_m = self._odometry[slot_query], self._odometry[slot_match]
         if odo_q is None or odo_m is None:
             return float("nan")
         path = abs(self._path[slot_query] - self._path[slot_match])
-        s_xy = c.odometry_sigma_xy * path + c.odometry_sigma_xy_quadratic * path**2
-        s_xy = max(float(c.odometry_sigma_floor[0]), s_xy)
-        s_th = max(float(c.odometry_sigma_floor[1]), c.odometry_sigma_theta * path)
-        return planar_chi2(relative(relative(odo_m, odo_q), T_match_query), s_xy, s_th)
+        return odometry_chi2(odo_q, odo_m, path, T_match_query, self.config)
 
     def cycle_chi2(self, first: tuple[int, int, np.ndarray], second: tuple[int, int, np.ndarray]) -> float:
-        """Squared Mahalanobis error of the cycle closed by two matches and the odometry between them.
-
-        ``first`` and ``second`` are ``(query slot, match slot, T_match_query)``; the cycle
-        ``T_m1_q1 T_q1_q2 (T_m1_m2 T_m2_q2)^-1`` is the identity when both matches are right (the
-        odometry between nearby scans is accurate); sigmas from ``consistency_sigma``.
-        """
-        (q1, m1, T1), (q2, m2, T2) = first, second
-        odo = self._odometry
-        if any(odo[k] is None for k in (q1, m1, q2, m2)):
-            return float("nan")
-        error = cycle_error(T1, T2, odo[q1], odo[q2], odo[m1], odo[m2])
-        path = abs(self._path[q2] - self._path[q1]) + abs(self._path[m2] - self._path[m1])
-        a, b, cc, d = (float(v) for v in self.config.consistency_sigma)
-        return planar_chi2(error, a + b * path, cc + d * path)
+        """``verification.cycle_chi2`` of two matches ``(query slot, match slot, T_match_query)``."""
+        return cycle_chi2(first, second, self._odometry, self._path, self.config.consistency_sigma)
 
     def _consistent(self, match: tuple[int, int, np.ndarray]) -> bool:
         """Whether ``match`` agrees with a verified match of the last ``consistency_window`` queries."""
@@ -333,13 +312,7 @@ class LaserBayesMethod:
                 target_tree=tree,
                 target_normals=normals,
             )
-            ok = (
-                res.converged
-                and res.inlier_fraction >= c.icp_min_inliers
-                and res.rmse <= c.icp_max_rmse
-                and np.linalg.norm(res.T_target_source[:2, 2]) <= c.icp_max_translation
-                and translation_condition(res.information) <= c.icp_max_condition
-            )
+            ok = icp_fit_accepted(res, c)
             if ok and np.isfinite(gate):
                 ok = not self.odometry_chi2(slot_query, int(slot), res.T_target_source) > gate
             if ok and (best is None or res.inlier_fraction > best[1].inlier_fraction):
