@@ -33,6 +33,7 @@ __all__ = [
     "detect",
     "optimize",
     "evaluate",
+    "evaluate_pair",
     "RECORDING_NAME",
 ]
 
@@ -424,10 +425,9 @@ def evaluate(
     ``est`` and ``ref`` are trajectory files (``format``: tum, kitti, euroc) or ``Trajectory``
     objects. TUM / EuRoC are associated by time stamp (``max_diff`` [s], ``offset`` [s] added to
     the estimate); KITTI files by index unless both have a times file. Returns the dict
-    ``loopgraph evaluate --json`` prints (see ``eval.commands.evaluate.evaluate_pair``).
+    ``loopgraph evaluate --json`` prints (see ``evaluate_pair``).
     """
-    from loopgraph.eval import metrics
-    from loopgraph.eval.commands.evaluate import evaluate_pair
+    from loopgraph.eval.association import associate
     from loopgraph.eval.trajectory_io import read_trajectory
 
     ref_format = ref_format or format
@@ -441,7 +441,7 @@ def evaluate(
                 f"{len(est_t)} and {len(ref_t)} poses"
             )
     else:
-        est_t, ref_t = metrics.associate(est_t, ref_t, max_diff=max_diff, offset=offset)
+        est_t, ref_t = associate(est_t, ref_t, max_diff=max_diff, offset=offset)
     return evaluate_pair(
         est_t,
         ref_t,
@@ -451,3 +451,47 @@ def evaluate(
         delta_unit=delta_unit,
         all_pairs=all_pairs,
     )
+
+
+def evaluate_pair(est, ref, *, align="se3", n_to_align=None, delta=1.0, delta_unit="frames", all_pairs=False):
+    """Every figure of one associated pair of trajectories, as a plain dict.
+
+    Parameters
+    ----------
+    est, ref : Trajectory
+        Associated estimate and reference (equal length N).
+    align, n_to_align : see ``eval.alignment.align``.
+    delta, delta_unit, all_pairs : see ``eval.metrics.rpe_pairs``.
+
+    Returns
+    -------
+    dict
+        ``ate`` [m], ``rpe`` (translation, [m]), ``rpe_rotation_deg`` [deg]: each a dict of
+        rmse, mean, median, std, min, max; ``kitti_drift`` (see ``eval.kitti_drift``)
+        computed on the aligned estimate; ``poses`` (N).
+    """
+    from loopgraph.eval import alignment, metrics
+    from loopgraph.eval.kitti_drift import kitti_drift
+
+    if delta_unit == "frames":
+        delta = int(delta)
+    options = {
+        "delta": delta,
+        "delta_unit": delta_unit,
+        "all_pairs": all_pairs,
+        "align": align,
+        "n_to_align": n_to_align,
+    }
+    moved = alignment.align(est, ref, align, n_to_align)
+    drift = kitti_drift(moved, ref)
+    drift["per_length"] = {str(int(k)): v for k, v in drift["per_length"].items()}
+    return {
+        "poses": len(est),
+        "align": align,
+        "ate": metrics.ate(est, ref, align, n_to_align).as_dict(),
+        "rpe": metrics.rpe(est, ref, "translation", **options).as_dict(),
+        "rpe_rotation_deg": metrics.rpe(est, ref, "rotation_deg", **options).as_dict(),
+        "rpe_delta": delta,
+        "rpe_delta_unit": delta_unit,
+        "kitti_drift": drift,
+    }

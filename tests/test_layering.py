@@ -54,7 +54,8 @@ def test_gtsam_and_rerun_each_have_one_importer():
 
 def test_code_imports_only_the_installed_package():
     """``from frontend...`` would work from the checkout but not once installed."""
-    pattern = re.compile(r"^\s*(?:import|from)\s+(frontend|backend|eval)\b", re.MULTILINE)
+    # also inside strings: code run in a subprocess from the checkout would import a second copy
+    pattern = re.compile(r"^\s*[\"']?(?:import|from)\s+(frontend|backend|eval)\b", re.MULTILINE)
     offenders = [
         path.relative_to(REPO).as_posix()
         for folder in ("frontend", "backend", "eval", "loopgraph", "scripts", "tests")

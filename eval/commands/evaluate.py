@@ -11,7 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
-__all__ = ["register", "run", "evaluate_pair"]
+__all__ = ["register", "run"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,71 +40,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cmd.set_defaults(handler=run)
 
 
-def evaluate_pair(est, ref, *, align="se3", n_to_align=None, delta=1.0, delta_unit="frames", all_pairs=False):
-    """Every figure of one associated pair of trajectories, as a plain dict.
-
-    Parameters
-    ----------
-    est, ref : Trajectory
-        Associated estimate and reference (equal length N).
-    align, n_to_align : see ``eval.metrics.align``.
-    delta, delta_unit, all_pairs : see ``eval.metrics.rpe_pairs``.
-
-    Returns
-    -------
-    dict
-        ``ate`` [m], ``rpe`` (translation, [m]), ``rpe_rotation_deg`` [deg]: each a dict of
-        rmse, mean, median, std, min, max; ``kitti_drift`` (see ``eval.metrics.kitti_drift``)
-        computed on the aligned estimate; ``poses`` (N).
-    """
-    from loopgraph.eval import metrics
-
-    if delta_unit == "frames":
-        delta = int(delta)
-    options = {
-        "delta": delta,
-        "delta_unit": delta_unit,
-        "all_pairs": all_pairs,
-        "align": align,
-        "n_to_align": n_to_align,
-    }
-    moved = metrics.align(est, ref, align, n_to_align)
-    drift = metrics.kitti_drift(moved, ref)
-    drift["per_length"] = {str(int(k)): v for k, v in drift["per_length"].items()}
-    return {
-        "poses": len(est),
-        "align": align,
-        "ate": metrics.ate(est, ref, align, n_to_align).as_dict(),
-        "rpe": metrics.rpe(est, ref, "translation", **options).as_dict(),
-        "rpe_rotation_deg": metrics.rpe(est, ref, "rotation_deg", **options).as_dict(),
-        "rpe_delta": delta,
-        "rpe_delta_unit": delta_unit,
-        "kitti_drift": drift,
-    }
-
-
-def _load(args: argparse.Namespace):
-    from loopgraph.eval import metrics
-    from loopgraph.eval.trajectory_io import read_trajectory
-
-    ref_format = args.ref_format or args.format
-    est = read_trajectory(args.est, args.format, args.est_times)
-    ref = read_trajectory(args.ref, ref_format, args.ref_times)
-    by_index = (
-        args.format == "kitti"
-        and ref_format == "kitti"
-        and (args.est_times is None or args.ref_times is None)
-    )
-    if by_index:
-        if len(est) != len(ref):
-            raise ValueError(
-                "KITTI files without times files are matched by index but have "
-                f"{len(est)} and {len(ref)} poses"
-            )
-        return est, ref
-    return metrics.associate(est, ref, max_diff=args.max_diff, offset=args.offset)
-
-
 def _table(result: dict) -> str:
     rows = [
         ("ATE [m]", result["ate"]),
@@ -127,10 +62,17 @@ def _table(result: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Print the figures of one estimate against one reference."""
-    est, ref = _load(args)
-    result = evaluate_pair(
-        est,
-        ref,
+    from loopgraph.eval.api import evaluate
+
+    result = evaluate(
+        args.est,
+        args.ref,
+        format=args.format,
+        ref_format=args.ref_format,
+        est_times=args.est_times,
+        ref_times=args.ref_times,
+        max_diff=args.max_diff,
+        offset=args.offset,
         align=args.align,
         n_to_align=args.n_to_align,
         delta=args.delta,

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 from loopgraph.frontend.errors import DataError
@@ -28,10 +30,19 @@ def _find_recording(path: Path) -> Path:
     return recordings[0]
 
 
+def _viewer() -> str | None:
+    """The ``rerun`` executable: beside this Python first (a venv used without activating it,
+    as the README's ``.venv/bin/loopgraph view``), else on PATH."""
+    beside = Path(sys.executable).parent / "rerun"
+    if beside.is_file() and os.access(beside, os.X_OK):
+        return str(beside)
+    return shutil.which("rerun")
+
+
 def run(args: argparse.Namespace) -> int:
     """Find the recording and start the viewer on it."""
     recording = _find_recording(args.path)
-    viewer = shutil.which("rerun")
+    viewer = _viewer()
     if viewer is None:
         raise DataError(None, "the rerun viewer is not on PATH (it comes with rerun-sdk)")
     print(f"opening {recording}")

@@ -197,7 +197,7 @@ def test_bad_g2o_names_file_and_line(tmp_path, capsys) -> None:
 def test_describe_keeps_the_layering() -> None:
     code = (
         "import sys\n"
-        "from frontend.datasets.inspect import describe\n"
+        "from loopgraph.frontend.datasets.inspect import describe\n"
         "describe('synthetic')\n"
         "print(','.join(sorted(m for m in sys.modules if m.split('.')[0] in ('backend', 'eval', 'gtsam'))))\n"
     )
