@@ -39,12 +39,13 @@ from loopgraph.frontend.datasets import synthetic_render as render
 from loopgraph.frontend.datasets.lazy import LazyFrames
 from loopgraph.frontend.datasets.loop_truth import loop_truth_from_poses
 from loopgraph.frontend.datasets.odometry_noise import OdometryNoise, sample_motion_model
-from loopgraph.frontend.datasets.synthetic_plan import floor_plan, route_at_step, route_capacity
+from loopgraph.frontend.datasets.synthetic_plan import floor_plan, route_capacity, route_laps
 from loopgraph.frontend.geometry import se2, se2_params, wrap_angle
 from loopgraph.frontend.types import Frame, LaserScan, Sequence
 
 __all__ = [
     "FRAME_PERIOD",
+    "MAX_FRAMES",
     "GENERATOR",
     "SyntheticConfig",
     "SyntheticFrames",
@@ -65,6 +66,7 @@ __all__ = [
 
 GENERATOR = "loopgraph.synthetic"
 FRAME_PERIOD = 0.5  # s between frames
+MAX_FRAMES = 200_000  # 289 laps of the route; the poses and loop truth are computed whole
 _OCCLUDER_TRACKS = (  # corridor centre lines the pillars walk along, world [m]
     ((5.4, 6.0), (34.6, 6.0)),
     ((20.0, 5.4), (20.0, 24.6)),
@@ -90,7 +92,10 @@ class SyntheticConfig:
     seed : int
         Seed of every texture and noise draw (>= 0).
     frames : int
-        Number of frames, at most ``route_capacity(step)`` (the route is not repeated).
+        Number of frames (>= 1, at most ``MAX_FRAMES``). One lap of the route holds
+        ``route_capacity(step)`` frames (692 at the default step); a longer run drives it again,
+        lap after lap, alternately backwards and forwards (``synthetic_plan.route_laps``), with
+        fresh odometry, image and scan noise and the same loop-truth rule.
     panorama_width, panorama_height : int
         Panorama size [pixels].
     beams : int
@@ -163,11 +168,9 @@ class SyntheticConfig:
         for ok, message in checks:
             if not ok:
                 raise ValueError(f"SyntheticConfig: {message}")
-        capacity = route_capacity(self.step)
-        if not (_whole(self.frames) and 1 <= self.frames <= capacity):
+        if not (_whole(self.frames) and 1 <= self.frames <= MAX_FRAMES):
             raise ValueError(
-                f"SyntheticConfig: frames must be an integer in [1, {capacity}] (the route at step "
-                f"{self.step} m), got {self.frames!r}"
+                f"SyntheticConfig: frames must be an integer in [1, {MAX_FRAMES}], got {self.frames!r}"
             )
 
 
@@ -184,7 +187,7 @@ def synthetic_world(seed: int) -> render.World:
 
 def route_poses(config: SyntheticConfig) -> np.ndarray:
     """True ``(x, y, theta)`` of each frame [m, m, rad], shape (N, 3)."""
-    return np.array(route_at_step(float(config.step))[: config.frames])
+    return np.array(route_laps(float(config.step), int(config.frames)))
 
 
 def ground_truth_poses(config: SyntheticConfig = SyntheticConfig()) -> np.ndarray:
@@ -194,9 +197,13 @@ def ground_truth_poses(config: SyntheticConfig = SyntheticConfig()) -> np.ndarra
 
 
 @functools.lru_cache(maxsize=8)
-def _odometry(seed: int, step: float, trans: float, rot: float, bias: float) -> np.ndarray:
-    """Odometry ``(x, y, theta)`` over the whole route, shape (M, 3), read-only."""
-    truth = route_at_step(step)
+def _odometry(seed: int, step: float, trans: float, rot: float, bias: float, frames: int) -> np.ndarray:
+    """Odometry ``(x, y, theta)`` over at least one whole lap of the route, shape (M, 3), read-only.
+
+    Computed over ``max(frames, one lap)`` frames: the draws are one seeded stream in frame
+    order, so the first lap's odometry is the same however long the run.
+    """
+    truth = route_laps(step, max(int(frames), route_capacity(step)))
     dx, dy = np.diff(truth[:, 0]), np.diff(truth[:, 1])
     c, s = np.cos(truth[:-1, 2]), np.sin(truth[:-1, 2])
     fwd, side = c * dx + s * dy, -s * dx + c * dy  # increments in the previous body frame
@@ -221,9 +228,14 @@ def _odometry(seed: int, step: float, trans: float, rot: float, bias: float) -> 
 
 def odometry_poses(config: SyntheticConfig = SyntheticConfig()) -> np.ndarray:
     """Wheel odometry ``T_odom_body`` of every frame, identity at frame 0, shape (N, 3, 3); cheap."""
-    odo = _odometry(config.seed, float(config.step), float(config.odometry_translation_noise),
-                    float(config.odometry_rotation_noise), float(config.heading_bias))[: config.frames]
+    odo = _odometry_of(config)[: config.frames]
     return se2(odo[:, 0], odo[:, 1], odo[:, 2])
+
+
+def _odometry_of(config: SyntheticConfig) -> np.ndarray:
+    return _odometry(config.seed, float(config.step), float(config.odometry_translation_noise),
+                     float(config.odometry_rotation_noise), float(config.heading_bias),
+                     int(config.frames))  # fmt: skip
 
 
 def config_from_provenance(provenance: Mapping) -> SyntheticConfig:
@@ -353,7 +365,7 @@ def render_frame(config: SyntheticConfig, index: int) -> Frame:
     """Frame ``index`` with its noisy panorama and scan, odometry and ground truth."""
     if not 0 <= index < config.frames:
         raise IndexError(f"frame {index} out of range for {config.frames} frames")
-    truth = route_at_step(float(config.step))[index]
+    truth = route_laps(float(config.step), int(config.frames))[index]
     stamp = index * FRAME_PERIOD
     image = render_panorama(config, truth, stamp).astype(np.float32)
     gain, gamma = illumination(config, index)
@@ -365,8 +377,7 @@ def render_frame(config: SyntheticConfig, index: int) -> Frame:
     noisy = clean.ranges + _rng(config.seed, "scan", index).normal(0.0, config.range_noise, config.beams)
     returned = clean.ranges < config.max_range
     ranges = np.where(returned, np.clip(noisy, 0.0, config.max_range), config.max_range)
-    odo = _odometry(config.seed, float(config.step), float(config.odometry_translation_noise),
-                    float(config.odometry_rotation_noise), float(config.heading_bias))[index]
+    odo = _odometry_of(config)[index]
     return Frame(
         index=index,
         stamp=stamp,

@@ -14,7 +14,7 @@ import numpy as np
 from loopgraph.frontend.datasets import synthetic_render as render
 from loopgraph.frontend.geometry import wrap_angle
 
-__all__ = ["ROUTE", "floor_plan", "route_at_step", "route_capacity"]
+__all__ = ["ROUTE", "floor_plan", "route_at_step", "route_capacity", "route_laps"]
 
 _TURN_RADIUS = 0.9  # m, largest radius of the arcs that round the route's corners
 
@@ -149,5 +149,30 @@ def route_at_step(step: float) -> np.ndarray:
 
 
 def route_capacity(step: float) -> int:
-    """How many frames the route holds at ``step`` [m] between frames."""
+    """How many frames one lap of the route holds at ``step`` [m] between frames."""
     return len(route_at_step(float(step)))
+
+
+@functools.lru_cache(maxsize=8)
+def route_laps(step: float, frames: int) -> np.ndarray:
+    """``(x, y, theta)`` of ``frames`` frames driving the route lap after lap, shape (frames, 3).
+
+    The first lap is ``route_at_step(step)``; every odd lap drives it backwards (from its end
+    to its start, headings turned by pi), every even lap forwards again, so the run is
+    continuous and revisits every place in both directions. Each further lap drops its first
+    pose (the previous lap's last). Read-only.
+    """
+    lap = route_at_step(float(step))
+    if frames <= len(lap):
+        return lap[:frames]
+    backwards = lap[::-1].copy()
+    backwards[:, 2] = wrap_angle(backwards[:, 2] + np.pi)
+    pieces, total, k = [lap], len(lap), 1
+    while total < frames:
+        piece = (backwards if k % 2 else lap)[1:]
+        pieces.append(piece)
+        total += len(piece)
+        k += 1
+    out = np.concatenate(pieces)[:frames]
+    out.setflags(write=False)
+    return out

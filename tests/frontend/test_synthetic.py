@@ -36,7 +36,7 @@ def default_sequence():
 
 
 @pytest.mark.parametrize("field, value", [
-    ("seed", -1), ("frames", 0), ("frames", 10_000), ("frames", 2.5), ("panorama_width", 4),
+    ("seed", -1), ("frames", 0), ("frames", 200_001), ("frames", 2.5), ("panorama_width", 4),
     ("beams", 2), ("max_range", 0.0), ("range_noise", -0.1), ("odometry_translation_noise", float("nan")),
     ("heading_bias", float("inf")), ("loop_radius", 0.0), ("loop_min_gap", 0), ("illumination_change", 1.0),
     ("occluders", -1), ("step", 0.0), ("seed", True),
@@ -238,3 +238,42 @@ def test_benchmark_script_writes_its_figures(tmp_path, capsys):
     figures = json.loads(out.read_text())
     assert figures["frames"] == 3 and figures["frame_fps"] > 0 and figures["panorama_fps"] > 0
     assert "frames/s" in capsys.readouterr().out
+
+
+# --- long runs: the route driven lap after lap ------------------------------------------------
+
+
+def test_long_run_keeps_the_first_lap_and_drives_the_route_back():
+    lap = route_capacity(0.35)
+    long = syn.SyntheticConfig(frames=3 * lap)
+    truth = syn.route_poses(long)
+    np.testing.assert_array_equal(truth[:lap], syn.route_poses(syn.SyntheticConfig()))
+    # lap 2 is lap 1 backwards (first pose dropped), headings turned round
+    back = truth[lap : 2 * lap - 1]
+    np.testing.assert_allclose(back[:, :2], truth[lap - 2 :: -1, :2][: len(back)], atol=1e-12)
+    turned = np.angle(np.exp(1j * (back[:, 2] - truth[lap - 2 :: -1, 2][: len(back)])))
+    np.testing.assert_allclose(np.abs(turned), np.pi, atol=1e-9)
+    steps = np.hypot(*np.diff(truth[:, :2], axis=0).T)
+    assert steps.min() > 0.3 and steps.max() < 0.36  # continuous: no jump between laps
+    # the first lap's odometry does not depend on the run's length; later laps get fresh noise
+    odo = syn.odometry_poses(long)
+    np.testing.assert_array_equal(odo[:lap], syn.odometry_poses(syn.SyntheticConfig()))
+    first, second = np.diff(odo[: lap, :2, 2], axis=0), np.diff(odo[lap : 2 * lap, :2, 2], axis=0)
+    assert not np.allclose(np.linalg.norm(first[::-1][: len(second) - 1], axis=1),
+                           np.linalg.norm(second[: len(second) - 1], axis=1))  # fmt: skip
+
+
+def test_long_run_loop_truth_counts_opposite_direction_revisits():
+    lap = route_capacity(0.35)
+    seq = syn.generate(syn.SyntheticConfig(frames=2 * lap))
+    truth = seq.loop_truth
+    assert truth.shape == (2 * lap, 2 * lap)
+    # every frame of the backwards lap revisits a place of the first lap
+    assert truth[lap + 50 :, :lap].any(axis=1).all()
+    frame = seq.frames[lap + 100]
+    assert frame.image.shape == (128, 512, 3) and frame.ground_truth is not None
+
+
+def test_frames_beyond_the_limit_are_rejected():
+    with pytest.raises(ValueError, match="frames must be an integer"):
+        syn.SyntheticConfig(frames=syn.MAX_FRAMES + 1)
