@@ -1,0 +1,138 @@
+"""The Dempster-Shafer filter stage between any loop-closure method and the back end (seed 000, eqs. 5-7).
+
+Each hypothesis becomes a mass function over ``{H, notH}``: its belief (the method's score,
+optionally rescaled above ``score_floor``) on ``H``, the rest on ``notH``, and ``ignorance`` on
+``Theta`` (eq. 7 with ``xi = 1 - ignorance``). Every other hypothesis within ``d_th`` along the
+trajectory adds eq. 7's masses weighted by eq. 5 (``frontend.evidence.neighbours``). Only the
+hypotheses whose support ``Spt(H)`` reaches ``threshold`` continue, with that support as their
+score (the loop's prior belief in the back end) and their masses before and after in
+``evidence``. An isolated hypothesis keeps its own masses, so its support is at most
+``1 - ignorance``: with ``threshold`` above that, only hypotheses confirmed by neighbours pass,
+as in the paper (isolated ones cannot be decided and are left out).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from loopgraph.frontend.evidence.dempster_shafer import NOT_H, H
+from loopgraph.frontend.evidence.neighbours import RULES, Evidence, collect_evidence
+from loopgraph.frontend.types import LoopHypothesis
+
+__all__ = ["DsFilterConfig", "DsFilterResult", "MASS_KEYS", "beliefs", "ds_filter", "mass_columns"]
+
+MASS_KEYS = (
+    "ds_before_h", "ds_before_not_h", "ds_before_theta",
+    "ds_after_h", "ds_after_not_h", "ds_after_theta", "ds_support", "ds_plausibility",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class DsFilterConfig:
+    """Parameters of the Dempster-Shafer filter.
+
+    Attributes
+    ----------
+    ignorance : float in [0, 1]
+        Initial ignorance of every hypothesis, ``m(Theta)`` of its own masses (paper: 0.25). One
+        value per run, i.e. per method: a method whose scores say less deserves more.
+    d_th : float
+        Eq. 5's distance threshold [frames]: neighbours with ``d_H`` beyond it give no evidence.
+    threshold : float in [0, 1]
+        Keep a hypothesis when its support after evidence is at least this.
+    rule : {"dempster", "yager"}
+        Combination rule; Yager's moves conflict to ignorance instead of renormalising.
+    score_floor : float in [0, 1)
+        The belief of a hypothesis is ``(score - score_floor) / (1 - score_floor)``, clipped to
+        [0, 1] (not in the paper). 0 uses the score as it is; a method whose scores crowd just
+        below 1 (``fs``'s cosine similarity: different places score 0.95-0.99) needs a floor so
+        that its belief spans [0, 1].
+    """
+
+    ignorance: float = 0.25
+    d_th: float = 10.0
+    threshold: float = 0.9
+    rule: str = "dempster"
+    score_floor: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.ignorance <= 1.0:
+            raise ValueError(f"ignorance must be in [0, 1], got {self.ignorance}")
+        if not self.d_th > 0:
+            raise ValueError(f"d_th must be > 0 [frames], got {self.d_th}")
+        if not 0.0 <= self.threshold <= 1.0:
+            raise ValueError(f"threshold must be in [0, 1], got {self.threshold}")
+        if self.rule not in RULES:
+            raise ValueError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+        if not 0.0 <= self.score_floor < 1.0:
+            raise ValueError(f"score_floor must be in [0, 1), got {self.score_floor}")
+
+
+@dataclass(frozen=True)
+class DsFilterResult:
+    """What the filter made of a method's hypotheses.
+
+    Attributes
+    ----------
+    kept : tuple of LoopHypothesis
+        The hypotheses that passed, score = support, ``MASS_KEYS`` added to their evidence.
+    evidence : tuple of Evidence
+        Masses before and after, support and plausibility of *every* input hypothesis, in order.
+    passed : ndarray, shape (K,), bool
+        Which input hypotheses were kept.
+    """
+
+    kept: tuple[LoopHypothesis, ...]
+    evidence: tuple[Evidence, ...]
+    passed: np.ndarray
+
+
+def mass_columns(evidence: Evidence) -> dict[str, float]:
+    """The ``MASS_KEYS`` numbers of one hypothesis's evidence."""
+    b, a = evidence.before, evidence.after
+    return {
+        "ds_before_h": b[{H}], "ds_before_not_h": b[{NOT_H}], "ds_before_theta": b.ignorance,
+        "ds_after_h": a[{H}], "ds_after_not_h": a[{NOT_H}], "ds_after_theta": a.ignorance,
+        "ds_support": evidence.support, "ds_plausibility": evidence.plausibility,
+    }  # fmt: skip
+
+
+def beliefs(scores: np.ndarray, floor: float) -> np.ndarray:
+    """Scores rescaled to beliefs, ``clip((score - floor) / (1 - floor), 0, 1)``, shape of ``scores``."""
+    return np.clip((np.asarray(scores, dtype=np.float64) - floor) / (1.0 - floor), 0.0, 1.0)
+
+
+def _unit(value: float) -> float:
+    """``value`` clipped to [0, 1] (a support may exceed 1 by a rounding error)."""
+    return float(min(max(value, 0.0), 1.0))
+
+
+def ds_filter(hypotheses: list[LoopHypothesis], config: DsFilterConfig | None = None) -> DsFilterResult:
+    """Collect neighbour evidence for every hypothesis and keep those with enough support.
+
+    Parameters
+    ----------
+    hypotheses : list of LoopHypothesis
+        A method's final hypotheses (any method; only query, match and score are read).
+    config : DsFilterConfig, optional
+
+    Returns
+    -------
+    DsFilterResult
+    """
+    config = config or DsFilterConfig()
+    if not hypotheses:
+        return DsFilterResult((), (), np.zeros(0, dtype=bool))
+    pairs = np.array([(h.query, h.match) for h in hypotheses], dtype=np.int64)
+    belief = beliefs([h.score for h in hypotheses], config.score_floor)
+    evidence = collect_evidence(pairs, belief, config.ignorance, config.d_th, config.rule)
+    passed = np.array([e.support >= config.threshold for e in evidence], dtype=bool)
+    kept = tuple(
+        dataclasses.replace(h, score=_unit(e.support), evidence={**h.evidence, **mass_columns(e)})
+        for h, e, ok in zip(hypotheses, evidence, passed, strict=True)
+        if ok
+    )
+    return DsFilterResult(kept, tuple(evidence), passed)

@@ -1,0 +1,89 @@
+"""Neighbour evidence (eqs. 5-7) and the Dempster-Shafer filter stage on small, hand-checked cases."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from loopgraph.frontend.evidence.ds_filter import MASS_KEYS, DsFilterConfig, beliefs, ds_filter
+from loopgraph.frontend.evidence.neighbours import collect_evidence, hypothesis_distances, neighbour_weight
+from loopgraph.frontend.types import LoopHypothesis
+
+
+def _hyp(query, match, score):
+    return LoopHypothesis(query, match, score, "test", {"distance": 1.0})
+
+
+def test_neighbour_weight_is_eq_5():
+    xi = neighbour_weight(np.array([0.0, 5.0, 10.0, 11.0]), 10.0)
+    np.testing.assert_allclose(xi, [1.0, 1.0 - np.sin(np.pi / 4), 0.0, 0.0], atol=1e-12)
+    with pytest.raises(ValueError, match="d_th"):
+        neighbour_weight(1.0, 0.0)
+
+
+def test_hypothesis_distance_sums_both_ends():
+    pairs = np.array([[100, 10], [103, 12], [300, 200]])
+    np.testing.assert_array_equal(hypothesis_distances(pairs, 0), [0, 5, 390])
+
+
+def test_isolated_hypothesis_keeps_its_initial_masses():
+    (ev,) = collect_evidence(np.array([[100, 10]]), np.array([0.8]), 0.25, 10.0)
+    assert ev.neighbours == 0
+    assert ev.support == pytest.approx(0.6) and ev.plausibility == pytest.approx(0.85)
+    assert ev.after[{"H"}] == ev.before[{"H"}]
+
+
+def test_one_neighbour_by_hand():
+    # a at (100, 10) s 0.8; b at (101, 11), d_H = 2, d_th = 10: xi = 1 - sin(pi / 10)
+    xi = 1 - np.sin(np.pi / 10)
+    ev = collect_evidence(np.array([[100, 10], [101, 11]]), np.array([0.8, 0.6]), 0.25, 10.0)[0]
+    a = {"H": 0.6, "N": 0.15, "T": 0.25}
+    b = {"H": 0.6 * xi, "N": 0.4 * xi, "T": 1 - xi}
+    k = a["H"] * b["N"] + a["N"] * b["H"]
+    h = (a["H"] * b["H"] + a["H"] * b["T"] + a["T"] * b["H"]) / (1 - k)
+    assert ev.neighbours == 1 and ev.conflict == pytest.approx(k)
+    assert ev.support == pytest.approx(h)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(0.0, 1.0), st.floats(0.0, 1.0), st.floats(0.0, 1.0), st.integers(0, 30))
+def test_support_rises_with_the_neighbours_similarity(s_a, s_low, s_high, offset):
+    # Dempster on {H, notH}: a neighbour sure of H (s = 1) never lowers support, and a more similar
+    # neighbour never gives less support than a less similar one at the same distance
+    s_low, s_high = min(s_low, s_high), max(s_low, s_high)
+    pairs = np.array([[100, 10], [100 + offset, 10 + offset]])
+    alone = collect_evidence(pairs[:1], np.array([s_a]), 0.25, 20.0)[0].support
+    sure, low, high = (collect_evidence(pairs, np.array([s_a, s]), 0.25, 20.0)[0].support
+                       for s in (1.0, s_low, s_high))  # fmt: skip
+    assert sure >= alone - 1e-12 and high >= low - 1e-12
+
+
+def test_filter_keeps_a_confirmed_run_and_drops_isolated_look_alikes():
+    run = [_hyp(200 + k, 20 + k, 0.9) for k in range(8)]  # a revisit: consecutive frames match
+    isolated = [_hyp(400, 100, 0.99), _hyp(500, 300, 0.95)]  # look-alikes, no neighbours
+    result = ds_filter(run + isolated, DsFilterConfig(ignorance=0.25, d_th=10.0, threshold=0.9))
+    assert [(h.query, h.match) for h in result.kept] == [(h.query, h.match) for h in run]
+    assert result.passed.tolist() == [True] * 8 + [False, False]
+    # the isolated ones keep their own masses: support 0.75 * score, below the threshold
+    assert result.evidence[8].support == pytest.approx(0.75 * 0.99)
+    for h, ev in zip(result.kept, result.evidence, strict=False):
+        assert h.score == pytest.approx(ev.support) and h.score >= 0.9
+        assert set(MASS_KEYS) <= set(h.evidence) and h.evidence["distance"] == 1.0
+        assert h.evidence["ds_after_h"] > h.evidence["ds_before_h"]
+
+
+def test_yager_rule_is_more_cautious_under_conflict():
+    hyps = [_hyp(200, 20, 0.9), _hyp(201, 21, 0.1), _hyp(202, 22, 0.1)]
+    dempster = ds_filter(hyps, DsFilterConfig(threshold=0.0)).evidence[0]
+    yager = ds_filter(hyps, DsFilterConfig(threshold=0.0, rule="yager")).evidence[0]
+    assert dempster.conflict > 0 and yager.after.ignorance > dempster.after.ignorance
+
+
+def test_score_floor_rescales_and_config_checks():
+    np.testing.assert_allclose(beliefs([0.98, 0.99, 1.0, 0.5], 0.98), [0.0, 0.5, 1.0, 0.0], atol=1e-12)
+    assert ds_filter([]).kept == ()
+    bad_options = ({"ignorance": 1.5}, {"d_th": 0.0}, {"threshold": -0.1}, {"rule": "mean"},
+                   {"score_floor": 1.0})
+    for bad in bad_options:
+        with pytest.raises(ValueError):
+            DsFilterConfig(**bad)
