@@ -14,6 +14,7 @@ from loopgraph.frontend.methods.base import LoopClosureMethod, config_from_mappi
 __all__ = ["REGISTRY", "LoopClosureMethod", "method_class", "make_method", "config_from_mapping"]
 
 REGISTRY: dict[str, str] = {
+    "ds-cluster": "loopgraph.frontend.methods.ds_cluster:DsClusterMethod",
     "fs": "loopgraph.frontend.methods.fourier_signature:FourierSignatureMethod",
     "laser-bayes": "loopgraph.frontend.methods.laser_bayes:LaserBayesMethod",
 }

@@ -1,0 +1,307 @@
+"""Method ``ds-cluster``: image clustering and Dempster-Shafer evidence collection (Goedemé et al., seed 000).
+
+Batch method, decisions in ``finish``, following the paper's section 3:
+
+- 3.2: SIFT features per image and the visual distance ``d_V`` of eq. 4 with the global angular
+  alignment (``frontend.descriptors.visual_distance``).
+- 3.3: complete-linkage agglomerative clustering of all images on ``d_V``
+  (``scipy.cluster.hierarchy``), cut at ``cluster_distance``.
+- 3.4: each cluster split into subclusters of images linked along the exploration path (members
+  at most ``max_path_gap`` frames apart); a prototype per subcluster, its medoid on ``d_V``; one
+  loop-closing hypothesis per pair of subclusters of one cluster (query = the later prototype).
+- 3.5-3.6: the similarity of eq. 6, initial masses with ``ignorance`` on ``Theta``, evidence from
+  every hypothesis within ``d_th`` (eqs. 5, 7; ``frontend.evidence.neighbours``), and acceptance
+  when the support ``Spt(H)`` reaches ``support_threshold``.
+
+Measuring ``d_V`` for all pairs is the paper's cost, quadratic in the images. Here each frame, on
+``observe``, is measured against the ``path_window`` frames before it (a place's own images) and
+against its ``shortlist`` nearest earlier frames by Fourier Signature
+(``frontend.descriptors.fourier_signature``, one matrix-vector product); an unmeasured pair counts
+as infinitely far, so complete linkage never puts it in one cluster. ``shortlist = 0`` measures
+every pair, as the paper. ``observe`` also answers each query from these measurements (candidates
+outside the ``exclusion_window``, the nearest accepted when within ``cluster_distance``), a
+provisional answer that ``finish`` replaces.
+
+An accepted hypothesis becomes a relative-pose constraint as ``fs``'s do: heading from the
+angular alignment of the two prototypes, translation zero with a place-radius covariance.
+
+Score of a hypothesis: its support after evidence collection (``finish``); of a per-query
+candidate: the similarity ``s_V = 1 / (1 + d_V / similarity_scale)``.
+
+Deviations from the paper, and why:
+
+- Eq. 6 divides the prototypes' similarity by the standard deviation of the intra-subcluster
+  similarities, which is not bounded by 1 and so is not a mass; here it is divided by the mean
+  similarity of the two subclusters' members to their prototypes (1 for a singleton) and
+  clipped to [0, 1]: a hypothesis whose prototypes are as alike as the images of one place gets
+  1. The paper does not say how ``s_V`` derives from ``d_V``; ``1 / (1 + d_V / scale)`` is this
+  project's choice.
+- SIFT only; the paper adds vertical column segments.
+- Hypotheses closer in time than ``exclusion_window`` frames are not formed (the same visit).
+- The shortlist above (the paper measures every pair).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from scipy.cluster.hierarchy import fcluster, linkage
+
+from loopgraph.frontend.descriptors.fourier_signature import fourier_signature, signature_magnitudes
+from loopgraph.frontend.descriptors.visual_distance import (
+    Features,
+    VisualDistance,
+    sift_features,
+    visual_distance,
+)
+from loopgraph.frontend.evidence.ds_filter import mass_columns
+from loopgraph.frontend.evidence.neighbours import RULES, collect_evidence
+from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
+
+__all__ = ["DsClusterConfig", "DsClusterMethod", "subclusters", "medoid"]
+
+_FAR = 1e9  # d_V of an unmeasured or unmatched pair: never joins a cluster under complete linkage
+
+
+@dataclass(frozen=True)
+class DsClusterConfig:
+    """Parameters of method ``ds-cluster``.
+
+    Attributes
+    ----------
+    max_features : int
+        SIFT keypoints kept per image.
+    ratio : float
+        Lowe's ratio test threshold of the matching.
+    min_matches : int
+        Fewer matches give an infinite ``d_V``.
+    shortlist : int
+        Earlier frames measured per query, nearest by Fourier Signature; 0 measures all (paper).
+    fs_components, fs_rows : int
+        Fourier Signature of the shortlist: DFT coefficients per row, rows after resizing.
+    path_window : int
+        Frames just before the query that are always measured [frames].
+    exclusion_window : int
+        Frames closer in time are never a loop [frames].
+    cluster_distance : float
+        Cut of the complete-linkage dendrogram on ``d_V``.
+    max_path_gap : int
+        Cluster members at most this many frames apart along the path share a subcluster.
+    similarity_scale : float
+        ``s_V = 1 / (1 + d_V / similarity_scale)``.
+    ignorance : float
+        Initial ignorance of a hypothesis (paper: 0.25).
+    d_th : float
+        Eq. 5's threshold on ``d_H`` [frames].
+    support_threshold : float
+        Accept a hypothesis whose support reaches this.
+    rule : {"dempster", "yager"}
+    candidates : int
+        Scored candidates kept per query.
+    translation_sigma, heading_sigma : float
+        Loop constraint standard deviations [m], [rad] (translation: a place's radius).
+    """
+
+    max_features: int = 500
+    ratio: float = 0.8
+    min_matches: int = 8
+    shortlist: int = 10
+    fs_components: int = 16
+    fs_rows: int | None = 16
+    path_window: int = 5
+    exclusion_window: int = 50
+    cluster_distance: float = 3.0
+    max_path_gap: int = 3
+    similarity_scale: float = 2.0
+    ignorance: float = 0.25
+    d_th: float = 20.0
+    support_threshold: float = 0.9
+    rule: str = "dempster"
+    candidates: int = 10
+    translation_sigma: float = 0.3
+    heading_sigma: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.max_features < 2 or self.min_matches < 1 or self.shortlist < 0 or self.candidates < 1:
+            raise ValueError("max_features >= 2, min_matches >= 1, shortlist >= 0 and candidates >= 1")
+        if not 0.0 < self.ratio <= 1.0:
+            raise ValueError(f"ratio must be in (0, 1], got {self.ratio}")
+        if self.path_window < 1 or self.exclusion_window < 1 or self.max_path_gap < 1:
+            raise ValueError("path_window, exclusion_window and max_path_gap must be >= 1")
+        if self.cluster_distance <= 0 or self.similarity_scale <= 0 or self.d_th <= 0:
+            raise ValueError("cluster_distance, similarity_scale and d_th must be positive")
+        if not (0.0 <= self.ignorance <= 1.0 and 0.0 <= self.support_threshold <= 1.0):
+            raise ValueError("ignorance and support_threshold must be in [0, 1]")
+        if self.rule not in RULES:
+            raise ValueError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+        if self.translation_sigma <= 0 or self.heading_sigma <= 0:
+            raise ValueError("translation_sigma and heading_sigma must be positive")
+
+
+def subclusters(members: np.ndarray, max_gap: int) -> list[np.ndarray]:
+    """Split sorted frame indices where consecutive members are more than ``max_gap`` apart.
+
+    Parameters
+    ----------
+    members : ndarray, shape (M,), int, sorted
+    """
+    members = np.asarray(members)
+    cuts = np.flatnonzero(np.diff(members) > max_gap) + 1
+    return np.split(members, cuts)
+
+
+def medoid(distances: np.ndarray) -> int:
+    """Position of the member with the smallest summed distance to the others (ties: the first).
+
+    Parameters
+    ----------
+    distances : ndarray, shape (M, M)
+        Symmetric, zero diagonal.
+    """
+    return int(np.argmin(np.asarray(distances).sum(axis=1)))
+
+
+class DsClusterMethod:
+    """Clustering and Dempster-Shafer evidence on SIFT visual distances; see the module docstring."""
+
+    name: ClassVar[str] = "ds-cluster"
+    Config: ClassVar[type] = DsClusterConfig
+
+    def __init__(self, config: DsClusterConfig | None = None) -> None:
+        self.config = config or DsClusterConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every frame and decision."""
+        self._indices: list[int] = []
+        self._features: list[Features] = []
+        self._signatures: list[np.ndarray] = []  # (D,) unit-norm FS magnitudes per frame
+        self._measured: dict[tuple[int, int], VisualDistance] = {}  # (later slot, earlier slot)
+        self._measured_from: list[list[int]] = []  # per slot: the earlier slots it was measured against
+        self.hypotheses: list[LoopHypothesis] = []  # every batch hypothesis of the last finish
+        self.accepted: np.ndarray = np.zeros(0, dtype=bool)
+        self.pairs_measured = 0
+
+    def _similarity(self, distance: float) -> float:
+        return 1.0 / (1.0 + distance / self.config.similarity_scale)
+
+    def _information(self) -> np.ndarray:
+        c = self.config
+        return np.diag([c.translation_sigma**-2, c.translation_sigma**-2, c.heading_sigma**-2])
+
+    def _shortlist(self, magnitudes: np.ndarray, slot: int) -> np.ndarray:
+        """Earlier slots to measure: the path window and the nearest by Fourier Signature."""
+        c = self.config
+        recent = np.arange(max(0, slot - c.path_window), slot)
+        older = np.arange(0, max(0, slot - c.path_window))
+        if c.shortlist == 0 or len(older) <= c.shortlist:
+            return np.concatenate([older, recent])
+        database = np.asarray(self._signatures[: len(older)])
+        scores = database @ magnitudes  # cosine similarity of unit-norm magnitudes
+        best = np.argpartition(-scores, c.shortlist - 1)[: c.shortlist]
+        return np.concatenate([np.sort(best), recent])
+
+    def observe(self, frame: Frame) -> LoopDetection:
+        """Measure ``frame`` against its shortlist, answer provisionally, then insert it."""
+        if frame.image is None:
+            raise ValueError(f"method ds-cluster needs an image, frame {frame.index} has none")
+        c = self.config
+        features = sift_features(frame.image, c.max_features)
+        magnitudes = signature_magnitudes(fourier_signature(frame.image, c.fs_components, c.fs_rows))
+        slot = len(self._indices)
+        shortlist = [int(other) for other in self._shortlist(magnitudes, slot)]
+        for other in shortlist:
+            vd = visual_distance(features, self._features[other], c.ratio, c.min_matches)
+            self._measured[(slot, other)] = vd
+        self.pairs_measured += len(shortlist)
+        self._measured_from.append(shortlist)
+        self._indices.append(frame.index)
+        self._features.append(features)
+        self._signatures.append(magnitudes)
+        return self._answer(frame.index, slot)
+
+    def _answer(self, index: int, slot: int) -> LoopDetection:
+        c = self.config
+        found = [
+            (self._measured[(slot, other)].distance, other)
+            for other in self._measured_from[slot]
+            if self._indices[other] <= index - c.exclusion_window
+            and np.isfinite(self._measured[(slot, other)].distance)
+        ]
+        found.sort()
+        candidates = []
+        for rank, (distance, other) in enumerate(found[: c.candidates]):
+            vd = self._measured[(slot, other)]
+            evidence = {"distance": distance, "rank": float(rank), "matches": float(vd.matches)}
+            candidates.append(
+                LoopHypothesis(index, self._indices[other], self._similarity(distance), self.name, evidence,
+                               se2(0.0, 0.0, vd.alignment), self._information())  # fmt: skip
+            )
+        accepted = tuple(candidates[:1]) if candidates and found[0][0] <= c.cluster_distance else ()
+        diagnostics = {"best_distance": found[0][0]} if found else {}
+        return LoopDetection(index, tuple(candidates), accepted, diagnostics)
+
+    def distance_matrix(self) -> np.ndarray:
+        """``d_V`` between every pair of inserted frames, shape (N, N); unmeasured pairs ``_FAR``."""
+        n = len(self._indices)
+        d = np.full((n, n), _FAR)
+        np.fill_diagonal(d, 0.0)
+        for (a, b), vd in self._measured.items():
+            value = min(vd.distance, _FAR)
+            d[a, b] = d[b, a] = value
+        return d
+
+    def _clusters(self, d: np.ndarray) -> list[np.ndarray]:
+        """Complete-linkage clusters cut at ``cluster_distance``, each its sorted slots."""
+        n = len(d)
+        if n < 2:
+            return [np.arange(n)] if n else []
+        tree = linkage(d[np.triu_indices(n, 1)], method="complete")
+        labels = fcluster(tree, t=self.config.cluster_distance, criterion="distance")
+        return [np.flatnonzero(labels == k) for k in np.unique(labels)]
+
+    def _place_similarity(self, d: np.ndarray, members: np.ndarray, prototype: int) -> float:
+        """Mean similarity of a subcluster's members to its prototype (1 for a singleton)."""
+        others = members[members != prototype]
+        if not len(others):
+            return 1.0
+        return float(np.mean([self._similarity(d[prototype, m]) for m in others]))
+
+    def finish(self) -> list[LoopHypothesis]:
+        """Cluster, form the hypotheses, collect evidence; the accepted ones, by query then match."""
+        c = self.config
+        d = self.distance_matrix()
+        raw: list[tuple[int, int, float, float]] = []  # (later slot, earlier slot, s_V eq. 6, d_V)
+        for cluster in self._clusters(d):
+            groups = subclusters(cluster, c.max_path_gap)
+            protos = [int(g[medoid(d[np.ix_(g, g)])]) for g in groups]
+            place = [self._place_similarity(d, g, p) for g, p in zip(groups, protos, strict=True)]
+            for a in range(len(groups)):
+                for b in range(a + 1, len(groups)):
+                    later, earlier = max(protos[a], protos[b]), min(protos[a], protos[b])
+                    if self._indices[later] - self._indices[earlier] < c.exclusion_window:
+                        continue
+                    reference = 0.5 * (place[a] + place[b])
+                    s = min(1.0, self._similarity(d[later, earlier]) / reference)
+                    raw.append((later, earlier, s, float(d[later, earlier])))
+        raw.sort()
+        self.hypotheses, self.accepted = [], np.zeros(len(raw), dtype=bool)
+        if not raw:
+            return []
+        pairs = np.array([(self._indices[q], self._indices[m]) for q, m, _, _ in raw])
+        evidence = collect_evidence(pairs, np.array([r[2] for r in raw]), c.ignorance, c.d_th, c.rule)
+        for k, ((q, m, s, dist), ev) in enumerate(zip(raw, evidence, strict=True)):
+            vd = self._measured.get((q, m))
+            heading = vd.alignment if vd is not None else 0.0
+            extra = {"distance": dist, "similarity": s, "neighbours": float(ev.neighbours)}
+            extra.update(mass_columns(ev))
+            score = float(min(max(ev.support, 0.0), 1.0))
+            self.hypotheses.append(
+                LoopHypothesis(self._indices[q], self._indices[m], score, self.name, extra,
+                               se2(0.0, 0.0, heading), self._information())  # fmt: skip
+            )
+            self.accepted[k] = ev.support >= c.support_threshold
+        return [h for h, ok in zip(self.hypotheses, self.accepted, strict=True) if ok]
