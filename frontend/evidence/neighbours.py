@@ -102,6 +102,8 @@ def collect_evidence(
     d_th: float = 10.0,
     rule: str = "dempster",
     sources: tuple[np.ndarray, np.ndarray] | None = None,
+    independent: list[MassFunction] | None = None,
+    independent_rule: str = "yager",
 ) -> list[Evidence]:
     """Eqs. 5-7 for every hypothesis: own masses, then each neighbour's, combined by ``rule``.
 
@@ -119,12 +121,19 @@ def collect_evidence(
     sources : (pairs (S, 2), similarities (S,)), optional
         The hypotheses that give evidence; default the hypotheses themselves. A source with the
         same pair as the hypothesis is the hypothesis itself and is skipped.
+    independent : list of MassFunction, optional
+        One more source per hypothesis (e.g. ``frontend.evidence.odometry``), combined last.
+    independent_rule : {"yager", "dempster"}
+        Rule for that source. Yager's by default: a source of another kind that contradicts the
+        images should leave doubt (ignorance), not be normalised away by agreeing neighbours.
 
     Returns
     -------
     list of Evidence, one per hypothesis, in input order
     """
-    if rule not in RULES:
+    if independent is not None and len(independent) != len(pairs):
+        raise ValueError(f"independent needs one mass function per hypothesis ({len(pairs)})")
+    if rule not in RULES or independent_rule not in RULES:
         raise ValueError(f"unknown combination rule {rule!r}; use one of {', '.join(RULES)}")
     if not 0.0 <= initial_ignorance <= 1.0:
         raise ValueError(f"initial_ignorance must be in [0, 1], got {initial_ignorance}")
@@ -150,5 +159,8 @@ def collect_evidence(
                 continue
             after, k_conflict = combine(after, binary_mass(float(src_sims[j]), float(xi)))
             worst, used = max(worst, k_conflict), used + 1
+        if independent is not None:
+            after, k_conflict = RULES[independent_rule](after, independent[k])
+            worst = max(worst, k_conflict)
         out.append(Evidence(before, after, support(after, {H}), 1.0 - support(after, {"notH"}), used, worst))
     return out

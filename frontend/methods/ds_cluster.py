@@ -39,6 +39,13 @@ Deviations from the paper, and why:
 - SIFT only; the paper adds vertical column segments.
 - Hypotheses closer in time than ``exclusion_window`` frames are not formed (the same visit).
 - The shortlist above (the paper measures every pair).
+- Odometry as a second source of evidence (``odometry_drift``), combined after the neighbours
+  by Yager's rule (by Dempster's, neighbours agreeing on ``H`` would normalise its ``notH``
+  away). Images alone cannot reject the synthetic world's twin places: they are exact copies,
+  so their hypotheses look as alike as true revisits and have as many neighbours. Seed 0:
+  images only, 101 of 103 twin hypotheses accepted (and 79 of 106 correct ones); with odometry
+  and Yager for everything, 0 twins but 29 correct; with odometry by Yager after Dempster's
+  neighbours, 0 of 103 twins, 76 of 106 correct, the one other wrong hypothesis rejected.
 """
 
 from __future__ import annotations
@@ -58,6 +65,7 @@ from loopgraph.frontend.descriptors.visual_distance import (
 )
 from loopgraph.frontend.evidence.ds_filter import mass_columns
 from loopgraph.frontend.evidence.neighbours import RULES, collect_evidence
+from loopgraph.frontend.evidence.odometry import odometry_mass, path_lengths
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
@@ -99,6 +107,11 @@ class DsClusterConfig:
     support_threshold : float
         Accept a hypothesis whose support reaches this.
     rule : {"dempster", "yager"}
+        Combination rule of the neighbours' evidence (paper: Dempster's).
+    odometry_drift, odometry_min_sigma : float
+        Odometry evidence against a hypothesis (``frontend.evidence.odometry``), combined last by
+        Yager's rule: allowance per metre driven [m/m] and its floor [m]; ``odometry_drift = 0``
+        or frames without odometry leave it out (images only, as the paper).
     candidates : int
         Scored candidates kept per query.
     translation_sigma, heading_sigma : float
@@ -120,6 +133,8 @@ class DsClusterConfig:
     d_th: float = 20.0
     support_threshold: float = 0.9
     rule: str = "dempster"
+    odometry_drift: float = 0.15
+    odometry_min_sigma: float = 1.0
     candidates: int = 10
     translation_sigma: float = 0.3
     heading_sigma: float = 0.05
@@ -135,6 +150,8 @@ class DsClusterConfig:
             raise ValueError("cluster_distance, similarity_scale and d_th must be positive")
         if not (0.0 <= self.ignorance <= 1.0 and 0.0 <= self.support_threshold <= 1.0):
             raise ValueError("ignorance and support_threshold must be in [0, 1]")
+        if self.odometry_drift < 0 or self.odometry_min_sigma <= 0:
+            raise ValueError("odometry_drift must be >= 0 and odometry_min_sigma > 0")
         if self.rule not in RULES:
             raise ValueError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
         if self.translation_sigma <= 0 or self.heading_sigma <= 0:
@@ -179,6 +196,7 @@ class DsClusterMethod:
         self._indices: list[int] = []
         self._features: list[Features] = []
         self._signatures: list[np.ndarray] = []  # (D,) unit-norm FS magnitudes per frame
+        self._odometry: list[np.ndarray | None] = []  # (2,) odometry position per frame [m]
         self._measured: dict[tuple[int, int], VisualDistance] = {}  # (later slot, earlier slot)
         self._measured_from: list[list[int]] = []  # per slot: the earlier slots it was measured against
         self.hypotheses: list[LoopHypothesis] = []  # every batch hypothesis of the last finish
@@ -221,6 +239,7 @@ class DsClusterMethod:
         self._indices.append(frame.index)
         self._features.append(features)
         self._signatures.append(magnitudes)
+        self._odometry.append(None if frame.odometry is None else np.asarray(frame.odometry)[:2, -1].copy())
         return self._answer(frame.index, slot)
 
     def _answer(self, index: int, slot: int) -> LoopDetection:
@@ -270,6 +289,19 @@ class DsClusterMethod:
             return 1.0
         return float(np.mean([self._similarity(d[prototype, m]) for m in others]))
 
+    def _odometry_masses(self, raw) -> list | None:
+        """Odometry evidence per hypothesis, or None (turned off, or a frame without odometry)."""
+        c = self.config
+        if c.odometry_drift == 0 or any(p is None for p in self._odometry):
+            return None
+        xy = np.asarray(self._odometry)
+        driven = path_lengths(xy)
+        return [
+            odometry_mass(float(np.linalg.norm(xy[q] - xy[m])), float(driven[q] - driven[m]),
+                          c.odometry_drift, c.odometry_min_sigma)  # fmt: skip
+            for q, m, _, _ in raw
+        ]
+
     def finish(self) -> list[LoopHypothesis]:
         """Cluster, form the hypotheses, collect evidence; the accepted ones, by query then match."""
         c = self.config
@@ -292,7 +324,9 @@ class DsClusterMethod:
         if not raw:
             return []
         pairs = np.array([(self._indices[q], self._indices[m]) for q, m, _, _ in raw])
-        evidence = collect_evidence(pairs, np.array([r[2] for r in raw]), c.ignorance, c.d_th, c.rule)
+        sims = np.array([r[2] for r in raw])
+        odometry = self._odometry_masses(raw)
+        evidence = collect_evidence(pairs, sims, c.ignorance, c.d_th, c.rule, independent=odometry)
         for k, ((q, m, s, dist), ev) in enumerate(zip(raw, evidence, strict=True)):
             vd = self._measured.get((q, m))
             heading = vd.alignment if vd is not None else 0.0
