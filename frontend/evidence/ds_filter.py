@@ -9,6 +9,11 @@ score (the loop's prior belief in the back end) and their masses before and afte
 ``evidence``. An isolated hypothesis keeps its own masses, so its support is at most
 ``1 - ignorance``: with ``threshold`` above that, only hypotheses confirmed by neighbours pass,
 as in the paper (isolated ones cannot be decided and are left out).
+
+Given the run's odometry, a second source (not in the paper, ``frontend.evidence.odometry``)
+puts mass on ``notH`` when the two frames are further apart than the odometry's drift allows;
+it is combined last by Yager's rule, so that a contradiction leaves doubt instead of being
+normalised away by agreeing neighbours.
 """
 
 from __future__ import annotations
@@ -20,9 +25,11 @@ import numpy as np
 
 from loopgraph.frontend.evidence.dempster_shafer import NOT_H, H
 from loopgraph.frontend.evidence.neighbours import RULES, Evidence, collect_evidence
+from loopgraph.frontend.evidence.odometry import odometry_mass, path_lengths
 from loopgraph.frontend.types import LoopHypothesis
 
-__all__ = ["DsFilterConfig", "DsFilterResult", "MASS_KEYS", "beliefs", "ds_filter", "mass_columns"]
+__all__ = ["DsFilterConfig", "DsFilterResult", "MASS_KEYS", "beliefs", "ds_filter", "mass_columns",
+           "odometry_evidence"]
 
 MASS_KEYS = (
     "ds_before_h", "ds_before_not_h", "ds_before_theta",
@@ -57,6 +64,8 @@ class DsFilterConfig:
     threshold: float = 0.9
     rule: str = "dempster"
     score_floor: float = 0.0
+    odometry_drift: float = 0.15
+    odometry_min_sigma: float = 1.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.ignorance <= 1.0:
@@ -67,6 +76,8 @@ class DsFilterConfig:
             raise ValueError(f"threshold must be in [0, 1], got {self.threshold}")
         if self.rule not in RULES:
             raise ValueError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+        if self.odometry_drift < 0 or not self.odometry_min_sigma > 0:
+            raise ValueError("odometry_drift must be >= 0 and odometry_min_sigma > 0")
         if not 0.0 <= self.score_floor < 1.0:
             raise ValueError(f"score_floor must be in [0, 1), got {self.score_floor}")
 
@@ -110,7 +121,20 @@ def _unit(value: float) -> float:
     return float(min(max(value, 0.0), 1.0))
 
 
-def ds_filter(hypotheses: list[LoopHypothesis], config: DsFilterConfig | None = None) -> DsFilterResult:
+def odometry_evidence(pairs: np.ndarray, positions: np.ndarray, config: DsFilterConfig) -> list:
+    """Odometry masses of each ``(query, match)`` pair from the run's positions, shape (N, 2) [m]."""
+    driven = path_lengths(positions)
+    gaps = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
+    lengths = driven[pairs[:, 0]] - driven[pairs[:, 1]]
+    return [
+        odometry_mass(float(g), float(L), config.odometry_drift, config.odometry_min_sigma)
+        for g, L in zip(gaps, lengths, strict=True)
+    ]
+
+
+def ds_filter(
+    hypotheses: list[LoopHypothesis], config: DsFilterConfig | None = None, odometry: np.ndarray | None = None
+) -> DsFilterResult:
     """Collect neighbour evidence for every hypothesis and keep those with enough support.
 
     Parameters
@@ -118,6 +142,8 @@ def ds_filter(hypotheses: list[LoopHypothesis], config: DsFilterConfig | None = 
     hypotheses : list of LoopHypothesis
         A method's final hypotheses (any method; only query, match and score are read).
     config : DsFilterConfig, optional
+    odometry : ndarray, shape (N, 3, 3) or (N, 2), optional
+        The run's odometry poses (or positions) [m], indexed by frame; enables the odometry source.
 
     Returns
     -------
@@ -128,7 +154,14 @@ def ds_filter(hypotheses: list[LoopHypothesis], config: DsFilterConfig | None = 
         return DsFilterResult((), (), np.zeros(0, dtype=bool))
     pairs = np.array([(h.query, h.match) for h in hypotheses], dtype=np.int64)
     belief = beliefs([h.score for h in hypotheses], config.score_floor)
-    evidence = collect_evidence(pairs, belief, config.ignorance, config.d_th, config.rule)
+    independent = None
+    if odometry is not None and config.odometry_drift > 0:
+        odometry = np.asarray(odometry, dtype=np.float64)
+        positions = odometry[:, :2, -1] if odometry.ndim == 3 else odometry.reshape(-1, 2)
+        independent = odometry_evidence(pairs, positions, config)
+    evidence = collect_evidence(
+        pairs, belief, config.ignorance, config.d_th, config.rule, independent=independent
+    )
     passed = np.array([e.support >= config.threshold for e in evidence], dtype=bool)
     kept = tuple(
         dataclasses.replace(h, score=_unit(e.support), evidence={**h.evidence, **mass_columns(e)})
