@@ -8,7 +8,6 @@ dataclass, and writes files only when given an output folder (staged and renamed
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +18,14 @@ import numpy as np
 from loopgraph.backend.config import BackendConfig
 from loopgraph.backend.pipeline import PipelineResult, run_pipeline
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
-from loopgraph.eval.run_config import RunConfig, load_run_config, run_config_from_mapping, with_overrides
+from loopgraph.eval.config_io import json_text
+from loopgraph.eval.run_config import (
+    RunConfig,
+    load_run_config,
+    resolve_method,
+    run_config_from_mapping,
+    with_overrides,
+)
 from loopgraph.eval.run_folder import check_output_file, check_output_folder, staged_folder
 from loopgraph.frontend.atomic import atomic_write_text
 from loopgraph.frontend.datasets import open_dataset
@@ -144,6 +150,7 @@ def process(
     sequence = open_dataset(run_config.dataset)
     from loopgraph.frontend.methods import make_method
 
+    run_config = resolve_method(run_config, sequence.sensors)
     method_obj = make_method(run_config.method.name, run_config.method.options)
     if out_path is None:
         return _process(sequence, method_obj, run_config, None, target, observers)
@@ -273,6 +280,7 @@ def detect(
         run_config = dataclasses.replace(run_config, detect=dataclasses.replace(run_config.detect, **changes))
     out_path = check_output_folder(out, overwrite) if out is not None else None
     sequence = open_dataset(run_config.dataset)
+    run_config = resolve_method(run_config, sequence.sensors)
     truth_matrix, source = loop_truth_for(sequence, run_config.detect)
     method_obj = make_method(run_config.method.name, run_config.method.options)
     observers = tuple(observers)
@@ -389,19 +397,17 @@ def _optimize_metrics(graph: PoseGraph, result: OptimizationResult) -> dict[str,
 def _write_optimize_outputs(out: Path, graph: PoseGraph, result: OptimizationResult, ids: np.ndarray,
                             metrics: dict[str, Any]) -> None:  # fmt: skip
     from loopgraph.backend.g2o import write_g2o
-    from loopgraph.eval.outputs import write_loops_csv
+    from loopgraph.eval.outputs import accepted_graph, write_loops_csv
     from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
 
-    accepted = iter(result.loop_accepted)
-    kept = [c for c in graph.constraints if c.kind != "loop" or next(accepted)]
-    write_g2o(graph.with_constraints(kept), out / "optimized.g2o", poses=result.poses)
+    write_g2o(accepted_graph(graph, result), out / "optimized.g2o", poses=result.poses)
     if graph.dim == 3:
         trajectory = trajectory_from_se2(graph.stamps, result.poses)
     else:
         trajectory = Trajectory(graph.stamps, result.poses)
     write_tum(out / "trajectory.tum", trajectory)
     write_loops_csv(out / "loops.csv", graph, result, ids=ids)
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    atomic_write_text(out / "metrics.json", json_text(metrics, sort_keys=False))
 
 
 def evaluate(

@@ -14,7 +14,37 @@ from typing import Any
 from loopgraph.frontend.config import as_plain
 from loopgraph.frontend.errors import DataError
 
-__all__ = ["read_toml", "dumps_toml", "as_plain"]
+__all__ = ["read_toml", "dumps_toml", "as_plain", "json_text"]
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, Mapping):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    return value
+
+
+def json_text(value: Any, indent: int | None = 2, sort_keys: bool = True) -> str:
+    """Strict JSON of ``value`` (dataclasses, numpy scalars and tuples made plain): NaN and
+    infinities become ``null``, never the bare ``NaN`` that JSON readers reject."""
+    import json
+
+    plain = _finite(as_plain(value))
+    return json.dumps(plain, indent=indent, sort_keys=sort_keys, allow_nan=False, default=_numpy) + "\n"
+
+
+def _numpy(value: Any) -> Any:
+    import numpy as np
+
+    if isinstance(value, np.generic):
+        item = value.item()
+        return None if isinstance(item, float) and not math.isfinite(item) else item
+    if isinstance(value, np.ndarray):
+        return _finite(value.tolist())
+    raise TypeError(f"cannot write {type(value).__name__} to JSON")
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

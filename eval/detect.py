@@ -16,7 +16,6 @@ candidate), ``metrics.json``, ``pr.png`` (the curve with its R@100P point) and `
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from loopgraph.backend.pipeline import FrontendResult
+from loopgraph.eval.config_io import json_text
 from loopgraph.frontend.atomic import atomic_write, atomic_write_text
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.types import Sequence
@@ -158,7 +158,7 @@ def write_detections(
                 handle.write(
                     f"{h.query},{h.match},{h.score:.6f},{rank},{int((h.query, h.match) in accepted)}\n"
                 )
-    atomic_write_text(out / DETECTION_FILES["metrics"], json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(out / DETECTION_FILES["metrics"], json_text(metrics))
     if evaluation is not None:
         from loopgraph.eval.plots import plot_pr_curve
 

@@ -503,10 +503,10 @@ def loop_precision_recall(accepted_pairs: np.ndarray, truth: np.ndarray, toleran
 
     A pair ``(q, m)`` is true when ``truth[q, m']`` holds for some ``|m' - m| <= tolerance``.
     Precision is the fraction of accepted pairs that are true (duplicates count each time);
-    with no accepted pair it is 1.0 (vacuously: no false alarm was raised). Recall is the
-    fraction of query rows having at least one loop in ``truth`` for which at least one true
-    pair was accepted; with no such row it is 1.0 (nothing to find). The counts are returned
-    too, so the vacuous cases can be told apart.
+    with no accepted pair it is undefined: None (``null`` in JSON), not a vacuous 1.0. Recall is
+    the fraction of query rows having at least one loop in ``truth`` for which at least one true
+    pair was accepted (0 when nothing was accepted); with no such row it is None too. The
+    counts are returned as well.
 
     Parameters
     ----------
@@ -523,21 +523,10 @@ def loop_precision_recall(accepted_pairs: np.ndarray, truth: np.ndarray, toleran
         ``precision``, ``recall`` (float), ``true_positives``, ``false_positives``,
         ``queries_with_loops``, ``queries_detected`` (int).
     """
+    near = near_truth(truth, tolerance)  # checks the matrix and the tolerance
+    n = near.shape[0]
     truth = np.asarray(truth)
-    if truth.ndim != 2 or truth.shape[0] != truth.shape[1]:
-        raise ValueError(f"truth must be a square (N, N) matrix, got {truth.shape}")
-    if truth.dtype != bool:
-        raise ValueError(f"truth must be boolean, got dtype {truth.dtype}")
-    if int(tolerance) != tolerance or tolerance < 0:
-        raise ValueError(f"tolerance must be a non-negative integer, got {tolerance}")
-    n = truth.shape[0]
     pairs = check_frame_pairs(accepted_pairs, n)
-    tolerance = int(tolerance)
-    # Widen every true loop by the tolerance along the match axis: one cumulative-sum pass.
-    padded = np.concatenate([np.zeros((n, 1), np.int64), np.cumsum(truth, axis=1)], axis=1)
-    hi = np.minimum(np.arange(n) + tolerance + 1, n)
-    lo = np.maximum(np.arange(n) - tolerance, 0)
-    near = (padded[:, hi] - padded[:, lo]) > 0
     correct = near[pairs[:, 0], pairs[:, 1]]
     tp = int(correct.sum())
     fp = len(pairs) - tp
@@ -547,8 +536,8 @@ def loop_precision_recall(accepted_pairs: np.ndarray, truth: np.ndarray, toleran
     n_loops = int(has_loop.sum())
     n_detected = int((detected & has_loop).sum())
     return {
-        "precision": tp / len(pairs) if len(pairs) else 1.0,
-        "recall": n_detected / n_loops if n_loops else 1.0,
+        "precision": tp / len(pairs) if len(pairs) else None,
+        "recall": n_detected / n_loops if n_loops else None,
         "true_positives": tp,
         "false_positives": fp,
         "queries_with_loops": n_loops,

@@ -9,7 +9,6 @@ the dataset has ground truth), ``loops.csv``, ``graph.g2o``,
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +18,7 @@ from loopgraph.backend.g2o import write_g2o
 from loopgraph.backend.pipeline import PipelineResult
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.backend.topology import write_graphml
+from loopgraph.eval.config_io import json_text
 from loopgraph.eval.loop_metrics import loop_precision_recall
 from loopgraph.eval.metrics import ate
 from loopgraph.eval.run_config import RunConfig, dumps_run_config
@@ -26,7 +26,14 @@ from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
 from loopgraph.frontend.atomic import atomic_write, atomic_write_text
 from loopgraph.frontend.types import Sequence
 
-__all__ = ["OUTPUT_FILES", "LOOPS_HEADER", "run_metrics", "write_loops_csv", "write_outputs"]
+__all__ = [
+    "OUTPUT_FILES",
+    "LOOPS_HEADER",
+    "accepted_graph",
+    "run_metrics",
+    "write_loops_csv",
+    "write_outputs",
+]
 
 OUTPUT_FILES = {
     "trajectory_optimized": "trajectory_optimized.tum",
@@ -49,7 +56,9 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
 
     ATE is the position RMSE after a rigid SE(2) alignment of the whole trajectory to the
     reference [m]. Loop precision and recall score the loops the *back end* kept
-    (``loop_*``) and, separately, those the method proposed (``frontend_loop_*``).
+    (``loop_*``) and, separately, those the method proposed (``frontend_loop_*``); a precision
+    is None (``null``) when nothing was accepted. ``warnings`` lists what the user must know
+    (optimization made the run worse; odometry that is the reference itself).
     """
     metrics: dict[str, Any] = {
         "frames": len(run.stamps),
@@ -61,13 +70,19 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
         "places": run.topology.graph.number_of_nodes(),
         "robust": run.result.robust,
     }
+    warnings: list[str] = []
     if run.ground_truth is not None:
         reference = trajectory_from_se2(run.stamps, run.ground_truth)
         odo = ate(trajectory_from_se2(run.stamps, run.odometry), reference, align="se2")
         opt = ate(trajectory_from_se2(run.stamps, run.optimized), reference, align="se2")
         metrics["ate_rmse_odometry"] = odo.rmse
         metrics["ate_rmse_optimized"] = opt.rmse
-        metrics["ate_ratio"] = opt.rmse / odo.rmse if odo.rmse > 0 else float("nan")
+        metrics["ate_ratio"] = opt.rmse / odo.rmse if odo.rmse > 0 else None
+        if opt.rmse > odo.rmse:
+            warnings.append(
+                f"optimization made the run worse than its odometry (ATE {opt.rmse:.3f} m after, "
+                f"{odo.rmse:.3f} m before): check the accepted loops"
+            )
     if sequence.loop_truth is not None:
         backend = loop_precision_recall(run.accepted_loops(), sequence.loop_truth, loop_tolerance)
         frontend = loop_precision_recall(_pairs(run.hypotheses), sequence.loop_truth, loop_tolerance)
@@ -78,6 +93,12 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
         metrics["frontend_loop_precision"] = frontend["precision"]
         metrics["frontend_loop_recall"] = frontend["recall"]
         metrics["loop_tolerance_frames"] = loop_tolerance
+    if sequence.provenance.get("kind") == "carmen" and sequence.provenance.get("odometry") == "log":
+        warnings.append(
+            "odometry = log replays the log's corrected poses, which do not drift: the run measures "
+            "nothing (use --odometry reference+noise or log-increments)"
+        )
+    metrics["warnings"] = warnings
     return metrics
 
 
@@ -118,6 +139,12 @@ def write_loops_csv(
             )
 
 
+def accepted_graph(graph: PoseGraph, result: OptimizationResult) -> PoseGraph:
+    """``graph`` with the odometry and priors and only the loops the back end accepted."""
+    accepted = iter(result.loop_accepted)
+    return graph.with_constraints([c for c in graph.constraints if c.kind != "loop" or next(accepted)])
+
+
 def write_outputs(
     out_dir: str | Path, sequence: Sequence, run: PipelineResult, config: RunConfig
 ) -> dict[str, Any]:
@@ -134,8 +161,8 @@ def write_outputs(
     write_tum(files["trajectory_optimized"], trajectory_from_se2(run.stamps, run.optimized))
     write_tum(files["trajectory_odometry"], trajectory_from_se2(run.stamps, run.odometry))
     write_loops_csv(files["loops"], run.graph, run.result, sequence.loop_truth)
-    write_g2o(run.graph, files["graph"], poses=run.optimized)
+    write_g2o(accepted_graph(run.graph, run.result), files["graph"], poses=run.optimized)
     write_graphml(run.topology, files["topology"])
     atomic_write_text(files["config"], dumps_run_config(config))
-    atomic_write_text(files["metrics"], json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(files["metrics"], json_text(metrics))
     return metrics

@@ -8,11 +8,12 @@ needed. Errors are measured after a planar SE(2) alignment, as ``eval.outputs.ru
 
 The report (``report.md`` plus PNG figures) gives, per run: ATE before and after, translation
 drift per segment length, drift at every accepted revisit, loop precision / recall over the
-score, the effect of each accepted loop by leave-one-out re-optimisation, and an explicit
-warning when the optimised trajectory is worse than odometry. Several runs share one table.
+score, the effect of each accepted loop by leave-one-out re-optimization, and an explicit
+warning when the optimized trajectory is worse than odometry. Several runs share one table.
 
-Leave-one-out re-solves the graph of ``graph.g2o`` restricted to the accepted loops, with
-robust option ``"none"`` and odometry as the initial estimate, once with all of them and once
+Leave-one-out re-solves the graph of ``graph.g2o`` restricted to the accepted loops, with the
+run's own robust option (``metrics.json``'s ``robust``; ``"none"`` when unknown) and odometry as
+the initial estimate, once with all of them and once
 without each of the ``LEAVE_ONE_OUT_MAX`` loops of largest weight (the cost is one solve per
 loop). The change a loop caused is ``ATE(all) - ATE(without it)``: negative when it helped.
 """
@@ -108,7 +109,7 @@ def load_run(folder: str | Path, reference: str | Path | None = None) -> RunData
     odometry = read_tum(folder / "trajectory_odometry.tum")
     optimized = read_tum(folder / "trajectory_optimized.tum")
     if len(odometry) != len(optimized):
-        raise DataError(folder, f"odometry has {len(odometry)} poses, optimised {len(optimized)}")
+        raise DataError(folder, f"odometry has {len(odometry)} poses, optimized {len(optimized)}")
     ref_path = Path(reference) if reference is not None else folder / "trajectory_ground_truth.tum"
     ref = None
     if reference is not None or ref_path.is_file():
@@ -151,7 +152,9 @@ def leave_one_out(run: RunData, limit: int = LEAVE_ONE_OUT_MAX) -> list[dict]:
         without a reference, a ``graph.g2o`` or accepted loops.
     """
     from loopgraph.backend.g2o import read_g2o
-    from loopgraph.backend.gtsam_adapter import optimize
+    from loopgraph.backend.solve import solve_robust
+
+    robust = str(run.metrics.get("robust", "none"))
 
     graph_path = run.folder / "graph.g2o"
     accepted = np.nonzero(run.loops["accepted"])[0]
@@ -173,7 +176,7 @@ def leave_one_out(run: RunData, limit: int = LEAVE_ONE_OUT_MAX) -> list[dict]:
     base = type(graph)(initial, tuple(odometry + loops), graph.stamps)
 
     def ate_of(constraints) -> float:
-        poses = optimize(base.with_constraints(constraints), robust="none").poses
+        poses = solve_robust(base.with_constraints(constraints), robust).poses
         traj = Trajectory(run.odometry.stamps, _lift(poses))
         return metrics.ate(traj, run.reference, _ALIGN).rmse
 
@@ -302,13 +305,13 @@ _TABLE_KEYS = (
     ("loops_proposed", "loops proposed"),
     ("loops_accepted", "loops accepted"),
     ("ate_rmse_odometry", "ATE RMSE odometry [m]"),
-    ("ate_rmse_optimized", "ATE RMSE optimised [m]"),
+    ("ate_rmse_optimized", "ATE RMSE optimized [m]"),
     ("drift_percent_odometry", "drift odometry [%]"),
-    ("drift_percent_optimized", "drift optimised [%]"),
+    ("drift_percent_optimized", "drift optimized [%]"),
     ("revisit_drift_mean_odometry", "revisit drift odometry [m]"),
-    ("revisit_drift_mean_optimized", "revisit drift optimised [m]"),
-    ("loop_pr_auc", "loop PR AUC"),
-    ("loop_recall_at_100_precision", "loop recall @100 % precision"),
+    ("revisit_drift_mean_optimized", "revisit drift optimized [m]"),
+    ("loop_pr_auc", "front-end candidate scores: PR AUC"),
+    ("loop_recall_at_100_precision", "front-end candidate scores: recall @100 % precision"),
 )
 
 
@@ -317,7 +320,7 @@ def _markdown(reports: list[RunReport], out_dir: Path) -> str:
     for r in reports:
         if r.worse_than_odometry:
             lines += [
-                f"> **WARNING: optimisation made run `{r.run.name}` worse than odometry** "
+                f"> **WARNING: optimization made run `{r.run.name}` worse than odometry** "
                 f"(ATE RMSE {r.summary['ate_rmse_optimized']:.4g} m after vs "
                 f"{r.summary['ate_rmse_odometry']:.4g} m before).",
                 "",
@@ -340,7 +343,9 @@ def _markdown(reports: list[RunReport], out_dir: Path) -> str:
     lines += [
         "",
         f"Errors after a planar SE(2) alignment to the reference. Leave-one-out: the "
-        f"{LEAVE_ONE_OUT_MAX} accepted loops of largest weight, robust option `none`.",
+        f"{LEAVE_ONE_OUT_MAX} accepted loops of largest weight, each run re-solved with its own robust "
+        "option. The PR rows score the front end's candidate scores (every candidate the back end saw), "
+        "not the back end's decisions.",
         "",
     ]
     for r in reports:
@@ -374,7 +379,7 @@ def _markdown(reports: list[RunReport], out_dir: Path) -> str:
             lines += [
                 "Drift at each accepted revisit (translation error of T_match_query) [m]:",
                 "",
-                "| query | match | travelled [m] | odometry | optimised |",
+                "| query | match | travelled [m] | odometry | optimized |",
                 "|---|---|---|---|---|",
             ]
             lines += [
@@ -409,7 +414,7 @@ def write_report(
     reports = [analyse_run(r, out, loo_limit) for r in runs]
     for r in reports:
         if r.worse_than_odometry:
-            log.warning("optimisation made run %s worse than odometry", r.run.name)
+            log.warning("optimization made run %s worse than odometry", r.run.name)
     path = out / "report.md"
     atomic_write_text(path, _markdown(reports, out))
     return path, reports

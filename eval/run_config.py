@@ -50,10 +50,11 @@ __all__ = [
     "load_run_config",
     "dumps_run_config",
     "with_overrides",
+    "resolve_method",
 ]
 
 RUN_TABLES = ("dataset", "method", "backend", "outputs", "detect")
-DEFAULT_METHOD = "fs"
+DEFAULT_METHOD = None  # chosen from the dataset's sensors (frontend.methods.default_method)
 
 
 def _method_options(name: str, options: Any) -> Any:
@@ -71,16 +72,22 @@ class MethodConfig:
 
     Attributes
     ----------
-    name : str
-        A name of ``frontend.methods.REGISTRY``.
+    name : str or None
+        A name of ``frontend.methods.REGISTRY``; None: chosen from the dataset's sensors when the
+        run starts (``fs`` on images, ``laser-bayes`` on scans only; ``resolve_method``).
     options : dataclass
         That method's ``Config``; a mapping (or None, the defaults) is built into it.
     """
 
-    name: str = DEFAULT_METHOD
+    name: str | None = DEFAULT_METHOD
     options: Any = None
 
     def __post_init__(self) -> None:
+        if self.name is None:
+            if self.options:
+                raise ConfigError("[method] options need a method name (method.name)")
+            object.__setattr__(self, "options", None)
+            return
         object.__setattr__(self, "options", _method_options(self.name, self.options))
 
 
@@ -185,7 +192,8 @@ def as_tables(config: RunConfig) -> dict[str, Any]:
     if config.dataset.kind != "folder":
         tables["seed"] = config.seed
     tables["dataset"] = dataset
-    tables["method"] = {"name": config.method.name, **as_plain(config.method.options)}
+    if config.method.name is not None:
+        tables["method"] = {"name": config.method.name, **as_plain(config.method.options)}
     tables["backend"] = as_plain(config.backend)
     tables["outputs"] = as_plain(config.outputs)
     tables["detect"] = as_plain(config.detect)
@@ -196,6 +204,15 @@ def dumps_run_config(config: RunConfig) -> str:
     """TOML text of ``config``; ``load_run_config`` of it gives ``config`` back."""
     header = "loopgraph run configuration: pass it back with `loopgraph process --config FILE --out DIR`"
     return dumps_toml(as_tables(config), header=header)
+
+
+def resolve_method(config: RunConfig, sensors: tuple[str, ...]) -> RunConfig:
+    """``config`` with its method named: the dataset's default (``default_method``) if it had none."""
+    if config.method.name is not None:
+        return config
+    from loopgraph.frontend.methods import default_method
+
+    return dataclasses.replace(config, method=MethodConfig(default_method(sensors)))
 
 
 def with_overrides(

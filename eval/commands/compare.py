@@ -38,6 +38,6 @@ def run(args: argparse.Namespace) -> int:
     path, reports = write_report(args.runs, args.out, args.reference, limit)
     for r in reports:
         if r.worse_than_odometry:
-            print(f"WARNING: optimisation made {r.run.name} worse than odometry", file=sys.stderr)
+            print(f"WARNING: optimization made {r.run.name} worse than odometry", file=sys.stderr)
     print(f"report: {path.resolve()}")
     return 0

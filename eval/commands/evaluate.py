@@ -8,8 +8,9 @@ association settings). TUM and EuRoC files are associated by time stamp; KITTI f
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from loopgraph.eval.config_io import json_text
 
 __all__ = ["register", "run"]
 
@@ -80,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         all_pairs=args.all_pairs,
     )
     if args.json:
-        print(json.dumps(result, indent=2, sort_keys=True, allow_nan=True))
+        print(json_text(result), end="")
     else:
         print(_table(result))
     return 0

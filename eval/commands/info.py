@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
+
+from loopgraph.eval.config_io import json_text
 
 __all__ = ["format_description", "register", "run"]
 
@@ -49,5 +50,8 @@ def run(args: argparse.Namespace) -> int:
     from loopgraph.eval.dataset_info import describe
 
     description = describe(args.path)
-    print(json.dumps(description) if args.json else format_description(description))
+    if args.json:
+        print(json_text(description, indent=None, sort_keys=False), end="")
+    else:
+        print(format_description(description))
     return 0

@@ -7,6 +7,7 @@ A thin shell over ``loopgraph.process``: the options on the command line go on t
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -68,6 +69,9 @@ def _print_summary(out: Path, metrics: dict, recording: Path | None) -> None:
         print(f"  {key:22s} {metrics[key]}")
     for key in ("ate_rmse_odometry", "ate_rmse_optimized", "ate_ratio", "loop_precision", "loop_recall"):
         if key in metrics:
-            print(f"  {key:22s} {metrics[key]:.4f}")
+            value = metrics[key]
+            print(f"  {key:22s} {'n/a (no loop accepted)' if value is None else f'{value:.4f}'}")
+    for warning in metrics.get("warnings", ()):
+        print(f"loopgraph: warning: {warning}", file=sys.stderr)
     if recording is not None:
         print(f"recording: {recording.resolve()}  (open with: loopgraph view {recording})")

@@ -11,12 +11,28 @@ from typing import Any
 
 from loopgraph.frontend.methods.base import LoopClosureMethod, config_from_mapping
 
-__all__ = ["REGISTRY", "LoopClosureMethod", "method_class", "make_method", "config_from_mapping"]
+__all__ = [
+    "REGISTRY",
+    "default_method",
+    "LoopClosureMethod",
+    "method_class",
+    "make_method",
+    "config_from_mapping",
+]
 
 REGISTRY: dict[str, str] = {
     "fs": "loopgraph.frontend.methods.fourier_signature:FourierSignatureMethod",
     "laser-bayes": "loopgraph.frontend.methods.laser_bayes:LaserBayesMethod",
 }
+
+
+def default_method(sensors: tuple[str, ...] | list[str]) -> str:
+    """The method a dataset gets when none is named: ``fs`` on images, ``laser-bayes`` on scans only."""
+    if "image" in sensors:
+        return "fs"
+    if "scan" in sensors:
+        return "laser-bayes"
+    raise ValueError(f"no loop-closure method works on a dataset with sensors {tuple(sensors)}")
 
 
 def method_class(name: str) -> type:

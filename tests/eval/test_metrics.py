@@ -166,13 +166,15 @@ def test_precision_recall_with_tolerance():
     assert two["recall"] == pytest.approx(3 / 4)
 
 
-def test_precision_is_vacuously_one_without_accepted_pairs():
+def test_precision_is_undefined_without_accepted_pairs():
+    # nothing accepted: no precision to speak of (None, JSON null), and nothing found (recall 0)
     out = loop_metrics.loop_precision_recall(np.zeros((0, 2), dtype=int), _truth())
-    assert out["precision"] == 1.0
+    assert out["precision"] is None
     assert out["recall"] == 0.0
     assert (out["true_positives"], out["false_positives"]) == (0, 0)
     empty_list = loop_metrics.loop_precision_recall(np.array([]), np.zeros((3, 3), dtype=bool))
-    assert (empty_list["precision"], empty_list["recall"], empty_list["queries_with_loops"]) == (1.0, 1.0, 0)
+    found = (empty_list["precision"], empty_list["recall"], empty_list["queries_with_loops"])
+    assert found == (None, None, 0)
 
 
 @pytest.mark.parametrize(

@@ -49,7 +49,8 @@ def test_two_runs_report_and_worse_warning(tmp_path, capsys):
     assert main(["compare", str(tmp_path / "closed"), str(tmp_path / "worse"), "--out", str(out)]) == 0
     assert "WARNING" in capsys.readouterr().err
     text = (out / "report.md").read_text()
-    assert "`closed`" in text and "`worse`" in text and "| ATE RMSE optimised [m] |" in text
+    assert "`closed`" in text and "`worse`" in text and "| ATE RMSE optimized [m] |" in text
+    assert "optimis" not in text  # one spelling, as the file names
     assert "worse than odometry" in text and "run `worse` worse" in text.replace("made run", "run")
     assert "run `closed` worse" not in text.replace("made run", "run")
     for name in ("closed", "worse"):

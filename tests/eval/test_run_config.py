@@ -105,7 +105,9 @@ def test_backend_defaults_follow_the_solver_mode() -> None:
 
 
 def test_overrides_keep_options_of_the_same_kind_and_reset_others() -> None:
-    base = run_config_from_mapping({"dataset": {"frames": 80, "seed": 3}, "method": {"min_score": 0.9}})
+    base = run_config_from_mapping(
+        {"dataset": {"frames": 80, "seed": 3}, "method": {"name": "fs", "min_score": 0.9}}
+    )
     moved = with_overrides(base, dataset_options={"seed": 5})
     assert (moved.dataset.options.frames, moved.seed) == (80, 5)
     assert moved.method.options.min_score == 0.9

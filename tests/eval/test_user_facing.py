@@ -1,0 +1,80 @@
+"""What a new user trips on (issue 12): figures that agree with each other, and honest warnings."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import loopgraph
+from loopgraph.backend.g2o import read_g2o
+from loopgraph.eval.cli import main
+from loopgraph.eval.outputs import run_metrics
+from loopgraph.eval.run_config import MethodConfig, RunConfig, resolve_method
+from loopgraph.frontend.methods import default_method
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory: pytest.TempPathFactory):
+    out = tmp_path_factory.mktemp("user") / "run"
+    return loopgraph.process("synthetic", dataset_options={"frames": 250}, out=out)
+
+
+def test_graph_g2o_holds_only_the_accepted_loops(demo) -> None:
+    graph = read_g2o(demo.out / "graph.g2o")
+    accepted = int(demo.run.result.loop_accepted.sum())
+    assert 0 < accepted < len(demo.run.graph.loops)  # some candidates were rejected
+    assert len(graph.loops) == accepted
+    pairs = zip(demo.run.graph.loops, demo.run.result.loop_accepted, strict=True)
+    kept = {(c.i, c.j) for c, ok in pairs if ok}
+    assert {(c.i, c.j) for c in graph.loops} == kept
+
+
+def test_no_accepted_loop_gives_null_precision_and_zero_recall(tmp_path: Path) -> None:
+    # min_score 1.0: fs accepts nothing, but the world has revisits
+    config = {"dataset": {"frames": 250}, "method": {"name": "fs", "min_score": 1.0}}
+    result = loopgraph.process(config=config, out=tmp_path / "run")
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["loops_accepted"] == 0
+    assert metrics["loop_precision"] is None and metrics["loop_recall"] == 0.0
+    assert result.metrics["frontend_loop_precision"] is None
+
+
+def test_a_run_made_worse_than_odometry_warns(demo, capsys) -> None:
+    run = demo.run
+    rng = np.random.default_rng(0)
+    spoiled = run.optimized.copy()
+    spoiled[:, :2, 2] += rng.normal(0.0, 5.0, (len(spoiled), 2))  # far worse than the odometry
+    metrics = run_metrics(demo.sequence, dataclasses.replace(run, optimized=spoiled))
+    assert any("worse than its odometry" in w for w in metrics["warnings"])
+    assert not any("worse" in w for w in demo.metrics["warnings"])
+
+
+def test_the_method_is_picked_from_what_the_dataset_holds() -> None:
+    assert default_method(("image", "scan", "odometry")) == "fs"
+    assert default_method(("scan", "odometry", "ground_truth")) == "laser-bayes"  # a CARMEN log
+    with pytest.raises(ValueError, match="no loop-closure method"):
+        default_method(("odometry",))
+    assert resolve_method(RunConfig(), ("scan", "odometry")).method.name == "laser-bayes"
+    named = resolve_method(dataclasses.replace(RunConfig(), method=MethodConfig("fs")), ())
+    assert named.method.name == "fs"
+
+
+def test_reference_odometry_of_a_carmen_log_is_flagged(demo) -> None:
+    sequence = dataclasses.replace(demo.sequence, provenance={"kind": "carmen", "odometry": "log"})
+    metrics = run_metrics(sequence, demo.run)
+    assert any("replays the log's corrected poses" in w for w in metrics["warnings"])
+
+
+def test_evaluate_json_has_no_bare_nan(tmp_path: Path, capsys) -> None:
+    # two poses: no RPE segment of the default KITTI lengths, whose drift is NaN
+    rows = "0 0 0 0 0 0 0 1\n1 1 0 0 0 0 0 1\n"
+    (tmp_path / "a.tum").write_text(rows)
+    (tmp_path / "b.tum").write_text(rows)
+    assert main(["evaluate", str(tmp_path / "a.tum"), str(tmp_path / "b.tum"), "--json"]) == 0
+    text = capsys.readouterr().out
+    assert "NaN" not in text
+    json.loads(text)  # strict JSON
