@@ -17,7 +17,10 @@ All geometry is planar: x, y and the yaw of each pose ((N, 4, 4) poses are proje
    the member closest to the members' x-y centroid (lowest frame index on a tie); the place's
    ``x``, ``y``, ``theta`` are the representative's optimised pose.
 4. *Edges.* Consecutive frames in different places add a traversal between them; accepted loops
-   between different places add a loop. Each edge stores ``traversals`` and ``loops`` counts;
+   between different places add a loop. Most accepted loops join frames within ``place_radius``
+   of each other and so merge into one place (rule 2) rather than add an edge: each place counts
+   them in its ``loops`` attribute (the revisits confirmed there). Each edge stores
+   ``traversals`` and ``loops`` counts;
    ``kind`` is ``"traversal"`` if it was ever traversed, else ``"loop"``, and ``count`` is the
    count of that kind.
 
@@ -53,7 +56,8 @@ class TopologicalMap:
     graph : networkx.Graph
         Nodes are place ids ``0 .. P-1`` with attributes ``members`` (tuple of frame indices,
         ascending), ``representative`` (frame index), ``x``, ``y`` [m] and ``theta`` [rad] (the
-        representative's optimised pose). Edges carry ``kind`` (``"traversal"`` or ``"loop"``),
+        representative's optimised pose) and ``loops`` (accepted loops with both frames in it).
+        Edges carry ``kind`` (``"traversal"`` or ``"loop"``),
         ``count``, ``traversals`` and ``loops``. ``graph.graph["place_radius"]`` [m] records the
         radius used.
     place_of : ndarray, shape (N,), int
@@ -167,12 +171,18 @@ def build_topology(
     loops = _check_loops(accepted_loops, len(planar))
     place_of = _merge_by_loops(_walk(xy, place_radius), loops, xy, place_radius)
     graph = nx.Graph(place_radius=float(place_radius))
-    for place in range(int(place_of.max()) + 1 if place_of.size else 0):
+    closed_in = np.zeros(int(place_of.max()) + 1 if place_of.size else 0, dtype=np.int64)
+    for i, j in loops:
+        if place_of[i] == place_of[j]:
+            closed_in[place_of[i]] += 1
+    for place in range(len(closed_in)):
         members = np.flatnonzero(place_of == place)
         rep = _representative(members, xy)
         x, y, theta = (float(v) for v in planar[rep])
         members_t = tuple(int(m) for m in members)
-        graph.add_node(place, members=members_t, representative=rep, x=x, y=y, theta=theta)
+        graph.add_node(
+            place, members=members_t, representative=rep, x=x, y=y, theta=theta, loops=int(closed_in[place])
+        )
     counts: dict[tuple[int, int], list[int]] = {}
     for a, b in zip(place_of[:-1], place_of[1:], strict=True):
         if a != b:

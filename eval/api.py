@@ -414,7 +414,7 @@ def evaluate(
     est: str | Path | Trajectory,
     ref: str | Path | Trajectory,
     *,
-    format: str = "tum",
+    format: str | None = None,
     ref_format: str | None = None,
     est_times: str | Path | None = None,
     ref_times: str | Path | None = None,
@@ -428,15 +428,20 @@ def evaluate(
 ) -> dict[str, Any]:
     """ATE, RPE and KITTI drift of an estimate against a reference (equal to evo's).
 
-    ``est`` and ``ref`` are trajectory files (``format``: tum, kitti, euroc) or ``Trajectory``
-    objects. TUM / EuRoC are associated by time stamp (``max_diff`` [s], ``offset`` [s] added to
-    the estimate); KITTI files by index unless both have a times file. Returns the dict
-    ``loopgraph evaluate --json`` prints (see ``evaluate_pair``).
+    ``est`` and ``ref`` are trajectory files (``format``: tum, kitti, euroc; None: told from each
+    file as ``loopgraph info`` does, ``ref_format`` defaulting to the estimate's) or
+    ``Trajectory`` objects. TUM / EuRoC are associated by time stamp (``max_diff`` [s],
+    ``offset`` [s] added to the estimate); KITTI files by index unless both have a times file.
+    Returns the dict ``loopgraph evaluate --json`` prints (see ``evaluate_pair``).
     """
     from loopgraph.eval.association import associate
     from loopgraph.eval.trajectory_io import read_trajectory
 
-    ref_format = ref_format or format
+    told = format is None
+    if told:
+        format = _trajectory_format(est) if not isinstance(est, Trajectory) else "tum"
+    if ref_format is None:
+        ref_format = _trajectory_format(ref) if told and not isinstance(ref, Trajectory) else format
     est_t = est if isinstance(est, Trajectory) else read_trajectory(Path(est), format, est_times)
     ref_t = ref if isinstance(ref, Trajectory) else read_trajectory(Path(ref), ref_format, ref_times)
     by_index = format == "kitti" and ref_format == "kitti" and (est_times is None or ref_times is None)
@@ -457,6 +462,14 @@ def evaluate(
         delta_unit=delta_unit,
         all_pairs=all_pairs,
     )
+
+
+def _trajectory_format(path: str | Path) -> str:
+    """``tum``, ``kitti`` or ``euroc`` as ``loopgraph info`` tells it; tum when it cannot tell."""
+    from loopgraph.eval.dataset_info import detect_any_kind
+
+    kind = detect_any_kind(path)
+    return kind if kind in ("tum", "kitti", "euroc") else "tum"
 
 
 def evaluate_pair(est, ref, *, align="se3", n_to_align=None, delta=1.0, delta_unit="frames", all_pairs=False):

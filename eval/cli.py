@@ -15,12 +15,20 @@ import sys
 from loopgraph.eval.commands import command_names
 from loopgraph.frontend.errors import DataError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "plain_text"]
+
+
+def plain_text(docstring_line: str) -> str:
+    """A docstring line for the terminal: RST literals (double backticks) become plain words."""
+    return docstring_line.replace("``", "")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
-    parser = argparse.ArgumentParser(prog="loopgraph", description=__doc__.splitlines()[0])
+    from loopgraph import __version__
+
+    parser = argparse.ArgumentParser(prog="loopgraph", description=plain_text(__doc__.splitlines()[0]))
+    parser.add_argument("--version", action="version", version=f"loopgraph {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages, show tracebacks")
     subparsers = parser.add_subparsers(dest="command", required=True)
     for name in command_names():

@@ -12,6 +12,8 @@ from pathlib import Path
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add this command's parser."""
+    from loopgraph.frontend.methods import REGISTRY
+
     cmd = subparsers.add_parser("detect", help="loop detection alone, scored against loop ground truth")
     cmd.add_argument(
         "dataset",
@@ -20,7 +22,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="Lip6 Outdoor folder, an image folder, a 'simulate' folder, 'synthetic' or a CARMEN log "
         "(default: the --config file's dataset)",
     )
-    cmd.add_argument("--method", default=None, help="loop-closure method (default fs)")
+    cmd.add_argument(
+        "--method",
+        default=None,
+        choices=sorted(REGISTRY),
+        metavar="METHOD",
+        help=f"loop-closure method: {', '.join(sorted(REGISTRY))} "
+        "(default: fs on images, laser-bayes on scans)",
+    )
     cmd.add_argument("--out", required=True, type=Path, help="output folder (must be empty or new)")
     cmd.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     cmd.add_argument(

@@ -22,7 +22,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     cmd.add_argument("est", type=Path, help="estimated trajectory file")
     cmd.add_argument("ref", type=Path, help="reference (ground-truth) trajectory file")
-    cmd.add_argument("--format", default="tum", choices=("tum", "kitti", "euroc"), help="file format of both")
+    cmd.add_argument(
+        "--format",
+        default=None,
+        choices=("tum", "kitti", "euroc"),
+        help="file format of the estimate (default: told from the file, as 'loopgraph info' does)",
+    )
     cmd.add_argument(
         "--ref-format", default=None, choices=("tum", "kitti", "euroc"), help="reference format, if other"
     )

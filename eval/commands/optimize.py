@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from loopgraph.backend.config import BATCH_DEFAULT, INCREMENTAL_DEFAULT, BackendConfig
+from loopgraph.backend.config import BATCH_DEFAULT, INCREMENTAL_DEFAULT, ROBUST_OPTIONS, BackendConfig
 
 __all__ = ["register", "run", "read_candidates", "vertex_ids"]
 
@@ -41,7 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cmd.add_argument(
         "--robust",
         default=None,
-        help=f"robust option (default {BATCH_DEFAULT}, {INCREMENTAL_DEFAULT} with --incremental)",
+        help=f"robust option: {', '.join(ROBUST_OPTIONS)} (default {BATCH_DEFAULT}, "
+        f"{INCREMENTAL_DEFAULT} with --incremental)",
     )
     cmd.add_argument("--out", required=True, type=Path, help="output folder (must be empty or new)")
     cmd.add_argument("--overwrite", action="store_true", help="replace an existing output folder")

@@ -13,6 +13,9 @@ from pathlib import Path
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add this command's parser."""
+    from loopgraph.backend.config import ROBUST_OPTIONS
+    from loopgraph.frontend.methods import REGISTRY
+
     proc = subparsers.add_parser("process", help="detect loops, optimise, build the topological map")
     proc.add_argument(
         "dataset",
@@ -21,8 +24,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="'synthetic', a dataset folder written by 'simulate', or a CARMEN .log[.gz] "
         "(default: the --config file's dataset, else synthetic)",
     )
-    proc.add_argument("--method", default=None, help="loop-closure method (default fs)")
-    proc.add_argument("--robust", default=None, help="robust back-end option (default gnc)")
+    proc.add_argument(
+        "--method",
+        default=None,
+        choices=sorted(REGISTRY),
+        metavar="METHOD",
+        help=f"loop-closure method: {', '.join(sorted(REGISTRY))} "
+        "(default: fs on images, laser-bayes on scans)",
+    )
+    proc.add_argument(
+        "--robust",
+        default=None,
+        choices=ROBUST_OPTIONS,
+        metavar="ROBUST",
+        help=f"robust back-end option: {', '.join(ROBUST_OPTIONS)} (default gnc)",
+    )
     proc.add_argument("--out", required=True, type=Path, help="output folder (must be empty or new)")
     proc.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     proc.add_argument("--save", type=Path, default=None, help="also write a rerun recording (.rrd)")

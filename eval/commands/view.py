@@ -45,5 +45,11 @@ def run(args: argparse.Namespace) -> int:
     viewer = _viewer()
     if viewer is None:
         raise DataError(None, "the rerun viewer is not on PATH (it comes with rerun-sdk)")
+    headless = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if sys.platform.startswith("linux") and headless:
+        raise DataError(
+            recording,
+            f"no display for a viewer window; open it in a browser: {viewer} --web-viewer {recording}",
+        )
     print(f"opening {recording}")
     return subprocess.call([viewer, str(recording)])

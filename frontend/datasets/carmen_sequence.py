@@ -214,6 +214,7 @@ def carmen_sequence(
     noise: OdometryNoise | None = None,
     seed: int = 0,
     fov: float | None = None,
+    parsed: CarmenLog | None = None,
 ) -> Sequence:
     """A ``Sequence`` of laser frames from a CARMEN log.
 
@@ -229,6 +230,9 @@ def carmen_sequence(
         Noise seed for ``"reference+noise"``.
     fov : float, optional
         Laser field of view [rad]; default PARAM ``laser_front_laser_fov`` if present, else pi.
+    parsed : CarmenLog, optional
+        The log already parsed by ``read_carmen(path)`` (so that it is not read, and its
+        warnings not logged, twice).
 
     Returns
     -------
@@ -239,7 +243,7 @@ def carmen_sequence(
     """
     if odometry not in _ODOMETRY_MODES:
         raise ValueError(f"odometry must be one of {_ODOMETRY_MODES}, got {odometry!r}")
-    carmen = read_carmen(path)
+    carmen = parsed if parsed is not None else read_carmen(path)
     front = carmen.front
     reference = se2(*np.asarray(front.poses).T)
     provenance: dict[str, Any] = {"path": str(carmen.path), "kind": "carmen", "odometry": odometry}

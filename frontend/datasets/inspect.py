@@ -235,7 +235,7 @@ def _carmen(path: str | Path) -> dict[str, Any]:
     from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence
 
     carmen = read_carmen(path)
-    sequence = carmen_sequence(path)
+    sequence = carmen_sequence(path, parsed=carmen)
     ranges = carmen.front.ranges
     beams = sorted({len(r) for r in ranges})
     out: dict[str, Any] = {

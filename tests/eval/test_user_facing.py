@@ -78,3 +78,52 @@ def test_evaluate_json_has_no_bare_nan(tmp_path: Path, capsys) -> None:
     text = capsys.readouterr().out
     assert "NaN" not in text
     json.loads(text)  # strict JSON
+
+
+def test_every_accepted_loop_shows_in_the_topological_map(demo) -> None:
+    from loopgraph.backend.topology import read_graphml
+
+    topology = read_graphml(demo.out / "topology.graphml")
+    in_places = sum(int(d["loops"]) for _, d in topology.graph.nodes(data=True))
+    on_edges = sum(int(d["loops"]) for _, _, d in topology.graph.edges(data=True))
+    assert in_places + on_edges == demo.metrics["loops_accepted"] > 0
+
+
+def test_version_and_help_list_the_choices(capsys) -> None:
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0 and capsys.readouterr().out.startswith("loopgraph ")
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    assert "``" not in text  # no RST literals in the terminal
+    with pytest.raises(SystemExit):
+        main(["process", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "fs, laser-bayes" in text and "pcm+switchable" in text
+
+
+def test_evaluate_tells_kitti_files_by_themselves(shared_data: Path, capsys) -> None:
+    folder = shared_data / "trajectories" / "kitti"
+    assert main(["evaluate", str(folder / "KITTI_00_ORB.txt"), str(folder / "KITTI_00_gt.txt"), "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["poses"] == 4541
+    told = loopgraph.evaluate(folder / "KITTI_00_ORB.txt", folder / "KITTI_00_gt.txt", format="kitti")
+    assert figures["ate"]["rmse"] == pytest.approx(told["ate"]["rmse"])
+
+
+def test_carmen_warnings_are_printed_once(shared_data: Path, caplog) -> None:
+    with caplog.at_level("WARNING"):
+        assert main(["info", str(shared_data / "carmen" / "aces-corrected.log.gz")]) == 0
+    messages = [r.getMessage() for r in caplog.records]
+    assert len(messages) == len(set(messages))
+
+
+def test_view_without_a_display_says_how_to_open_the_file(tmp_path: Path, monkeypatch, capsys) -> None:
+    (tmp_path / "recording.rrd").write_bytes(b"")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    assert main(["view", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--web-viewer" in err and "recording.rrd" in err and "not on PATH" not in err
