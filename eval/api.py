@@ -2,7 +2,7 @@
 
 Each function takes plain arguments or the typed configuration, returns its result as a frozen
 dataclass, and writes files only when given an output folder (staged and renamed into place,
-``eval.run_folder``). Re-exported as ``loopgraph.process`` and so on.
+``frontend.atomic.staged_folder``). Re-exported as ``loopgraph.process`` and so on.
 """
 
 from __future__ import annotations
@@ -26,8 +26,7 @@ from loopgraph.eval.run_config import (
     run_config_from_mapping,
     with_overrides,
 )
-from loopgraph.eval.run_folder import check_output_file, check_output_folder, staged_folder
-from loopgraph.frontend.atomic import atomic_write_text
+from loopgraph.frontend.atomic import atomic_write_text, check_output_file, check_output_folder, staged_folder
 from loopgraph.frontend.datasets import open_dataset
 from loopgraph.frontend.types import Sequence, Trajectory
 

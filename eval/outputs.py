@@ -1,7 +1,7 @@
 """Write a processed run into its output folder and measure it.
 
 Files (each written atomically, all of them only after the whole run succeeded; the caller
-stages the folder, ``eval.run_folder``):
+stages the folder, ``frontend.atomic.staged_folder``):
 ``trajectory_optimized.tum``, ``trajectory_odometry.tum``, ``trajectory_ground_truth.tum`` (when
 the dataset has ground truth), ``loops.csv``, ``graph.g2o``,
 ``topology.graphml``, ``config.toml`` and ``metrics.json``.

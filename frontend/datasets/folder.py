@@ -22,15 +22,13 @@ import contextlib
 import csv
 import json
 import math
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
+from loopgraph.frontend.atomic import staged_folder
 from loopgraph.frontend.datasets.lazy import LazyFrames
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import se2, se2_params
@@ -164,38 +162,16 @@ def write_dataset(sequence: Sequence, out_dir: str | Path, overwrite: bool = Fal
 
     Raises
     ------
-    FileExistsError
-        ``out_dir`` is a file, or a non-empty folder and ``overwrite`` is False.
     DataError
-        The sequence is empty or inconsistent (names the frame).
+        ``out_dir`` is a file, a non-empty folder while ``overwrite`` is False, or cannot be
+        created; or the sequence is empty or inconsistent (names the frame).
     """
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise FileExistsError(f"{out}: exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise FileExistsError(f"{out}: folder exists and is not empty (pass overwrite=True to replace it)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-    try:
+    with staged_folder(out, overwrite) as stage:
         try:
-            _write_contents(sequence, tmp)
+            _write_contents(sequence, stage)
         except DataError as error:
             raise DataError(out, error.problem) from None
-        if out.exists():
-            trash = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=out.parent))
-            os.replace(out, trash / out.name)
-            try:
-                os.replace(tmp, out)
-            except BaseException:
-                os.replace(trash / out.name, out)
-                raise
-            finally:
-                shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -105,7 +106,8 @@ def test_version_and_help_list_the_choices(capsys) -> None:
 
 def test_evaluate_tells_kitti_files_by_themselves(shared_data: Path, capsys) -> None:
     folder = shared_data / "trajectories" / "kitti"
-    assert main(["evaluate", str(folder / "KITTI_00_ORB.txt"), str(folder / "KITTI_00_gt.txt"), "--json"]) == 0
+    est, ref = str(folder / "KITTI_00_ORB.txt"), str(folder / "KITTI_00_gt.txt")
+    assert main(["evaluate", est, ref, "--json"]) == 0
     figures = json.loads(capsys.readouterr().out)
     assert figures["poses"] == 4541
     told = loopgraph.evaluate(folder / "KITTI_00_ORB.txt", folder / "KITTI_00_gt.txt", format="kitti")
@@ -127,3 +129,32 @@ def test_view_without_a_display_says_how_to_open_the_file(tmp_path: Path, monkey
     assert main(["view", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "--web-viewer" in err and "recording.rrd" in err and "not on PATH" not in err
+
+
+def test_simulate_folders_get_normal_modes_and_cli_wording(tmp_path: Path, capsys) -> None:
+    import stat
+
+    out = tmp_path / "world"
+    assert main(["simulate", "--out", str(out), "--frames", "5"]) == 0
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o777 & ~mask
+    assert all(stat.S_IMODE(p.stat().st_mode) in (0o666 & ~mask, 0o777 & ~mask) for p in out.rglob("*"))
+    assert main(["simulate", "--out", str(out), "--frames", "5"]) == 2
+    err = capsys.readouterr().err
+    assert "--overwrite" in err and "overwrite=True" not in err
+
+
+def test_overwriting_a_read_only_folder_leaves_nothing_behind(tmp_path: Path) -> None:
+    out = tmp_path / "ro_dir"
+    (out / "inner").mkdir(parents=True)
+    (out / "inner" / "old.txt").write_text("old")
+    os.chmod(out / "inner", 0o555)
+    try:
+        assert main(["simulate", "--out", str(out), "--frames", "5", "--overwrite"]) == 0
+    finally:
+        for path in tmp_path.rglob("*"):
+            if path.is_dir():
+                os.chmod(path, 0o755)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ro_dir"]
+    assert not (out / "inner").exists()

@@ -151,7 +151,7 @@ def test_image_count_must_match_frames(dataset):
 def test_refuses_to_overwrite_unless_asked(original, written, tmp_path):
     small = syn.generate(syn.SyntheticConfig(frames=3))
     target = shutil.copytree(written, tmp_path / "data")
-    with pytest.raises(FileExistsError, match="not empty"):
+    with pytest.raises(DataError, match="not empty"):
         write_dataset(small, target)
     assert len(read_dataset(target)) == 20
     write_dataset(small, target, overwrite=True)
