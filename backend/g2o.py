@@ -47,7 +47,15 @@ from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import quat_to_rotation, rotation_to_quat, se2, se2_params, se3
 from loopgraph.frontend.textfile import parse_index, parse_numbers, read_lines
 
-__all__ = ["write_g2o", "read_g2o", "SKIPPED_TAGS", "information_from_upper", "information_to_upper"]
+__all__ = [
+    "write_g2o",
+    "read_g2o",
+    "SKIPPED_TAGS",
+    "information_from_upper",
+    "information_to_upper",
+    "measurement_fields",
+    "measurement_text",
+]
 
 SKIPPED_TAGS = ("FIX",)
 """Tags read and ignored besides every ``PARAMS_*`` tag."""
@@ -109,10 +117,21 @@ def _pose_fields(T: np.ndarray) -> np.ndarray:
     return np.concatenate([T[:3, 3], rotation_to_quat(T[:3, :3])])
 
 
+def measurement_fields(c: Constraint) -> np.ndarray:
+    """The numbers of a g2o edge line after its vertex ids: relative pose, then the information's
+    upper triangle in g2o's order; shape (9,) in 2D, (28,) in 3D."""
+    info = information_to_upper(c.information, translation_first=c.dim == 6)
+    return np.concatenate([_pose_fields(c.T_i_j), info])
+
+
+def measurement_text(c: Constraint) -> str:
+    """``measurement_fields`` as g2o writes them (space-separated)."""
+    return _numbers(measurement_fields(c))
+
+
 def _edge_line(c: Constraint) -> str:
     tag = "EDGE_SE2" if c.dim == 3 else "EDGE_SE3:QUAT"
-    info = information_to_upper(c.information, translation_first=c.dim == 6)
-    return f"{tag} {c.i} {c.j} {_numbers(_pose_fields(c.T_i_j))} {_numbers(info)}"
+    return f"{tag} {c.i} {c.j} {measurement_text(c)}"
 
 
 def write_g2o(graph: PoseGraph, path: str | Path, poses: np.ndarray | None = None) -> None:

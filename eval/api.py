@@ -359,15 +359,15 @@ def optimize(
     if isinstance(graph, PoseGraph):
         pose_graph, ids = graph, np.arange(len(graph))
     else:
+        from loopgraph.backend.candidates import vertex_ids
         from loopgraph.backend.graph_datasets import pose_graph_format, read_pose_graph
-        from loopgraph.eval.commands.optimize import vertex_ids
 
         file_format = pose_graph_format(graph)
         pose_graph = read_pose_graph(graph, file_format)
         # the other formats number their vertices 0 .. N-1 (their readers check or assume it)
         ids = vertex_ids(Path(graph)) if file_format == "g2o" else np.arange(len(pose_graph))
     if candidates is not None:
-        from loopgraph.eval.commands.optimize import read_candidates
+        from loopgraph.backend.candidates import read_candidates
 
         extra = read_candidates(Path(candidates), ids, pose_graph.dim)
         pose_graph = pose_graph.with_constraints(list(pose_graph.constraints) + extra)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from loopgraph.backend.g2o import write_g2o
+from loopgraph.backend.g2o import measurement_text, write_g2o
 from loopgraph.backend.pipeline import PipelineResult
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.backend.topology import write_graphml
@@ -102,7 +102,7 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
     return metrics
 
 
-LOOPS_HEADER = "query,match,score,accepted,weight,residual,correct"
+LOOPS_HEADER = "query,match,score,accepted,weight,residual,correct,measurement"
 
 
 def write_loops_csv(
@@ -116,7 +116,9 @@ def write_loops_csv(
 
     Columns: query (the loop's later node ``j``), match (its earlier node ``i``), score (the
     method's belief), accepted (the back end's decision: 1/0), weight (final robust weight),
-    residual (Mahalanobis norm), and ``correct`` (1/0 against the ground truth, empty without).
+    residual (Mahalanobis norm), ``correct`` (1/0 against the ground truth, empty without) and
+    ``measurement`` (the loop's relative pose and information as a g2o edge writes them,
+    space-separated: ``loopgraph optimize --candidates`` reads the file back).
 
     Parameters
     ----------
@@ -135,7 +137,8 @@ def write_loops_csv(
             correct = "" if truth is None else str(int(truth[c.j, c.i]))
             out.write(
                 f"{ids[c.j]},{ids[c.i]},{c.belief:.6f},{int(result.loop_accepted[k])},"
-                f"{result.loop_weights[k]:.6f},{result.loop_residuals[k]:.6f},{correct}\n"
+                f"{result.loop_weights[k]:.6f},{result.loop_residuals[k]:.6f},{correct},"
+                f"{measurement_text(c)}\n"
             )
 
 

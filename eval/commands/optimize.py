@@ -3,14 +3,8 @@
 The graph is a g2o file (2D or 3D), or one of the other formats of
 ``backend.graph_datasets.read_pose_graph`` (TORO 2-D ``VERTEX2``/``EDGE2``, ``EDGE3`` lines as in
 gtsam's sphere2500, gtsam's City10000 text), told apart by their tags. Edges between consecutive
-vertices are odometry, all others loop candidates. ``--candidates CSV`` adds loop candidates on top, one per
-line: the numeric fields of a g2o edge line after its tag (vertex ids, relative pose, upper
-triangle of the information in g2o order), optionally followed by a belief in [0, 1]::
-
-    i,j,dx,dy,dtheta,I11,I12,I13,I22,I23,I33[,belief]               (2D)
-    i,j,x,y,z,qx,qy,qz,qw,<21 information values>[,belief]           (3D)
-
-A first line that does not start with a number is a header; ``#`` lines are comments.
+vertices are odometry, all others loop candidates. ``--candidates CSV`` adds loop candidates on
+top: g2o edge fields per line, or a run's own ``loops.csv`` (``backend.candidates`` documents both).
 
 Writes into ``--out``: ``optimized.g2o`` (the optimised poses with the odometry and the
 accepted loops), ``trajectory.tum`` (node k at stamp k [s]; 2D lifted to z = 0), ``loops.csv``
@@ -22,16 +16,12 @@ match = its first, as vertex ids of the input) and
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
-import io
 from pathlib import Path
-
-import numpy as np
 
 from loopgraph.backend.config import BATCH_DEFAULT, INCREMENTAL_DEFAULT, ROBUST_OPTIONS, BackendConfig
 
-__all__ = ["register", "run", "read_candidates", "vertex_ids"]
+__all__ = ["register", "run"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -55,76 +45,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--max-iterations", type=int, default=None, help="Levenberg-Marquardt iteration limit (100)"
     )
     cmd.set_defaults(handler=run)
-
-
-def vertex_ids(path: Path) -> np.ndarray:
-    """Sorted vertex ids of a g2o file, shape (N,): node k of ``read_g2o`` is vertex ``ids[k]``."""
-    ids = [
-        int(line.split()[1])
-        for line in path.read_text(encoding="utf-8").splitlines()
-        if line.startswith("VERTEX_")
-    ]
-    return np.array(sorted(ids), dtype=int)
-
-
-def _candidate(values: np.ndarray, dim: int, index: dict[int, int], path: Path, line: int):
-    from loopgraph.backend.g2o import information_from_upper
-    from loopgraph.backend.pose_graph import Constraint
-    from loopgraph.frontend.errors import DataError
-    from loopgraph.frontend.geometry import quat_to_rotation, se2, se3
-
-    n_pose, n_info = (3, 6) if dim == 3 else (7, 21)
-    if len(values) not in (2 + n_pose + n_info, 3 + n_pose + n_info):
-        raise DataError(
-            path, f"expected {2 + n_pose + n_info} or {3 + n_pose + n_info} fields, got {len(values)}", line
-        )
-    ids = (int(values[0]), int(values[1]))
-    if any(v not in index for v in ids) or ids[0] == ids[1]:
-        raise DataError(path, f"candidate {ids[0]}-{ids[1]} refers to an unknown vertex or to itself", line)
-    pose = values[2 : 2 + n_pose]
-    info = information_from_upper(values[2 + n_pose : 2 + n_pose + n_info], dim, translation_first=dim == 6)
-    T = se2(*pose) if dim == 3 else se3(quat_to_rotation(pose[3:]), pose[:3])
-    belief = float(values[2 + n_pose + n_info]) if len(values) > 2 + n_pose + n_info else 1.0
-    try:
-        return Constraint(index[ids[0]], index[ids[1]], T, info, "loop", "candidates", belief)
-    except ValueError as exc:
-        raise DataError(path, str(exc), line) from None
-
-
-def read_candidates(path: Path, ids: np.ndarray, dim: int) -> list:
-    """Loop candidates of a CSV file as ``Constraint``s on node indices (see the module docstring).
-
-    Parameters
-    ----------
-    path : Path
-        The CSV file.
-    ids : ndarray, shape (N,)
-        Sorted vertex ids of the graph (``vertex_ids``).
-    dim : int
-        Tangent dimension of the graph: 3 (SE(2)) or 6 (SE(3)).
-    """
-    from loopgraph.frontend.errors import DataError
-
-    index = {int(v): k for k, v in enumerate(ids)}
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, f"cannot read candidates: {exc}") from None
-    constraints = []
-    for number, row in enumerate(csv.reader(io.StringIO(text)), start=1):
-        fields = [f.strip() for f in row if f.strip()]
-        if not fields or fields[0].startswith("#"):
-            continue
-        try:
-            values = np.array([float(f) for f in fields])
-        except ValueError:
-            if not constraints and number == 1:
-                continue  # header
-            raise DataError(path, f"not a number in {','.join(fields)!r}", number) from None
-        if not np.all(np.isfinite(values)):
-            raise DataError(path, "NaN or infinite value", number)
-        constraints.append(_candidate(values, dim, index, path, number))
-    return constraints
 
 
 def run(args: argparse.Namespace) -> int:

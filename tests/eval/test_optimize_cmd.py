@@ -9,9 +9,9 @@ import gtsam
 import numpy as np
 import pytest
 
+from loopgraph.backend.candidates import read_candidates, vertex_ids
 from loopgraph.backend.g2o import read_g2o, write_g2o
 from loopgraph.eval.cli import main
-from loopgraph.eval.commands.optimize import read_candidates, vertex_ids
 from loopgraph.frontend.errors import DataError
 from tests.backend.test_robust import scenario
 

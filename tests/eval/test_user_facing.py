@@ -158,3 +158,14 @@ def test_overwriting_a_read_only_folder_leaves_nothing_behind(tmp_path: Path) ->
                 os.chmod(path, 0o755)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ro_dir"]
     assert not (out / "inner").exists()
+
+
+def test_optimize_takes_a_runs_loops_csv_as_candidates(demo, tmp_path: Path) -> None:
+    # the run's graph.g2o holds the accepted loops; its loops.csv every candidate, rejected included
+    out = tmp_path / "again"
+    args = ["optimize", str(demo.out / "graph.g2o"), "--candidates", str(demo.out / "loops.csv")]
+    assert main([*args, "--robust", "gnc", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["loops"] == demo.metrics["loops_accepted"] + demo.metrics["loops_proposed"]
+    # the rejected candidates are rejected again; the accepted ones (now twice) kept
+    assert metrics["loops_accepted"] == 2 * demo.metrics["loops_accepted"]
