@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 from loopgraph.eval.config_io import json_text
@@ -48,8 +49,15 @@ def format_description(description: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     """Describe one dataset on standard output."""
     from loopgraph.eval.dataset_info import describe
+    from loopgraph.frontend.datasets.inspect import DatasetProblems
 
-    description = describe(args.path)
+    try:
+        description = describe(args.path)
+    except DatasetProblems as error:
+        print(f"loopgraph: error: {error.path}: {len(error.problems)} problem(s)", file=sys.stderr)
+        for problem in error.problems:
+            print(f"  {problem}", file=sys.stderr)
+        return 2
     if args.json:
         print(json_text(description, indent=None, sort_keys=False), end="")
     else:

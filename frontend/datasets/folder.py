@@ -34,7 +34,7 @@ from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import se2, se2_params
 from loopgraph.frontend.types import Frame, LaserScan, Sequence
 
-__all__ = ["FORMAT", "FRAMES_HEADER", "write_dataset", "read_dataset", "FolderFrames"]
+__all__ = ["FORMAT", "FRAMES_HEADER", "write_dataset", "read_dataset", "dataset_problems", "FolderFrames"]
 
 FORMAT = "loopgraph-dataset"
 _VERSION = 1
@@ -291,6 +291,57 @@ def _read_loops(folder: Path, n: int) -> np.ndarray:
             raise DataError(path, f"loop ({q}, {m}) out of range: need 0 <= match < query < {n}", line=line)
         truth[q, m] = True
     return truth
+
+
+def dataset_problems(path: str | Path, max_images: int = 20) -> list[str]:
+    """Every problem of a dataset folder, one line each (empty when it reads cleanly).
+
+    Unlike ``read_dataset``, which stops at the first problem, each part (``dataset.json``,
+    ``frames.csv``, ``scans.csv``, ``loops.csv``, the images) is checked on its own, and every
+    image is decoded; at most ``max_images`` image problems are listed, then their count.
+    """
+    folder = Path(path)
+    if not folder.is_dir():
+        return [f"{folder}: " + ("dataset folder does not exist" if not folder.exists() else "not a folder")]
+    try:
+        meta = _read_meta(folder)
+    except DataError as error:
+        return [str(error)]
+    problems: list[str] = []
+    sensors = list(meta["sensors"])
+    n = int(meta["frames"])
+    try:
+        stamps, _, _ = _read_frames(folder, sensors)
+        if len(stamps) != n:
+            problems.append(f"{folder / 'frames.csv'}: {len(stamps)} frames, dataset.json says {n}")
+    except DataError as error:
+        problems.append(str(error))
+    checks = []
+    if "scan" in sensors:
+        checks.append(lambda: _read_scans(folder, n, len(meta["beam_angles"]), float(meta["max_range"])))
+    if meta["loop_truth"]:
+        checks.append(lambda: _read_loops(folder, n))
+    for check in checks:
+        try:
+            check()
+        except DataError as error:
+            problems.append(str(error))
+    if "image" in sensors:
+        frames = FolderFrames(folder, meta, np.arange(n, dtype=float), None, None, None)
+        bad = []
+        for k in range(n):
+            try:
+                frames.load_image(k)
+            except DataError as error:
+                bad.append(str(error))
+        names = {p.name for p in (folder / "images").glob("*.png")}
+        extra = sorted(names - {_image_name(k) for k in range(n)})
+        if extra:
+            problems.append(f"{folder / 'images'}: {len(extra)} images beyond {n} frames, first {extra[0]}")
+        problems += bad[:max_images]
+        if len(bad) > max_images:
+            problems.append(f"{folder / 'images'}: {len(bad) - max_images} more image problems")
+    return problems
 
 
 class FolderFrames(LazyFrames):

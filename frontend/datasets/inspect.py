@@ -35,12 +35,20 @@ import numpy as np
 
 from loopgraph.frontend.errors import DataError
 
-__all__ = ["FRONTEND_KINDS", "describe", "detect_kind", "loop_counts", "path_length"]
+__all__ = ["FRONTEND_KINDS", "DatasetProblems", "describe", "detect_kind", "loop_counts", "path_length"]
 
 FRONTEND_KINDS = ("synthetic", "dataset-folder", "lip6-outdoor", "image-folder", "carmen", "loop-matrix")
 _LIP6_FILES = {"angeli": "groundtruth_angeli2008.mat", "tsintotas": "groundtruth_tsintotas.mat"}
 
 log = logging.getLogger(__name__)
+
+
+class DatasetProblems(DataError):
+    """A dataset folder with one or more problems; ``problems`` lists each, one line apiece."""
+
+    def __init__(self, folder: Path, problems: list[str]) -> None:
+        super().__init__(folder, f"{len(problems)} problem(s): " + "; ".join(problems))
+        self.problems = list(problems)
 
 
 def path_length(positions: np.ndarray) -> float:
@@ -164,9 +172,12 @@ def _csv_columns(path: Path, columns: tuple[int, ...]) -> np.ndarray:
 
 
 def _folder(path: str | Path) -> dict[str, Any]:
-    from loopgraph.frontend.datasets.folder import read_dataset
+    from loopgraph.frontend.datasets.folder import dataset_problems, read_dataset
 
     folder = Path(path)
+    problems = dataset_problems(folder)
+    if problems:
+        raise DatasetProblems(folder, problems)
     sequence = read_dataset(folder)
     meta = json.loads((folder / "dataset.json").read_text(encoding="utf-8"))
     n = len(sequence)
