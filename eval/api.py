@@ -2,13 +2,12 @@
 
 Each function takes plain arguments or the typed configuration, returns its result as a frozen
 dataclass, and writes files only when given an output folder (staged and renamed into place,
-``eval.run_folder``). Re-exported as ``loopgraph.process`` and so on.
+``frontend.atomic.staged_folder``). Re-exported as ``loopgraph.process`` and so on.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,9 +18,15 @@ import numpy as np
 from loopgraph.backend.config import BackendConfig
 from loopgraph.backend.pipeline import PipelineResult, run_pipeline
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
-from loopgraph.eval.run_config import RunConfig, load_run_config, run_config_from_mapping, with_overrides
-from loopgraph.eval.run_folder import check_output_file, check_output_folder, staged_folder
-from loopgraph.frontend.atomic import atomic_write_text
+from loopgraph.eval.config_io import json_text
+from loopgraph.eval.run_config import (
+    RunConfig,
+    load_run_config,
+    resolve_method,
+    run_config_from_mapping,
+    with_overrides,
+)
+from loopgraph.frontend.atomic import atomic_write_text, check_output_file, check_output_folder, staged_folder
 from loopgraph.frontend.datasets import open_dataset
 from loopgraph.frontend.types import Sequence, Trajectory
 
@@ -144,6 +149,7 @@ def process(
     sequence = open_dataset(run_config.dataset)
     from loopgraph.frontend.methods import make_method
 
+    run_config = resolve_method(run_config, sequence.sensors)
     method_obj = make_method(run_config.method.name, run_config.method.options)
     if out_path is None:
         return _process(sequence, method_obj, run_config, None, target, observers)
@@ -273,6 +279,7 @@ def detect(
         run_config = dataclasses.replace(run_config, detect=dataclasses.replace(run_config.detect, **changes))
     out_path = check_output_folder(out, overwrite) if out is not None else None
     sequence = open_dataset(run_config.dataset)
+    run_config = resolve_method(run_config, sequence.sensors)
     truth_matrix, source = loop_truth_for(sequence, run_config.detect)
     method_obj = make_method(run_config.method.name, run_config.method.options)
     observers = tuple(observers)
@@ -352,15 +359,15 @@ def optimize(
     if isinstance(graph, PoseGraph):
         pose_graph, ids = graph, np.arange(len(graph))
     else:
+        from loopgraph.backend.candidates import vertex_ids
         from loopgraph.backend.graph_datasets import pose_graph_format, read_pose_graph
-        from loopgraph.eval.commands.optimize import vertex_ids
 
         file_format = pose_graph_format(graph)
         pose_graph = read_pose_graph(graph, file_format)
         # the other formats number their vertices 0 .. N-1 (their readers check or assume it)
         ids = vertex_ids(Path(graph)) if file_format == "g2o" else np.arange(len(pose_graph))
     if candidates is not None:
-        from loopgraph.eval.commands.optimize import read_candidates
+        from loopgraph.backend.candidates import read_candidates
 
         extra = read_candidates(Path(candidates), ids, pose_graph.dim)
         pose_graph = pose_graph.with_constraints(list(pose_graph.constraints) + extra)
@@ -389,26 +396,24 @@ def _optimize_metrics(graph: PoseGraph, result: OptimizationResult) -> dict[str,
 def _write_optimize_outputs(out: Path, graph: PoseGraph, result: OptimizationResult, ids: np.ndarray,
                             metrics: dict[str, Any]) -> None:  # fmt: skip
     from loopgraph.backend.g2o import write_g2o
-    from loopgraph.eval.outputs import write_loops_csv
+    from loopgraph.eval.outputs import accepted_graph, write_loops_csv
     from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
 
-    accepted = iter(result.loop_accepted)
-    kept = [c for c in graph.constraints if c.kind != "loop" or next(accepted)]
-    write_g2o(graph.with_constraints(kept), out / "optimized.g2o", poses=result.poses)
+    write_g2o(accepted_graph(graph, result), out / "optimized.g2o", poses=result.poses)
     if graph.dim == 3:
         trajectory = trajectory_from_se2(graph.stamps, result.poses)
     else:
         trajectory = Trajectory(graph.stamps, result.poses)
     write_tum(out / "trajectory.tum", trajectory)
     write_loops_csv(out / "loops.csv", graph, result, ids=ids)
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    atomic_write_text(out / "metrics.json", json_text(metrics, sort_keys=False))
 
 
 def evaluate(
     est: str | Path | Trajectory,
     ref: str | Path | Trajectory,
     *,
-    format: str = "tum",
+    format: str | None = None,
     ref_format: str | None = None,
     est_times: str | Path | None = None,
     ref_times: str | Path | None = None,
@@ -422,15 +427,20 @@ def evaluate(
 ) -> dict[str, Any]:
     """ATE, RPE and KITTI drift of an estimate against a reference (equal to evo's).
 
-    ``est`` and ``ref`` are trajectory files (``format``: tum, kitti, euroc) or ``Trajectory``
-    objects. TUM / EuRoC are associated by time stamp (``max_diff`` [s], ``offset`` [s] added to
-    the estimate); KITTI files by index unless both have a times file. Returns the dict
-    ``loopgraph evaluate --json`` prints (see ``evaluate_pair``).
+    ``est`` and ``ref`` are trajectory files (``format``: tum, kitti, euroc; None: told from each
+    file as ``loopgraph info`` does, ``ref_format`` defaulting to the estimate's) or
+    ``Trajectory`` objects. TUM / EuRoC are associated by time stamp (``max_diff`` [s],
+    ``offset`` [s] added to the estimate); KITTI files by index unless both have a times file.
+    Returns the dict ``loopgraph evaluate --json`` prints (see ``evaluate_pair``).
     """
     from loopgraph.eval.association import associate
     from loopgraph.eval.trajectory_io import read_trajectory
 
-    ref_format = ref_format or format
+    told = format is None
+    if told:
+        format = _trajectory_format(est) if not isinstance(est, Trajectory) else "tum"
+    if ref_format is None:
+        ref_format = _trajectory_format(ref) if told and not isinstance(ref, Trajectory) else format
     est_t = est if isinstance(est, Trajectory) else read_trajectory(Path(est), format, est_times)
     ref_t = ref if isinstance(ref, Trajectory) else read_trajectory(Path(ref), ref_format, ref_times)
     by_index = format == "kitti" and ref_format == "kitti" and (est_times is None or ref_times is None)
@@ -451,6 +461,14 @@ def evaluate(
         delta_unit=delta_unit,
         all_pairs=all_pairs,
     )
+
+
+def _trajectory_format(path: str | Path) -> str:
+    """``tum``, ``kitti`` or ``euroc`` as ``loopgraph info`` tells it; tum when it cannot tell."""
+    from loopgraph.eval.dataset_info import detect_any_kind
+
+    kind = detect_any_kind(path)
+    return kind if kind in ("tum", "kitti", "euroc") else "tum"
 
 
 def evaluate_pair(est, ref, *, align="se3", n_to_align=None, delta=1.0, delta_unit="frames", all_pairs=False):

@@ -8,8 +8,9 @@ association settings). TUM and EuRoC files are associated by time stamp; KITTI f
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from loopgraph.eval.config_io import json_text
 
 __all__ = ["register", "run"]
 
@@ -21,7 +22,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     cmd.add_argument("est", type=Path, help="estimated trajectory file")
     cmd.add_argument("ref", type=Path, help="reference (ground-truth) trajectory file")
-    cmd.add_argument("--format", default="tum", choices=("tum", "kitti", "euroc"), help="file format of both")
+    cmd.add_argument(
+        "--format",
+        default=None,
+        choices=("tum", "kitti", "euroc"),
+        help="file format of the estimate (default: told from the file, as 'loopgraph info' does)",
+    )
     cmd.add_argument(
         "--ref-format", default=None, choices=("tum", "kitti", "euroc"), help="reference format, if other"
     )
@@ -80,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         all_pairs=args.all_pairs,
     )
     if args.json:
-        print(json.dumps(result, indent=2, sort_keys=True, allow_nan=True))
+        print(json_text(result), end="")
     else:
         print(_table(result))
     return 0

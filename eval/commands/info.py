@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 from typing import Any
+
+from loopgraph.eval.config_io import json_text
 
 __all__ = ["format_description", "register", "run"]
 
@@ -47,7 +49,17 @@ def format_description(description: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     """Describe one dataset on standard output."""
     from loopgraph.eval.dataset_info import describe
+    from loopgraph.frontend.datasets.inspect import DatasetProblems
 
-    description = describe(args.path)
-    print(json.dumps(description) if args.json else format_description(description))
+    try:
+        description = describe(args.path)
+    except DatasetProblems as error:
+        print(f"loopgraph: error: {error.path}: {len(error.problems)} problem(s)", file=sys.stderr)
+        for problem in error.problems:
+            print(f"  {problem}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json_text(description, indent=None, sort_keys=False), end="")
+    else:
+        print(format_description(description))
     return 0

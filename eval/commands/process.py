@@ -7,11 +7,15 @@ A thin shell over ``loopgraph.process``: the options on the command line go on t
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add this command's parser."""
+    from loopgraph.backend.config import ROBUST_OPTIONS
+    from loopgraph.frontend.methods import REGISTRY
+
     proc = subparsers.add_parser("process", help="detect loops, optimise, build the topological map")
     proc.add_argument(
         "dataset",
@@ -20,8 +24,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="'synthetic', a dataset folder written by 'simulate', or a CARMEN .log[.gz] "
         "(default: the --config file's dataset, else synthetic)",
     )
-    proc.add_argument("--method", default=None, help="loop-closure method (default fs)")
-    proc.add_argument("--robust", default=None, help="robust back-end option (default gnc)")
+    proc.add_argument(
+        "--method",
+        default=None,
+        choices=sorted(REGISTRY),
+        metavar="METHOD",
+        help=f"loop-closure method: {', '.join(sorted(REGISTRY))} "
+        "(default: fs on images, laser-bayes on scans)",
+    )
+    proc.add_argument(
+        "--robust",
+        default=None,
+        choices=ROBUST_OPTIONS,
+        metavar="ROBUST",
+        help=f"robust back-end option: {', '.join(ROBUST_OPTIONS)} (default gnc)",
+    )
     proc.add_argument("--out", required=True, type=Path, help="output folder (must be empty or new)")
     proc.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     proc.add_argument("--save", type=Path, default=None, help="also write a rerun recording (.rrd)")
@@ -68,6 +85,9 @@ def _print_summary(out: Path, metrics: dict, recording: Path | None) -> None:
         print(f"  {key:22s} {metrics[key]}")
     for key in ("ate_rmse_odometry", "ate_rmse_optimized", "ate_ratio", "loop_precision", "loop_recall"):
         if key in metrics:
-            print(f"  {key:22s} {metrics[key]:.4f}")
+            value = metrics[key]
+            print(f"  {key:22s} {'n/a (no loop accepted)' if value is None else f'{value:.4f}'}")
+    for warning in metrics.get("warnings", ()):
+        print(f"loopgraph: warning: {warning}", file=sys.stderr)
     if recording is not None:
         print(f"recording: {recording.resolve()}  (open with: loopgraph view {recording})")
