@@ -22,6 +22,7 @@ from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph, build_po
 from loopgraph.backend.solve import solve
 from loopgraph.backend.topology import TopologicalMap, build_topology
 from loopgraph.frontend.errors import DataError
+from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, DsFilterResult, ds_filter
 from loopgraph.frontend.methods.base import LoopClosureMethod
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
 
@@ -48,12 +49,18 @@ class PipelineResult:
     detections : list of LoopDetection
         The method's answer to each query frame.
     hypotheses : list of LoopHypothesis
-        The method's final loop hypotheses (before the back end's decision).
+        The loop hypotheses handed to the back end (before its decision): the method's final
+        ones, or those the filter kept.
     graph : PoseGraph
     result : OptimizationResult
     topology : TopologicalMap
     timing : dict of str to float
-        Wall time of the stages [s]: ``frontend``, ``backend``, ``topology``, ``total``.
+        Wall time of the stages [s]: ``frontend`` (the filter included), ``backend``,
+        ``topology``, ``total``.
+    proposed : list of LoopHypothesis or None
+        The method's final hypotheses before the filter; None when no filter ran.
+    filtered : DsFilterResult or None
+        The filter's masses before and after for every proposed hypothesis; None without one.
     """
 
     stamps: np.ndarray
@@ -66,6 +73,8 @@ class PipelineResult:
     result: OptimizationResult
     topology: TopologicalMap
     timing: dict[str, float] = field(default_factory=dict)
+    proposed: list[LoopHypothesis] | None = None
+    filtered: DsFilterResult | None = None
 
     def accepted_loops(self) -> np.ndarray:
         """(query, match) pairs the back end kept, shape (K, 2), int."""
@@ -154,6 +163,7 @@ def run_pipeline(
     config: BackendConfig | None = None,
     observers: Iterable[PipelineObserver] = (),
     finish: Callable[[PipelineResult], Mapping[str, Any]] | None = None,
+    loop_filter: DsFilterConfig | None = None,
 ) -> PipelineResult:
     """Process ``sequence`` with ``method`` and the back end.
 
@@ -169,6 +179,9 @@ def run_pipeline(
     finish : callable, optional
         Called with the result before ``on_finished``; what it returns (e.g. the written
         outputs and their metrics) is what the observers get in ``on_finished``.
+    loop_filter : DsFilterConfig, optional
+        Run the Dempster-Shafer filter (``frontend.evidence.ds_filter``, with the run's odometry)
+        on the method's hypotheses; only those it keeps reach the pose graph. None: all do.
 
     Raises
     ------
@@ -189,10 +202,15 @@ def run_pipeline(
 
     front = run_frontend(sequence, method, observers, collect)
     detections, hypotheses = front.detections, front.hypotheses
+    odometry_arr = np.asarray(odometry, dtype=np.float64)
+    proposed = filtered = None
+    if loop_filter is not None:
+        proposed, filtered = hypotheses, ds_filter(hypotheses, loop_filter, odometry_arr)
+        hypotheses = list(filtered.kept)
+        log.info("ds filter: %d of %d hypotheses kept", len(hypotheses), len(proposed))
     frontend_done = time.perf_counter()
 
     stamps_arr = front.stamps
-    odometry_arr = np.asarray(odometry, dtype=np.float64)
     graph = build_pose_graph(odometry_arr, np.asarray(config.odometry_sigmas), hypotheses, stamps_arr)
     log.info("pose graph: %d nodes, %d loop candidates", len(graph), len(graph.loops))
     result = solve(graph, config)
@@ -213,7 +231,7 @@ def run_pipeline(
     }
     run = PipelineResult(
         stamps_arr, odometry_arr, result.poses, ground_truth, detections, hypotheses, graph, result,
-        topology, timing,
+        topology, timing, proposed, filtered,
     )
     outputs = dict(finish(run)) if finish is not None else {}
     _notify(observers, "on_finished", outputs)

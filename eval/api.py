@@ -189,7 +189,9 @@ def _process(sequence, method, config: RunConfig, stage: Path | None, target: Pa
         return outputs
 
     try:
-        run = run_pipeline(sequence, method, config.backend, observers, finish=finish)
+        run = run_pipeline(
+            sequence, method, config.backend, observers, finish=finish, loop_filter=config.filter.options
+        )
     except BaseException:
         if recorder is not None:
             recorder.abort()

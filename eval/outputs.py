@@ -9,6 +9,7 @@ the dataset has ground truth), ``loops.csv``, ``graph.g2o``,
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,7 @@ from loopgraph.eval.metrics import ate
 from loopgraph.eval.run_config import RunConfig, dumps_run_config
 from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
 from loopgraph.frontend.atomic import atomic_write, atomic_write_text
+from loopgraph.frontend.evidence.ds_filter import MASS_KEYS
 from loopgraph.frontend.types import Sequence
 
 __all__ = [
@@ -56,7 +58,8 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
 
     ATE is the position RMSE after a rigid SE(2) alignment of the whole trajectory to the
     reference [m]. Loop precision and recall score the loops the *back end* kept
-    (``loop_*``) and, separately, those the method proposed (``frontend_loop_*``); a precision
+    (``loop_*``) and, separately, those the front end handed over (``frontend_loop_*``: after the
+    filter when one ran, and then ``proposed_loop_*`` before it); a precision
     is None (``null``) when nothing was accepted. ``warnings`` lists what the user must know
     (optimization made the run worse; odometry that is the reference itself).
     """
@@ -93,6 +96,13 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
         metrics["frontend_loop_precision"] = frontend["precision"]
         metrics["frontend_loop_recall"] = frontend["recall"]
         metrics["loop_tolerance_frames"] = loop_tolerance
+    if run.proposed is not None:  # a filter ran: what the method proposed, before it
+        metrics["filter_loops_proposed"] = len(run.proposed)
+        metrics["filter_loops_kept"] = len(run.hypotheses)
+        if sequence.loop_truth is not None:
+            before = loop_precision_recall(_pairs(run.proposed), sequence.loop_truth, loop_tolerance)
+            metrics["proposed_loop_precision"] = before["precision"]
+            metrics["proposed_loop_recall"] = before["recall"]
     if sequence.provenance.get("kind") == "carmen" and sequence.provenance.get("odometry") == "log":
         warnings.append(
             "odometry = log replays the log's corrected poses, which do not drift: the run measures "
@@ -111,6 +121,7 @@ def write_loops_csv(
     result: OptimizationResult,
     truth: np.ndarray | None = None,
     ids: np.ndarray | None = None,
+    masses: Mapping[tuple[int, int], Mapping[str, float]] | None = None,
 ) -> None:
     """One row per loop candidate the back end saw: the ``loops.csv`` of ``process`` and ``optimize``.
 
@@ -129,17 +140,24 @@ def write_loops_csv(
         Ground-truth loop matrix ``truth[query, match]``.
     ids : ndarray, shape (N,), int, optional
         Vertex id of each node (a g2o file's own numbering); default the node index.
+    masses : mapping of (query, match) to mapping, optional
+        The Dempster-Shafer filter's numbers per loop (``frontend.evidence.ds_filter.MASS_KEYS``):
+        written as extra columns after the fixed ones, masses before and after evidence.
     """
     ids = np.arange(len(graph)) if ids is None else np.asarray(ids)
     with atomic_write(path) as out:
-        out.write(LOOPS_HEADER + "\n")
+        out.write(LOOPS_HEADER + ("," + ",".join(MASS_KEYS) if masses is not None else "") + "\n")
         for k, c in enumerate(graph.loops):
             correct = "" if truth is None else str(int(truth[c.j, c.i]))
             out.write(
                 f"{ids[c.j]},{ids[c.i]},{c.belief:.6f},{int(result.loop_accepted[k])},"
                 f"{result.loop_weights[k]:.6f},{result.loop_residuals[k]:.6f},{correct},"
-                f"{measurement_text(c)}\n"
+                f"{measurement_text(c)}"
             )
+            if masses is not None:
+                row = masses.get((int(c.j), int(c.i)), {})
+                out.write("," + ",".join(f"{row[k]:.6f}" if k in row else "" for k in MASS_KEYS))
+            out.write("\n")
 
 
 def accepted_graph(graph: PoseGraph, result: OptimizationResult) -> PoseGraph:
@@ -163,7 +181,10 @@ def write_outputs(
         write_tum(files["trajectory_ground_truth"], trajectory_from_se2(run.stamps, run.ground_truth))
     write_tum(files["trajectory_optimized"], trajectory_from_se2(run.stamps, run.optimized))
     write_tum(files["trajectory_odometry"], trajectory_from_se2(run.stamps, run.odometry))
-    write_loops_csv(files["loops"], run.graph, run.result, sequence.loop_truth)
+    masses = None
+    if run.filtered is not None:
+        masses = {(h.query, h.match): h.evidence for h in run.hypotheses}
+    write_loops_csv(files["loops"], run.graph, run.result, sequence.loop_truth, masses=masses)
     write_g2o(accepted_graph(run.graph, run.result), files["graph"], poses=run.optimized)
     write_graphml(run.topology, files["topology"])
     atomic_write_text(files["config"], dumps_run_config(config))

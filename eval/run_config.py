@@ -13,6 +13,10 @@ RUN/config.toml --out NEW`` repeats the run without naming the dataset again. Th
     [method]                 # MethodConfig: name + the method's Config fields
     name = "fs"
 
+    [filter]                 # FilterConfig: "none" (default, no table written) or "ds"
+    name = "ds"              # + frontend.evidence.ds_filter.DsFilterConfig fields
+    threshold = 0.9
+
     [backend]                # backend.config.BackendConfig
     robust = "gnc"
 
@@ -43,6 +47,7 @@ from loopgraph.frontend.errors import DataError
 
 __all__ = [
     "RUN_TABLES",
+    "FilterConfig",
     "MethodConfig",
     "OutputConfig",
     "RunConfig",
@@ -53,7 +58,8 @@ __all__ = [
     "resolve_method",
 ]
 
-RUN_TABLES = ("dataset", "method", "backend", "outputs", "detect")
+RUN_TABLES = ("dataset", "method", "filter", "backend", "outputs", "detect")
+FILTERS = ("none", "ds")
 DEFAULT_METHOD = None  # chosen from the dataset's sensors (frontend.methods.default_method)
 
 
@@ -89,6 +95,41 @@ class MethodConfig:
             object.__setattr__(self, "options", None)
             return
         object.__setattr__(self, "options", _method_options(self.name, self.options))
+
+
+def _filter_options(name: str, options: Any) -> Any:
+    from loopgraph.frontend.evidence.ds_filter import DsFilterConfig
+
+    if name not in FILTERS:
+        raise ConfigError(f"unknown filter {name!r}; allowed in [filter] name: {', '.join(FILTERS)}")
+    if name == "none":
+        if options:
+            keys = ", ".join(f"filter.{k}" for k in sorted(options))
+            raise ConfigError(f"unknown key(s) {keys}; filter \"none\" takes no options")
+        return None
+    if isinstance(options, DsFilterConfig):
+        return options
+    return config_from_mapping(DsFilterConfig, options, "filter")
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """The stage between the method and the back end (``frontend.evidence.ds_filter``).
+
+    Attributes
+    ----------
+    name : {"none", "ds"}
+        ``"none"``: every hypothesis of the method reaches the back end; ``"ds"``: only those
+        whose Dempster-Shafer support after neighbour evidence passes.
+    options : DsFilterConfig or None
+        The ``"ds"`` filter's parameters (a mapping is built into it); None for ``"none"``.
+    """
+
+    name: str = "none"
+    options: Any = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "options", _filter_options(self.name, self.options))
 
 
 @dataclass(frozen=True)
@@ -132,6 +173,7 @@ class RunConfig:
     backend: BackendConfig = field(default_factory=BackendConfig)
     outputs: OutputConfig = field(default_factory=OutputConfig)
     detect: DetectConfig = field(default_factory=DetectConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
 
     @property
     def seed(self) -> int:
@@ -166,12 +208,15 @@ def run_config_from_mapping(data: Mapping[str, Any]) -> RunConfig:
             raise ConfigError(f"seed = {seed} disagrees with dataset.seed = {dataset['seed']}")
     method = _table(data, "method")
     name = method.pop("name", DEFAULT_METHOD)
+    loop_filter = _table(data, "filter")
+    filter_name = loop_filter.pop("name", "none")
     return RunConfig(
         dataset=dataset_config(source, dataset),
         method=MethodConfig(name, method),
         backend=config_from_mapping(BackendConfig, _table(data, "backend"), "backend"),
         outputs=config_from_mapping(OutputConfig, _table(data, "outputs"), "outputs"),
         detect=config_from_mapping(DetectConfig, _table(data, "detect"), "detect"),
+        filter=FilterConfig(filter_name, loop_filter),
     )
 
 
@@ -194,6 +239,8 @@ def as_tables(config: RunConfig) -> dict[str, Any]:
     tables["dataset"] = dataset
     if config.method.name is not None:
         tables["method"] = {"name": config.method.name, **as_plain(config.method.options)}
+    if config.filter.name != "none":  # the default leaves no [filter] table: old runs read the same
+        tables["filter"] = {"name": config.filter.name, **as_plain(config.filter.options)}
     tables["backend"] = as_plain(config.backend)
     tables["outputs"] = as_plain(config.outputs)
     tables["detect"] = as_plain(config.detect)
@@ -252,4 +299,4 @@ def with_overrides(
     if robust is not None:
         # a new robust spelling replaces the old rejection + solver pair as a whole
         backend = dataclasses.replace(backend, robust=robust, rejection="none")
-    return RunConfig(new_dataset, new_method, backend, config.outputs, config.detect)
+    return dataclasses.replace(config, dataset=new_dataset, method=new_method, backend=backend)
