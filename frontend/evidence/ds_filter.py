@@ -48,6 +48,8 @@ class DsFilterConfig:
         value per run, i.e. per method: a method whose scores say less deserves more.
     d_th : float
         Eq. 5's distance threshold [frames]: neighbours with ``d_H`` beyond it give no evidence.
+        20 (the sum of both ends' offsets, so about 10 frames either way along a revisit): on
+        ``fs``'s default synthetic run 10 kept 145 of 168 correct hypotheses, 20 kept 162.
     threshold : float in [0, 1]
         Keep a hypothesis when its support after evidence is at least this.
     rule : {"dempster", "yager"}
@@ -60,7 +62,7 @@ class DsFilterConfig:
     """
 
     ignorance: float = 0.25
-    d_th: float = 10.0
+    d_th: float = 20.0
     threshold: float = 0.9
     rule: str = "dempster"
     score_floor: float = 0.0

@@ -1,0 +1,207 @@
+"""Dempster-Shafer evidence on the synthetic world (and Lip6 Outdoor): the figures of docs/benchmarks/ds.md.
+
+Experiments (default synthetic world, seed 0, 692 frames; BLAS on one thread):
+
+1. ``ds-cluster`` hypotheses with their masses before and after evidence, each labelled correct
+   (a ground-truth loop), twin (within 3 frames of a ``self_similar_pairs`` pair) or other; with
+   the odometry source (default) and images only (``odometry_drift = 0``): the paper's Fig. 8 as
+   a table (``ds_cluster_hypotheses.csv``).
+2. The Fourier Signature shortlist against all pairs (``shortlist = 0``) on the first
+   ``--short-frames`` frames: the accepted hypotheses of both and the ``observe`` time.
+3. ``fs`` at its default ``min_score`` and lowered, each with ``[filter] name = "none"`` and
+   ``"ds"`` through ``loopgraph.process``: wrong loops reaching the back end, correct ones kept,
+   ATE.
+4. ``loopgraph process synthetic --method ds-cluster``: ATE ratio and loop precision.
+5. With ``--lip6``: ``loopgraph.detect`` of ``ds-cluster`` on Lip6 Outdoor (R@100P, AUC, time).
+
+Writes ``DIR/bench_ds.json``, ``DIR/ds_cluster_hypotheses.csv`` and ``DIR/bench_ds.md``.
+
+Usage::
+
+    python scripts/bench_ds.py --out results/bench_ds [--short-frames 300] \
+        [--lip6 /work/shared/data/lip6_outdoor]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"  # comparable timings on shared cores; before numpy is imported
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import loopgraph  # noqa: E402
+from loopgraph.backend.pipeline import run_frontend  # noqa: E402
+from loopgraph.frontend.datasets.synthetic import SyntheticConfig, generate, self_similar_pairs  # noqa: E402
+from loopgraph.frontend.methods import make_method  # noqa: E402
+
+COLUMNS = (
+    "query", "match", "label", "accepted", "similarity", "neighbours",
+    "before_h", "before_not_h", "before_theta", "after_h", "after_not_h", "after_theta", "support",
+)  # fmt: skip
+
+
+def _labels(pairs: np.ndarray, truth: np.ndarray, twins: np.ndarray, slack: int = 3) -> list[str]:
+    """``correct`` / ``twin`` / ``other`` per ``(query, match)``."""
+    out = []
+    for q, m in pairs:
+        if truth[q, m]:
+            out.append("correct")
+        elif len(twins) and np.any((np.abs(twins[:, 0] - q) <= slack) & (np.abs(twins[:, 1] - m) <= slack)):
+            out.append("twin")
+        else:
+            out.append("other")
+    return out
+
+
+def ds_cluster_table(sequence, options: dict) -> tuple[list[dict], dict]:
+    """Every ds-cluster hypothesis with its masses, and counts per label."""
+    method = make_method("ds-cluster", options)
+    tick = time.perf_counter()
+    front = run_frontend(sequence, method)
+    seconds = time.perf_counter() - tick
+    pairs = np.array([(h.query, h.match) for h in method.hypotheses], dtype=int).reshape(-1, 2)
+    labels = _labels(pairs, sequence.loop_truth, self_similar_pairs(sequence))
+    rows = []
+    for h, ok, label in zip(method.hypotheses, method.accepted, labels, strict=True):
+        e = h.evidence
+        masses = {c: e["ds_" + c] for c in COLUMNS[6:12]}
+        rows.append({
+            "query": h.query, "match": h.match, "label": label, "accepted": int(ok),
+            "similarity": e["similarity"], "neighbours": int(e["neighbours"]), **masses,
+            "support": e["ds_support"],
+        })  # fmt: skip
+    counts = {
+        f"{label}_{kind}": sum(1 for r in rows if r["label"] == label and (kind == "all" or r["accepted"]))
+        for label in ("correct", "twin", "other")
+        for kind in ("all", "accepted")
+    }
+    counts.update(seconds=round(seconds, 2), pairs_measured=method.pairs_measured)
+    counts["accepted"] = len(front.hypotheses)
+    return rows, counts
+
+
+def shortlist_vs_all(frames: int) -> dict:
+    """Accepted hypotheses and observe time with the shortlist and with all pairs, first ``frames`` frames."""
+    sequence = generate(SyntheticConfig(frames=frames))
+    images = [f for f in sequence.frames]  # render once, outside the timing
+    out = {"frames": frames}
+    accepted = {}
+    for name, shortlist in (("shortlist", 10), ("all_pairs", 0)):
+        method = make_method("ds-cluster", {"shortlist": shortlist})
+        tick = time.perf_counter()
+        for frame in images:
+            method.observe(frame)
+        kept = method.finish()
+        seconds = time.perf_counter() - tick
+        accepted[name] = {(h.query, h.match) for h in kept}
+        out[name] = {"seconds": round(seconds, 2), "pairs_measured": method.pairs_measured,
+                     "hypotheses": len(method.hypotheses), "accepted": len(kept)}  # fmt: skip
+    lost = accepted["all_pairs"] - accepted["shortlist"]
+    out["accepted_lost_by_shortlist"] = sorted(map(list, lost))
+    out["accepted_only_with_shortlist"] = sorted(map(list, accepted["shortlist"] - accepted["all_pairs"]))
+    out["speedup"] = round(out["all_pairs"]["seconds"] / out["shortlist"]["seconds"], 2)
+    return out
+
+
+def _process_figures(config: dict) -> dict:
+    result = loopgraph.process("synthetic", config=config)
+    m = result.metrics
+    keys = (
+        "loops_proposed", "loops_accepted", "loop_true_positives", "loop_false_positives", "loop_precision",
+        "loop_recall", "ate_rmse_odometry", "ate_rmse_optimized", "ate_ratio", "seconds",
+    )  # fmt: skip
+    figures = {k: m.get(k) for k in keys}
+    truth = result.sequence.loop_truth
+    reaching = [(h.query, h.match) for h in result.run.hypotheses]
+    figures["wrong_reaching_backend"] = sum(1 for q, m_ in reaching if not truth[q, m_])
+    figures["correct_reaching_backend"] = sum(1 for q, m_ in reaching if truth[q, m_])
+    proposed = result.run.proposed if result.run.proposed is not None else result.run.hypotheses
+    figures["correct_proposed"] = sum(1 for h in proposed if truth[h.query, h.match])
+    figures["wrong_proposed"] = len(proposed) - figures["correct_proposed"]
+    return figures
+
+
+def fs_with_filter(min_scores: list[float]) -> list[dict]:
+    rows = []
+    for min_score in min_scores:
+        for name in ("none", "ds"):
+            config = {"method": {"name": "fs", "min_score": min_score}, "filter": {"name": name}}
+            rows.append({"min_score": min_score, "filter": name, **_process_figures(config)})
+    return rows
+
+
+def lip6(path: str) -> dict:
+    tick = time.perf_counter()
+    result = loopgraph.detect(path, method="ds-cluster", tolerance=10, min_gap=40)
+    seconds = time.perf_counter() - tick
+    return {"metrics": result.metrics, "seconds": round(seconds, 1)}
+
+
+def _markdown(report: dict) -> str:
+    lines = ["# bench_ds", ""]
+    for key in ("ds_cluster", "ds_cluster_images_only"):
+        lines.append(f"{key}: {json.dumps(report[key])}")
+    lines.append(f"shortlist: {json.dumps(report['shortlist'])}")
+    lines += [
+        "",
+        "| min_score | filter | correct proposed | wrong proposed | correct to back end | "
+        "wrong to back end | back-end FP | ATE [m] | ATE ratio |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    cells = ("min_score", "filter", "correct_proposed", "wrong_proposed", "correct_reaching_backend",
+             "wrong_reaching_backend", "loop_false_positives")  # fmt: skip
+    for r in report["fs"]:
+        row = [str(r[c]) for c in cells] + [f"{r['ate_rmse_optimized']:.3f}", f"{r['ate_ratio']:.3f}"]
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    lines.append(f"process ds-cluster: {json.dumps(report['process_ds_cluster'])}")
+    if "lip6" in report:
+        lines.append(f"lip6 ds-cluster detect: {json.dumps(report['lip6'])}")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--short-frames", type=int, default=300)
+    parser.add_argument("--min-scores", type=float, nargs="+", default=[0.985, 0.95])
+    parser.add_argument("--lip6", default=None, help="Lip6 Outdoor folder (optional, slow)")
+    parser.add_argument("--skip", nargs="*", default=[], choices=["shortlist", "fs", "process"])
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    sequence = generate(SyntheticConfig())
+    report: dict = {}
+    rows, report["ds_cluster"] = ds_cluster_table(sequence, {})
+    _, report["ds_cluster_images_only"] = ds_cluster_table(sequence, {"odometry_drift": 0.0})
+    with open(args.out / "ds_cluster_hypotheses.csv", "w") as out:
+        out.write(",".join(COLUMNS) + "\n")
+        for r in rows:
+            text = (f"{r[c]:.4f}" if isinstance(r[c], float) else str(r[c]) for c in COLUMNS)
+            out.write(",".join(text) + "\n")
+    print("ds-cluster", report["ds_cluster"], "images only", report["ds_cluster_images_only"], flush=True)
+    if "shortlist" not in args.skip:
+        report["shortlist"] = shortlist_vs_all(args.short_frames)
+        print("shortlist", report["shortlist"], flush=True)
+    if "fs" not in args.skip:
+        report["fs"] = fs_with_filter(args.min_scores)
+        print("fs", report["fs"], flush=True)
+    if "process" not in args.skip:
+        report["process_ds_cluster"] = _process_figures({"method": {"name": "ds-cluster"}})
+        print("process", report["process_ds_cluster"], flush=True)
+    if args.lip6:
+        report["lip6"] = lip6(args.lip6)
+        print("lip6", report["lip6"], flush=True)
+    (args.out / "bench_ds.json").write_text(json.dumps(report, indent=2) + "\n")
+    if all(k in report for k in ("shortlist", "fs", "process_ds_cluster")):
+        (args.out / "bench_ds.md").write_text(_markdown(report))
+
+
+if __name__ == "__main__":
+    main()
