@@ -10,8 +10,9 @@ Experiments (default synthetic world, seed 0, 692 frames; BLAS on one thread):
    ``--short-frames`` frames: the accepted hypotheses of both and the ``observe`` time.
 3. ``fs`` at its default ``min_score`` and lowered, each with ``[filter] name = "none"`` and
    ``"ds"`` through ``loopgraph.process``: wrong loops reaching the back end, correct ones kept,
-   ATE.
-4. ``loopgraph process synthetic --method ds-cluster``: ATE ratio and loop precision.
+   ATE; and ``ds_filter`` on ``fs``'s default hypotheses over a grid of its parameters.
+4. ``loopgraph process synthetic --method ds-cluster``: ATE ratio and loop precision, with the
+   odometry evidence (default) and images only.
 5. With ``--lip6``: ``loopgraph.detect`` of ``ds-cluster`` on Lip6 Outdoor (R@100P, AUC, time).
 
 Writes ``DIR/bench_ds.json``, ``DIR/ds_cluster_hypotheses.csv`` and ``DIR/bench_ds.md``.
@@ -106,6 +107,12 @@ def shortlist_vs_all(frames: int) -> dict:
     lost = accepted["all_pairs"] - accepted["shortlist"]
     out["accepted_lost_by_shortlist"] = sorted(map(list, lost))
     out["accepted_only_with_shortlist"] = sorted(map(list, accepted["shortlist"] - accepted["all_pairs"]))
+    # prototypes move by a frame or two when the clusters differ: the same loop within `slack` frames
+    ours = np.array(sorted(accepted["shortlist"]), dtype=int).reshape(-1, 2)
+    out["accepted_lost_within_3_frames"] = sorted(
+        [int(q), int(m)] for q, m in lost
+        if not np.any((np.abs(ours[:, 0] - q) <= 3) & (np.abs(ours[:, 1] - m) <= 3))
+    )
     out["speedup"] = round(out["all_pairs"]["seconds"] / out["shortlist"]["seconds"], 2)
     return out
 
@@ -134,6 +141,27 @@ def fs_with_filter(min_scores: list[float]) -> list[dict]:
         for name in ("none", "ds"):
             config = {"method": {"name": "fs", "min_score": min_score}, "filter": {"name": name}}
             rows.append({"min_score": min_score, "filter": name, **_process_figures(config)})
+    return rows
+
+
+def filter_sweep(sequence) -> list[dict]:
+    """``ds_filter`` on ``fs``'s default hypotheses over a grid of its parameters (odometry on / off)."""
+    import itertools
+
+    from loopgraph.frontend.datasets.synthetic import odometry_poses
+    from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, ds_filter
+
+    hypotheses = run_frontend(sequence, make_method("fs")).hypotheses
+    truth = np.array([sequence.loop_truth[h.query, h.match] for h in hypotheses])
+    odometry = odometry_poses(SyntheticConfig())
+    rows = []
+    grid = itertools.product((0.0, 0.98, 0.99), (10.0, 20.0), (0.9, 0.95), (0.15, 0.0))
+    for floor, d_th, threshold, drift in grid:
+        config = DsFilterConfig(d_th=d_th, threshold=threshold, score_floor=floor, odometry_drift=drift)
+        passed = ds_filter(hypotheses, config, odometry).passed
+        rows.append({"score_floor": floor, "d_th": d_th, "threshold": threshold, "odometry_drift": drift,
+                     "correct_kept": int((passed & truth).sum()), "correct": int(truth.sum()),
+                     "wrong_kept": int((passed & ~truth).sum()), "wrong": int((~truth).sum())})  # fmt: skip
     return rows
 
 
@@ -173,33 +201,40 @@ def main() -> None:
     parser.add_argument("--short-frames", type=int, default=300)
     parser.add_argument("--min-scores", type=float, nargs="+", default=[0.985, 0.95])
     parser.add_argument("--lip6", default=None, help="Lip6 Outdoor folder (optional, slow)")
-    parser.add_argument("--skip", nargs="*", default=[], choices=["shortlist", "fs", "process"])
+    parser.add_argument("--skip", nargs="*", default=[], choices=["table", "shortlist", "fs", "process"])
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     sequence = generate(SyntheticConfig())
     report: dict = {}
-    rows, report["ds_cluster"] = ds_cluster_table(sequence, {})
-    _, report["ds_cluster_images_only"] = ds_cluster_table(sequence, {"odometry_drift": 0.0})
-    with open(args.out / "ds_cluster_hypotheses.csv", "w") as out:
-        out.write(",".join(COLUMNS) + "\n")
-        for r in rows:
-            text = (f"{r[c]:.4f}" if isinstance(r[c], float) else str(r[c]) for c in COLUMNS)
-            out.write(",".join(text) + "\n")
-    print("ds-cluster", report["ds_cluster"], "images only", report["ds_cluster_images_only"], flush=True)
+    if "table" not in args.skip:
+        rows, report["ds_cluster"] = ds_cluster_table(sequence, {})
+        _, report["ds_cluster_images_only"] = ds_cluster_table(sequence, {"odometry_drift": 0.0})
+        with open(args.out / "ds_cluster_hypotheses.csv", "w") as out:
+            out.write(",".join(COLUMNS) + "\n")
+            for r in rows:
+                text = (f"{r[c]:.4f}" if isinstance(r[c], float) else str(r[c]) for c in COLUMNS)
+                out.write(",".join(text) + "\n")
+        print("ds-cluster", report["ds_cluster"], "images only", report["ds_cluster_images_only"], flush=True)
     if "shortlist" not in args.skip:
         report["shortlist"] = shortlist_vs_all(args.short_frames)
         print("shortlist", report["shortlist"], flush=True)
     if "fs" not in args.skip:
         report["fs"] = fs_with_filter(args.min_scores)
         print("fs", report["fs"], flush=True)
+    if "fs" not in args.skip:
+        report["filter_sweep"] = filter_sweep(sequence)
+        print("sweep", report["filter_sweep"], flush=True)
     if "process" not in args.skip:
         report["process_ds_cluster"] = _process_figures({"method": {"name": "ds-cluster"}})
         print("process", report["process_ds_cluster"], flush=True)
+        images_only = {"method": {"name": "ds-cluster", "odometry_drift": 0.0}}
+        report["process_ds_cluster_images_only"] = _process_figures(images_only)
+        print("process images only", report["process_ds_cluster_images_only"], flush=True)
     if args.lip6:
         report["lip6"] = lip6(args.lip6)
         print("lip6", report["lip6"], flush=True)
     (args.out / "bench_ds.json").write_text(json.dumps(report, indent=2) + "\n")
-    if all(k in report for k in ("shortlist", "fs", "process_ds_cluster")):
+    if all(k in report for k in ("ds_cluster", "shortlist", "fs", "process_ds_cluster")):
         (args.out / "bench_ds.md").write_text(_markdown(report))
 
 
