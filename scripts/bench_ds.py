@@ -6,8 +6,8 @@ Experiments (default synthetic world, seed 0, 692 frames; BLAS on one thread):
    (a ground-truth loop), twin (within 3 frames of a ``self_similar_pairs`` pair) or other; with
    the odometry source (default) and images only (``odometry_drift = 0``): the paper's Fig. 8 as
    a table (``ds_cluster_hypotheses.csv``).
-2. The Fourier Signature shortlist against all pairs (``shortlist = 0``) on the first
-   ``--short-frames`` frames: the accepted hypotheses of both and the ``observe`` time.
+2. The Fourier Signature shortlist (40, the default, and 10) against all pairs (``shortlist = 0``)
+   on the first ``--short-frames`` frames: accepted hypotheses lost and the run time.
 3. ``fs`` at its default ``min_score`` and lowered, each with ``[filter] name = "none"`` and
    ``"ds"`` through ``loopgraph.process``: wrong loops reaching the back end, correct ones kept,
    ATE; and ``ds_filter`` on ``fs``'s default hypotheses over a grid of its parameters.
@@ -88,13 +88,25 @@ def ds_cluster_table(sequence, options: dict) -> tuple[list[dict], dict]:
     return rows, counts
 
 
+def _compare(reference: set, ours: set, slack: int = 3) -> dict:
+    """Reference pairs missing from ``ours``: exactly, and with none of ours within ``slack`` frames."""
+    lost = reference - ours
+    mine = np.array(sorted(ours), dtype=int).reshape(-1, 2)
+    # prototypes move by a frame or two when the clusters differ: the same loop within `slack` frames
+    beyond = sorted(
+        [int(q), int(m)] for q, m in lost
+        if not np.any((np.abs(mine[:, 0] - q) <= slack) & (np.abs(mine[:, 1] - m) <= slack))
+    )
+    return {"lost_exactly": len(lost), "lost_within_3_frames": beyond, "extra": len(ours - reference)}
+
+
 def shortlist_vs_all(frames: int) -> dict:
     """Accepted hypotheses and observe time with the shortlist and with all pairs, first ``frames`` frames."""
     sequence = generate(SyntheticConfig(frames=frames))
     images = [f for f in sequence.frames]  # render once, outside the timing
     out = {"frames": frames}
     accepted = {}
-    for name, shortlist in (("shortlist", 10), ("all_pairs", 0)):
+    for name, shortlist in (("all_pairs", 0), ("shortlist", 40), ("shortlist_10", 10)):
         method = make_method("ds-cluster", {"shortlist": shortlist})
         tick = time.perf_counter()
         for frame in images:
@@ -104,16 +116,9 @@ def shortlist_vs_all(frames: int) -> dict:
         accepted[name] = {(h.query, h.match) for h in kept}
         out[name] = {"seconds": round(seconds, 2), "pairs_measured": method.pairs_measured,
                      "hypotheses": len(method.hypotheses), "accepted": len(kept)}  # fmt: skip
-    lost = accepted["all_pairs"] - accepted["shortlist"]
-    out["accepted_lost_by_shortlist"] = sorted(map(list, lost))
-    out["accepted_only_with_shortlist"] = sorted(map(list, accepted["shortlist"] - accepted["all_pairs"]))
-    # prototypes move by a frame or two when the clusters differ: the same loop within `slack` frames
-    ours = np.array(sorted(accepted["shortlist"]), dtype=int).reshape(-1, 2)
-    out["accepted_lost_within_3_frames"] = sorted(
-        [int(q), int(m)] for q, m in lost
-        if not np.any((np.abs(ours[:, 0] - q) <= 3) & (np.abs(ours[:, 1] - m) <= 3))
-    )
-    out["speedup"] = round(out["all_pairs"]["seconds"] / out["shortlist"]["seconds"], 2)
+        if shortlist:
+            out[name].update(_compare(accepted["all_pairs"], accepted[name]))
+            out[name]["speedup"] = round(out["all_pairs"]["seconds"] / seconds, 2)
     return out
 
 

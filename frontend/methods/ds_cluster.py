@@ -88,6 +88,9 @@ class DsClusterConfig:
         Fewer matches give an infinite ``d_V``.
     shortlist : int
         Earlier frames measured per query, nearest by Fourier Signature; 0 measures all (paper).
+        On the synthetic world's first 300 frames 10 lost 2 of the 24 hypotheses accepted with
+        all pairs (near the end of the run, where fewer neighbours support them), 40 lost none
+        (``scripts/bench_ds.py``).
     fs_components, fs_rows : int
         Fourier Signature of the shortlist: DFT coefficients per row, rows after resizing.
     path_window : int
@@ -121,7 +124,7 @@ class DsClusterConfig:
     max_features: int = 500
     ratio: float = 0.8
     min_matches: int = 8
-    shortlist: int = 10
+    shortlist: int = 40
     fs_components: int = 16
     fs_rows: int | None = 16
     path_window: int = 5
