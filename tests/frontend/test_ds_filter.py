@@ -87,3 +87,12 @@ def test_score_floor_rescales_and_config_checks():
     for bad in bad_options:
         with pytest.raises(ValueError):
             DsFilterConfig(**bad)
+
+
+def test_separate_sources_give_the_evidence_and_the_hypothesis_itself_is_skipped():
+    pairs = np.array([[100, 10]])
+    sources = (np.array([[100, 10], [101, 11], [300, 200]]), np.array([0.1, 0.9, 0.9]))
+    (ev,) = collect_evidence(pairs, np.array([0.8]), 0.25, 10.0, sources=sources)
+    assert ev.neighbours == 1  # itself skipped (its own 0.1 would be double-counted), far one ignored
+    (alone,) = collect_evidence(pairs, np.array([0.8]), 0.25, 10.0)
+    assert ev.support > alone.support
