@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
-import time
 from pathlib import Path
 
 import cv2
@@ -96,11 +95,15 @@ def test_shapes_dtypes_and_lazy_access(default_sequence):
         seq.frames["1"]
 
 
-def test_poses_are_cheap_and_the_route_is_smooth_and_collision_free():
-    start = time.perf_counter()
+def test_poses_are_cheap_and_the_route_is_smooth_and_collision_free(monkeypatch):
+    # cheap = no rendering (how fast rendering is, is bench_synthetic.py's business)
+    def no_rendering(*args, **kwargs):
+        raise AssertionError("poses must not render")
+
+    monkeypatch.setattr(syn, "render_panorama", no_rendering)
+    monkeypatch.setattr(syn, "render_scan", no_rendering)
     truth = syn.ground_truth_poses()
     syn.odometry_poses()
-    assert time.perf_counter() - start < 2.0
     xy = truth[:, :2, 2]
     steps = np.linalg.norm(np.diff(xy, axis=0), axis=1)
     assert np.all(np.abs(steps - 0.35) < 0.01)
@@ -217,15 +220,6 @@ def test_occluders_appear_in_images_and_scans():
         image_changes += np.abs(a.image.astype(int) - b.image).max(axis=2).__gt__(30).mean() > 0.002
         scan_changes += np.any(b.scan.ranges < a.scan.ranges - 0.5)
     assert image_changes >= 2 and scan_changes >= 2
-
-
-def test_whole_default_run_renders_quickly():
-    config = syn.SyntheticConfig()
-    start = time.perf_counter()
-    for k in range(0, config.frames, 25):
-        syn.render_frame(config, k)
-    per_frame = (time.perf_counter() - start) / len(range(0, config.frames, 25))
-    assert per_frame * config.frames < 25.0
 
 
 def test_benchmark_script_writes_its_figures(tmp_path, capsys):
