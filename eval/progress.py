@@ -25,6 +25,7 @@ class ProgressBar:
         self._start = time.perf_counter()
         self._tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self._last_tenth = -1
+        self._ended = False
 
     def on_start(self, sequence, config) -> None:
         """Take the frame count from the sequence unless one was given."""
@@ -52,12 +53,20 @@ class ProgressBar:
             self._last_tenth = tenth
             self.stream.write(self._line() + "\n")
 
+    def _end_line(self) -> None:
+        if self._tty and not self._ended:
+            self.stream.write("\n")
+        self._ended = True
+
     def on_optimized(self, graph, result) -> None:
         """End the bar's line and report the solve."""
-        if self._tty:
-            self.stream.write("\n")
+        self._end_line()
         accepted = int(result.loop_accepted.sum())
         self.stream.write(
             f"optimised {len(graph)} poses with {result.robust}: {accepted}/{len(graph.loops)} loops kept "
             f"in {result.seconds:.2f} s\n"
         )
+
+    def on_finished(self, outputs) -> None:
+        """End the bar's line (a run without a solve, as ``detect``, has no ``on_optimized``)."""
+        self._end_line()
