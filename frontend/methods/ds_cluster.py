@@ -42,10 +42,12 @@ Deviations from the paper, and why:
 - Odometry as a second source of evidence (``odometry_drift``), combined after the neighbours
   by Yager's rule (by Dempster's, neighbours agreeing on ``H`` would normalise its ``notH``
   away). Images alone cannot reject the synthetic world's twin places: they are exact copies,
-  so their hypotheses look as alike as true revisits and have as many neighbours. Seed 0:
-  images only, 101 of 103 twin hypotheses accepted (and 79 of 106 correct ones); with odometry
-  and Yager for everything, 0 twins but 29 correct; with odometry by Yager after Dempster's
-  neighbours, 0 of 103 twins, 76 of 106 correct, the one other wrong hypothesis rejected.
+  so their hypotheses look as alike as true revisits and have as many neighbours. Seed 0,
+  ``shortlist = 10``: images only, 101 of 103 twin hypotheses accepted (and 79 of 106 correct
+  ones); with odometry and Yager for everything, 0 twins but 29 correct; with odometry by Yager
+  after Dempster's neighbours, 0 of 103 twins, 76 of 106 correct. With the default shortlist
+  (40; ``docs/benchmarks/ds.md``): images only 77 of 78 twins and 84 of 109 correct, with
+  odometry 0 twins and 71 correct.
 """
 
 from __future__ import annotations
