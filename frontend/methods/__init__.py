@@ -16,6 +16,8 @@ __all__ = ["REGISTRY", "LoopClosureMethod", "method_class", "make_method", "conf
 REGISTRY: dict[str, str] = {
     "fs": "loopgraph.frontend.methods.fourier_signature:FourierSignatureMethod",
     "laser-bayes": "loopgraph.frontend.methods.laser_bayes:LaserBayesMethod",
+    "sphere-tsidf": "loopgraph.frontend.methods.sphere_tsidf:SphereTsidfMethod",
+    "bovw-tfidf": "loopgraph.frontend.methods.sphere_tsidf:BovwTfidfMethod",
 }
 
 

@@ -1,0 +1,14 @@
+"""Bag-of-visual-words stack on the sphere: bearings, incremental codebook, feature density, scores.
+
+Shared by the methods ``sphere-tsidf`` and ``bovw-tfidf`` (``frontend.methods.sphere_tsidf``):
+
+- ``bearings``: image points to unit bearing vectors with the frame's camera model;
+- ``codebook``: incremental codebook (words equal within a Euclidean radius) with a nearest-word
+  index that stays fast as it grows;
+- ``density``: feature-density ring histograms on the sphere and their Tanimoto similarity;
+- ``inverted_index``: word -> places it was seen in, with each occurrence's histogram;
+- ``scoring``: tf-idf (Angeli et al. 2008, eq. 3 of seed 002) and ts-idf (eqs. 4-6) per place;
+- ``verification``: RANSAC of an epipolar constraint on matched bearings, relative heading.
+"""
+
+__all__: list[str] = []

@@ -1,0 +1,276 @@
+"""Methods ``sphere-tsidf`` (Chapoulie, Rives & Filliat 2011, seed 002) and ``bovw-tfidf`` (its baseline).
+
+Both share one bag-of-words stack (``frontend.bow``) and Angeli et al.'s Bayes filter
+(``frontend.methods.bayes_filter``); they differ only in the place score. Per query frame:
+
+1. SIFT keypoints and descriptors (OpenCV) on the grey image;
+2. each keypoint lifted to a unit bearing with the frame's camera model (``bow.bearings``;
+   pinhole frames through the assumed horizontal field of view ``fov_deg``);
+3. a 24-ring feature-density histogram per feature (``bow.density``);
+4. each descriptor quantised into the incremental codebook (radius 0.22 at unit norm; new words
+   added, ``bow.codebook``);
+5. the places sharing its words scored from the inverted index (``bow.scoring``): ts-idf
+   (eqs. 4-6) for ``sphere-tsidf``, tf-idf (eq. 3) for ``bovw-tfidf``, ``idf`` alone ("SIFT
+   only") as an option;
+6. Angeli's filter over the places at least ``exclusion_window`` frames old: time evolution,
+   likelihood of the normalised thresholded scores, posterior, then the local integral of
+   sec. 3.3; the posterior (no-loop first) is exposed as ``distributions["posterior"]``;
+7. candidates: the integrated peaks, best first; each is checked by RANSAC of the epipolar
+   constraint on the bearings of the features sharing a word (``bow.verification``, when
+   ``verify``), and becomes a constraint with the relative heading from the matched bearings,
+   translation zero with the covariance of a place's radius (as ``fs``).
+
+Score of a candidate: its integrated posterior mass, in [0, 1]; with ``verify`` multiplied by
+``min(1, inliers / min_inliers)`` so that an unverified peak ranks below a verified one. A
+candidate is accepted when its score reaches ``min_posterior`` (and, with ``verify``, it has
+``min_inliers`` inliers).
+
+Deviations from the paper and why are listed in ``docs/benchmarks/sphere_tsidf.md`` with their
+figures; in short: a geometric verification (the paper has none; a switch), the inverted-file
+nearest-word index instead of a kd-tree (same answers within the measured agreement, bounded
+cost), the no-loop likelihood ``mu / sigma + 1`` in place of Angeli's virtual image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import cv2
+import numpy as np
+
+from loopgraph.frontend.bow.bearings import image_bearings
+from loopgraph.frontend.bow.codebook import IncrementalCodebook
+from loopgraph.frontend.bow.density import ring_histograms
+from loopgraph.frontend.bow.inverted_index import InvertedIndex
+from loopgraph.frontend.bow.scoring import SCORINGS, idf_weights, place_scores
+from loopgraph.frontend.bow.verification import epipolar_inliers, relative_heading
+from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.methods.bayes_filter import (
+    bayes_update,
+    gaussian_kernel,
+    likelihood,
+    local_integral,
+    time_evolution,
+)
+from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
+
+__all__ = ["SphereTsidfConfig", "BovwTfidfConfig", "SphereTsidfMethod", "BovwTfidfMethod"]
+
+
+@dataclass(frozen=True)
+class SphereTsidfConfig:
+    """Parameters of ``sphere-tsidf`` (and, with ``scoring = "tfidf"``, of ``bovw-tfidf``).
+
+    Attributes
+    ----------
+    scoring : str
+        ``"tsidf"`` (eqs. 4-6), ``"tfidf"`` (eq. 3) or ``"idf"`` (no density: "SIFT only").
+    features : int
+        Keep the SIFT keypoints of highest response, at most this many; 0 keeps all.
+    fov_deg : float
+        Horizontal field of view assumed for pinhole frames [deg] (Lip6 Outdoor ships none).
+    word_radius : float
+        Two unit-norm SIFT descriptors closer than this are one word (paper: 0.22).
+    codebook_cells, codebook_probes, codebook_train : int
+        Nearest-word index: coarse cells, cells searched per query, words before fitting the cells.
+    bins : int
+        Rings of the density histograms over 0..180 deg (paper: 24, about 8 deg each).
+    exclusion_window : int
+        Places younger than this many frames are no candidates [frames]; 41 matches the
+        scorer's "more than 40 frames back".
+    sigma : float
+        Std of the time-evolution Gaussian over neighbouring places [places].
+    p_stay, p_loop : float
+        ``p(no loop | no loop)`` and ``p(some loop | loop)`` of the time evolution (Angeli: 0.9).
+    integral_floor : float
+        Posterior above which consecutive places form one run of the local integral; the
+        floor used is at least twice the uniform leak ``(1 - p_stay) / M``.
+    min_posterior : float
+        Accept a candidate whose score reaches this.
+    verify : bool
+        Check candidates by RANSAC of the epipolar constraint on matched bearings (not in the paper).
+    verify_threshold_deg : float
+        RANSAC inlier distance to the epipolar great circle [deg].
+    min_inliers : int
+        Inliers for a verified candidate.
+    ransac_iterations : int
+        RANSAC hypotheses per candidate.
+    candidates : int
+        Integrated peaks reported per query.
+    translation_sigma, heading_sigma : float
+        Std of the loop constraint's translation [m] and heading [rad] (as ``fs``).
+    """
+
+    scoring: str = "tsidf"
+    features: int = 0
+    fov_deg: float = 60.0
+    word_radius: float = 0.22
+    codebook_cells: int = 2048
+    codebook_probes: int = 4
+    codebook_train: int = 8192
+    bins: int = 24
+    exclusion_window: int = 41
+    sigma: float = 2.0
+    p_stay: float = 0.9
+    p_loop: float = 0.9
+    integral_floor: float = 1e-3
+    min_posterior: float = 0.8
+    verify: bool = True
+    verify_threshold_deg: float = 2.0
+    min_inliers: int = 12
+    ransac_iterations: int = 100
+    candidates: int = 5
+    translation_sigma: float = 0.3
+    heading_sigma: float = 0.05
+
+    def __post_init__(self) -> None:
+        checks = (
+            (self.scoring in SCORINGS, f"scoring must be one of {SCORINGS}"),
+            (self.features >= 0, "features must be >= 0"),
+            (0.0 < self.fov_deg < 180.0, "fov_deg must be in (0, 180)"),
+            (self.word_radius > 0, "word_radius must be > 0"),
+            (1 <= self.codebook_probes <= self.codebook_cells <= self.codebook_train,
+             "need 1 <= codebook_probes <= codebook_cells <= codebook_train"),
+            (self.bins >= 1, "bins must be >= 1"),
+            (self.exclusion_window >= 1, "exclusion_window must be >= 1"),
+            (self.sigma > 0, "sigma must be > 0"),
+            (0 < self.p_stay < 1 and 0 < self.p_loop < 1, "p_stay and p_loop must be in (0, 1)"),
+            (0 <= self.integral_floor < 1, "integral_floor must be in [0, 1)"),
+            (0 <= self.min_posterior <= 1, "min_posterior must be in [0, 1]"),
+            (self.verify_threshold_deg > 0, "verify_threshold_deg must be > 0"),
+            (self.min_inliers >= 8, "min_inliers must be >= 8"),
+            (self.ransac_iterations >= 1, "ransac_iterations must be >= 1"),
+            (self.candidates >= 1, "candidates must be >= 1"),
+            (self.translation_sigma > 0 and self.heading_sigma > 0,
+             "translation_sigma and heading_sigma must be > 0"),
+        )
+        for ok, message in checks:
+            if not ok:
+                raise ValueError(f"{type(self).__name__}: {message}")
+
+
+@dataclass(frozen=True)
+class BovwTfidfConfig(SphereTsidfConfig):
+    """Parameters of ``bovw-tfidf``: those of ``SphereTsidfConfig`` with the classical tf-idf."""
+
+    scoring: str = "tfidf"
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+
+
+class SphereTsidfMethod:
+    """Spherical bag of words with density histograms and Angeli's filter; see the module docstring."""
+
+    name: ClassVar[str] = "sphere-tsidf"
+    Config: ClassVar[type] = SphereTsidfConfig
+
+    def __init__(self, config: SphereTsidfConfig | None = None) -> None:
+        self.config = config or self.Config()
+        self._sift = cv2.SIFT_create(nfeatures=self.config.features)
+        self._kernel = gaussian_kernel(self.config.sigma)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every place, word and posterior."""
+        c = self.config
+        self._codebook = IncrementalCodebook(
+            c.word_radius, 128, c.codebook_cells, c.codebook_probes, c.codebook_train, seed=0
+        )
+        self._index = InvertedIndex(c.bins)
+        self._frame_indices: list[int] = []
+        self._posterior = np.ones(1)  # no place yet: "no loop" is certain
+        self._accepted: list[LoopHypothesis] = []
+
+    def _features(self, frame: Frame):
+        """``(bearings (N, 3), descriptors (N, 128) float32)`` of the frame's SIFT keypoints."""
+        keypoints, descriptors = self._sift.detectAndCompute(_grey(frame.image), None)
+        if descriptors is None or not keypoints:
+            return np.zeros((0, 3)), np.zeros((0, 128), np.float32)
+        points = np.array([k.pt for k in keypoints], dtype=np.float64)
+        return image_bearings(points, frame.image.shape, frame.camera, self.config.fov_deg), descriptors
+
+    def _filter(self, scores: np.ndarray) -> np.ndarray:
+        c = self.config
+        prior = time_evolution(self._posterior, len(scores), self._kernel, c.p_stay, c.p_loop)
+        self._posterior = bayes_update(prior, likelihood(scores))
+        return self._posterior
+
+    def _verify(self, words: np.ndarray, bearings: np.ndarray, place: int, seed: int):
+        """``(inliers, matches, heading)`` of the query against a stored place."""
+        c = self.config
+        _, qi, mi = np.intersect1d(words, self._index.place_words[place], return_indices=True)
+        bq, bm = bearings[qi], self._index.place_bearings[place][mi]
+        if c.verify:
+            mask = epipolar_inliers(bq, bm, c.verify_threshold_deg, c.ransac_iterations, seed)
+            inliers = int(mask.sum())
+            if inliers >= 2:
+                bq, bm = bq[mask], bm[mask]
+        else:
+            inliers = len(qi)
+        return inliers, len(qi), relative_heading(bq, bm)
+
+    def observe(self, frame: Frame) -> LoopDetection:
+        """Score ``frame`` against the places older than the exclusion window, then insert it."""
+        if frame.image is None:
+            raise ValueError(f"method {self.name} needs an image, frame {frame.index} has none")
+        if self._frame_indices and frame.index <= self._frame_indices[-1]:
+            raise ValueError(f"method {self.name}: frame {frame.index} after frame {self._frame_indices[-1]}")
+        c = self.config
+        bearings, descriptors = self._features(frame)
+        histograms = ring_histograms(bearings, c.bins)
+        words, new = self._codebook.quantise(descriptors)
+        index = self._index
+        places = index.places
+        scores = place_scores(
+            c.scoring, index.postings(words[~new]), histograms[~new],
+            idf_weights(index.document_frequency, places), np.asarray(index.place_sizes), places,
+        )
+        eligible = int(np.searchsorted(self._frame_indices, frame.index - c.exclusion_window, side="right"))
+        posterior = self._filter(scores[:eligible])
+        candidates: list[LoopHypothesis] = []
+        if eligible:
+            floor = max(c.integral_floor, 2.0 * (1.0 - c.p_stay) / eligible)
+            peaks, masses = local_integral(posterior[1:], floor)
+            top = zip(peaks[: c.candidates].tolist(), masses[: c.candidates].tolist(), strict=True)
+            for place, mass in top:
+                inliers, matches, heading = self._verify(words, bearings, place, frame.index)
+                score = min(mass, 1.0) * (min(1.0, inliers / c.min_inliers) if c.verify else 1.0)
+                evidence = {"mass": mass, "posterior": float(posterior[1 + place]), "matches": float(matches),
+                            "inliers": float(inliers), "dtheta": heading, "scores": float(scores[place])}
+                candidates.append(LoopHypothesis(
+                    frame.index, self._frame_indices[place], float(np.clip(score, 0.0, 1.0)), self.name,
+                    evidence, se2(0.0, 0.0, heading), self._information(),
+                ))
+            candidates.sort(key=lambda h: -h.score)
+        accepted = []
+        if candidates and candidates[0].score >= c.min_posterior:
+            best = candidates[0]
+            if not c.verify or best.evidence["inliers"] >= c.min_inliers:
+                accepted.append(best)
+                self._accepted.append(best)
+        index.add_place(words, histograms, bearings)
+        self._frame_indices.append(frame.index)
+        diagnostics = {
+            "no_loop": float(posterior[0]), "features": float(len(words)), "new_words": float(new.sum()),
+            "words": float(len(self._codebook)), "best_score": candidates[0].score if candidates else 0.0,
+        }
+        return LoopDetection(frame.index, tuple(candidates), tuple(accepted), diagnostics,
+                             {"posterior": posterior} if eligible else {})
+
+    def _information(self) -> np.ndarray:
+        c = self.config
+        return np.diag([c.translation_sigma**-2, c.translation_sigma**-2, c.heading_sigma**-2])
+
+    def finish(self) -> list[LoopHypothesis]:
+        """Every hypothesis accepted online (decisions are per query)."""
+        return list(self._accepted)
+
+
+class BovwTfidfMethod(SphereTsidfMethod):
+    """The baseline: the same stack scored by the classical tf-idf (Angeli et al. 2008)."""
+
+    name: ClassVar[str] = "bovw-tfidf"
+    Config: ClassVar[type] = BovwTfidfConfig
