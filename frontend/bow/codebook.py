@@ -98,23 +98,26 @@ class IncrementalCodebook:
                 best, sim = self._all.ids[j], s[np.arange(len(q)), j]
         elif len(q):
             coarse = q @ self._centres.T  # (N, cells)
-            probe = np.argpartition(-coarse, self.probes - 1, axis=1)[:, : self.probes]
-            rows = np.repeat(np.arange(len(q)), self.probes)
-            cells = probe.ravel()
-            order = np.argsort(cells, kind="stable")
-            rows, cells = rows[order], cells[order]
-            starts = np.flatnonzero(np.r_[True, cells[1:] != cells[:-1]])
-            for a, b in zip(starts, np.r_[starts[1:], len(cells)], strict=True):
+            probe = np.argpartition(-coarse, self.probes - 1, axis=1)[:, : self.probes].ravel()
+            order = np.argsort(probe, kind="stable")
+            rows, cells = order // self.probes, probe[order]
+            bounds = np.flatnonzero(np.r_[True, cells[1:] != cells[:-1], True])
+            hit_rows, hit_ids, hit_sims = [], [], []
+            for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
                 cell = self._cell[cells[a]]
-                if not cell.count:
-                    continue
-                r = rows[a:b]
-                s = q[r] @ cell.vectors[: cell.count].T
-                j = np.argmax(s, axis=1)
-                top = s[np.arange(len(r)), j]
-                better = top > sim[r]
-                sim[r[better]] = top[better]
-                best[r[better]] = cell.ids[j[better]]
+                if cell.count:
+                    r = rows[a:b]
+                    s = q[r] @ cell.vectors[: cell.count].T
+                    j = s.argmax(axis=1)
+                    hit_rows.append(r)
+                    hit_ids.append(cell.ids[j])
+                    hit_sims.append(s[np.arange(len(r)), j])
+            if hit_rows:
+                r, ids, sims = np.concatenate(hit_rows), np.concatenate(hit_ids), np.concatenate(hit_sims)
+                keep = np.lexsort((-sims, r))  # best per query first
+                first = np.r_[True, r[keep][1:] != r[keep][:-1]]
+                r, ids, sims = r[keep][first], ids[keep][first], sims[keep][first]
+                best[r], sim[r] = ids, sims
         dist = np.sqrt(np.maximum(2.0 - 2.0 * sim.astype(np.float64), 0.0))  # unit vectors
         return best, np.where(best >= 0, dist, np.inf)
 

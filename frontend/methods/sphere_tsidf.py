@@ -106,7 +106,7 @@ class SphereTsidfConfig:
     features: int = 0
     fov_deg: float = 60.0
     word_radius: float = 0.22
-    codebook_cells: int = 2048
+    codebook_cells: int = 1024
     codebook_probes: int = 4
     codebook_train: int = 8192
     bins: int = 24
