@@ -36,7 +36,7 @@ def _best_per_word_place(word: np.ndarray, place: np.ndarray, value: np.ndarray)
 
 
 def place_scores(
-    scoring: str, postings: Postings, query_histograms: np.ndarray, idf: np.ndarray,
+    scoring: str, postings: Postings, query_histograms: np.ndarray, document_frequency: np.ndarray,
     place_sizes: np.ndarray, places: int,
 ) -> np.ndarray:
     """Score of every stored place for one query, shape (places,), >= 0.
@@ -49,8 +49,8 @@ def place_scores(
         The stored postings of the query's words.
     query_histograms : ndarray, shape (N, B)
         Density histograms of the query's features.
-    idf : ndarray, shape (words,)
-        ``idf_weights`` of the index.
+    document_frequency : ndarray, shape (words,)
+        Places holding each word (``n_w``); the idf is computed for the query's words only.
     place_sizes : ndarray, shape (places,)
         Features per place (``n_i``).
     places : int
@@ -69,12 +69,13 @@ def place_scores(
         keep = postings.feature == first[inverse]
         keys, n_wi = np.unique(postings.word[keep] * places + postings.place[keep], return_counts=True)
         w, p = keys // places, keys % places
-        np.add.at(scores, p, n_wi / np.asarray(place_sizes, dtype=np.float64)[p] * idf[w])
+        tf = n_wi / np.asarray(place_sizes, dtype=np.float64)[p]
+        np.add.at(scores, p, tf * idf_weights(document_frequency[w], places))
         return scores
     if scoring == "tsidf":
         ts = tanimoto(query_histograms[postings.feature], postings.histograms)
     else:
         ts = np.ones(len(postings))
     w, p, v = _best_per_word_place(postings.word, postings.place, ts)
-    np.add.at(scores, p, v * idf[w])
+    np.add.at(scores, p, v * idf_weights(document_frequency[w], places))
     return scores

@@ -16,14 +16,17 @@ Both share one bag-of-words stack (``frontend.bow``) and Angeli et al.'s Bayes f
    likelihood of the normalised thresholded scores, posterior, then the local integral of
    sec. 3.3; the posterior (no-loop first) is exposed as ``distributions["posterior"]``;
 7. candidates: the integrated peaks, best first; each is checked by RANSAC of the epipolar
-   constraint on the bearings of the features sharing a word (``bow.verification``, when
+   constraint on the bearings of mutual ratio-test SIFT matches (``bow.verification``, when
    ``verify``), and becomes a constraint with the relative heading from the matched bearings,
    translation zero with the covariance of a place's radius (as ``fs``).
 
-Score of a candidate: its integrated posterior mass, in [0, 1]; with ``verify`` multiplied by
-``min(1, inliers / min_inliers)`` so that an unverified peak ranks below a verified one. A
-candidate is accepted when its score reaches ``min_posterior`` (and, with ``verify``, it has
-``min_inliers`` inliers).
+Score of a candidate: its integrated posterior mass ``m``, in [0, 1]; with ``verify``
+``(1 - w + w m) min(1, inliers / inlier_scale)`` (``w = mass_weight``): the geometric evidence
+decides, the filter's mass breaks ties among verified peaks (Lip6: scored by ``m`` alone the
+false alarms of perceptual aliasing reach ``m`` = 0.99, scored by inliers alone the ranking at
+lower precision suffers; the figures are in ``docs/benchmarks/sphere_tsidf.md``). A candidate is
+accepted when its score reaches ``min_posterior`` (and, with ``verify``, it has ``min_inliers``
+inliers).
 
 Deviations from the paper and why are listed in ``docs/benchmarks/sphere_tsidf.md`` with their
 figures; in short: a geometric verification (the paper has none; a switch), the inverted-file
@@ -40,10 +43,10 @@ import cv2
 import numpy as np
 
 from loopgraph.frontend.bow.bearings import image_bearings
-from loopgraph.frontend.bow.codebook import IncrementalCodebook
+from loopgraph.frontend.bow.codebook import IncrementalCodebook, unit_descriptors
 from loopgraph.frontend.bow.density import ring_histograms
 from loopgraph.frontend.bow.inverted_index import InvertedIndex
-from loopgraph.frontend.bow.scoring import SCORINGS, idf_weights, place_scores
+from loopgraph.frontend.bow.scoring import SCORINGS, place_scores
 from loopgraph.frontend.bow.verification import epipolar_inliers, relative_heading
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.methods.bayes_filter import (
@@ -90,10 +93,16 @@ class SphereTsidfConfig:
         Accept a candidate whose score reaches this.
     verify : bool
         Check candidates by RANSAC of the epipolar constraint on matched bearings (not in the paper).
+    verify_ratio : float
+        Lowe's ratio test of the descriptor matches between query and candidate.
     verify_threshold_deg : float
         RANSAC inlier distance to the epipolar great circle [deg].
     min_inliers : int
-        Inliers for a verified candidate.
+        Inliers for a verified candidate (accepted only then).
+    inlier_scale : int
+        Inliers at which the verification factor of the score saturates (see the module docstring).
+    mass_weight : float
+        Weight of the integrated posterior in the verified score, in [0, 1].
     ransac_iterations : int
         RANSAC hypotheses per candidate.
     candidates : int
@@ -115,10 +124,13 @@ class SphereTsidfConfig:
     p_stay: float = 0.9
     p_loop: float = 0.9
     integral_floor: float = 1e-3
-    min_posterior: float = 0.8
+    min_posterior: float = 0.5
     verify: bool = True
+    verify_ratio: float = 0.8
     verify_threshold_deg: float = 2.0
-    min_inliers: int = 12
+    min_inliers: int = 20
+    inlier_scale: int = 60
+    mass_weight: float = 0.5
     ransac_iterations: int = 100
     candidates: int = 5
     translation_sigma: float = 0.3
@@ -139,7 +151,9 @@ class SphereTsidfConfig:
             (0 <= self.integral_floor < 1, "integral_floor must be in [0, 1)"),
             (0 <= self.min_posterior <= 1, "min_posterior must be in [0, 1]"),
             (self.verify_threshold_deg > 0, "verify_threshold_deg must be > 0"),
-            (self.min_inliers >= 8, "min_inliers must be >= 8"),
+            (0 < self.verify_ratio <= 1, "verify_ratio must be in (0, 1]"),
+            (self.min_inliers >= 8 and self.inlier_scale >= 1, "min_inliers >= 8 and inlier_scale >= 1"),
+            (0 <= self.mass_weight <= 1, "mass_weight must be in [0, 1]"),
             (self.ransac_iterations >= 1, "ransac_iterations must be >= 1"),
             (self.candidates >= 1, "candidates must be >= 1"),
             (self.translation_sigma > 0 and self.heading_sigma > 0,
@@ -155,6 +169,23 @@ class BovwTfidfConfig(SphereTsidfConfig):
     """Parameters of ``bovw-tfidf``: those of ``SphereTsidfConfig`` with the classical tf-idf."""
 
     scoring: str = "tfidf"
+
+
+def _ratio_matches(a: np.ndarray, b: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mutual nearest neighbours of unit descriptors passing the ratio test, ``(rows of a, rows of b)``."""
+    if len(a) < 2 or len(b) < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    sim = a @ b.T
+    top2 = np.argpartition(-sim, 1, axis=1)[:, :2]
+    rows = np.arange(len(a))
+    s1, s2 = sim[rows, top2[:, 0]], sim[rows, top2[:, 1]]
+    swap = s2 > s1
+    best = np.where(swap, top2[:, 1], top2[:, 0])
+    s1, s2 = np.maximum(s1, s2), np.minimum(s1, s2)
+    d1, d2 = np.sqrt(np.maximum(2 - 2 * s1, 0)), np.sqrt(np.maximum(2 - 2 * s2, 0))
+    mutual = np.argmax(sim, axis=0)[best] == rows
+    keep = (d1 < ratio * d2) & mutual
+    return rows[keep], best[keep]
 
 
 def _grey(image: np.ndarray) -> np.ndarray:
@@ -183,6 +214,7 @@ class SphereTsidfMethod:
         self._frame_indices: list[int] = []
         self._posterior = np.ones(1)  # no place yet: "no loop" is certain
         self._accepted: list[LoopHypothesis] = []
+        self._descriptors: list[np.ndarray] = []  # per place, (N, 128) uint8
 
     def _features(self, frame: Frame):
         """``(bearings (N, 3), descriptors (N, 128) float32)`` of the frame's SIFT keypoints."""
@@ -198,18 +230,22 @@ class SphereTsidfMethod:
         self._posterior = bayes_update(prior, likelihood(scores))
         return self._posterior
 
-    def _verify(self, words: np.ndarray, bearings: np.ndarray, place: int, seed: int):
-        """``(inliers, matches, heading)`` of the query against a stored place."""
+    def _verify(self, unit: np.ndarray, bearings: np.ndarray, place: int, seed: int):
+        """``(inliers, matches, heading)`` of the query against a stored place.
+
+        Matches: mutual nearest SIFT descriptors passing Lowe's ratio test (``verify_ratio``),
+        not shared words: at the paper's word radius a true revisit shares a median of 11 words
+        with its place on Lip6 (10 % of them 2 or fewer), too few for a geometric test.
+        """
         c = self.config
-        _, qi, mi = np.intersect1d(words, self._index.place_words[place], return_indices=True)
+        qi, mi = _ratio_matches(unit, unit_descriptors(self._descriptors[place]), c.verify_ratio)
         bq, bm = bearings[qi], self._index.place_bearings[place][mi]
+        inliers = len(qi)
         if c.verify:
             mask = epipolar_inliers(bq, bm, c.verify_threshold_deg, c.ransac_iterations, seed)
             inliers = int(mask.sum())
             if inliers >= 2:
                 bq, bm = bq[mask], bm[mask]
-        else:
-            inliers = len(qi)
         return inliers, len(qi), relative_heading(bq, bm)
 
     def observe(self, frame: Frame) -> LoopDetection:
@@ -222,11 +258,12 @@ class SphereTsidfMethod:
         bearings, descriptors = self._features(frame)
         histograms = ring_histograms(bearings, c.bins)
         words, new = self._codebook.quantise(descriptors)
+        unit = unit_descriptors(descriptors)
         index = self._index
         places = index.places
         scores = place_scores(
             c.scoring, index.postings(words[~new]), histograms[~new],
-            idf_weights(index.document_frequency, places), np.asarray(index.place_sizes), places,
+            index.document_frequency, np.asarray(index.place_sizes), places,
         )
         eligible = int(np.searchsorted(self._frame_indices, frame.index - c.exclusion_window, side="right"))
         posterior = self._filter(scores[:eligible])
@@ -236,8 +273,10 @@ class SphereTsidfMethod:
             peaks, masses = local_integral(posterior[1:], floor)
             top = zip(peaks[: c.candidates].tolist(), masses[: c.candidates].tolist(), strict=True)
             for place, mass in top:
-                inliers, matches, heading = self._verify(words, bearings, place, frame.index)
-                score = min(mass, 1.0) * (min(1.0, inliers / c.min_inliers) if c.verify else 1.0)
+                inliers, matches, heading = self._verify(unit, bearings, place, frame.index)
+                score = min(mass, 1.0)
+                if c.verify:
+                    score = (1.0 - c.mass_weight + c.mass_weight * score) * min(1.0, inliers / c.inlier_scale)
                 evidence = {"mass": mass, "posterior": float(posterior[1 + place]), "matches": float(matches),
                             "inliers": float(inliers), "dtheta": heading, "scores": float(scores[place])}
                 candidates.append(LoopHypothesis(
@@ -252,6 +291,7 @@ class SphereTsidfMethod:
                 accepted.append(best)
                 self._accepted.append(best)
         index.add_place(words, histograms, bearings)
+        self._descriptors.append(np.asarray(descriptors).astype(np.uint8))  # OpenCV SIFT: integers 0..255
         self._frame_indices.append(frame.index)
         diagnostics = {
             "no_loop": float(posterior[0]), "features": float(len(words)), "new_words": float(new.sum()),

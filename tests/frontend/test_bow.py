@@ -104,18 +104,19 @@ def test_tfidf_of_a_word_seen_everywhere_is_zero():
     idf = idf_weights(index.document_frequency, index.places)
     assert idf[0] == 0.0 and idf[3] == pytest.approx(np.log(3))
     sizes = np.array(index.place_sizes)
-    scores = place_scores("tfidf", index.postings(query), np.ones((2, 3)), idf, sizes, 3)
+    df = index.document_frequency
+    scores = place_scores("tfidf", index.postings(query), np.ones((2, 3)), df, sizes, 3)
     np.testing.assert_allclose(scores, [0.0, 0.0, (2 / 3) * np.log(3)])  # n_wi / n_i = 2 / 3
 
 
 def test_tsidf_weighs_idf_by_density_similarity():
     index = _index_with([[5, 6], [7]])
-    idf = idf_weights(index.document_frequency, index.places)
+    df = index.document_frequency
     hist = np.array([[1.0, 1, 1], [2.0, 0, 0]])  # word 5: same histogram; word 6: Tanimoto 2 / (3 + 4 - 2)
     postings = index.postings(np.array([5, 6]))
-    ts = place_scores("tsidf", postings, hist, idf, np.array(index.place_sizes), 2)
+    ts = place_scores("tsidf", postings, hist, df, np.array(index.place_sizes), 2)
     np.testing.assert_allclose(ts, [np.log(2) * (1 + 2 / 5), 0.0])
-    only = place_scores("idf", postings, hist, idf, np.array(index.place_sizes), 2)
+    only = place_scores("idf", postings, hist, df, np.array(index.place_sizes), 2)
     np.testing.assert_allclose(only, [2 * np.log(2), 0.0])
 
 
