@@ -127,7 +127,7 @@ class SphereTsidfConfig:
     min_posterior: float = 0.5
     verify: bool = True
     verify_ratio: float = 0.8
-    verify_threshold_deg: float = 2.0
+    verify_threshold_deg: float = 1.0
     min_inliers: int = 20
     inlier_scale: int = 60
     mass_weight: float = 0.5
