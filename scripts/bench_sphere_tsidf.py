@@ -110,7 +110,7 @@ def _metrics(run: Path) -> dict:
 def _comparison(out: Path, names: dict, truth, tolerance, min_gap, figure: str, title: str) -> list[str]:
     """Table rows (R@100P, AUC, FPR at equal detection rates) and the ROC figure of runs."""
     curves, rows = {}, []
-    levels = (0.5, 0.7, 0.8, 0.9)
+    levels = (0.5, 0.8, 0.9, 0.95)
     for name, label in names.items():
         run = out / name
         if not (run / "detections.csv").exists():
@@ -119,7 +119,8 @@ def _comparison(out: Path, names: dict, truth, tolerance, min_gap, figure: str, 
         curves[label] = (fpr, tpr)
         m = _metrics(run)
         cells = " | ".join(f"{100 * _fpr_at(fpr, tpr, lv):.2f}" for lv in levels)
-        rows.append(f"| {label} | {100 * ev.recall_at_full_precision:.2f} | {ev.auc:.4f} | {cells} | "
+        # R@100P and AUC as ``loopgraph detect`` wrote them (the CSV's 6 decimals can merge ties)
+        rows.append(f"| {label} | {100 * m['recall_at_100_precision']:.2f} | {m['pr_auc']:.4f} | {cells} | "
                     f"{m['ms_per_frame_mean']:.1f} |")
     if curves:
         _plot_roc(DOC / figure, title, curves)
@@ -182,7 +183,11 @@ def main() -> None:
 
 
 def write_report(out: Path) -> None:
-    """Write ``docs/benchmarks/sphere_tsidf.md``'s generated tables to ``out/tables.md``."""
+    """Write the generated tables to ``out/tables.md`` and into ``docs/benchmarks/sphere_tsidf.md``.
+
+    In the document only the part between the ``<!-- tables -->`` and ``<!-- /tables -->`` markers
+    is replaced; the rest (protocol, deviations, analysis) is kept as written.
+    """
     from loopgraph.frontend.datasets import load_sequence
     from loopgraph.frontend.datasets.loop_truth import read_loop_matrix
 
@@ -223,8 +228,14 @@ def write_report(out: Path) -> None:
                 lines.append(f"| {run.name} | {m['ate_rmse_odometry']:.3f} | {m['ate_rmse_optimized']:.3f} | "
                              f"{m['ate_ratio']:.3f} | {m['loop_precision']:.3f} | {m['loop_recall']:.3f} | "
                              f"{same} | {opposite} |")
-    (out / "tables.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    text = "\n".join(lines) + "\n"
+    (out / "tables.md").write_text(text)
+    doc = DOC / "sphere_tsidf.md"
+    if doc.exists():
+        head, rest = doc.read_text().split("<!-- tables -->", 1)
+        tail = rest.split("<!-- /tables -->", 1)[1]
+        doc.write_text(f"{head}<!-- tables -->\n{text}<!-- /tables -->{tail}")
+    print(text)
 
 
 if __name__ == "__main__":
