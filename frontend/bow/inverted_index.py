@@ -68,10 +68,9 @@ class InvertedIndex:
                 rows.extend(r)
                 feature.extend([f] * len(r))
         rows_a = np.asarray(rows, dtype=np.int64)
-        return Postings(
-            np.asarray(feature, dtype=np.int64), words[np.asarray(feature, dtype=np.int64)] if feature
-            else np.zeros(0, np.int64), self._place[rows_a], self._hist[rows_a].astype(np.float64)
-        )
+        feature_a = np.asarray(feature, dtype=np.int64)
+        histograms = self._hist[rows_a].astype(np.float64)
+        return Postings(feature_a, words[feature_a], self._place[rows_a], histograms)
 
     def add_place(self, words: np.ndarray, histograms: np.ndarray, bearings: np.ndarray) -> int:
         """Insert a place's features; returns its place number (0, 1, ...).
@@ -111,8 +110,3 @@ class InvertedIndex:
         self.place_words.append(words)
         self.place_bearings.append(np.asarray(bearings, dtype=np.float64))
         return place
-
-    def word_counts(self, place: int, words: np.ndarray) -> np.ndarray:
-        """How often each of ``words`` occurs in ``place``, shape (len(words),), int64."""
-        stored = self.place_words[place]
-        return np.array([np.count_nonzero(stored == w) for w in np.asarray(words).tolist()], dtype=np.int64)
