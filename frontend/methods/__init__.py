@@ -24,6 +24,8 @@ REGISTRY: dict[str, str] = {
     "ds-cluster": "loopgraph.frontend.methods.ds_cluster:DsClusterMethod",
     "fs": "loopgraph.frontend.methods.fourier_signature:FourierSignatureMethod",
     "laser-bayes": "loopgraph.frontend.methods.laser_bayes:LaserBayesMethod",
+    "sphere-tsidf": "loopgraph.frontend.methods.sphere_tsidf:SphereTsidfMethod",
+    "bovw-tfidf": "loopgraph.frontend.methods.sphere_tsidf:BovwTfidfMethod",
 }
 
 
