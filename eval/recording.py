@@ -1,11 +1,17 @@
-"""A rerun recording of a pipeline run, and a reader that checks what a recording holds.
+"""A rerun recording of a pipeline run: stateless ``log_*`` functions and the observer on top.
 
-This is the only module of loopgraph that imports rerun. ``RerunRecorder`` implements
-``backend.observer.PipelineObserver`` on an explicit ``rerun.RecordingStream`` (never the global
-one) and writes an ``.rrd`` file that appears only when the run has finished.
+This is the only module of loopgraph that imports rerun. Each ``log_*(stream, ...)`` function
+logs one kind of result to an explicit ``rerun.RecordingStream`` (never the global one), so a
+notebook can log a single result without running the pipeline::
 
-Entity paths, timelines and colours are ``eval.recording_layout``'s (its docstring lists what
-is logged where). Events after the frames (solve, topology, end) are logged at the last frame.
+    stream = rr.RecordingStream("loopgraph")
+    stream.spawn(default_blueprint=default_blueprint())
+    log_loops(stream, run.graph, run.result)
+
+``RerunRecorder`` implements ``backend.observer.PipelineObserver`` with these functions and
+writes an ``.rrd`` file that appears only when the run has finished. Entity paths, timelines
+and colours are ``eval.recording_layout``'s (its docstring lists what is logged where). Events
+after the frames (solve, topology, end) are logged at the last frame.
 """
 
 from __future__ import annotations
@@ -14,28 +20,42 @@ import contextlib
 import os
 import uuid
 import weakref
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import pyarrow.compute as pc
 import rerun as rr
 import rerun.blueprint as rrb
+import rerun.blueprint.archetypes as rrba
 from rerun.chunk import RrdReader
 
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
+from loopgraph.eval.metrics import position_errors
 from loopgraph.eval.recording_layout import (
     ACCEPTED_COLOUR,
     ACCEPTED_COUNT,
     CANDIDATE_COLOUR,
     CANDIDATES,
+    COUNTS,
     DIAGNOSTICS,
+    ERROR_ODOMETRY,
+    ERROR_OPTIMIZED,
+    ERRORS,
+    GRAPH_SCALE,
     GROUND_TRUTH,
     GROUND_TRUTH_COLOUR,
     LOOP_RADII,
     LOOP_SCORE,
     LOOPS_ACCEPTED,
     LOOPS_REJECTED,
+    MATCH_MATCHED,
+    MATCH_QUERY,
+    MATCH_SCAN_MATCHED,
+    MATCH_SCAN_QUERY,
+    MATCHED_SCAN_COLOUR,
     ODOMETRY,
     ODOMETRY_COLOUR,
     OPTIMIZED,
@@ -43,45 +63,104 @@ from loopgraph.eval.recording_layout import (
     PANORAMA,
     PLACE_COLOUR,
     POSTERIORS,
+    QUERY_SCAN_COLOUR,
     REJECTED_COLOUR,
     ROBOT,
+    SCORE_THRESHOLD,
+    SCORES,
     SIMILARITY,
+    THRESHOLD_COLOUR,
     TIMELINE_FRAME,
     TIMELINE_TIME,
     TOPOLOGY,
     TOPOLOGY_EDGES,
+    TOPOLOGY_LOOP_LINKS,
     TOPOLOGY_PLACES,
     TRAVERSAL_COLOUR,
     WORLD,
+    place_label,
     similarity_image,
+    threshold_of,
 )
 from loopgraph.frontend.errors import DataError
-from loopgraph.frontend.types import Frame, LoopDetection, Sequence
+from loopgraph.frontend.scan_matching import scan_points
+from loopgraph.frontend.types import Frame, LoopDetection, Sequence, Trajectory
 
 __all__ = [
     "RerunRecorder",
     "default_blueprint",
+    "encode_image",
+    "log_world",
+    "log_odometry_step",
+    "log_image",
+    "log_detection",
+    "log_threshold",
+    "log_trajectory",
+    "log_loops",
+    "log_topology",
+    "log_position_errors",
+    "log_loop_images",
+    "log_loop_scans",
+    "log_similarity",
     "read_recording_summary",
     "read_recording_instances",
+    "read_recording_values",
     "read_recording_stores",
 ]
 
 _JPEG_QUALITY = 85
 _WORLD_Y_UP = rr.Transform3D(scale=[1.0, -1.0, 1.0])
+_UNIT_RANGE = (-0.02, 1.02)  # scores live in [0, 1]; a margin keeps 0 and 1 off the plot's edge
 
 
 def default_blueprint() -> rrb.Blueprint:
-    """The layout sent with every recording: map, camera, plots and the topological graph."""
+    """The layout sent with every recording.
+
+    The map shows the odometry path up to the selected frame (one segment per frame is logged)
+    and hides the raw candidates until the user switches them on. Scores (in [0, 1], with the
+    threshold), counts and position errors each get their own plot and y range; the topology
+    graph keeps the places at their optimised positions (no force layout).
+    """
+    since_start = {"start": rrb.TimeRangeBoundary.infinite(), "end": rrb.TimeRangeBoundary.cursor_relative()}
+    cumulative = rrb.VisibleTimeRange(TIMELINE_FRAME, **since_start)
+    cumulative_time = rrb.VisibleTimeRange(TIMELINE_TIME, **since_start)
+    world = rrb.Spatial2DView(
+        origin=WORLD,
+        name="map",
+        overrides={
+            ODOMETRY: rrb.VisibleTimeRanges([cumulative, cumulative_time]),
+            CANDIDATES: rrb.EntityBehavior(visible=False),
+        },
+    )
+    still = {"enabled": False}
+    topology = rrb.GraphView(
+        origin=TOPOLOGY,
+        name="topology",
+        force_link=rrba.ForceLink(**still),
+        force_many_body=rrba.ForceManyBody(**still),
+        force_position=rrba.ForcePosition(**still),
+        force_collision_radius=rrba.ForceCollisionRadius(**still),
+        force_center=rrba.ForceCenter(**still),
+    )
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(origin="world", name="map"),
             rrb.Vertical(
-                rrb.Spatial2DView(origin="camera", name="camera"),
-                rrb.TimeSeriesView(origin="plots", name="loop detection"),
-                rrb.BarChartView(origin=POSTERIORS, name="posterior"),
+                world, rrb.TimeSeriesView(origin=ERRORS, name="position error [m]"), row_shares=[3, 1]
             ),
             rrb.Vertical(
-                rrb.GraphView(origin=TOPOLOGY, name="topology"),
+                rrb.Spatial2DView(origin="camera", name="camera"),
+                rrb.TimeSeriesView(
+                    origin=SCORES, name="loop scores", axis_y=rrb.ScalarAxis(range=_UNIT_RANGE)
+                ),
+                rrb.TimeSeriesView(origin=COUNTS, name="accepted loops"),
+                rrb.Tabs(
+                    rrb.TimeSeriesView(origin=DIAGNOSTICS, name="diagnostics"),
+                    rrb.BarChartView(origin=POSTERIORS, name="posterior"),
+                ),
+            ),
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="match", name="loop: query / matched"),
+                topology,
                 rrb.Spatial2DView(origin="analysis", name="similarity"),
             ),
             column_shares=[3, 2, 2],
@@ -95,11 +174,17 @@ def _xy(poses: np.ndarray) -> np.ndarray:
     return poses[..., :2, -1]
 
 
-def _discard(stream: rr.RecordingStream, tmp: Path) -> None:
-    """Close ``stream`` and delete its unfinished file (also run when a recorder is dropped)."""
-    stream.disconnect()
-    with contextlib.suppress(FileNotFoundError):
-        os.unlink(tmp)
+def _at(stream: rr.RecordingStream, frame: int | None, stamp: float | None = None) -> None:
+    """Put the stream at frame ``frame`` (and time ``stamp`` [s], when known); None leaves it."""
+    if frame is not None:
+        stream.set_time(TIMELINE_FRAME, sequence=int(frame))
+    if stamp is not None:
+        stream.set_time(TIMELINE_TIME, duration=float(stamp))
+
+
+def _log(stream: rr.RecordingStream, entity_path: str, *archetypes: Any, static: bool = False) -> None:
+    # strict: a malformed batch is a bug here, not something to warn about and drop.
+    stream.log(entity_path, *archetypes, static=static, strict=True)
 
 
 def _segments(positions: np.ndarray, pairs: list[tuple[int, int]]) -> list[np.ndarray]:
@@ -107,13 +192,385 @@ def _segments(positions: np.ndarray, pairs: list[tuple[int, int]]) -> list[np.nd
     return [positions[[i, j]] for i, j in pairs]
 
 
+def encode_image(image: np.ndarray, quality: int = _JPEG_QUALITY) -> bytes:
+    """JPEG bytes of a grey (H, W) or RGB (H, W, 3) uint8 image."""
+    bgr = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    ok, buffer = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise ValueError(f"cannot JPEG-encode an image of shape {image.shape}")
+    return buffer.tobytes()
+
+
+def _jpeg(contents: bytes) -> rr.EncodedImage:
+    return rr.EncodedImage(contents=contents, media_type="image/jpeg")
+
+
+def log_world(stream: rr.RecordingStream) -> None:
+    """The static mirror on ``world`` that makes the 2-D views draw y up."""
+    _log(stream, WORLD, _WORLD_Y_UP, static=True)
+
+
+def log_odometry_step(
+    stream: rr.RecordingStream, frame: int, xy: np.ndarray, previous_xy: np.ndarray | None = None
+) -> None:
+    """Log frame ``frame``'s odometry position: the robot, and the segment from the previous one.
+
+    Only the new segment is sent (the blueprint shows all segments up to the selected frame), so
+    a run of N frames costs O(N) data, not O(N^2).
+    """
+    _at(stream, frame)
+    xy = np.asarray(xy, dtype=np.float64).reshape(2)
+    start = xy if previous_xy is None else np.asarray(previous_xy, dtype=np.float64).reshape(2)
+    _log(stream, ODOMETRY, rr.LineStrips2D([np.stack([start, xy])], colors=[ODOMETRY_COLOUR]))
+    _log(stream, ROBOT, rr.Points2D([xy], colors=[ODOMETRY_COLOUR], radii=[0.15]))
+
+
+def log_image(stream: rr.RecordingStream, frame: int, image: np.ndarray | bytes) -> None:
+    """Log a frame's image (an array, or JPEG bytes from ``encode_image``) at ``camera/panorama``."""
+    _at(stream, frame)
+    contents = image if isinstance(image, bytes) else encode_image(image)
+    _log(stream, PANORAMA, _jpeg(contents))
+
+
+def log_detection(
+    stream: rr.RecordingStream,
+    detection: LoopDetection,
+    accepted_total: int,
+    positions: Mapping[int, np.ndarray] | None = None,
+) -> None:
+    """Log one answer of the loop-closure method at its query frame.
+
+    Parameters
+    ----------
+    stream : rerun.RecordingStream
+    detection : LoopDetection
+    accepted_total : int
+        Loops the method accepted so far, this detection's included (``plots/counts/accepted``).
+    positions : mapping of int to ndarray (2,), optional
+        Odometry x, y [m] by frame index: the accepted candidates are drawn between them.
+    """
+    _at(stream, detection.query)
+    if detection.candidates:
+        _log(stream, LOOP_SCORE, rr.Scalars(max(h.score for h in detection.candidates)))
+    _log(stream, ACCEPTED_COUNT, rr.Scalars(float(accepted_total)))
+    for key, value in detection.diagnostics.items():
+        # Only plottable numbers: a method may also keep flags or labels there.
+        numeric = isinstance(value, int | float | np.number) and not isinstance(value, bool)
+        if numeric and np.isfinite(value):
+            _log(stream, f"{DIAGNOSTICS}/{key}", rr.Scalars(float(value)))
+    for name, vector in detection.distributions.items():
+        _log(stream, f"{POSTERIORS}/{name}", rr.BarChart(vector))
+    positions = positions or {}
+    known = [h for h in detection.accepted if h.query in positions and h.match in positions]
+    strips = [np.stack([positions[h.query], positions[h.match]]) for h in known]
+    # Logged even when empty, so the previous query's segments do not linger.
+    _log(
+        stream,
+        CANDIDATES,
+        rr.LineStrips2D(
+            strips, colors=[CANDIDATE_COLOUR] * len(strips), labels=[f"{h.score:.2f}" for h in known]
+        ),
+    )
+
+
+def log_threshold(stream: rr.RecordingStream, threshold: float, first: int, last: int) -> None:
+    """Draw the acceptance threshold as a line in the scores plot, from frame ``first`` to ``last``."""
+    frames = np.array(sorted({int(first), int(last)}), dtype=np.int64)
+    _log(stream, SCORE_THRESHOLD, rr.SeriesLines(colors=[THRESHOLD_COLOUR], names=["threshold"]), static=True)
+    stream.send_columns(
+        SCORE_THRESHOLD,
+        indexes=[rr.TimeColumn(TIMELINE_FRAME, sequence=frames)],
+        columns=rr.Scalars.columns(scalars=np.full(len(frames), float(threshold))),
+        strict=True,
+    )
+
+
+def log_trajectory(
+    stream: rr.RecordingStream, positions: np.ndarray, entity: str = OPTIMIZED, colour=OPTIMIZED_COLOUR,
+    *, frame: int | None = None, static: bool = False,
+) -> None:  # fmt: skip
+    """Log a whole trajectory (positions (N, 2) [m], or poses (N, 3, 3) / (N, 4, 4)) as one strip."""
+    positions = np.asarray(positions, dtype=np.float64)
+    xy = _xy(positions) if positions.ndim == 3 else positions.reshape(-1, 2)
+    _at(stream, frame)
+    _log(stream, entity, rr.LineStrips2D([xy], colors=[colour]), static=static)
+
+
+def _check_result(graph: PoseGraph, result: OptimizationResult) -> tuple[np.ndarray, np.ndarray]:
+    accepted = np.asarray(result.loop_accepted, dtype=bool)
+    weights = np.asarray(result.loop_weights, dtype=np.float64)
+    n = len(graph.loops)
+    if accepted.shape != (n,) or weights.shape != (n,):
+        raise ValueError(
+            f"result has {accepted.shape} accepted flags and {weights.shape} weights for {n} loop constraints"
+        )
+    return accepted, weights
+
+
+def log_loops(
+    stream: rr.RecordingStream, graph: PoseGraph, result: OptimizationResult, frame: int | None = None
+) -> None:
+    """Log the optimised trajectory and the loop constraints the solve kept and rejected.
+
+    Parameters
+    ----------
+    graph : PoseGraph
+        The solved graph; its loop constraints are drawn between optimised node positions.
+    result : OptimizationResult
+        Optimised poses (N, 3, 3) or (N, 4, 4); ``loop_accepted`` and ``loop_weights`` (L,)
+        in ``graph.loops`` order.
+    frame : int, optional
+        Frame to log at (the recorder uses the last one).
+    """
+    loops = graph.loops
+    accepted, weights = _check_result(graph, result)
+    positions = _xy(result.poses)
+    _at(stream, frame)
+    _log(stream, OPTIMIZED, rr.LineStrips2D([positions], colors=[OPTIMIZED_COLOUR]))
+    kinds = ((LOOPS_ACCEPTED, True, ACCEPTED_COLOUR), (LOOPS_REJECTED, False, REJECTED_COLOUR))
+    for entity, keep, colour in kinds:
+        chosen = [k for k in range(len(loops)) if accepted[k] == keep]
+        pairs = [(loops[k].i, loops[k].j) for k in chosen]
+        labels = [f"{loops[k].i}-{loops[k].j} w={weights[k]:.2f} s={loops[k].belief:.2f}" for k in chosen]
+        _log(
+            stream,
+            entity,
+            rr.LineStrips2D(
+                _segments(positions, pairs),
+                colors=[colour] * len(pairs),
+                labels=labels,
+                radii=[LOOP_RADII[keep]] * len(pairs),
+            ),
+        )
+
+
+def log_topology(stream: rr.RecordingStream, topology: Any, frame: int | None = None) -> None:
+    """Log the topological map: a graph for the graph view and points / lines for the map.
+
+    Parameters
+    ----------
+    topology : TopologicalMap
+        Anything with a networkx ``graph`` whose nodes carry ``x``, ``y`` [m], ``members``
+        (frame indices) and optionally ``loops`` (loops closed inside the place), and whose edges
+        carry ``kind`` (``"traversal"`` or ``"loop"``).
+    frame : int, optional
+        Frame to log at (the recorder uses the last one).
+    """
+    graph = topology.graph
+    nodes = list(graph.nodes)
+    ids = [str(n) for n in nodes]
+    positions = np.array([[graph.nodes[n]["x"], graph.nodes[n]["y"]] for n in nodes], dtype=np.float64)
+    positions = positions.reshape(-1, 2)
+    # The graph view draws y downwards and in UI points: mirror and scale the metres.
+    ui = positions * np.array([GRAPH_SCALE, -GRAPH_SCALE])
+    row = {n: k for k, n in enumerate(nodes)}
+    edges = list(graph.edges(data="kind"))
+    traversals = [(str(u), str(v)) for u, v, kind in edges if kind != "loop"]
+    links = [(u, v) for u, v, kind in edges if kind == "loop"]
+    colours = [ACCEPTED_COLOUR if kind == "loop" else TRAVERSAL_COLOUR for _, _, kind in edges]
+    labels = [place_label(n, graph.nodes[n]) for n in nodes]
+    _at(stream, frame)
+    _log(
+        stream,
+        TOPOLOGY,
+        rr.GraphNodes(ids, positions=ui, labels=labels, colors=[PLACE_COLOUR] * len(ids)),
+        rr.GraphEdges(traversals, graph_type="undirected"),
+    )
+    # Node ids are per entity: the loop links get their own (unlabelled) copies of their end places,
+    # so that they are drawn as arrows, apart from the traversals.
+    ends = sorted({n for edge in links for n in edge}, key=row.__getitem__)
+    _log(
+        stream,
+        TOPOLOGY_LOOP_LINKS,
+        rr.GraphNodes(
+            [str(n) for n in ends],
+            positions=ui[[row[n] for n in ends]].reshape(-1, 2),
+            colors=[ACCEPTED_COLOUR] * len(ends),
+            show_labels=False,
+        ),
+        rr.GraphEdges([(str(u), str(v)) for u, v in links], graph_type="directed"),
+    )
+    _log(stream, TOPOLOGY_PLACES, rr.Points2D(positions, labels=ids, colors=[PLACE_COLOUR] * len(ids)))
+    _log(
+        stream,
+        TOPOLOGY_EDGES,
+        rr.LineStrips2D(_segments(positions, [(row[u], row[v]) for u, v, _ in edges]), colors=colours),
+    )
+
+
+def _trajectory(stamps: np.ndarray, poses: np.ndarray) -> Trajectory:
+    """Poses (N, 3, 3) or (N, 4, 4) as a ``Trajectory`` on the z = 0 plane for the SE(2) fit."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.shape[1:] == (3, 3):
+        lifted = np.tile(np.eye(4), (len(poses), 1, 1))
+        lifted[:, :2, :2] = poses[:, :2, :2]
+        lifted[:, :2, 3] = poses[:, :2, 2]
+        poses = lifted
+    return Trajectory(np.asarray(stamps, dtype=np.float64), poses)
+
+
+def log_position_errors(
+    stream: rr.RecordingStream,
+    frames: np.ndarray,
+    stamps: np.ndarray,
+    ground_truth: np.ndarray,
+    odometry: np.ndarray,
+    optimized: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """Log each frame's position error [m] against the ground truth, before and after the solve.
+
+    Every trajectory is first moved onto the ground truth by the best rigid SE(2) motion
+    (``eval.alignment.align(..., "se2")``), as ``metrics.json``'s ATE is, so the RMSE of each
+    plotted series is that ATE. Sent as whole columns (one call per series).
+
+    Parameters
+    ----------
+    frames : ndarray, shape (N,), int
+        Frame indices.
+    stamps : ndarray, shape (N,)
+        Frame times [s], strictly increasing.
+    ground_truth, odometry, optimized : ndarray, shape (N, 3, 3) or (N, 4, 4)
+        ``T_world_body`` poses; ``optimized`` may be None (odometry only).
+
+    Returns
+    -------
+    dict
+        ``"odometry"`` (and ``"optimized"``): the errors (N,) [m] that were logged.
+    """
+    frames = np.asarray(frames, dtype=np.int64)
+    reference = _trajectory(stamps, ground_truth)
+    series = {"odometry": (ERROR_ODOMETRY, odometry, ODOMETRY_COLOUR)}
+    if optimized is not None:
+        series["optimized"] = (ERROR_OPTIMIZED, optimized, OPTIMIZED_COLOUR)
+    errors: dict[str, np.ndarray] = {}
+    for name, (entity, poses, colour) in series.items():
+        errors[name] = position_errors(_trajectory(stamps, poses), reference, "se2")
+        _log(stream, entity, rr.SeriesLines(colors=[colour], names=[name]), static=True)
+        stream.send_columns(
+            entity,
+            indexes=[
+                rr.TimeColumn(TIMELINE_FRAME, sequence=frames),
+                rr.TimeColumn(TIMELINE_TIME, duration=np.asarray(stamps, dtype=np.float64)),
+            ],
+            columns=rr.Scalars.columns(scalars=errors[name]),
+            strict=True,
+        )
+    return errors
+
+
+def _query_and_match(graph: PoseGraph, result: OptimizationResult) -> list[tuple[int, int, np.ndarray]]:
+    """``(query, match, T_match_query)`` of every kept loop; the query is the later frame."""
+    accepted, _ = _check_result(graph, result)
+    kept = []
+    for loop, ok in zip(graph.loops, accepted, strict=True):
+        if not ok:
+            continue
+        # T_i_j is j's pose in i's frame: invert it when i is the query.
+        if loop.j > loop.i:
+            kept.append((loop.j, loop.i, loop.T_i_j))
+        else:
+            kept.append((loop.i, loop.j, np.linalg.inv(loop.T_i_j)))
+    return kept
+
+
+def log_loop_images(
+    stream: rr.RecordingStream,
+    graph: PoseGraph,
+    result: OptimizationResult,
+    images: Mapping[int, np.ndarray | bytes],
+    stamps: Mapping[int, float] | None = None,
+) -> int:
+    """At each kept loop's query frame, log the query image beside the matched one.
+
+    Parameters
+    ----------
+    images : mapping of int to ndarray or bytes
+        Frame index to image (array, or JPEG bytes from ``encode_image``); loops whose frames
+        have no image are skipped.
+    stamps : mapping of int to float, optional
+        Frame index to time [s], for the ``time`` timeline.
+
+    Returns
+    -------
+    int
+        Number of loops logged.
+    """
+    stamps = stamps or {}
+    logged = 0
+    for query, match, _ in _query_and_match(graph, result):
+        if query not in images or match not in images:
+            continue
+        _at(stream, query, stamps.get(query))
+        for entity, frame in ((MATCH_QUERY, query), (MATCH_MATCHED, match)):
+            image = images[frame]
+            _log(stream, entity, _jpeg(image if isinstance(image, bytes) else encode_image(image)))
+        logged += 1
+    return logged
+
+
+def log_loop_scans(
+    stream: rr.RecordingStream,
+    graph: PoseGraph,
+    result: OptimizationResult,
+    scans: Mapping[int, np.ndarray],
+    stamps: Mapping[int, float] | None = None,
+) -> int:
+    """At each kept loop's query frame, log the query scan and the matched scan overlaid.
+
+    The matched scan is moved into the query's frame by the loop's measured relative pose (SE(2)
+    loops only), so a correct loop shows the two scans on top of each other.
+
+    Parameters
+    ----------
+    scans : mapping of int to ndarray (P, 2)
+        Frame index to the scan's end points in the sensor frame [m].
+    stamps : mapping of int to float, optional
+        Frame index to time [s].
+
+    Returns
+    -------
+    int
+        Number of loops logged.
+    """
+    stamps = stamps or {}
+    logged = 0
+    for query, match, T_match_query in _query_and_match(graph, result):
+        if query not in scans or match not in scans or T_match_query.shape != (3, 3):
+            continue
+        T_query_match = np.linalg.inv(T_match_query)
+        matched = scans[match] @ T_query_match[:2, :2].T + T_query_match[:2, 2]
+        _at(stream, query, stamps.get(query))
+        _log(stream, MATCH_SCAN_QUERY, rr.Points2D(scans[query], colors=[QUERY_SCAN_COLOUR], radii=[0.03]))
+        _log(stream, MATCH_SCAN_MATCHED, rr.Points2D(matched, colors=[MATCHED_SCAN_COLOUR], radii=[0.03]))
+        logged += 1
+    return logged
+
+
+def log_similarity(
+    stream: rr.RecordingStream, scores: Mapping[tuple[int, int], float], n: int, frame: int | None = None
+) -> None:
+    """Log the similarity matrix of ``(query, match) -> score`` over ``n`` frames (see layout)."""
+    _at(stream, frame)
+    _log(stream, SIMILARITY, rr.Image(similarity_image(dict(scores), n), color_model="L"))
+
+
+def _discard(stream: rr.RecordingStream, tmp: Path) -> None:
+    """Close ``stream`` and delete its unfinished file (also run when a recorder is dropped)."""
+    stream.disconnect()
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(tmp)
+
+
 class RerunRecorder:
-    """Pipeline observer writing a rerun recording (``.rrd``).
+    """Pipeline observer writing a rerun recording (``.rrd``) with the ``log_*`` functions.
 
     Data go to a hidden temporary file beside ``path``; ``on_finished`` flushes and closes the
     stream and renames the file to ``path``, so no half-written recording is ever left there.
     Used as a context manager, a run that raises discards the temporary file, and one that ends
     without ``on_finished`` is finished on exit.
+
+    Kept per frame for the views made after the solve: the odometry and ground-truth poses, the
+    JPEG of the image (a few kB) and the scan's end points.
 
     Parameters
     ----------
@@ -155,10 +612,14 @@ class RerunRecorder:
         self._frames = 0
         self._last_index: int | None = None
         self._stamps: dict[int, float] = {}
+        self._odometry: dict[int, np.ndarray] = {}  # T_odom_body per frame
         self._odometry_xy: dict[int, np.ndarray] = {}
-        self._odometry_path: list[np.ndarray] = []
-        self._ground_truth: list[np.ndarray] = []  # T_world_body (3, 3) or (4, 4) per frame
+        self._ground_truth: dict[int, np.ndarray] = {}  # T_world_body (3, 3) or (4, 4) per frame
+        self._images: dict[int, bytes] = {}
+        self._scans: dict[int, np.ndarray] = {}
         self._first_odometry: np.ndarray | None = None
+        self._threshold: float | None = None
+        self._detected: tuple[int, int] | None = None  # first and last query frame
         self._accepted_total = 0
         self._similarity: dict[tuple[int, int], float] = {}
 
@@ -180,184 +641,130 @@ class RerunRecorder:
         self._open = False
         self._finalizer()  # runs once; later calls do nothing
 
-    # -- helpers -----------------------------------------------------------------------------
-
     def _check_open(self) -> None:
         if not self._open:
             raise RuntimeError(f"recorder for {self.path} is already finished")
 
-    def _log(self, entity_path: str, *archetypes: Any, static: bool = False) -> None:
-        self._check_open()
-        # strict: a malformed batch is a bug here, not something to warn about and drop.
-        self._stream.log(entity_path, *archetypes, static=static, strict=True)
-
-    def _set_time(self, index: int | None) -> None:
-        """Put the stream at frame ``index`` (and its stamp, when that frame was seen)."""
-        if index is None:
-            return
-        self._stream.set_time(TIMELINE_FRAME, sequence=int(index))
-        if index in self._stamps:
-            self._stream.set_time(TIMELINE_TIME, duration=self._stamps[index])
+    def _at_last_frame(self) -> None:
+        if self._last_index is not None:
+            _at(self._stream, self._last_index, self._stamps.get(self._last_index))
 
     # -- PipelineObserver --------------------------------------------------------------------
 
     def on_start(self, sequence: Sequence, config: dict[str, Any]) -> None:
-        """Name the recording after the sequence."""
+        """Name the recording after the sequence and note the method's acceptance threshold."""
         self._check_open()
         self._stream.send_recording_name(sequence.name)
-        self._stream.log(WORLD, _WORLD_Y_UP, static=True)
+        log_world(self._stream)
+        method = (config or {}).get("method")
+        self._threshold = None if method is None else threshold_of(method)
 
     def on_frame(self, frame: Frame, T_odom_body: np.ndarray) -> None:
-        """Log the odometry trajectory so far, the robot position and (every few frames) the image.
+        """Log the new odometry segment, the robot position and (every few frames) the image.
 
         Parameters
         ----------
         frame : Frame
-            The frame; its ground truth, if any, is kept for ``world/ground_truth``.
+            The frame; its ground truth, image and scan are kept for the views after the solve.
         T_odom_body : ndarray or None, shape (3, 3) or (4, 4)
             Odometry pose of the frame; without one only the image is logged.
         """
         self._check_open()
-        self._stamps[frame.index] = float(frame.stamp)
+        index = frame.index
+        self._stamps[index] = float(frame.stamp)
         if frame.ground_truth is not None:
-            self._ground_truth.append(np.asarray(frame.ground_truth, dtype=np.float64))
-        self._last_index = frame.index
-        self._set_time(frame.index)
+            self._ground_truth[index] = np.asarray(frame.ground_truth, dtype=np.float64)
+        if frame.scan is not None:
+            self._scans[index] = scan_points(frame.scan).astype(np.float32)
+        previous = self._odometry_xy.get(self._last_index) if self._last_index is not None else None
+        self._last_index = index
+        _at(self._stream, index, frame.stamp)
         if T_odom_body is not None:
+            pose = np.asarray(T_odom_body, dtype=np.float64)
             if self._first_odometry is None:
-                self._first_odometry = np.asarray(T_odom_body, dtype=np.float64)
-            xy = _xy(T_odom_body)
-            self._odometry_xy[frame.index] = xy
-            self._odometry_path.append(xy)
-            self._log(ODOMETRY, rr.LineStrips2D([np.stack(self._odometry_path)], colors=[ODOMETRY_COLOUR]))
-            self._log(ROBOT, rr.Points2D([xy], colors=[ODOMETRY_COLOUR], radii=[0.15]))
-        if frame.image is not None and self._frames % self.image_every == 0:
-            colour_model = "RGB" if frame.image.ndim == 3 else "L"
-            self._log(PANORAMA, rr.Image(frame.image, color_model=colour_model).compress(_JPEG_QUALITY))
+                self._first_odometry = pose
+            self._odometry[index] = pose
+            self._odometry_xy[index] = _xy(pose)
+            log_odometry_step(self._stream, index, self._odometry_xy[index], previous)
+        if frame.image is not None:
+            # Encoded once: logged now (every image_every frames) and kept for the loop views.
+            self._images[index] = encode_image(frame.image)
+            if self._frames % self.image_every == 0:
+                log_image(self._stream, index, self._images[index])
         self._frames += 1
 
     def on_detection(self, detection: LoopDetection) -> None:
         """Log the best candidate score, the running count of accepted loops and their segments."""
         self._check_open()
-        self._set_time(detection.query)
-        if detection.candidates:
-            self._log(LOOP_SCORE, rr.Scalars(max(h.score for h in detection.candidates)))
         self._accepted_total += len(detection.accepted)
-        self._log(ACCEPTED_COUNT, rr.Scalars(float(self._accepted_total)))
+        if detection.query in self._stamps:
+            _at(self._stream, None, self._stamps[detection.query])
+        log_detection(self._stream, detection, self._accepted_total, self._odometry_xy)
+        first = detection.query if self._detected is None else self._detected[0]
+        self._detected = (first, detection.query)
         for h in detection.candidates:
             key = (h.query, h.match)
             self._similarity[key] = max(h.score, self._similarity.get(key, 0.0))
-        for key, value in detection.diagnostics.items():
-            # Only plottable numbers: a method may also keep flags or labels there.
-            numeric = isinstance(value, int | float | np.number) and not isinstance(value, bool)
-            if numeric and np.isfinite(value):
-                self._log(f"{DIAGNOSTICS}/{key}", rr.Scalars(float(value)))
-        for name, vector in detection.distributions.items():
-            self._log(f"{POSTERIORS}/{name}", rr.BarChart(vector))
-        known = [
-            h for h in detection.accepted if h.query in self._odometry_xy and h.match in self._odometry_xy
-        ]
-        strips = [np.stack([self._odometry_xy[h.query], self._odometry_xy[h.match]]) for h in known]
-        # Logged even when empty, so the previous query's segments do not linger.
-        self._log(
-            CANDIDATES,
-            rr.LineStrips2D(
-                strips, colors=[CANDIDATE_COLOUR] * len(strips), labels=[f"{h.score:.2f}" for h in known]
-            ),
-        )
 
     def on_optimized(self, graph: PoseGraph, result: OptimizationResult) -> None:
-        """Log the optimised trajectory and the accepted / rejected loop constraints.
+        """Log the optimised trajectory, the kept / rejected loops, their images or scans and
+        (with ground truth for every frame) the position errors before and after the solve.
 
         Parameters
         ----------
         graph : PoseGraph
-            The solved graph; its loop constraints are drawn between optimised node positions.
+            The solved graph, nodes in frame order.
         result : OptimizationResult
-            Optimised poses (N, 3, 3) or (N, 4, 4); ``loop_accepted`` and ``loop_weights`` (L,)
-            in ``graph.loops`` order.
+            Optimised poses; ``loop_accepted`` and ``loop_weights`` (L,) in ``graph.loops`` order.
         """
         self._check_open()
-        loops = graph.loops
-        accepted = np.asarray(result.loop_accepted, dtype=bool)
-        weights = np.asarray(result.loop_weights, dtype=np.float64)
-        if accepted.shape != (len(loops),) or weights.shape != (len(loops),):
-            raise ValueError(
-                f"result has {accepted.shape} accepted flags and {weights.shape} weights "
-                f"for {len(loops)} loop constraints"
-            )
-        positions = _xy(result.poses)
-        self._set_time(self._last_index)
-        self._log(OPTIMIZED, rr.LineStrips2D([positions], colors=[OPTIMIZED_COLOUR]))
-        kinds = ((LOOPS_ACCEPTED, True, ACCEPTED_COLOUR), (LOOPS_REJECTED, False, REJECTED_COLOUR))
-        for entity, keep, colour in kinds:
-            chosen = [k for k in range(len(loops)) if accepted[k] == keep]
-            pairs = [(loops[k].i, loops[k].j) for k in chosen]
-            labels = [f"{loops[k].i}-{loops[k].j} w={weights[k]:.2f} s={loops[k].belief:.2f}" for k in chosen]
-            self._log(
-                entity,
-                rr.LineStrips2D(
-                    _segments(positions, pairs),
-                    colors=[colour] * len(pairs),
-                    labels=labels,
-                    radii=[LOOP_RADII[keep]] * len(pairs),
-                ),
+        _check_result(graph, result)
+        self._at_last_frame()
+        log_loops(self._stream, graph, result)
+        log_loop_images(self._stream, graph, result, self._images, self._stamps)
+        log_loop_scans(self._stream, graph, result, self._scans, self._stamps)
+        frames = sorted(self._odometry)
+        poses = np.asarray(result.poses)
+        complete = len(frames) == len(poses) and all(k in self._ground_truth for k in frames)
+        if complete and frames and len(set(self._stamps[k] for k in frames)) == len(frames):
+            log_position_errors(
+                self._stream,
+                np.array(frames),
+                np.array([self._stamps[k] for k in frames]),
+                np.stack([self._ground_truth[k] for k in frames]),
+                np.stack([self._odometry[k] for k in frames]),
+                poses,
             )
 
     def on_topology(self, topology: Any) -> None:
-        """Log the topological map: a graph for the graph view and points / lines for the map.
-
-        Parameters
-        ----------
-        topology : TopologicalMap
-            Anything with a networkx ``graph`` whose nodes carry ``x``, ``y`` [m] and ``members``
-            (frame indices) and whose edges carry ``kind`` (``"traversal"`` or ``"loop"``).
-        """
+        """Log the topological map (see ``log_topology``)."""
         self._check_open()
-        graph = topology.graph
-        nodes = list(graph.nodes)
-        ids = [str(n) for n in nodes]
-        positions = np.array([[graph.nodes[n]["x"], graph.nodes[n]["y"]] for n in nodes], dtype=np.float64)
-        positions = positions.reshape(-1, 2)
-        labels = [f"{n} ({len(graph.nodes[n].get('members', ()))})" for n in nodes]
-        row = {n: k for k, n in enumerate(nodes)}
-        edges = list(graph.edges(data="kind"))
-        colours = [ACCEPTED_COLOUR if kind == "loop" else TRAVERSAL_COLOUR for _, _, kind in edges]
-        self._set_time(self._last_index)
-        self._log(
-            TOPOLOGY,
-            rr.GraphNodes(ids, positions=positions, labels=labels, colors=[PLACE_COLOUR] * len(ids)),
-            rr.GraphEdges([(str(u), str(v)) for u, v, _ in edges], graph_type="undirected"),
-        )
-        self._log(TOPOLOGY_PLACES, rr.Points2D(positions, labels=ids, colors=[PLACE_COLOUR] * len(ids)))
-        self._log(
-            TOPOLOGY_EDGES,
-            rr.LineStrips2D(_segments(positions, [(row[u], row[v]) for u, v, _ in edges]), colors=colours),
-        )
+        self._at_last_frame()
+        log_topology(self._stream, topology)
 
     def _ground_truth_in_odometry(self) -> np.ndarray:
         """Ground-truth positions (N, 2) [m] moved so the first pose sits on the first odometry pose."""
-        truth = np.stack(self._ground_truth)
+        truth = np.stack(list(self._ground_truth.values()))
         if self._first_odometry is None or self._first_odometry.shape != truth.shape[1:]:
             return _xy(truth)
         T_odom_world = self._first_odometry @ np.linalg.inv(truth[0])
         return _xy(T_odom_world @ truth)
 
     def on_finished(self, outputs: dict[str, Any]) -> None:
-        """Log the ground truth, flush and close the stream, and move the file to ``path``."""
+        """Log the ground truth, threshold and similarity; flush, close and move the file to ``path``."""
         if not self._open:
             return
         if self._ground_truth:
             # Static: the reference is shown at every time, not only after the run.
-            self._log(
-                GROUND_TRUTH,
-                rr.LineStrips2D([self._ground_truth_in_odometry()], colors=[GROUND_TRUTH_COLOUR]),
-                static=True,
+            log_trajectory(
+                self._stream, self._ground_truth_in_odometry(), GROUND_TRUTH, GROUND_TRUTH_COLOUR, static=True
             )
+        if self._threshold is not None and self._detected is not None:
+            log_threshold(self._stream, self._threshold, *self._detected)
         if self._similarity:
             n = 1 + max(max(self._stamps, default=0), *(max(k) for k in self._similarity))
-            self._set_time(self._last_index)
-            self._log(SIMILARITY, rr.Image(similarity_image(self._similarity, n), color_model="L"))
+            self._at_last_frame()
+            log_similarity(self._stream, self._similarity, n)
         self._finalizer.detach()
         self._open = False
         self._stream.flush()
@@ -449,6 +856,35 @@ def read_recording_instances(path: str | Path, entity_path: str, component: str)
         rows.extend(zip(ids, lengths, strict=True))
     # Row ids are time-ordered UIDs whose bytes sort chronologically.
     return [n for _, n in sorted(rows)]
+
+
+def read_recording_values(path: str | Path, entity_path: str, component: str) -> list[Any]:
+    """The values of one component of one entity, one Python list per row, in log order.
+
+    Parameters
+    ----------
+    path : path-like
+        An ``.rrd`` file.
+    entity_path : str
+        E.g. ``"world/topology"``.
+    component : str
+        Column name ``Archetype:field``, e.g. ``"GraphNodes:positions"``.
+
+    Returns
+    -------
+    list
+        Per row, the component's instances as Python values (``[x, y]`` pairs, strings ...).
+    """
+    rows: list[tuple[bytes, Any]] = []
+    for chunk in _chunks(path):
+        if _user_entity(chunk.entity_path) != entity_path.lstrip("/"):
+            continue
+        batch = chunk.to_record_batch()
+        if component not in batch.schema.names:
+            continue
+        ids = batch.column("rerun.controls.RowId").to_pylist()
+        rows.extend(zip(ids, batch.column(component).to_pylist(), strict=True))
+    return [value for _, value in sorted(rows, key=lambda row: row[0])]
 
 
 def read_recording_stores(path: str | Path) -> list[tuple[str, str]]:

@@ -5,26 +5,42 @@ Entity paths (all positions are x, y [m] in the odometry frame; ``world`` carrie
 mirror transform so that the 2-D view, which draws y downwards, shows the map with y up):
 
 ==========================  ====================================================================
-``world/odometry``          odometry trajectory so far (LineStrips2D), every frame
+``world/odometry``          odometry trajectory, one segment (previous to current position) per
+                            frame (LineStrips2D); the map view shows every segment up to the
+                            selected frame, so the path is never re-sent whole
 ``world/robot``             current odometry position (Points2D), every frame
 ``world/ground_truth``      ground-truth trajectory (LineStrips2D, static), at the end, if known,
                             moved rigidly so that its first pose is the first odometry pose
-``world/candidates``        segments from the query to its accepted matches at odometry positions,
-                            labelled with the score (LineStrips2D), every detection
+``world/candidates``        segments from the query to the method's accepted matches at odometry
+                            positions, labelled with the score (LineStrips2D), every detection;
+                            hidden in the map view until switched on (hundreds on long runs)
 ``world/optimized``         optimised trajectory (LineStrips2D), every solve
 ``world/loops/accepted``    loop constraints kept by the solve, green, labelled
                             ``i-j w=weight s=score`` (the method's score is the constraint's belief)
 ``world/loops/rejected``    loop constraints rejected by the solve, thin translucent red, same labels
-``world/topology``          topological map as GraphNodes + GraphEdges (for the graph view)
+``world/topology``          topological map as GraphNodes + GraphEdges of the traversals (for the
+                            graph view): nodes at their optimised x, y, labelled ``id: members
+                            frames, loops loops``
+``world/topology/loop_links`` the loop edges between places (GraphEdges, directed, with unlabelled
+                            nodes at the same positions): drawn apart from the traversals
 ``world/topology/places``   the same places as Points2D (for the 2-D map view)
 ``world/topology/edges``    the same edges as LineStrips2D, traversals grey and loops green
 ``camera/panorama``         the frame's image (JPEG-compressed), every ``image_every`` frames
-``plots/loop_score``        best candidate score per query (Scalars)
-``plots/accepted``          number of loops accepted so far (Scalars)
+``plots/scores/loop_score`` best candidate score per query (Scalars)
+``plots/scores/threshold``  the method's acceptance threshold (Scalars at the first and last
+                            detection), when its configuration has one (``THRESHOLD_KEYS``)
+``plots/counts/accepted``   number of loops the method accepted so far (Scalars)
+``plots/error/odometry``    per-frame position error [m] of the odometry and of the optimised
+``plots/error/optimized``   trajectory against the ground truth, after the rigid SE(2) alignment
+                            ``metrics.json`` uses (Scalars, every frame, at the solve), if known
 ``plots/diagnostics/<key>`` every finite numeric ``LoopDetection.diagnostics`` entry (Scalars), per
                             detection: Dempster-Shafer masses, posteriors, best distances ...
 ``plots/posterior/<name>``  every ``LoopDetection.distributions`` vector (BarChart), per detection:
                             e.g. laser-bayes' posteriors over submaps and topological nodes
+``match/query``             for each loop the solve kept, at its query frame: the query image
+``match/matched``           and the matched image (EncodedImage), when the frames have images
+``match/scans/query``       for each kept loop with laser scans: the query scan and the matched
+``match/scans/matched``     scan moved into the query frame by the loop's measurement (Points2D)
 ``analysis/similarity``     similarity matrix (Image, grey, row = query, column = match, white =
                             score 1) of every scored candidate, at the end; block-max pooled to at
                             most ``SIMILARITY_MAX_SIDE`` pixels a side
@@ -34,6 +50,8 @@ Timelines: ``frame`` (sequence: frame index) and ``time`` (duration: frame stamp
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -51,9 +69,21 @@ __all__ = [
     "TOPOLOGY",
     "TOPOLOGY_PLACES",
     "TOPOLOGY_EDGES",
+    "TOPOLOGY_LOOP_LINKS",
     "PANORAMA",
     "LOOP_SCORE",
     "ACCEPTED_COUNT",
+    "SCORE_THRESHOLD",
+    "ERROR_ODOMETRY",
+    "ERROR_OPTIMIZED",
+    "SCORES",
+    "COUNTS",
+    "ERRORS",
+    "MATCH",
+    "MATCH_QUERY",
+    "MATCH_MATCHED",
+    "MATCH_SCAN_QUERY",
+    "MATCH_SCAN_MATCHED",
     "DIAGNOSTICS",
     "POSTERIORS",
     "SIMILARITY",
@@ -68,7 +98,14 @@ __all__ = [
     "TRAVERSAL_COLOUR",
     "PLACE_COLOUR",
     "LOOP_RADII",
+    "GRAPH_SCALE",
+    "THRESHOLD_KEYS",
+    "THRESHOLD_COLOUR",
+    "QUERY_SCAN_COLOUR",
+    "MATCHED_SCAN_COLOUR",
     "similarity_image",
+    "place_label",
+    "threshold_of",
 ]
 
 TIMELINE_FRAME = "frame"
@@ -85,18 +122,33 @@ LOOPS_REJECTED = "world/loops/rejected"
 TOPOLOGY = "world/topology"
 TOPOLOGY_PLACES = "world/topology/places"
 TOPOLOGY_EDGES = "world/topology/edges"
+TOPOLOGY_LOOP_LINKS = "world/topology/loop_links"
 PANORAMA = "camera/panorama"
-LOOP_SCORE = "plots/loop_score"
-ACCEPTED_COUNT = "plots/accepted"
+SCORES = "plots/scores"
+COUNTS = "plots/counts"
+ERRORS = "plots/error"
+LOOP_SCORE = "plots/scores/loop_score"
+SCORE_THRESHOLD = "plots/scores/threshold"
+ACCEPTED_COUNT = "plots/counts/accepted"
+ERROR_ODOMETRY = "plots/error/odometry"
+ERROR_OPTIMIZED = "plots/error/optimized"
+MATCH = "match"
+MATCH_QUERY = "match/query"
+MATCH_MATCHED = "match/matched"
+MATCH_SCAN_QUERY = "match/scans/query"
+MATCH_SCAN_MATCHED = "match/scans/matched"
 DIAGNOSTICS = "plots/diagnostics"
 POSTERIORS = "plots/posterior"
 SIMILARITY = "analysis/similarity"
 SIMILARITY_MAX_SIDE = 2048
 
-# Fixed paths; the per-key diagnostics below DIAGNOSTICS depend on the method.
+# Fixed paths; the per-key diagnostics below DIAGNOSTICS depend on the method, and the threshold,
+# errors and match views on what the run has (a threshold, ground truth, images or scans).
 ENTITY_PATHS = (
     WORLD, ODOMETRY, ROBOT, GROUND_TRUTH, CANDIDATES, OPTIMIZED, LOOPS_ACCEPTED, LOOPS_REJECTED,
-    TOPOLOGY, TOPOLOGY_PLACES, TOPOLOGY_EDGES, PANORAMA, LOOP_SCORE, ACCEPTED_COUNT, SIMILARITY,
+    TOPOLOGY, TOPOLOGY_PLACES, TOPOLOGY_EDGES, TOPOLOGY_LOOP_LINKS, PANORAMA, LOOP_SCORE, SCORE_THRESHOLD,
+    ACCEPTED_COUNT, ERROR_ODOMETRY, ERROR_OPTIMIZED, MATCH_QUERY, MATCH_MATCHED, MATCH_SCAN_QUERY,
+    MATCH_SCAN_MATCHED, SIMILARITY,
 )
 
 ODOMETRY_COLOUR = (80, 140, 230)
@@ -108,6 +160,35 @@ REJECTED_COLOUR = (220, 50, 50, 70)  # translucent: rejected candidates can be h
 TRAVERSAL_COLOUR = (150, 150, 150)
 PLACE_COLOUR = (170, 80, 200)
 LOOP_RADII = {True: 0.05, False: 0.015}  # line half-widths [m] of accepted / rejected loops
+THRESHOLD_COLOUR = (230, 60, 60)
+QUERY_SCAN_COLOUR = (80, 140, 230)
+MATCHED_SCAN_COLOUR = (240, 160, 40)
+# The graph view places nodes in UI points, not metres: without a scale a 30 m map is 30 points wide.
+GRAPH_SCALE = 20.0
+# Configuration fields that are a method's acceptance threshold on the candidate score, by method.
+THRESHOLD_KEYS = ("min_score", "min_posterior")
+
+
+def threshold_of(method_config) -> float | None:
+    """The acceptance threshold on the score in a method's configuration (dataclass or mapping).
+
+    The first of ``THRESHOLD_KEYS`` that the configuration has; None when it has none.
+    """
+    for key in THRESHOLD_KEYS:
+        if isinstance(method_config, Mapping):
+            value = method_config.get(key)
+        else:
+            value = getattr(method_config, key, None)
+        if isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value):
+            return float(value)
+    return None
+
+
+def place_label(place, attributes: dict) -> str:
+    """Graph-view label of a place: ``"3: 12 frames, 2 loops"`` (member count, loops closed in it)."""
+    members = len(attributes.get("members", ()))
+    loops = int(attributes.get("loops", 0))
+    return f"{place}: {members} frames, {loops} loops" if loops else f"{place}: {members} frames"
 
 
 def similarity_image(scores: dict[tuple[int, int], float], n: int) -> np.ndarray:
