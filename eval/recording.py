@@ -90,6 +90,7 @@ __all__ = [
     "RerunRecorder",
     "default_blueprint",
     "encode_image",
+    "thumbnail",
     "log_world",
     "log_odometry_step",
     "log_image",
@@ -109,6 +110,7 @@ __all__ = [
 ]
 
 _JPEG_QUALITY = 85
+_THUMBNAIL_WIDTH = 256  # loop views: half a demo panorama, so hundreds of loops stay a few MB
 _WORLD_Y_UP = rr.Transform3D(scale=[1.0, -1.0, 1.0])
 _UNIT_RANGE = (-0.02, 1.02)  # scores live in [0, 1]; a margin keeps 0 and 1 off the plot's edge
 
@@ -198,6 +200,19 @@ def encode_image(image: np.ndarray, quality: int = _JPEG_QUALITY) -> bytes:
     ok, buffer = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:
         raise ValueError(f"cannot JPEG-encode an image of shape {image.shape}")
+    return buffer.tobytes()
+
+
+def thumbnail(contents: bytes, max_width: int = _THUMBNAIL_WIDTH) -> bytes:
+    """JPEG bytes shrunk to at most ``max_width`` pixels wide (aspect kept); narrower ones as they are."""
+    image = cv2.imdecode(np.frombuffer(contents, np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise ValueError("not a JPEG image")
+    if image.shape[1] <= max_width:
+        return contents
+    height = max(1, round(image.shape[0] * max_width / image.shape[1]))
+    small = cv2.resize(image, (max_width, height), interpolation=cv2.INTER_AREA)
+    ok, buffer = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, _JPEG_QUALITY])
     return buffer.tobytes()
 
 
@@ -480,7 +495,7 @@ def log_loop_images(
     images: Mapping[int, np.ndarray | bytes],
     stamps: Mapping[int, float] | None = None,
 ) -> int:
-    """At each kept loop's query frame, log the query image beside the matched one.
+    """At each kept loop's query frame, log the query image beside the matched one (thumbnails).
 
     Parameters
     ----------
@@ -503,7 +518,7 @@ def log_loop_images(
         _at(stream, query, stamps.get(query))
         for entity, frame in ((MATCH_QUERY, query), (MATCH_MATCHED, match)):
             image = images[frame]
-            _log(stream, entity, _jpeg(image if isinstance(image, bytes) else encode_image(image)))
+            _log(stream, entity, _jpeg(thumbnail(image if isinstance(image, bytes) else encode_image(image))))
         logged += 1
     return logged
 

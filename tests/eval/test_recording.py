@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
+import cv2
 import networkx as nx
 import numpy as np
 import pytest
@@ -357,8 +358,17 @@ def test_loop_images_are_the_query_and_matched_frames_at_the_query(rrd):
     assert len(queries) == len(matched) == 2
     pairs = [(15, 1), (19, 8)]
     for (q, m), q_blob, m_blob in zip(pairs, queries, matched, strict=True):
+        # the fake frames are narrower than a thumbnail: kept as they are
         assert bytes(q_blob[0]) == recording.encode_image(frames[q].image)
         assert bytes(m_blob[0]) == recording.encode_image(frames[m].image)
+
+
+def test_thumbnails_shrink_wide_images_only():
+    wide = recording.encode_image(np.full((128, 512, 3), 90, np.uint8))
+    small = cv2.imdecode(np.frombuffer(recording.thumbnail(wide), np.uint8), cv2.IMREAD_UNCHANGED)
+    assert small.shape == (64, 256, 3)
+    narrow = recording.encode_image(np.full((10, 20), 7, np.uint8))
+    assert recording.thumbnail(narrow) == narrow
 
 
 def _drifting_frames(scans: bool) -> list[Frame]:
