@@ -112,7 +112,6 @@ __all__ = [
 _JPEG_QUALITY = 85
 _THUMBNAIL_WIDTH = 256  # loop views: half a demo panorama, so hundreds of loops stay a few MB
 _WORLD_Y_UP = rr.Transform3D(scale=[1.0, -1.0, 1.0])
-_UNIT_RANGE = (-0.02, 1.02)  # scores live in [0, 1]; a margin keeps 0 and 1 off the plot's edge
 
 
 def default_blueprint() -> rrb.Blueprint:
@@ -120,7 +119,7 @@ def default_blueprint() -> rrb.Blueprint:
 
     The map shows the odometry path up to the selected frame (one segment per frame is logged)
     and hides the raw candidates until the user switches them on. Scores (in [0, 1], with the
-    threshold), counts and position errors each get their own plot and y range; the topology
+    threshold), counts and position errors each get their own plot, fitted to its own data; the topology
     graph keeps the places at their optimised positions (no force layout).
     """
     since_start = {"start": rrb.TimeRangeBoundary.infinite(), "end": rrb.TimeRangeBoundary.cursor_relative()}
@@ -151,9 +150,8 @@ def default_blueprint() -> rrb.Blueprint:
             ),
             rrb.Vertical(
                 rrb.Spatial2DView(origin="camera", name="camera"),
-                rrb.TimeSeriesView(
-                    origin=SCORES, name="loop scores", axis_y=rrb.ScalarAxis(range=_UNIT_RANGE)
-                ),
+                # No fixed range: fs scores crowd just below 1, laser-bayes posteriors spread over [0, 1].
+                rrb.TimeSeriesView(origin=SCORES, name="loop scores"),
                 rrb.TimeSeriesView(origin=COUNTS, name="accepted loops"),
                 rrb.Tabs(
                     rrb.TimeSeriesView(origin=DIAGNOSTICS, name="diagnostics"),
