@@ -201,17 +201,30 @@ def encode_image(image: np.ndarray, quality: int = _JPEG_QUALITY) -> bytes:
     return buffer.tobytes()
 
 
-def thumbnail(contents: bytes, max_width: int = _THUMBNAIL_WIDTH) -> bytes:
-    """JPEG bytes shrunk to at most ``max_width`` pixels wide (aspect kept); narrower ones as they are."""
-    image = cv2.imdecode(np.frombuffer(contents, np.uint8), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise ValueError("not a JPEG image")
+def _shrunk(image: np.ndarray, max_width: int) -> np.ndarray:
+    """``image`` resized to at most ``max_width`` pixels wide, aspect kept (narrower: unchanged)."""
     if image.shape[1] <= max_width:
-        return contents
+        return image
     height = max(1, round(image.shape[0] * max_width / image.shape[1]))
-    small = cv2.resize(image, (max_width, height), interpolation=cv2.INTER_AREA)
-    ok, buffer = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, _JPEG_QUALITY])
-    return buffer.tobytes()
+    return cv2.resize(image, (max_width, height), interpolation=cv2.INTER_AREA)
+
+
+def thumbnail(image: np.ndarray | bytes, max_width: int = _THUMBNAIL_WIDTH) -> bytes:
+    """JPEG bytes of an image (array or JPEG bytes) at most ``max_width`` pixels wide.
+
+    Narrower JPEG bytes are returned as they are (not re-encoded).
+    """
+    if isinstance(image, bytes):
+        decoded = cv2.imdecode(np.frombuffer(image, np.uint8), cv2.IMREAD_UNCHANGED)
+        if decoded is None:
+            raise ValueError("not a JPEG image")
+        if decoded.shape[1] <= max_width:
+            return image
+        # cv2 decodes to BGR: shrink and encode without a colour round trip.
+        small = _shrunk(decoded, max_width)
+        ok, buffer = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, _JPEG_QUALITY])
+        return buffer.tobytes()
+    return encode_image(_shrunk(image, max_width))
 
 
 def _jpeg(contents: bytes) -> rr.EncodedImage:
@@ -515,8 +528,7 @@ def log_loop_images(
             continue
         _at(stream, query, stamps.get(query))
         for entity, frame in ((MATCH_QUERY, query), (MATCH_MATCHED, match)):
-            image = images[frame]
-            _log(stream, entity, _jpeg(thumbnail(image if isinstance(image, bytes) else encode_image(image))))
+            _log(stream, entity, _jpeg(thumbnail(images[frame])))
         logged += 1
     return logged
 
@@ -582,8 +594,8 @@ class RerunRecorder:
     Used as a context manager, a run that raises discards the temporary file, and one that ends
     without ``on_finished`` is finished on exit.
 
-    Kept per frame for the views made after the solve: the odometry and ground-truth poses, the
-    JPEG of the image (a few kB) and the scan's end points.
+    Kept per frame for the views made after the solve: the odometry and ground-truth poses, a
+    JPEG thumbnail of the image (a few kB) and the scan's end points.
 
     Parameters
     ----------
@@ -700,10 +712,10 @@ class RerunRecorder:
             self._odometry_xy[index] = _xy(pose)
             log_odometry_step(self._stream, index, self._odometry_xy[index], previous)
         if frame.image is not None:
-            # Encoded once: logged now (every image_every frames) and kept for the loop views.
-            self._images[index] = encode_image(frame.image)
+            # A thumbnail is kept for the loop views (a few kB a frame); the full image is logged now.
+            self._images[index] = thumbnail(frame.image)
             if self._frames % self.image_every == 0:
-                log_image(self._stream, index, self._images[index])
+                log_image(self._stream, index, frame.image)
         self._frames += 1
 
     def on_detection(self, detection: LoopDetection) -> None:
@@ -738,12 +750,14 @@ class RerunRecorder:
         log_loop_scans(self._stream, graph, result, self._scans, self._stamps)
         frames = sorted(self._odometry)
         poses = np.asarray(result.poses)
+        stamps = np.array([self._stamps[k] for k in frames])
         complete = len(frames) == len(poses) and all(k in self._ground_truth for k in frames)
-        if complete and frames and len(set(self._stamps[k] for k in frames)) == len(frames):
+        # A trajectory needs strictly increasing stamps; a run without them gets no error plot.
+        if complete and frames and np.all(np.diff(stamps) > 0):
             log_position_errors(
                 self._stream,
                 np.array(frames),
-                np.array([self._stamps[k] for k in frames]),
+                stamps,
                 np.stack([self._ground_truth[k] for k in frames]),
                 np.stack([self._odometry[k] for k in frames]),
                 poses,

@@ -364,9 +364,12 @@ def test_loop_images_are_the_query_and_matched_frames_at_the_query(rrd):
 
 
 def test_thumbnails_shrink_wide_images_only():
-    wide = recording.encode_image(np.full((128, 512, 3), 90, np.uint8))
-    small = cv2.imdecode(np.frombuffer(recording.thumbnail(wide), np.uint8), cv2.IMREAD_UNCHANGED)
-    assert small.shape == (64, 256, 3)
+    colour = np.zeros((128, 512, 3), np.uint8)
+    colour[..., 0] = 200  # red in RGB: must stay red (not become blue) through cv2's BGR
+    for image in (colour, recording.encode_image(colour)):
+        small = cv2.imdecode(np.frombuffer(recording.thumbnail(image), np.uint8), cv2.IMREAD_UNCHANGED)
+        assert small.shape == (64, 256, 3)
+        assert small[..., 2].mean() > 150 and small[..., 0].mean() < 50  # BGR: red high, blue low
     narrow = recording.encode_image(np.full((10, 20), 7, np.uint8))
     assert recording.thumbnail(narrow) == narrow
 
