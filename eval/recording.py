@@ -55,6 +55,7 @@ from loopgraph.eval.recording_layout import (
     MATCH_QUERY,
     MATCH_SCAN_MATCHED,
     MATCH_SCAN_QUERY,
+    MATCH_SCANS,
     MATCHED_SCAN_COLOUR,
     ODOMETRY,
     ODOMETRY_COLOUR,
@@ -158,10 +159,16 @@ def default_blueprint() -> rrb.Blueprint:
                     rrb.BarChartView(origin=POSTERIORS, name="posterior"),
                 ),
             ),
+            # Query above match: panoramas are wide. One view each, or the two would be drawn on top.
             rrb.Vertical(
-                rrb.Spatial2DView(origin="match", name="loop: query / matched"),
-                topology,
-                rrb.Spatial2DView(origin="analysis", name="similarity"),
+                rrb.Spatial2DView(origin=MATCH_QUERY, name="kept loop: query"),
+                rrb.Spatial2DView(origin=MATCH_MATCHED, name="kept loop: matched"),
+                rrb.Tabs(
+                    topology,
+                    rrb.Spatial2DView(origin=MATCH_SCANS, name="kept loop: scans"),
+                    rrb.Spatial2DView(origin="analysis", name="similarity"),
+                ),
+                row_shares=[1, 1, 4],
             ),
             column_shares=[3, 2, 2],
         ),

@@ -19,8 +19,8 @@ mirror transform so that the 2-D view, which draws y downwards, shows the map wi
                             ``i-j w=weight s=score`` (the method's score is the constraint's belief)
 ``world/loops/rejected``    loop constraints rejected by the solve, thin translucent red, same labels
 ``world/topology``          topological map as GraphNodes + GraphEdges of the traversals (for the
-                            graph view): nodes at their optimised x, y, labelled ``id: members
-                            frames, loops loops``
+                            graph view): nodes at their optimised x, y, labelled ``id: members``
+                            or ``id: members (loops closed inside)``
 ``world/topology/loop_links`` the loop edges between places (GraphEdges, directed, with unlabelled
                             nodes at the same positions): drawn apart from the traversals
 ``world/topology/places``   the same places as Points2D (for the 2-D map view)
@@ -82,6 +82,7 @@ __all__ = [
     "MATCH",
     "MATCH_QUERY",
     "MATCH_MATCHED",
+    "MATCH_SCANS",
     "MATCH_SCAN_QUERY",
     "MATCH_SCAN_MATCHED",
     "DIAGNOSTICS",
@@ -135,6 +136,7 @@ ERROR_OPTIMIZED = "plots/error/optimized"
 MATCH = "match"
 MATCH_QUERY = "match/query"
 MATCH_MATCHED = "match/matched"
+MATCH_SCANS = "match/scans"
 MATCH_SCAN_QUERY = "match/scans/query"
 MATCH_SCAN_MATCHED = "match/scans/matched"
 DIAGNOSTICS = "plots/diagnostics"
@@ -164,7 +166,7 @@ THRESHOLD_COLOUR = (230, 60, 60)
 QUERY_SCAN_COLOUR = (80, 140, 230)
 MATCHED_SCAN_COLOUR = (240, 160, 40)
 # The graph view places nodes in UI points, not metres: without a scale a 30 m map is 30 points wide.
-GRAPH_SCALE = 20.0
+GRAPH_SCALE = 40.0
 # Configuration fields that are a method's acceptance threshold on the candidate score, by method.
 THRESHOLD_KEYS = ("min_score", "min_posterior")
 
@@ -185,10 +187,11 @@ def threshold_of(method_config) -> float | None:
 
 
 def place_label(place, attributes: dict) -> str:
-    """Graph-view label of a place: ``"3: 12 frames, 2 loops"`` (member count, loops closed in it)."""
+    """Graph-view label of a place, short so that neighbours stay apart: ``"3: 12"`` (its member
+    frames) or ``"3: 12 (2)"`` with the accepted loops that closed inside it."""
     members = len(attributes.get("members", ()))
     loops = int(attributes.get("loops", 0))
-    return f"{place}: {members} frames, {loops} loops" if loops else f"{place}: {members} frames"
+    return f"{place}: {members} ({loops})" if loops else f"{place}: {members}"
 
 
 def similarity_image(scores: dict[tuple[int, int], float], n: int) -> np.ndarray:

@@ -341,7 +341,7 @@ def test_topology_nodes_sit_at_their_optimised_positions_with_member_counts(rrd)
     scale = recording_layout.GRAPH_SCALE
     np.testing.assert_allclose(positions, [(scale * x, -scale * y) for x, y in expected])
     (labels,) = _values(rrd, recording_layout.TOPOLOGY, "GraphNodes:labels")
-    assert labels == ["0: 2 frames", "1: 2 frames, 1 loops", "2: 2 frames", "3: 2 frames, 1 loops"]
+    assert labels == ["0: 2", "1: 2 (1)", "2: 2", "3: 2 (1)"]  # member frames (loops closed inside)
     # the loop edge 3-0 is drawn apart (directed, own entity); the three traversals stay
     (traversals,) = _values(rrd, recording_layout.TOPOLOGY, "GraphEdges:edges")
     (links,) = _values(rrd, recording_layout.TOPOLOGY_LOOP_LINKS, "GraphEdges:edges")
