@@ -586,6 +586,12 @@ def log_similarity(
     _log(stream, SIMILARITY, rr.Image(similarity_image(dict(scores), n), color_model="L"))
 
 
+def _file_batching() -> rr.ChunkBatcherConfig:
+    """Few, large chunks: nobody watches a file live, and rerun's default 200 ms flush turns a slow
+    run's every log call into its own chunk (each ~1 kB of schema: a third of the demo's file)."""
+    return rr.ChunkBatcherConfig(flush_tick=10.0, flush_num_bytes=8 * 1024 * 1024, flush_num_rows=4096)
+
+
 def _discard(stream: rr.RecordingStream, tmp: Path) -> None:
     """Close ``stream`` and delete its unfinished file (also run when a recorder is dropped)."""
     stream.disconnect()
@@ -636,7 +642,9 @@ class RerunRecorder:
         self.image_every = int(image_every)
         self.recording_id = recording_id or str(uuid.uuid4())
         self._tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.part")
-        self._stream = rr.RecordingStream(application_id, recording_id=self.recording_id)
+        self._stream = rr.RecordingStream(
+            application_id, recording_id=self.recording_id, batcher_config=_file_batching()
+        )
         self._stream.save(self._tmp, default_blueprint=default_blueprint())
         # A recorder dropped (or left at exit) before on_finished leaves no temporary file.
         self._finalizer = weakref.finalize(self, _discard, self._stream, self._tmp)
