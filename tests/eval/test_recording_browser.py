@@ -99,6 +99,18 @@ def _wait_for_http(url: str, timeout: float) -> None:
             time.sleep(0.2)
 
 
+def _wait_for_port(port: int, timeout: float) -> None:
+    end = time.monotonic() + timeout
+    while True:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=2):
+                return
+        except OSError:
+            if time.monotonic() > end:
+                raise
+            time.sleep(0.2)
+
+
 @contextlib.contextmanager
 def _viewer(rrd: Path, log: Path):
     """Serve ``rrd`` with rerun's web viewer on free loopback ports; yield the page address."""
@@ -113,6 +125,7 @@ def _viewer(rrd: Path, log: Path):
         server = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         _wait_for_http(f"http://127.0.0.1:{web}/", timeout=20)
+        _wait_for_port(grpc, timeout=20)  # the page connects once, at load
         source = f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
         yield f"http://127.0.0.1:{web}/?url={source}&renderer=webgl"
     finally:
@@ -166,6 +179,9 @@ def test_the_map_view_is_drawn_in_the_web_viewer(browser_ready, tmp_path):
                 "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
                 "--ignore-gpu-blocklist", "--disable-quic", "--no-first-run",
                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                # Off-machine names do not resolve: nothing reaches the network. (Not page.route: it
+                # buffers responses, and the viewer's gRPC-web stream never ends.)
+                "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
             ],
         )  # fmt: skip
         try:
@@ -173,9 +189,6 @@ def test_the_map_view_is_drawn_in_the_web_viewer(browser_ready, tmp_path):
             page.on("console", lambda m: messages.append(f"console.{m.type}: {m.text}"))
             page.on("pageerror", lambda e: messages.append(f"pageerror: {e}"))
             page.on("requestfailed", lambda r: failed.append(r.url))
-            page.route(
-                "**/*", lambda route: route.continue_() if _is_loopback(route.request.url) else route.abort()
-            )
             page.goto(url)
             end = time.monotonic() + DEADLINE
             while True:
