@@ -3,7 +3,8 @@
 Runs ``loopgraph.process("synthetic", ...)`` in this process, method ``fs`` and the default
 back end, on the demo (``SyntheticConfig()``, 692 frames) and on a long run (``--frames``, default
 5000: the route repeats in laps), each once without a recording and once with one
-(``recording=DIR/<case>.rrd``), alternating so that load on the machine hits both alike;
+(``recording=DIR/<case>.rrd``), every run in a fresh Python process (no cache carries over),
+alternating so that load on the machine hits both alike;
 ``--repeats`` pairs per case. Figures per case: the wall and CPU seconds of each variant (CPU
 includes rerun's encoder and writer threads), their ratio (with / without; the target is
 <= 1.20), the recording's size and its bytes per frame.
@@ -22,6 +23,7 @@ import argparse
 import json
 import platform
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -29,7 +31,7 @@ from typing import Any
 
 from loopgraph.eval.api import process
 
-__all__ = ["time_run", "bench_case", "main"]
+__all__ = ["time_run", "time_run_fresh", "bench_case", "main"]
 
 TARGET_RATIO = 1.20
 
@@ -44,13 +46,30 @@ def time_run(frames: int | None, recording: Path | None) -> dict[str, float]:
     return figures
 
 
+def time_run_fresh(frames: int | None, recording: Path | None) -> dict[str, float]:
+    """``time_run`` in a new Python process: no cache or warm-up from the previous run helps it."""
+    code = (
+        "import json, sys\n"
+        "from pathlib import Path\n"
+        "sys.path.insert(0, sys.argv[1])\n"
+        "from bench_recording import time_run\n"
+        "frames = None if sys.argv[2] == '-' else int(sys.argv[2])\n"
+        "recording = None if sys.argv[3] == '-' else Path(sys.argv[3])\n"
+        "print(json.dumps(time_run(frames, recording)))\n"
+    )
+    here = str(Path(__file__).resolve().parent)
+    args = [here, "-" if frames is None else str(frames), str(recording or "-")]
+    out = subprocess.run([sys.executable, "-c", code, *args], check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def bench_case(name: str, frames: int | None, out: Path, repeats: int, keep: bool) -> dict[str, Any]:
     """Alternate runs without and with a recording; the medians, their ratios and the file size."""
     plain, saved, size = [], [], 0
     for k in range(repeats):
-        plain.append(time_run(frames, None))
+        plain.append(time_run_fresh(frames, None))
         path = out / f"{name}-{k}.rrd"
-        saved.append(time_run(frames, path))
+        saved.append(time_run_fresh(frames, path))
         size = path.stat().st_size
         if not keep:
             path.unlink()
