@@ -101,7 +101,9 @@ def test_version_and_help_list_the_choices(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["process", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "fs, laser-bayes" in text and "pcm+switchable" in text
+    from loopgraph.frontend.methods import REGISTRY
+
+    assert ", ".join(sorted(REGISTRY)) in text and "pcm+switchable" in text
 
 
 def test_evaluate_tells_kitti_files_by_themselves(shared_data: Path, capsys) -> None:
