@@ -103,6 +103,7 @@ def test_version_and_help_list_the_choices(capsys) -> None:
     text = " ".join(capsys.readouterr().out.split())
     from loopgraph.frontend.methods import REGISTRY
 
+    text = text.replace("- ", "-")  # argparse wraps lines at hyphens
     assert ", ".join(sorted(REGISTRY)) in text and "pcm+switchable" in text
 
 
