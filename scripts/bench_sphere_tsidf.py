@@ -68,12 +68,19 @@ def _process(out: Path, method: dict, seed: int) -> str:
     return out.name
 
 
-def _roc(run: Path, truth: np.ndarray, tolerance: int, min_gap: int):
-    """``(fpr, tpr, evaluation)`` of a detect run folder under the one scoring convention."""
+def _roc(run: Path, truth: np.ndarray, tolerance: int, min_gap: int, exclude=()):
+    """``(fpr, tpr, evaluation)`` of a detect run folder under the one scoring convention.
+
+    ``exclude``: query frames left out entirely (their candidates and their true loops).
+    """
     from loopgraph.eval.loop_metrics import evaluate_loops, read_scores_csv
 
-    ev = evaluate_loops(*read_scores_csv(run / "detections.csv"), truth, tolerance, min_gap)
-    queries = len(truth) - (min_gap + 1)  # frames that could have a loop
+    q, m, score = read_scores_csv(run / "detections.csv")
+    keep = ~np.isin(q, np.asarray(list(exclude), dtype=np.int64))
+    truth = np.array(truth, copy=True)
+    truth[np.asarray(list(exclude), dtype=np.int64)] = False
+    ev = evaluate_loops(q[keep], m[keep], score[keep], truth, tolerance, min_gap)
+    queries = len(truth) - (min_gap + 1) - len(set(exclude))  # frames that could have a loop
     negatives = max(queries - ev.queries_with_loops, 1)
     return ev.false_positives / negatives, ev.true_positives / max(ev.queries_with_loops, 1), ev
 
@@ -107,17 +114,24 @@ def _metrics(run: Path) -> dict:
     return json.loads((run / "metrics.json").read_text())
 
 
-def _comparison(out: Path, names: dict, truth, tolerance, min_gap, figure: str, title: str) -> list[str]:
-    """Table rows (R@100P, AUC, FPR at equal detection rates) and the ROC figure of runs."""
+def _comparison(out: Path, names: dict, truth, tolerance, min_gap, figure: str, title: str,
+                exclude=()) -> list[str]:
+    """Table rows (R@100P, AUC, FPR at equal detection rates) and the ROC figure of runs.
+
+    Without ``exclude`` R@100P and AUC are ``loopgraph detect``'s (its ``metrics.json``);
+    with it they are recomputed without the excluded queries.
+    """
     curves, rows = {}, []
     levels = (0.5, 0.8, 0.9, 0.95)
     for name, label in names.items():
         run = out / name
         if not (run / "detections.csv").exists():
             continue
-        fpr, tpr, ev = _roc(run, truth, tolerance, min_gap)
+        fpr, tpr, ev = _roc(run, truth, tolerance, min_gap, exclude)
         curves[label] = (fpr, tpr)
         m = _metrics(run)
+        if exclude:
+            m = m | {"recall_at_100_precision": ev.recall_at_full_precision, "pr_auc": ev.auc}
         cells = " | ".join(f"{100 * _fpr_at(fpr, tpr, lv):.2f}" for lv in levels)
         # R@100P and AUC as ``loopgraph detect`` wrote them (the CSV's 6 decimals can merge ties)
         rows.append(f"| {label} | {100 * m['recall_at_100_precision']:.2f} | {m['pr_auc']:.4f} | {cells} | "
@@ -215,6 +229,15 @@ def write_report(out: Path) -> None:
         lines += _comparison(out, {"syn-best": "sphere-tsidf, verified", "syn-tsidf": "sphere-tsidf, paper",
                                    "syn-tfidf": "bovw-tfidf", "syn-siftonly": "SIFT only"},
                              np.asarray(seq.loop_truth), 0, 40, "sphere_tsidf_synthetic_roc.png", "Synthetic")
+        from loopgraph.frontend.datasets.synthetic import self_similar_pairs
+
+        twins = set(self_similar_pairs(seq)[:, 0].tolist())
+        lines += ["", f"Without the {len(twins)} queries that see a twin place (exact copies: no appearance "
+                  "method can tell them apart; the back end's odometry gate does):", ""]
+        lines += _comparison(out, {"syn-best": "sphere-tsidf, verified", "syn-tsidf": "sphere-tsidf, paper",
+                                   "syn-tfidf": "bovw-tfidf", "syn-siftonly": "SIFT only"},
+                             np.asarray(seq.loop_truth), 0, 40, "sphere_tsidf_synthetic_roc_no_twins.png",
+                             "Synthetic, no twin queries", exclude=twins)
     e2e = sorted(out.glob("e2e-*"))
     if e2e:
         lines += ["", "## End to end (`loopgraph process synthetic`)", "",
