@@ -886,18 +886,9 @@ def read_recording_instances(path: str | Path, entity_path: str, component: str)
     list of int
         One count per row that holds the component, ordered by rerun row id (log order).
     """
-    rows: list[tuple[bytes, int]] = []
-    for chunk in _chunks(path):
-        if _user_entity(chunk.entity_path) != entity_path.lstrip("/"):
-            continue
-        batch = chunk.to_record_batch()
-        if component not in batch.schema.names:
-            continue
-        ids = batch.column("rerun.controls.RowId").to_pylist()
-        lengths = pc.fill_null(pc.list_value_length(batch.column(component)), 0).to_pylist()
-        rows.extend(zip(ids, lengths, strict=True))
-    # Row ids are time-ordered UIDs whose bytes sort chronologically.
-    return [n for _, n in sorted(rows)]
+    return _component_rows(
+        path, entity_path, component, lambda column: pc.fill_null(pc.list_value_length(column), 0).to_pylist()
+    )
 
 
 def read_recording_values(path: str | Path, entity_path: str, component: str) -> list[Any]:
@@ -917,6 +908,11 @@ def read_recording_values(path: str | Path, entity_path: str, component: str) ->
     list
         Per row, the component's instances as Python values (``[x, y]`` pairs, strings ...).
     """
+    return _component_rows(path, entity_path, component, lambda column: column.to_pylist())
+
+
+def _component_rows(path: str | Path, entity_path: str, component: str, per_row) -> list[Any]:
+    """``per_row(column)`` of one component of one entity, the rows of all chunks in log order."""
     rows: list[tuple[bytes, Any]] = []
     for chunk in _chunks(path):
         if _user_entity(chunk.entity_path) != entity_path.lstrip("/"):
@@ -925,7 +921,8 @@ def read_recording_values(path: str | Path, entity_path: str, component: str) ->
         if component not in batch.schema.names:
             continue
         ids = batch.column("rerun.controls.RowId").to_pylist()
-        rows.extend(zip(ids, batch.column(component).to_pylist(), strict=True))
+        rows.extend(zip(ids, per_row(batch.column(component)), strict=True))
+    # Row ids are time-ordered UIDs whose bytes sort chronologically.
     return [value for _, value in sorted(rows, key=lambda row: row[0])]
 
 
