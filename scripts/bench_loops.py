@@ -39,7 +39,8 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from loopgraph.eval.api import detect  # noqa: E402
-from loopgraph.eval.loop_metrics import evaluate_loops, ibow_lcd_scores, read_ibow_lcd  # noqa: E402
+from loopgraph.eval.ibow_lcd import ibow_lcd_scores, read_ibow_lcd  # noqa: E402
+from loopgraph.eval.loop_metrics import evaluate_loops  # noqa: E402
 from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
 from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
 from loopgraph.frontend.datasets.loop_truth import read_loop_matrix  # noqa: E402

@@ -18,7 +18,8 @@ import json
 import sys
 from pathlib import Path
 
-from loopgraph.eval.loop_metrics import evaluate_loops, ibow_lcd_scores, read_ibow_lcd
+from loopgraph.eval.ibow_lcd import ibow_lcd_scores, read_ibow_lcd
+from loopgraph.eval.loop_metrics import evaluate_loops
 from loopgraph.frontend.datasets.data_root import data_root
 from loopgraph.frontend.datasets.loop_truth import read_loop_matrix
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from loopgraph.eval import ibow_lcd as ibow
 from loopgraph.eval import loop_metrics as lm
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.types import LoopDetection, LoopHypothesis
@@ -147,20 +148,20 @@ def test_ibow_parser(tmp_path):
     f.write_text(
         "0\t0\t0\t0\t0\t0\t0.1\t\n" * 3 + "0\t2\t1\t1\t90\t100\t2.5\t\n" + "0\t2\t1\t1\t10\t100\t2.5\t\n"
     )
-    out = lm.read_ibow_lcd(f)
+    out = ibow.read_ibow_lcd(f)
     assert len(out) == 5 and out.inliers[3] == 90 and out.overlaps_previous[3]
     np.testing.assert_array_equal(out.consecutive(), [0, 0, 0, 1, 2])
-    q, m, s = lm.ibow_lcd_scores(out)
+    q, m, s = ibow.ibow_lcd_scores(out)
     np.testing.assert_array_equal(q, [3, 4])
     np.testing.assert_array_equal(s, [90, 10])
     # frame 3's run of islands (1) does not pass the gate: kept, unverified, score 0
-    q, m, s = lm.ibow_lcd_scores(out, min_consecutive=1)
+    q, m, s = ibow.ibow_lcd_scores(out, min_consecutive=1)
     np.testing.assert_array_equal(q, [3, 4])
     np.testing.assert_array_equal(m, [1, 1])
     np.testing.assert_array_equal(s, [0, 10])
     (tmp_path / "bad.txt").write_text("1 2 3\n")
     with pytest.raises(DataError, match=r"bad.txt:1"):
-        lm.read_ibow_lcd(tmp_path / "bad.txt")
+        ibow.read_ibow_lcd(tmp_path / "bad.txt")
 
 
 def test_ibow_reference_row(shared_data):
@@ -168,17 +169,17 @@ def test_ibow_reference_row(shared_data):
     from loopgraph.frontend.datasets.loop_truth import read_loop_matrix
 
     truth = read_loop_matrix(shared_data / "lip6_outdoor" / "groundtruth_angeli2008.mat")
-    out = lm.read_ibow_lcd(shared_data / "lip6_outdoor" / "ibow_lcd_loops.txt")
+    out = ibow.read_ibow_lcd(shared_data / "lip6_outdoor" / "ibow_lcd_loops.txt")
     assert len(out) == truth.shape[0] == 1063
-    e = lm.evaluate_loops(*lm.ibow_lcd_scores(out), truth, tolerance=10, min_gap=40)
+    e = lm.evaluate_loops(*ibow.ibow_lcd_scores(out), truth, tolerance=10, min_gap=40)
     assert e.queries_with_loops == 603
     assert e.recall_at_full_precision == pytest.approx(571 / 603)
     # 427 frames have an island but no inlier: score 0, so they claim only at the end of the curve
     # (589 of the 603 queries then have a right match; dropping them would leave 582 and AUC 0.965)
-    assert np.count_nonzero(lm.ibow_lcd_scores(out)[2] == 0) == 427
+    assert np.count_nonzero(ibow.ibow_lcd_scores(out)[2] == 0) == 427
     assert e.thresholds[-1] == 0 and e.true_positives[-1] == 589
     assert e.auc == pytest.approx(0.97428, abs=5e-5)
     assert e.average_precision == pytest.approx(0.97184, abs=5e-5)
-    assert lm.evaluate_loops(*lm.ibow_lcd_scores(out), truth, 0).recall_at_full_precision == pytest.approx(
+    assert lm.evaluate_loops(*ibow.ibow_lcd_scores(out), truth, 0).recall_at_full_precision == pytest.approx(
         5 / 603
     )
