@@ -7,9 +7,10 @@ in ``--help``; any other module here follows alphabetically.
 
 from __future__ import annotations
 
+import argparse
 import pkgutil
 
-__all__ = ["command_names"]
+__all__ = ["command_names", "add_method_argument"]
 
 ORDER = ("simulate", "process", "view")
 
@@ -18,3 +19,17 @@ def command_names() -> list[str]:
     """Names of the sub-command modules, in help order."""
     found = sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
     return [n for n in ORDER if n in found] + [n for n in found if n not in ORDER]
+
+
+def add_method_argument(parser: argparse.ArgumentParser) -> None:
+    """``--method``, the same for every command that runs a loop-closure method."""
+    from loopgraph.frontend.methods import REGISTRY
+
+    parser.add_argument(
+        "--method",
+        default=None,
+        choices=sorted(REGISTRY),
+        metavar="METHOD",
+        help=f"loop-closure method: {', '.join(sorted(REGISTRY))} "
+        "(default: fs on images, laser-bayes on scans)",
+    )

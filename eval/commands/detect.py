@@ -9,10 +9,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from loopgraph.eval.commands import add_method_argument
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add this command's parser."""
-    from loopgraph.frontend.methods import REGISTRY
 
     cmd = subparsers.add_parser("detect", help="loop detection alone, scored against loop ground truth")
     cmd.add_argument(
@@ -22,14 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="Lip6 Outdoor folder, an image folder, a 'simulate' folder, 'synthetic' or a CARMEN log "
         "(default: the --config file's dataset)",
     )
-    cmd.add_argument(
-        "--method",
-        default=None,
-        choices=sorted(REGISTRY),
-        metavar="METHOD",
-        help=f"loop-closure method: {', '.join(sorted(REGISTRY))} "
-        "(default: fs on images, laser-bayes on scans)",
-    )
+    add_method_argument(cmd)
     cmd.add_argument("--out", required=True, type=Path, help="output folder (must be empty or new)")
     cmd.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     cmd.add_argument(

@@ -10,11 +10,12 @@ import argparse
 import sys
 from pathlib import Path
 
+from loopgraph.eval.commands import add_method_argument
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add this command's parser."""
     from loopgraph.backend.config import ROBUST_OPTIONS
-    from loopgraph.frontend.methods import REGISTRY
 
     proc = subparsers.add_parser("process", help="detect loops, optimise, build the topological map")
     proc.add_argument(
@@ -24,14 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="'synthetic', a dataset folder written by 'simulate', or a CARMEN .log[.gz] "
         "(default: the --config file's dataset, else synthetic)",
     )
-    proc.add_argument(
-        "--method",
-        default=None,
-        choices=sorted(REGISTRY),
-        metavar="METHOD",
-        help=f"loop-closure method: {', '.join(sorted(REGISTRY))} "
-        "(default: fs on images, laser-bayes on scans)",
-    )
+    add_method_argument(proc)
     proc.add_argument(
         "--robust",
         default=None,
@@ -56,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Process one dataset into an output folder."""
-    from loopgraph.eval.api import _run_config, process
+    from loopgraph.eval.api import as_run_config, process
     from loopgraph.eval.progress import ProgressBar
     from loopgraph.eval.run_config import with_overrides
 
@@ -65,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     }
     # the configuration is resolved here once, so that the progress bar knows the frame count
     config = with_overrides(
-        _run_config(args.config),
+        as_run_config(args.config),
         dataset=args.dataset,
         method=args.method,
         robust=args.robust,
