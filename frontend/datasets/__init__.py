@@ -10,7 +10,7 @@ dataclass's fields.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -118,15 +118,14 @@ class DatasetConfig:
         resolved by ``dataset_config``, so that a run's ``config.toml`` works from anywhere).
     options : SyntheticConfig or CarmenConfig or None
         The reader's options for this kind of source (None for a folder).
+    kind : str
+        One of ``DATASET_KINDS`` (derived from ``source``).
     """
 
     source: str = "synthetic"
     options: Any = None
-
-    @property
-    def kind(self) -> str:
-        """One of ``DATASET_KINDS``."""
-        return dataset_kind(self.source)
+    # One of DATASET_KINDS; told once here (it may look inside a folder), not on every use.
+    kind: str = field(init=False, repr=False, compare=False)
 
     @property
     def seed(self) -> int:
@@ -134,6 +133,7 @@ class DatasetConfig:
         return int(getattr(self.options, "seed", 0))
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", dataset_kind(self.source))
         expected = _options_type(self.kind)
         if expected is None and self.options is not None:
             raise ConfigError(f"[dataset] a dataset folder takes no options, got {self.options!r}")
