@@ -94,8 +94,11 @@ __all__ = [
     "thumbnail",
     "log_world",
     "log_odometry_step",
+    "log_odometry_steps",
     "log_image",
+    "log_images",
     "log_detection",
+    "log_detections",
     "log_threshold",
     "log_trajectory",
     "log_loops",
@@ -111,6 +114,7 @@ __all__ = [
 ]
 
 _JPEG_QUALITY = 85
+_FLUSH_FRAMES = 256  # frames buffered between two sends (see RerunRecorder._flush)
 _THUMBNAIL_WIDTH = 256  # loop views: half a demo panorama, so hundreds of loops stay a few MB
 _WORLD_Y_UP = rr.Transform3D(scale=[1.0, -1.0, 1.0])
 
@@ -243,26 +247,160 @@ def log_world(stream: rr.RecordingStream) -> None:
     _log(stream, WORLD, _WORLD_Y_UP, static=True)
 
 
-def log_odometry_step(
-    stream: rr.RecordingStream, frame: int, xy: np.ndarray, previous_xy: np.ndarray | None = None
+def _times(frames: Any, stamps: Any = None) -> list[rr.TimeColumn]:
+    """Index columns of ``send_columns``: frame numbers (F,) and, when known, stamps (F,) [s]."""
+    index = [rr.TimeColumn(TIMELINE_FRAME, sequence=np.asarray(frames, dtype=np.int64).reshape(-1))]
+    if stamps is not None:
+        index.append(rr.TimeColumn(TIMELINE_TIME, duration=np.asarray(stamps, dtype=np.float64).reshape(-1)))
+    return index
+
+
+def _send(stream: rr.RecordingStream, entity_path: str, index: list[rr.TimeColumn], columns: Any) -> None:
+    stream.send_columns(entity_path, indexes=index, columns=columns, strict=True)
+
+
+def _colours(colour: tuple[int, ...], count: int) -> np.ndarray:
+    """``colour`` repeated ``count`` times, as the (count, 3 or 4) uint8 array ``columns`` needs."""
+    return np.tile(np.asarray(colour, dtype=np.uint8), (count, 1))
+
+
+def log_odometry_steps(
+    stream: rr.RecordingStream,
+    frames: Any,
+    xy: np.ndarray,
+    previous_xy: np.ndarray | None = None,
+    stamps: Any = None,
 ) -> None:
-    """Log frame ``frame``'s odometry position: the robot, and the segment from the previous one.
+    """Log the odometry positions of consecutive frames: the robot, and one segment per frame.
 
-    Only the new segment is sent (the blueprint shows all segments up to the selected frame), so
-    a run of N frames costs O(N) data, not O(N^2).
+    One ``send_columns`` call per entity serves all frames, so a recorder that buffers a few
+    hundred frames pays rerun's per-call cost once, not per frame. Only the new segment of a frame
+    is sent (the blueprint shows all segments up to the selected frame): a run of N frames costs
+    O(N) data, not O(N^2).
+
+    Parameters
+    ----------
+    stream : rerun.RecordingStream
+    frames : array_like of int, shape (F,)
+        Frame indices, in order.
+    xy : ndarray, shape (F, 2)
+        Odometry positions [m] of those frames.
+    previous_xy : ndarray, shape (2,), optional
+        Position of the frame before ``frames[0]``; without it the first segment has zero length.
+    stamps : array_like of float, shape (F,), optional
+        Frame stamps [s] for the time timeline.
     """
-    _at(stream, frame)
-    xy = np.asarray(xy, dtype=np.float64).reshape(2)
-    start = xy if previous_xy is None else np.asarray(previous_xy, dtype=np.float64).reshape(2)
-    _log(stream, ODOMETRY, rr.LineStrips2D([np.stack([start, xy])], colors=[ODOMETRY_COLOUR]))
-    _log(stream, ROBOT, rr.Points2D([xy], colors=[ODOMETRY_COLOUR], radii=[0.15]))
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    first = xy[:1] if previous_xy is None else np.asarray(previous_xy, dtype=np.float64).reshape(1, 2)
+    segments = np.stack([np.vstack([first, xy[:-1]]), xy], axis=1)  # (F, 2, 2)
+    count = len(xy)
+    index = _times(frames, stamps)
+    strips = rr.LineStrips2D.columns(strips=list(segments), colors=_colours(ODOMETRY_COLOUR, count))
+    _send(stream, ODOMETRY, index, strips)
+    robot = rr.Points2D.columns(
+        positions=xy, colors=_colours(ODOMETRY_COLOUR, count), radii=np.full(count, 0.15)
+    )
+    _send(stream, ROBOT, index, robot)
 
 
-def log_image(stream: rr.RecordingStream, frame: int, image: np.ndarray | bytes) -> None:
+def log_odometry_step(
+    stream: rr.RecordingStream,
+    frame: int,
+    xy: np.ndarray,
+    previous_xy: np.ndarray | None = None,
+    stamp: float | None = None,
+) -> None:
+    """Log one frame's odometry position: the robot, and the segment from the previous one
+    (``log_odometry_steps`` for one frame)."""
+    log_odometry_steps(
+        stream, [frame], np.reshape(xy, (1, 2)), previous_xy, None if stamp is None else [stamp]
+    )
+
+
+def log_images(stream: rr.RecordingStream, frames: Any, images: list[bytes], stamps: Any = None) -> None:
+    """Log JPEG images (one per frame of ``frames`` (F,), from ``encode_image``) at ``camera/panorama``."""
+    if not images:
+        return
+    blobs = rr.EncodedImage.columns(blob=images, media_type=["image/jpeg"] * len(images))
+    _send(stream, PANORAMA, _times(frames, stamps), blobs)
+
+
+def log_image(
+    stream: rr.RecordingStream, frame: int, image: np.ndarray | bytes, stamp: float | None = None
+) -> None:
     """Log a frame's image (an array, or JPEG bytes from ``encode_image``) at ``camera/panorama``."""
-    _at(stream, frame)
     contents = image if isinstance(image, bytes) else encode_image(image)
-    _log(stream, PANORAMA, _jpeg(contents))
+    log_images(stream, [frame], [contents], None if stamp is None else [stamp])
+
+
+def _numeric(value: Any) -> bool:
+    # Only plottable numbers: a method may also keep flags or labels in its diagnostics.
+    return (
+        isinstance(value, int | float | np.number)
+        and not isinstance(value, bool)
+        and bool(np.isfinite(value))
+    )
+
+
+def log_detections(
+    stream: rr.RecordingStream,
+    detections: list[LoopDetection],
+    accepted_totals: Any,
+    positions: Mapping[int, np.ndarray] | None = None,
+    stamps: Any = None,
+) -> None:
+    """Log answers of the loop-closure method, each at its query frame (one call per entity).
+
+    Parameters
+    ----------
+    stream : rerun.RecordingStream
+    detections : list of LoopDetection
+        In query order.
+    accepted_totals : array_like of int, shape (D,)
+        Loops the method accepted up to each detection, that one included (``plots/counts/accepted``).
+    positions : mapping of int to ndarray (2,), optional
+        Odometry x, y [m] by frame index: the accepted candidates are drawn between them.
+    stamps : array_like of float, shape (D,), optional
+        Stamps [s] of the query frames, for the time timeline.
+    """
+    if not detections:
+        return
+    frames = np.array([d.query for d in detections], dtype=np.int64)
+    stamps = None if stamps is None else np.asarray(stamps, dtype=np.float64)
+
+    def at(rows: list[int]) -> list[rr.TimeColumn]:
+        return _times(frames[rows], None if stamps is None else stamps[rows])
+
+    everyone = list(range(len(detections)))
+    scored = [k for k, d in enumerate(detections) if d.candidates]
+    if scored:
+        best = [max(h.score for h in detections[k].candidates) for k in scored]
+        _send(stream, LOOP_SCORE, at(scored), rr.Scalars.columns(scalars=np.asarray(best, dtype=np.float64)))
+    totals = np.asarray(accepted_totals, dtype=np.float64).reshape(-1)
+    _send(stream, ACCEPTED_COUNT, at(everyone), rr.Scalars.columns(scalars=totals))
+    series: dict[str, tuple[list[int], list[float]]] = {}
+    for k, d in enumerate(detections):
+        for key, value in d.diagnostics.items():
+            if _numeric(value):
+                rows, values = series.setdefault(key, ([], []))
+                rows.append(k)
+                values.append(float(value))
+    for key, (rows, values) in series.items():
+        _send(stream, f"{DIAGNOSTICS}/{key}", at(rows), rr.Scalars.columns(scalars=np.asarray(values)))
+    for k, d in enumerate(detections):
+        if d.distributions:  # a bar chart is one tensor per row: rerun has no column form for it
+            _at(stream, int(frames[k]), None if stamps is None else float(stamps[k]))
+            for name, vector in d.distributions.items():
+                _log(stream, f"{POSTERIORS}/{name}", rr.BarChart(vector))
+    positions = positions or {}
+    known = [[h for h in d.accepted if h.query in positions and h.match in positions] for d in detections]
+    strips = [np.stack([positions[h.query], positions[h.match]]) for row in known for h in row]
+    labels = [f"{h.score:.2f}" for row in known for h in row]
+    # A row for every detection, empty ones too, so the previous query's segments do not linger.
+    candidates = rr.LineStrips2D.columns(
+        strips=strips, colors=_colours(CANDIDATE_COLOUR, len(strips)), labels=labels
+    ).partition([len(row) for row in known])
+    _send(stream, CANDIDATES, at(everyone), candidates)
 
 
 def log_detection(
@@ -270,40 +408,10 @@ def log_detection(
     detection: LoopDetection,
     accepted_total: int,
     positions: Mapping[int, np.ndarray] | None = None,
+    stamp: float | None = None,
 ) -> None:
-    """Log one answer of the loop-closure method at its query frame.
-
-    Parameters
-    ----------
-    stream : rerun.RecordingStream
-    detection : LoopDetection
-    accepted_total : int
-        Loops the method accepted so far, this detection's included (``plots/counts/accepted``).
-    positions : mapping of int to ndarray (2,), optional
-        Odometry x, y [m] by frame index: the accepted candidates are drawn between them.
-    """
-    _at(stream, detection.query)
-    if detection.candidates:
-        _log(stream, LOOP_SCORE, rr.Scalars(max(h.score for h in detection.candidates)))
-    _log(stream, ACCEPTED_COUNT, rr.Scalars(float(accepted_total)))
-    for key, value in detection.diagnostics.items():
-        # Only plottable numbers: a method may also keep flags or labels there.
-        numeric = isinstance(value, int | float | np.number) and not isinstance(value, bool)
-        if numeric and np.isfinite(value):
-            _log(stream, f"{DIAGNOSTICS}/{key}", rr.Scalars(float(value)))
-    for name, vector in detection.distributions.items():
-        _log(stream, f"{POSTERIORS}/{name}", rr.BarChart(vector))
-    positions = positions or {}
-    known = [h for h in detection.accepted if h.query in positions and h.match in positions]
-    strips = [np.stack([positions[h.query], positions[h.match]]) for h in known]
-    # Logged even when empty, so the previous query's segments do not linger.
-    _log(
-        stream,
-        CANDIDATES,
-        rr.LineStrips2D(
-            strips, colors=[CANDIDATE_COLOUR] * len(strips), labels=[f"{h.score:.2f}" for h in known]
-        ),
-    )
+    """Log one answer of the loop-closure method at its query frame (``log_detections`` for one)."""
+    log_detections(stream, [detection], [accepted_total], positions, None if stamp is None else [stamp])
 
 
 def log_threshold(stream: rr.RecordingStream, threshold: float, first: int, last: int) -> None:
@@ -662,6 +770,11 @@ class RerunRecorder:
         self._detected: tuple[int, int] | None = None  # first and last query frame
         self._accepted_total = 0
         self._similarity: dict[tuple[int, int], float] = {}
+        # Buffered until the next _flush: frame indices, (frame, JPEG) pairs, (detection, total).
+        self._pending_steps: list[int] = []
+        self._pending_images: list[tuple[int, bytes]] = []
+        self._pending_detections: list[tuple[LoopDetection, int]] = []
+        self._last_step: int | None = None  # last frame whose odometry segment was sent
 
     # -- context manager ---------------------------------------------------------------------
 
@@ -700,7 +813,8 @@ class RerunRecorder:
         self._threshold = None if method is None else threshold_of(method)
 
     def on_frame(self, frame: Frame, T_odom_body: np.ndarray) -> None:
-        """Log the new odometry segment, the robot position and (every few frames) the image.
+        """Buffer the new odometry segment, the robot position and (every few frames) the image;
+        they are sent every ``_FLUSH_FRAMES`` frames and before the solve.
 
         Parameters
         ----------
@@ -716,35 +830,64 @@ class RerunRecorder:
             self._ground_truth[index] = np.asarray(frame.ground_truth, dtype=np.float64)
         if frame.scan is not None:
             self._scans[index] = scan_points(frame.scan).astype(np.float32)
-        previous = self._odometry_xy.get(self._last_index) if self._last_index is not None else None
         self._last_index = index
-        _at(self._stream, index, frame.stamp)
         if T_odom_body is not None:
             pose = np.asarray(T_odom_body, dtype=np.float64)
             if self._first_odometry is None:
                 self._first_odometry = pose
             self._odometry[index] = pose
             self._odometry_xy[index] = _xy(pose)
-            log_odometry_step(self._stream, index, self._odometry_xy[index], previous)
+            self._pending_steps.append(index)
         if frame.image is not None:
-            # A thumbnail is kept for the loop views (a few kB a frame); the full image is logged now.
+            # A thumbnail is kept for the loop views (a few kB a frame); the full image is logged.
             self._images[index] = thumbnail(frame.image)
             if self._frames % self.image_every == 0:
-                log_image(self._stream, index, frame.image)
+                self._pending_images.append((index, encode_image(frame.image)))
         self._frames += 1
+        if self._frames % _FLUSH_FRAMES == 0:
+            self._flush()
 
     def on_detection(self, detection: LoopDetection) -> None:
-        """Log the best candidate score, the running count of accepted loops and their segments."""
+        """Note the best candidate score, the running count of accepted loops and their segments
+        (logged with the next batch of frames)."""
         self._check_open()
         self._accepted_total += len(detection.accepted)
-        if detection.query in self._stamps:
-            _at(self._stream, None, self._stamps[detection.query])
-        log_detection(self._stream, detection, self._accepted_total, self._odometry_xy)
+        self._pending_detections.append((detection, self._accepted_total))
         first = detection.query if self._detected is None else self._detected[0]
         self._detected = (first, detection.query)
         for h in detection.candidates:
             key = (h.query, h.match)
             self._similarity[key] = max(h.score, self._similarity.get(key, 0.0))
+
+    def _stamps_of(self, frames: list[int]) -> np.ndarray | None:
+        """The frames' stamps (F,) [s], or None when one is unknown (the time timeline is then left out)."""
+        if not all(k in self._stamps for k in frames):
+            return None
+        return np.array([self._stamps[k] for k in frames], dtype=np.float64)
+
+    def _flush(self) -> None:
+        """Send the buffered frames and detections, a few ``send_columns`` calls per entity.
+
+        Logging every frame on its own costs rerun ~0.3 ms per call and ~9 calls a frame; buffering
+        ``_FLUSH_FRAMES`` frames is what keeps the recording's share of a run small.
+        """
+        if self._pending_steps:
+            frames = self._pending_steps
+            before = self._odometry_xy.get(self._last_step) if self._last_step is not None else None
+            xy = np.stack([self._odometry_xy[k] for k in frames])
+            log_odometry_steps(self._stream, frames, xy, before, self._stamps_of(frames))
+            self._last_step = frames[-1]
+        if self._pending_images:
+            frames = [k for k, _ in self._pending_images]
+            log_images(
+                self._stream, frames, [jpeg for _, jpeg in self._pending_images], self._stamps_of(frames)
+            )
+        if self._pending_detections:
+            detections = [d for d, _ in self._pending_detections]
+            totals = [total for _, total in self._pending_detections]
+            stamps = self._stamps_of([d.query for d in detections])
+            log_detections(self._stream, detections, totals, self._odometry_xy, stamps)
+        self._pending_steps, self._pending_images, self._pending_detections = [], [], []
 
     def on_optimized(self, graph: PoseGraph, result: OptimizationResult) -> None:
         """Log the optimised trajectory, the kept / rejected loops, their images or scans and
@@ -759,6 +902,7 @@ class RerunRecorder:
         """
         self._check_open()
         _check_result(graph, result)
+        self._flush()
         self._at_last_frame()
         log_loops(self._stream, graph, result)
         log_loop_images(self._stream, graph, result, self._images, self._stamps)
@@ -781,6 +925,7 @@ class RerunRecorder:
     def on_topology(self, topology: Any) -> None:
         """Log the topological map (see ``log_topology``)."""
         self._check_open()
+        self._flush()
         self._at_last_frame()
         log_topology(self._stream, topology)
 
@@ -796,6 +941,7 @@ class RerunRecorder:
         """Log the ground truth, threshold and similarity; flush, close and move the file to ``path``."""
         if not self._open:
             return
+        self._flush()
         if self._ground_truth:
             # Static: the reference is shown at every time, not only after the run.
             log_trajectory(
