@@ -186,9 +186,7 @@ def combine_yager(m1: MassFunction, m2: MassFunction) -> tuple[MassFunction, flo
     return MassFunction(m1.frame, {c: v / total for c, v in joint.items()}), k
 
 
-def combine_all(
-    masses: Iterable[MassFunction], rule: str = "dempster"
-) -> tuple[MassFunction, list[float]]:
+def combine_all(masses: Iterable[MassFunction], rule: str = "dempster") -> tuple[MassFunction, list[float]]:
     """Fold ``masses`` left to right with ``rule`` (``"dempster"`` or ``"yager"``).
 
     Returns the combined mass function and the conflict of each step, ``len(masses) - 1`` values.

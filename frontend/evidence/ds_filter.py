@@ -13,23 +13,35 @@ as in the paper (isolated ones cannot be decided and are left out).
 Given the run's odometry, a second source (not in the paper, ``frontend.evidence.odometry``)
 puts mass on ``notH`` when the two frames are further apart than the odometry's drift allows;
 it is combined last by Yager's rule, so that a contradiction leaves doubt instead of being
-normalised away by agreeing neighbours.
+normalised away by agreeing neighbours. When the hypotheses carry relative poses, odometry also
+decides which neighbours agree (not in the paper): a neighbour whose loop cannot hold together
+with the hypothesis's (``frontend.evidence.odometry.cycle_gaps`` above ``cycle_tolerance`` plus
+the drift allowance) is evidence against it, not for it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from loopgraph.frontend.evidence.dempster_shafer import NOT_H, H
 from loopgraph.frontend.evidence.neighbours import RULES, Evidence, collect_evidence
-from loopgraph.frontend.evidence.odometry import odometry_mass, path_lengths
+from loopgraph.frontend.evidence.odometry import cycle_gaps, odometry_mass, path_lengths
 from loopgraph.frontend.types import LoopHypothesis
 
-__all__ = ["DsFilterConfig", "DsFilterResult", "MASS_KEYS", "beliefs", "ds_filter", "mass_columns",
-           "odometry_evidence"]
+__all__ = [
+    "DsFilterConfig",
+    "DsFilterResult",
+    "MASS_KEYS",
+    "beliefs",
+    "cycle_agreement",
+    "ds_filter",
+    "mass_columns",
+    "odometry_evidence",
+]
 
 MASS_KEYS = (
     "ds_before_h", "ds_before_not_h", "ds_before_theta",
@@ -54,6 +66,16 @@ class DsFilterConfig:
         Keep a hypothesis when its support after evidence is at least this.
     rule : {"dempster", "yager"}
         Combination rule; Yager's moves conflict to ignorance instead of renormalising.
+    odometry_drift : float
+        Odometry error allowed per metre driven [m/m] (``frontend.evidence.odometry``); 0 turns
+        both odometry sources off.
+    odometry_min_sigma : float
+        Smallest allowance of the odometry source [m].
+    cycle_tolerance : float or None
+        Largest cycle error [m] (plus ``odometry_drift`` times the path driven along both ends)
+        at which a neighbour still agrees with a hypothesis; None: every neighbour agrees, as in
+        the paper. 0.75 m: on ``fs``'s default synthetic run (seed 0) 0.5 m kept 158 of 168
+        correct hypotheses, 0.75 m 162 with no wrong one, 1.0 m let one near miss through.
     score_floor : float in [0, 1)
         The belief of a hypothesis is ``(score - score_floor) / (1 - score_floor)``, clipped to
         [0, 1] (not in the paper). 0 uses the score as it is; a method whose scores crowd just
@@ -68,6 +90,7 @@ class DsFilterConfig:
     score_floor: float = 0.0
     odometry_drift: float = 0.15
     odometry_min_sigma: float = 1.0
+    cycle_tolerance: float | None = 0.75
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.ignorance <= 1.0:
@@ -80,6 +103,8 @@ class DsFilterConfig:
             raise ValueError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
         if self.odometry_drift < 0 or not self.odometry_min_sigma > 0:
             raise ValueError("odometry_drift must be >= 0 and odometry_min_sigma > 0")
+        if self.cycle_tolerance is not None and not self.cycle_tolerance >= 0:
+            raise ValueError(f"cycle_tolerance must be >= 0 [m] or None, got {self.cycle_tolerance}")
         if not 0.0 <= self.score_floor < 1.0:
             raise ValueError(f"score_floor must be in [0, 1), got {self.score_floor}")
 
@@ -134,6 +159,33 @@ def odometry_evidence(pairs: np.ndarray, positions: np.ndarray, config: DsFilter
     ]
 
 
+def cycle_agreement(
+    hypotheses: list[LoopHypothesis], poses: np.ndarray, config: DsFilterConfig
+) -> Callable[[int, np.ndarray], np.ndarray] | None:
+    """``collect_evidence``'s ``consistent`` test from odometry poses (N, 3, 3), or None when a
+    hypothesis has no 2-D relative pose (or the config turns the test off)."""
+    if (
+        config.cycle_tolerance is None
+        or config.odometry_drift <= 0
+        or poses.ndim != 3
+        or poses.shape[1:] != (3, 3)
+    ):
+        return None
+    if any(h.T_match_query is None or np.shape(h.T_match_query) != (3, 3) for h in hypotheses):
+        return None
+    pairs = np.array([(h.query, h.match) for h in hypotheses], dtype=np.int64)
+    relative = np.stack([np.asarray(h.T_match_query, dtype=np.float64) for h in hypotheses])
+    driven = path_lengths(poses[:, :2, -1])
+
+    def consistent(k: int, near: np.ndarray) -> np.ndarray:
+        q, m = pairs[k]
+        along = np.abs(driven[q] - driven[pairs[near, 0]]) + np.abs(driven[m] - driven[pairs[near, 1]])
+        allowed = config.cycle_tolerance + config.odometry_drift * along
+        return cycle_gaps(poses, pairs, relative, k, near) <= allowed
+
+    return consistent
+
+
 def ds_filter(
     hypotheses: list[LoopHypothesis], config: DsFilterConfig | None = None, odometry: np.ndarray | None = None
 ) -> DsFilterResult:
@@ -156,13 +208,20 @@ def ds_filter(
         return DsFilterResult((), (), np.zeros(0, dtype=bool))
     pairs = np.array([(h.query, h.match) for h in hypotheses], dtype=np.int64)
     belief = beliefs([h.score for h in hypotheses], config.score_floor)
-    independent = None
+    independent, consistent = None, None
     if odometry is not None and config.odometry_drift > 0:
         odometry = np.asarray(odometry, dtype=np.float64)
         positions = odometry[:, :2, -1] if odometry.ndim == 3 else odometry.reshape(-1, 2)
         independent = odometry_evidence(pairs, positions, config)
+        consistent = cycle_agreement(hypotheses, odometry, config)
     evidence = collect_evidence(
-        pairs, belief, config.ignorance, config.d_th, config.rule, independent=independent
+        pairs,
+        belief,
+        config.ignorance,
+        config.d_th,
+        config.rule,
+        independent=independent,
+        consistent=consistent,
     )
     passed = np.array([e.support >= config.threshold for e in evidence], dtype=bool)
     kept = tuple(

@@ -13,6 +13,7 @@ Pure functions over arrays of frame indices and similarities; no images.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,6 +105,7 @@ def collect_evidence(
     sources: tuple[np.ndarray, np.ndarray] | None = None,
     independent: list[MassFunction] | None = None,
     independent_rule: str = "yager",
+    consistent: Callable[[int, np.ndarray], np.ndarray] | None = None,
 ) -> list[Evidence]:
     """Eqs. 5-7 for every hypothesis: own masses, then each neighbour's, combined by ``rule``.
 
@@ -126,6 +128,11 @@ def collect_evidence(
     independent_rule : {"yager", "dempster"}
         Rule for that source. Yager's by default: a source of another kind that contradicts the
         images should leave doubt (ignorance), not be normalised away by agreeing neighbours.
+    consistent : callable, optional
+        ``consistent(k, near)`` -> bool array (len(near),): whether hypothesis ``k`` and each
+        source in ``near`` can both hold (e.g. ``frontend.evidence.odometry.cycle_gaps`` under a
+        tolerance; not in the paper). An inconsistent neighbour's eq. 7 masses are swapped: its
+        belief goes to ``notH``, since the two cannot both be true. Default: all consistent.
 
     Returns
     -------
@@ -153,11 +160,13 @@ def collect_evidence(
         same = (src_pairs[:, 0] == pairs[k, 0]) & (src_pairs[:, 1] == pairs[k, 1])
         near = np.flatnonzero((d <= d_th) & ~same)
         weights = neighbour_weight(d[near], d_th)
+        agrees = np.ones(len(near), dtype=bool) if consistent is None else consistent(k, near)
         after, worst, used = before, 0.0, 0
-        for j, xi in zip(near, weights, strict=True):
+        for j, xi, ok in zip(near, weights, agrees, strict=True):
             if xi <= 0.0:
                 continue
-            after, k_conflict = combine(after, binary_mass(float(src_sims[j]), float(xi)))
+            belief = float(src_sims[j]) if ok else 1.0 - float(src_sims[j])
+            after, k_conflict = combine(after, binary_mass(belief, float(xi)))
             worst, used = max(worst, k_conflict), used + 1
         if independent is not None:
             after, k_conflict = RULES[independent_rule](after, independent[k])

@@ -18,7 +18,7 @@ import numpy as np
 
 from loopgraph.frontend.evidence.dempster_shafer import HYPOTHESIS_FRAME, NOT_H, MassFunction
 
-__all__ = ["path_lengths", "odometry_mass"]
+__all__ = ["path_lengths", "odometry_mass", "cycle_gaps"]
 
 
 def path_lengths(positions: np.ndarray) -> np.ndarray:
@@ -57,3 +57,40 @@ def odometry_mass(
     sigma = max(min_sigma, drift_rate * abs(path_length))
     against = weight * (1.0 - float(np.exp(-0.5 * (gap / sigma) ** 2)))
     return MassFunction(HYPOTHESIS_FRAME, {frozenset({NOT_H}): against, HYPOTHESIS_FRAME: 1.0 - against})
+
+
+def cycle_gaps(
+    poses: np.ndarray, pairs: np.ndarray, relative: np.ndarray, k: int, others: np.ndarray
+) -> np.ndarray:
+    """Translation error [m] of the cycle that loop ``k`` closes with each of ``others`` through odometry.
+
+    Two loops ``a = (q, m)`` and ``b = (q', m')`` with measured relative poses ``T_m_q`` and
+    ``T_m'_q'`` can both hold only if going round ``m -> q -> q' -> m' -> m`` (loop a, odometry,
+    loop b backwards, odometry) returns to the start: the translation of
+    ``T_m_q T_q_q' T_m'_q'^-1 T_m'_m`` is that cycle's error. A near miss beside a true revisit
+    (frames 211-221 all matched to frame 12 while the robot drives 3.5 m) fails it against the
+    true loops next to it, which the end-to-end frame distance ``d_H`` of eq. 5 cannot see.
+
+    Parameters
+    ----------
+    poses : ndarray, shape (N, 3, 3)
+        Odometry poses ``T_odom_body`` per frame.
+    pairs : ndarray, shape (K, 2), int
+        ``(query, match)`` of every loop.
+    relative : ndarray, shape (K, 3, 3)
+        Each loop's measured ``T_match_query``.
+    k : int
+        The loop to check.
+    others : ndarray, shape (J,), int
+        Indices of the loops to check it against.
+
+    Returns
+    -------
+    ndarray, shape (J,)
+    """
+    q, m = pairs[k]
+    qb, mb = pairs[others, 0], pairs[others, 1]
+    T_q_qb = np.linalg.inv(poses[q]) @ poses[qb]
+    T_mb_m = np.linalg.inv(poses[mb]) @ poses[m]
+    cycle = relative[k] @ T_q_qb @ np.linalg.inv(relative[others]) @ T_mb_m
+    return np.hypot(cycle[:, 0, 2], cycle[:, 1, 2])
