@@ -1,0 +1,229 @@
+"""``loopgraph sweep``: spec checks, cells, Dask = serial, a killed worker, resuming, failures, time limit."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from loopgraph.eval.cli import main
+from loopgraph.eval.sweep import expand_cells, read_spec, run_sweep
+from loopgraph.eval.sweep.cells import code_version
+from loopgraph.frontend.errors import DataError
+
+# tiny process cells: 2 seeds x 2 robust options of a 60-frame synthetic world
+SPEC = """\
+[sweep]
+kind = "process"
+datasets = ["synthetic"]
+methods = ["fs"]
+seeds = [3, 5]
+[sweep.grid]
+"backend.robust" = ["gnc", "cauchy"]
+[dataset]
+frames = {frames}
+"""
+TIMINGS = ("seconds", "seconds_frontend", "seconds_backend", "ms_per_frame_mean")
+
+
+def _spec(folder: Path, text: str, name: str = "spec.toml") -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+def _figures(records: list[dict]) -> dict[str, dict]:
+    """Each cell's metrics without its timings, by cell id."""
+    return {r["id"]: {k: v for k, v in r["metrics"].items() if k not in TIMINGS} for r in records}
+
+
+def _rows(out: Path) -> list[dict]:
+    with open(out / "results.csv", newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+@pytest.fixture(scope="module")
+def serial_sweep(tmp_path_factory):
+    """The 4-cell spec run serially (the reference the other runs are compared with)."""
+    folder = tmp_path_factory.mktemp("sweep")
+    spec = read_spec(_spec(folder, SPEC.format(frames=60)))
+    return spec, folder / "serial", run_sweep(spec, folder / "serial", serial=True)
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("[dataset]\nframes = 60\n", "no [sweep] table"),
+        ('[sweep]\nkind = "fly"\n', "sweep.kind"),
+        ('[sweep]\nmethod = ["fs"]\n', "sweep.method"),
+        ("[sweep]\nseeds = []\n", "sweep.seeds"),
+        ('[sweep]\nseeds = ["a"]\n', "sweep.seeds"),
+        ('[sweep.grid]\n"robust" = ["gnc"]\n', "'robust' must be dotted"),
+        ('[sweep.grid]\n"solver.robust" = ["gnc"]\n', "not [solver]"),
+        ('[sweep.grid]\n"method.name" = ["fs"]\n', "sweep.methods"),
+        ('[sweep.grid]\n"backend.robust" = "gnc"\n', "'backend.robust' must be a non-empty list"),
+        ("[sweep]\ntime_limit = -1\n", "sweep.time_limit"),
+        ("[sweep]\n[backnd]\nrobust = 1\n", "unknown table [backnd]"),
+    ],
+)
+def test_spec_errors_name_the_file_and_the_key(tmp_path, text, needle):
+    path = _spec(tmp_path, text)
+    with pytest.raises(DataError) as caught:
+        read_spec(path)
+    message = str(caught.value)
+    assert message.startswith(f"{path}: ") and needle in message and "\n" not in message
+
+
+def test_bad_values_are_found_before_any_cell_runs(tmp_path, capsys):
+    path = _spec(tmp_path, SPEC.format(frames=60).replace('"cauchy"', '"cauchie"'))
+    with pytest.raises(DataError, match=r"spec.toml: cell \(.*backend.robust = 'cauchie'.*\): .*cauchie"):
+        expand_cells(read_spec(path))
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--serial"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"loopgraph: error: {path}: cell (")
+    assert not (tmp_path / "out").exists()
+
+
+def test_cells_are_the_product_and_their_identity_is_the_effective_configuration(tmp_path):
+    cells = expand_cells(read_spec(_spec(tmp_path, SPEC.format(frames=60))))
+    assert [(c.axes["backend.robust"], c.axes["seed"]) for c in cells] == [
+        ("gnc", 3), ("gnc", 5), ("cauchy", 3), ("cauchy", 5)
+    ]  # fmt: skip
+    assert all(c.axes["dataset"] == "synthetic" and c.axes["method"] == "fs" for c in cells)
+    assert len({c.id for c in cells}) == 4
+    assert all(c.job["config"]["dataset"]["frames"] == 60 for c in cells)
+    # the default spelled out is the same effective configuration: the same cells
+    explicit = SPEC.format(frames=60) + "[outputs]\nloop_tolerance = 0\n"
+    assert [c.id for c in expand_cells(read_spec(_spec(tmp_path, explicit, "b.toml")))] == [
+        c.id for c in cells
+    ]
+    # another value, or other code, is another cell
+    other = expand_cells(read_spec(_spec(tmp_path, SPEC.format(frames=61), "c.toml")))
+    assert not {c.id for c in other} & {c.id for c in cells}
+    assert not {c.id for c in expand_cells(read_spec(tmp_path / "spec.toml"), code="0+other")} & {
+        c.id for c in cells
+    }
+    assert code_version().startswith("0.1.0+")
+
+
+def test_serial_sweep_writes_run_folders_and_one_table(serial_sweep):
+    spec, out, result = serial_sweep
+    assert result.ran == 4 and [r["status"] for r in result.records] == ["ok"] * 4
+    for cell, record in zip(result.cells, result.records, strict=True):
+        run = out / "cells" / cell.name / "run"
+        # the run folder is what `loopgraph process` writes, its metrics those of the record
+        assert json.loads((run / "metrics.json").read_text()) == record["metrics"]
+        assert (run / "config.toml").is_file() and (run / "trajectory_optimized.tum").is_file()
+    rows = _rows(out)
+    assert [r["cell"] for r in rows] == [c.id for c in result.cells]
+    assert [(r["backend.robust"], r["seed"]) for r in rows] == [
+        ("gnc", "3"), ("gnc", "5"), ("cauchy", "3"), ("cauchy", "5")
+    ]  # fmt: skip
+    for row, record in zip(rows, result.records, strict=True):
+        assert float(row["ate_rmse_optimized"]) == pytest.approx(record["metrics"]["ate_rmse_optimized"])
+        assert row["robust"] == row["backend.robust"]  # the run solved with the swept option
+    report = (out / "report.md").read_text()
+    assert "## Means over seeds" in report and "## By `backend.robust`" in report
+    assert (out / "plot_backend.robust.png").stat().st_size > 1000
+
+
+def test_two_worker_local_cluster_gives_the_serial_figures(serial_sweep, tmp_path):
+    spec, _, serial = serial_sweep
+    distributed = run_sweep(spec, tmp_path / "dask", workers=2)
+    assert distributed.ran == 4 and [r["status"] for r in distributed.records] == ["ok"] * 4
+    assert _figures(distributed.records) == _figures(serial.records)
+    assert [r["metrics"]["seconds"] > 0 for r in distributed.records] == [True] * 4
+
+
+def test_resuming_skips_done_cells_and_never_reads_half_written_ones(serial_sweep, tmp_path):
+    import shutil
+
+    spec, out, serial = serial_sweep
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    assert run_sweep(spec, copy, serial=True).ran == 0
+    # a killed attempt's staged folder, and a cell whose folder is gone
+    gone = serial.cells[1]
+    shutil.move(copy / "cells" / gone.name, copy / "cells" / f".{gone.name}.0123456789ab.part")
+    (copy / "cells" / f".{gone.name}.0123456789ab.part" / "result.json").write_text("{half")
+    again = run_sweep(spec, copy, serial=True)
+    assert again.ran == 1 and _figures(again.records) == _figures(serial.records)
+    assert sorted(p.name for p in (copy / "cells").iterdir()) == sorted(c.name for c in serial.cells)
+
+
+def test_failing_and_timed_out_cells_are_recorded_and_the_sweep_goes_on(serial_sweep, tmp_path):
+    (tmp_path / "broken.log").write_text("this is not a CARMEN log\n")
+    text = '[sweep]\ndatasets = ["broken.log", {source = "synthetic", "dataset.frames" = 60}]\n'
+    path = _spec(tmp_path, text)
+    spec = read_spec(path)
+    result = run_sweep(spec, tmp_path / "out", serial=True)
+    failed, ok = result.records
+    assert failed["status"] == "failed" and "broken.log" in failed["error"] and "\n" not in failed["error"]
+    assert (
+        (tmp_path / "out" / "cells" / result.cells[0].name / "error.txt").read_text().startswith("Traceback")
+    )
+    assert ok["status"] == "ok" and ok["metrics"]["frames"] > 0
+    rows = _rows(tmp_path / "out")
+    assert [r["status"] for r in rows] == ["failed", "ok"] and rows[0]["error"] == failed["error"]
+    assert "## Failed or timed out" in (tmp_path / "out" / "report.md").read_text()
+    # a failed cell is not rerun unless asked (same configuration, same code: same failure)
+    assert run_sweep(spec, tmp_path / "out", serial=True).ran == 0
+
+    # a time limit no cell can meet: every cell is recorded as timed out, the sweep finishes
+    text = SPEC.format(frames=60).replace("[sweep]\n", "[sweep]\ntime_limit = 0.2\n").replace("[3, 5]", "[3]")
+    spec = read_spec(_spec(tmp_path, text, "t.toml"))
+    timed = run_sweep(spec, tmp_path / "timed", serial=True)
+    assert [r["status"] for r in timed.records] == ["timed out"] * 2
+    assert {r["error"] for r in timed.records} == {"timed out (> 0.2 s)"}
+    assert not (tmp_path / "timed" / "cells" / timed.cells[0].name / "run").exists()
+    # with time to finish, the cell's child process gives the in-process figures
+    retried = run_sweep(spec, tmp_path / "timed", serial=True, retry_failed=True, time_limit=120)
+    assert retried.ran == 2 and [r["status"] for r in retried.records] == ["ok"] * 2
+    reference = _figures(serial_sweep[2].records)
+    assert _figures(retried.records) == {c.id: reference[c.id] for c in retried.cells}
+
+
+def test_a_worker_killed_mid_sweep_loses_no_cell(serial_sweep, tmp_path):
+    from distributed import Client, LocalCluster
+
+    spec, _, serial = serial_sweep
+    out = tmp_path / "killed"
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    client = Client(cluster)
+    outcome: dict = {}
+    runner = threading.Thread(
+        target=lambda: outcome.update(result=run_sweep(spec, out, scheduler=cluster.scheduler_address))
+    )
+    try:
+        pids = client.run(os.getpid)
+        runner.start()
+        victim, deadline = None, time.monotonic() + 120
+        while victim is None and time.monotonic() < deadline:
+            # a worker with a cell under way (its staged folder exists): kill its process
+            busy = [w for w, keys in client.processing().items() if keys]
+            if busy and any((out / "cells").glob(".*.part")):
+                victim = busy[0]
+            time.sleep(0.02)
+        assert victim is not None, "no cell started"
+        os.kill(pids[victim], signal.SIGKILL)
+        runner.join(180)
+        assert not runner.is_alive()
+    finally:
+        client.close()
+        cluster.close()
+    result = outcome["result"]
+    assert [r["status"] for r in result.records] == ["ok"] * 4
+    assert _figures(result.records) == _figures(serial.records)
+    # every cell once: one finished folder each, one row each; running again does nothing
+    assert sorted(p.name for p in (out / "cells").iterdir() if not p.name.startswith(".")) == sorted(
+        c.name for c in serial.cells
+    )
+    assert sorted(r["cell"] for r in _rows(out)) == sorted(c.id for c in serial.cells)
+    assert run_sweep(spec, out, serial=True).ran == 0
