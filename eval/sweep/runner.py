@@ -5,7 +5,7 @@ effective configuration and code version), runs the others as one Dask task each
 the report (``eval.sweep.report``) from every cell's record.
 
 - No ``scheduler``: a ``LocalCluster`` of ``workers`` processes (default: the machine's cores),
-  one thread each, one BLAS thread each (``BLAS_ENV``).
+  one thread each, one BLAS thread each (``local_cluster``).
 - ``scheduler="tcp://HOST:8786"``: an existing cluster (``dask scheduler``, ``dask worker
   ADDR``); its workers must have this loopgraph installed (their code version is checked
   against this process's) and see ``OUT`` and the datasets at the same paths.
@@ -32,7 +32,7 @@ from loopgraph.eval.sweep.execute import read_record, run_cell
 from loopgraph.eval.sweep.spec import SweepSpec
 from loopgraph.frontend.atomic import remove_tree
 
-__all__ = ["BLAS_ENV", "SweepResult", "CellProgress", "run_sweep", "pending_cells"]
+__all__ = ["BLAS_ENV", "SweepResult", "CellProgress", "local_cluster", "run_sweep", "pending_cells"]
 
 BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -113,14 +113,27 @@ def _lost(cell: Cell, exc: BaseException) -> dict[str, Any]:
             "error": error, "metrics": {}, "job": cell.job}  # fmt: skip
 
 
-def _run_on_dask(cells, folder, time_limit, retry_failed, scheduler, workers, on_record) -> dict[str, dict]:
-    from distributed import Client, LocalCluster, as_completed
+def _quiet_dask_logs() -> None:
+    """The scheduler of a local cluster lives in this process: its INFO lines are noise here."""
+    for name in ["distributed", *logging.root.manager.loggerDict]:
+        if name.startswith("distributed"):
+            logging.getLogger(name).setLevel(logging.WARNING)
 
-    # the scheduler of a local cluster lives in this process: its INFO lines are noise here
-    logging.getLogger("distributed").setLevel(logging.WARNING)
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(
+
+def local_cluster(workers: int | None = None):
+    """A ``LocalCluster`` of ``workers`` processes (default: the cores), one thread and one BLAS thread each.
+
+    Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536`` (glibc then hands freed
+    memory back to the system at once); measured here, that made a ``process`` cell cost 1.5 x
+    the CPU time it costs in a plain process (0.63 s against 0.41 s on a 40-frame world), so
+    the workers get only the BLAS settings.
+    """
+    import dask
+    from distributed import LocalCluster
+
+    _quiet_dask_logs()
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": BLAS_ENV}):
+        return LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
@@ -128,6 +141,13 @@ def _run_on_dask(cells, folder, time_limit, retry_failed, scheduler, workers, on
             silence_logs=logging.ERROR,
             env=BLAS_ENV,
         )
+
+
+def _run_on_dask(cells, folder, time_limit, retry_failed, scheduler, workers, on_record) -> dict[str, dict]:
+    from distributed import Client, as_completed
+
+    _quiet_dask_logs()
+    cluster = local_cluster(workers) if scheduler is None else None
     client = Client(cluster if cluster is not None else scheduler)
     try:
         versions = set(client.run(code_version).values())

@@ -191,11 +191,13 @@ def test_failing_and_timed_out_cells_are_recorded_and_the_sweep_goes_on(serial_s
 
 
 def test_a_worker_killed_mid_sweep_loses_no_cell(serial_sweep, tmp_path):
-    from distributed import Client, LocalCluster
+    from distributed import Client
+
+    from loopgraph.eval.sweep.runner import local_cluster
 
     spec, _, serial = serial_sweep
     out = tmp_path / "killed"
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = local_cluster(2)
     client = Client(cluster)
     outcome: dict = {}
     runner = threading.Thread(

@@ -1,0 +1,168 @@
+"""``loopgraph sweep`` speed-up: a 12-cell sweep serial vs 2 Dask workers, and the overhead per cell.
+
+Runs, side by side in one process (the machine's load is noted before and after):
+
+1. the 12-cell sweep (``process`` on the synthetic world, ``--frames`` frames, seeds 0-11: CPU-bound
+   cells of one size) in this process (``serial``), on a 2-worker ``LocalCluster`` started and
+   warmed beforehand (``dask, warm``: the speed-up of the cells themselves) and through
+   ``run_sweep(workers=2)`` as the command runs it (``dask, cold``: cluster start-up and the
+   workers' first imports included);
+2. ``--trivial`` cells that cost almost nothing (``optimize`` of a 20-node pose graph): the time per
+   cell that is not the cell's own work, serial and on the warm cluster. On the cluster that is
+   ``(wall x workers - sum of cell times) / cells``: scheduling, transfer, the record's folder.
+
+Every run writes into a fresh folder under ``--out`` (reports off: execution only). Writes
+``--doc`` (default ``docs/benchmarks/sweep.md``). Usage::
+
+    python scripts/bench_sweep.py --out /tmp/bench_sweep [--frames 150] [--trivial 24]
+"""
+
+from __future__ import annotations
+
+import os
+
+# One BLAS thread everywhere, as the figures say (must precede the numpy import).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import logging  # noqa: E402
+import platform  # noqa: E402
+import shutil  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from loopgraph.eval.sweep import read_spec, run_sweep  # noqa: E402
+from loopgraph.eval.sweep.runner import local_cluster  # noqa: E402
+from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
+
+WORKERS = 2
+
+
+def _load() -> str:
+    return " / ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _warm() -> None:
+    """Import what a cell needs, so that no timed run pays the first imports (cold aside)."""
+    import cv2  # noqa: F401
+
+    import loopgraph.backend.gtsam_adapter  # noqa: F401
+    import loopgraph.eval.api  # noqa: F401
+    import loopgraph.eval.sweep.jobs  # noqa: F401
+
+
+def _chain_g2o(nodes: int = 20) -> str:
+    """A small 2D pose graph: a square-ish chain and one loop (solves in milliseconds)."""
+    lines = [f"VERTEX_SE2 {i} {i * 0.5:.3f} 0 0" for i in range(nodes)]
+    info = "100 0 0 100 0 400"
+    lines += [f"EDGE_SE2 {i} {i + 1} 0.5 0 0 {info}" for i in range(nodes - 1)]
+    lines.append(f"EDGE_SE2 0 {nodes - 1} {0.5 * (nodes - 1):.3f} 0 0 {info}")
+    return "\n".join(lines) + "\n"
+
+
+def _timed(spec, out: Path, **how) -> tuple[float, list[dict]]:
+    shutil.rmtree(out, ignore_errors=True)
+    start = time.perf_counter()
+    result = run_sweep(spec, out, report=False, **how)
+    wall = time.perf_counter() - start
+    bad = [r for r in result.records if r["status"] != "ok"]
+    if bad:
+        raise SystemExit(f"bench_sweep: {len(bad)} cells failed, first: {bad[0]['error']}")
+    return wall, result.records
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True, help="scratch folder for the sweeps")
+    parser.add_argument("--frames", type=int, default=150, help="synthetic frames per cell")
+    parser.add_argument("--trivial", type=int, default=24, help="number of trivial cells")
+    parser.add_argument("--doc", type=Path, default=Path("docs/benchmarks/sweep.md"), help="markdown page")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    args.out.mkdir(parents=True, exist_ok=True)
+    cpu_spec = args.out / "cpu.toml"
+    cpu_spec.write_text(
+        f'[sweep]\nkind = "process"\nmethods = ["fs"]\nseeds = {list(range(12))}\n'
+        f"[dataset]\nframes = {args.frames}\n"
+    )
+    (args.out / "chain.g2o").write_text(_chain_g2o())
+    trivial_spec = args.out / "trivial.toml"
+    trivial_spec.write_text(
+        '[sweep]\nkind = "optimize"\ndatasets = ["chain.g2o"]\nmethods = ["none"]\n[sweep.grid]\n'
+        f'"backend.max_iterations" = {list(range(1, args.trivial + 1))}\n'
+    )
+    cpu, trivial = read_spec(cpu_spec), read_spec(trivial_spec)
+    load_before = _load()
+    _warm()
+
+    from distributed import Client
+
+    start = time.perf_counter()
+    cluster = local_cluster(WORKERS)
+    client = Client(cluster)
+    client.run(_warm)
+    cluster_start = time.perf_counter() - start
+    try:
+        address = cluster.scheduler_address
+        serial_wall, serial_records = _timed(cpu, args.out / "serial", serial=True)
+        warm_wall, warm_records = _timed(cpu, args.out / "warm", scheduler=address)
+        cold_wall, _ = _timed(cpu, args.out / "cold", workers=WORKERS)
+        t_serial_wall, t_serial = _timed(trivial, args.out / "t_serial", serial=True)
+        t_warm_wall, t_warm = _timed(trivial, args.out / "t_warm", scheduler=address)
+    finally:
+        client.close()
+        cluster.close()
+    load_after = _load()
+    cells = len(serial_records)
+    busy_serial = sum(r["cell_seconds"] for r in serial_records)
+    busy_warm = sum(r["cell_seconds"] for r in warm_records)
+    overhead_serial = (t_serial_wall - sum(r["cell_seconds"] for r in t_serial)) / len(t_serial)
+    overhead_warm = (t_warm_wall * WORKERS - sum(r["cell_seconds"] for r in t_warm)) / len(t_warm)
+    command = f"python scripts/bench_sweep.py --out DIR --frames {args.frames} --trivial {args.trivial}"
+    lines = [
+        "# `loopgraph sweep`: serial vs 2 Dask workers",
+        "",
+        f"Measured with `{command}` ({platform.machine()}, Python {platform.python_version()}, "
+        f"{os.cpu_count()} cores shared with other jobs, one BLAS thread per process). Load average "
+        f"(1 / 5 / 15 min) before: {load_before}; after: {load_after}. Timings are noisy on a shared "
+        "machine: the runs below ran one after the other in one process.",
+        "",
+        f"## {cells} CPU-bound cells (`process`, synthetic world, {args.frames} frames, seeds 0-{cells - 1})",
+        "",
+        "| run | wall [s] | speed-up vs serial | sum of cell times [s] |",
+        "|---|---:|---:|---:|",
+        f"| serial (`--serial`) | {serial_wall:.1f} | 1.00 | {busy_serial:.1f} |",
+        f"| 2 workers, warm cluster | {warm_wall:.1f} | {serial_wall / warm_wall:.2f} | {busy_warm:.1f} |",
+        f"| 2 workers, cold (`--workers 2`: cluster start included) | {cold_wall:.1f} | "
+        f"{serial_wall / cold_wall:.2f} | |",
+        "",
+        f"Starting the warm 2-worker `LocalCluster` and importing the cell code on it took "
+        f"{cluster_start:.1f} s. "
+        "The sum of the cells' own times shows how much each cell slowed down when two ran at once on "
+        "the shared cores (the ideal speed-up is 2 x serial sum / parallel sum).",
+        "",
+        f"## Overhead per cell ({len(t_serial)} trivial cells: `optimize` of a 20-node graph)",
+        "",
+        "| run | wall [s] | per cell [ms] | not the cell's own work, per cell [ms] |",
+        "|---|---:|---:|---:|",
+        f"| serial | {t_serial_wall:.2f} | {1e3 * t_serial_wall / len(t_serial):.0f} | "
+        f"{1e3 * overhead_serial:.0f} |",
+        f"| 2 workers, warm cluster | {t_warm_wall:.2f} | {1e3 * t_warm_wall / len(t_warm):.0f} | "
+        f"{1e3 * overhead_warm:.0f} |",
+        "",
+        "On the cluster the overhead is `(wall x workers - sum of cell times) / cells`: submitting, "
+        "scheduling, sending the cell and its record, the driver's bookkeeping. A cell's own time "
+        "(`cell_seconds`) includes writing its run folder and record.",
+        "",
+    ]
+    args.doc.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.doc, "\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
