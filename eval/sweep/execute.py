@@ -2,13 +2,14 @@
 
 A cell's folder ``OUT/cells/<name>/`` holds ``run/`` (the job's run folder, as its single
 command writes it), ``result.json`` (the record: the cell's axes, ``status`` ``"ok"``,
-``"failed"`` or ``"timed out"``, the one-line ``error``, the ``metrics`` and the cell's wall
-time ``cell_seconds`` [s]) and, after a failure, ``error.txt`` (the traceback). The folder is
-staged beside its final place and renamed when complete (``frontend.atomic.staged_folder``), so
-a folder that exists is a finished cell and a killed worker leaves only a hidden ``.*.part``
-folder, which is never read (the runner removes it). Should two attempts at one cell overlap (a
-worker presumed dead finishes after all), each folder is complete and the later replaces the
-earlier as a whole; an attempt that finds the cell done when it starts returns that record.
+``"failed"`` or ``"timed out"``, the one-line ``error``, the ``metrics``, the cell's wall
+time ``cell_seconds`` [s] and the ``time_limit`` it ran under) and, after a failure,
+``error.txt`` (the traceback). The folder is staged beside its final place and renamed when
+complete (``frontend.atomic.staged_folder``), so a folder that exists is a finished cell and a
+killed worker leaves only a hidden ``.*.part`` folder, which is never read (the runner removes
+it). Should two attempts at one cell overlap (a worker presumed dead finishes after all), each
+folder is complete and the later replaces the earlier as a whole; an attempt that finds the
+cell done when it starts returns that record.
 
 Time limit: with ``time_limit`` the cell runs in a child process (``python -m
 loopgraph.eval.sweep.execute``) that is killed when the limit passes; the record says
@@ -134,6 +135,7 @@ def run_cell(
             else:
                 record = _run_child(cell, stage, reference, time_limit)
             record["cell_seconds"] = round(time.perf_counter() - start, 4)
+            record["time_limit"] = time_limit
             atomic_write_text(stage / RECORD, json_text(record, sort_keys=False))
     except (OSError, DataError):  # another attempt at this cell finished first: its folder stands
         first = read_record(folder)

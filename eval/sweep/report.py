@@ -191,4 +191,4 @@ def write_report(spec, out: Path, records: list[dict[str, Any]]) -> None:
     if spec.report is not None:
         from loopgraph.eval.sweep.benchmark_reports import write_benchmark_report
 
-        write_benchmark_report(spec.report, out, records)
+        write_benchmark_report(spec.report, spec.path, out, records)
