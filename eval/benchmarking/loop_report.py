@@ -84,6 +84,12 @@ def ibow_row(dataset: str, data: Path) -> dict:
     }
 
 
+def _figure(row: dict, key: str, digits: int) -> str:
+    """A figure of a row, "—" when it is missing or undefined (a precision with nothing accepted)."""
+    value = row.get(key)
+    return "—" if value is None else f"{value:.{digits}f}"
+
+
 def cell_text(row: dict | None) -> str:
     if row is None:
         return "—"
@@ -133,8 +139,10 @@ def markdown(rows: list[dict], command: str, datasets: list[str] | None = None) 
     for r in rows:
         if "recall_at_100_precision" not in r:
             continue
-        accept = f"{r['accept_precision']:.3f} / {r['accept_recall']:.3f}" if "accept_precision" in r else "—"
-        p95 = f"{r['ms_per_frame_p95']:.1f}" if "ms_per_frame_p95" in r else "—"
+        accept = "—"
+        if "accept_precision" in r:
+            accept = f"{_figure(r, 'accept_precision', 3)} / {_figure(r, 'accept_recall', 3)}"
+        p95 = _figure(r, "ms_per_frame_p95", 1)
         lines.append(
             f"| {r['method']} | {r['dataset']} | {100 * r['recall_at_100_precision']:.2f} % | "
             f"{r['pr_auc']:.4f} | "

@@ -137,7 +137,7 @@ def local_cluster(workers: int | None = None):
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            dashboard_address=":0",  # any free port: 8787 may be taken by another cluster
             silence_logs=logging.ERROR,
             env=BLAS_ENV,
         )

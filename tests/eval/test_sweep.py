@@ -91,6 +91,19 @@ def test_bad_values_are_found_before_any_cell_runs(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_the_issue_spec_as_written_expands_to_its_four_cells(tmp_path):
+    cells = expand_cells(read_spec(_spec(tmp_path, SPEC.format(frames=200))))
+    assert [c.axes for c in cells] == [
+        {"dataset": "synthetic", "method": "fs", "backend.robust": robust, "seed": seed}
+        for robust in ("gnc", "cauchy")
+        for seed in (3, 5)
+    ]
+    for cell in cells:
+        config = cell.job["config"]
+        assert config["dataset"]["frames"] == 200 and config["dataset"]["seed"] == cell.axes["seed"]
+        assert config["method"]["name"] == "fs" and config["backend"]["robust"] == cell.axes["backend.robust"]
+
+
 def test_cells_are_the_product_and_their_identity_is_the_effective_configuration(tmp_path):
     cells = expand_cells(read_spec(_spec(tmp_path, SPEC.format(frames=60))))
     assert [(c.axes["backend.robust"], c.axes["seed"]) for c in cells] == [
@@ -229,3 +242,69 @@ def test_a_worker_killed_mid_sweep_loses_no_cell(serial_sweep, tmp_path):
     )
     assert sorted(r["cell"] for r in _rows(out)) == sorted(c.id for c in serial.cells)
     assert run_sweep(spec, out, serial=True).ran == 0
+
+
+def test_optimize_cells_score_as_the_robust_benchmark_and_give_its_tables(tmp_path):
+    """A spoiled-graph sweep: the robust benchmark's figures, and its report from the sweep."""
+    import numpy as np
+
+    from loopgraph.backend.g2o import write_g2o
+    from loopgraph.backend.graph_datasets import read_pose_graph
+    from loopgraph.backend.gtsam_adapter import optimize
+    from loopgraph.backend.solve import solve_robust
+    from loopgraph.eval.benchmarking.robust_cells import precision_recall
+    from loopgraph.eval.benchmarking.robust_report import summary
+    from loopgraph.eval.benchmarking.wrong_loops import add_outliers
+    from loopgraph.eval.metrics import ate_rmse
+    from tests.backend.test_robust import scenario
+
+    write_g2o(scenario(0, planted=()).graph, tmp_path / "square.g2o")
+    text = (
+        '[sweep]\nkind = "optimize"\ndatasets = ["square.g2o"]\nmethods = ["cauchy", "pcm+gnc"]\n'
+        'seeds = [1, 2]\nreport = "robust"\n[sweep.grid]\n"outliers.count" = [0, 6]\n'
+        '[outliers]\nkind = "grouped"\n'
+    )
+    spec = read_spec(_spec(tmp_path, text))
+    result = run_sweep(spec, tmp_path / "out", serial=True)
+    # the outlier-free level is one cell per option, whatever the seed
+    axes = [(r["axes"]["method"], r["axes"]["outliers.count"], r["axes"]["seed"]) for r in result.records]
+    assert axes == [
+        ("cauchy", 0, 1), ("cauchy", 6, 1), ("cauchy", 6, 2), ("pcm+gnc", 0, 1), ("pcm+gnc", 6, 1),
+        ("pcm+gnc", 6, 2),
+    ]  # fmt: skip
+    graph = read_pose_graph(tmp_path / "square.g2o")
+    reference = optimize(graph, "none").poses  # no truth in a g2o file: the clean solve
+    for record in result.records:
+        count, seed = record["axes"]["outliers.count"], record["axes"]["seed"]
+        spoiled, is_outlier = add_outliers(graph, count, "grouped", seed if count else 0)
+        solved = solve_robust(spoiled, record["axes"]["method"])
+        m = record["metrics"]
+        assert m["ate"] == pytest.approx(ate_rmse(solved.poses, reference), rel=1e-9, abs=1e-12)
+        assert (m["precision"], m["recall"]) == precision_recall(solved.loop_accepted, is_outlier)
+        assert m["loops"] == len(spoiled.loops) and m["robust"] == record["axes"]["method"]
+    table, clean = summary(tmp_path / "out" / "robust" / "cells")
+    assert set(clean) == {"square"} and not clean["square"]["has_truth"]
+    by = {(r["option"], r["outliers"]): r for r in table}
+    for option in ("cauchy", "pcm+gnc"):
+        ates = [r["metrics"]["ate"] for r in result.records if r["axes"]["method"] == option]
+        assert by[(option, 0)]["ate_mean"] == pytest.approx(ates[0])
+        assert by[(option, 6)]["ate_mean"] == pytest.approx(np.mean(ates[1:]))
+        assert by[(option, 6)]["seeds"] == 2
+    page = (tmp_path / "out" / "robust" / "bench_robust.md").read_text()
+    assert "### square" in page and "| pcm+gnc |" in page
+    assert (tmp_path / "out" / "robust" / "bench_robust_grouped.png").is_file()
+
+
+def test_detect_cells_give_the_loop_benchmark_table(tmp_path):
+    text = (
+        '[sweep]\nkind = "detect"\nmethods = ["fs"]\nreport = "loops"\ndatasets = [\n'
+        '  {name = "synthetic-0", source = "synthetic", "dataset.seed" = 0, "dataset.frames" = 60,'
+        ' "detect.min_gap" = 40},\n]\n'
+    )
+    result = run_sweep(read_spec(_spec(tmp_path, text)), tmp_path / "out", serial=True)
+    (record,) = result.records
+    m = record["metrics"]
+    assert record["status"] == "ok" and m["min_gap_frames"] == 40 and m["frames"] == 60
+    page = (tmp_path / "out" / "loops.md").read_text()
+    expected = f"{100 * m['recall_at_100_precision']:.1f} % · {m['pr_auc']:.3f} · "
+    assert "| method | synthetic-0 |" in page and f"| fs | {expected}" in page
