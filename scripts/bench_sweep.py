@@ -53,6 +53,13 @@ def _warm() -> None:
     import loopgraph.eval.sweep.jobs  # noqa: F401
 
 
+def _autogroup() -> str:
+    try:
+        return Path("/proc/sys/kernel/sched_autogroup_enabled").read_text().strip()
+    except OSError:
+        return "n/a"
+
+
 def _chain_g2o(nodes: int = 20) -> str:
     """A small 2D pose graph: a square-ish chain and one loop (solves in milliseconds)."""
     lines = [f"VERTEX_SE2 {i} {i * 0.5:.3f} 0 0" for i in range(nodes)]
@@ -62,15 +69,25 @@ def _chain_g2o(nodes: int = 20) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _timed(spec, out: Path, **how) -> tuple[float, list[dict]]:
+def _cpu_seconds() -> float:
+    """CPU time [s] this process has used (every thread)."""
+    import psutil  # a dependency of distributed
+
+    times = psutil.Process().cpu_times()
+    return times.user + times.system
+
+
+def _timed(spec, out: Path, client=None, **how) -> tuple[float, float, list[dict]]:
+    """Wall time [s], CPU time [s] of the processes that ran the cells, and the records."""
     shutil.rmtree(out, ignore_errors=True)
-    start = time.perf_counter()
+    used = (lambda: sum(client.run(_cpu_seconds).values())) if client is not None else _cpu_seconds
+    start, cpu = time.perf_counter(), used()
     result = run_sweep(spec, out, report=False, **how)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, used() - cpu
     bad = [r for r in result.records if r["status"] != "ok"]
     if bad:
         raise SystemExit(f"bench_sweep: {len(bad)} cells failed, first: {bad[0]['error']}")
-    return wall, result.records
+    return wall, cpu, result.records
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -107,11 +124,11 @@ def main(argv: list[str] | None = None) -> int:
     cluster_start = time.perf_counter() - start
     try:
         address = cluster.scheduler_address
-        serial_wall, serial_records = _timed(cpu, args.out / "serial", serial=True)
-        warm_wall, warm_records = _timed(cpu, args.out / "warm", scheduler=address)
-        cold_wall, _ = _timed(cpu, args.out / "cold", workers=WORKERS)
-        t_serial_wall, t_serial = _timed(trivial, args.out / "t_serial", serial=True)
-        t_warm_wall, t_warm = _timed(trivial, args.out / "t_warm", scheduler=address)
+        serial_wall, serial_cpu, serial_records = _timed(cpu, args.out / "serial", serial=True)
+        warm_wall, warm_cpu, warm_records = _timed(cpu, args.out / "warm", client, scheduler=address)
+        cold_wall, _, _ = _timed(cpu, args.out / "cold", workers=WORKERS)
+        t_serial_wall, _, t_serial = _timed(trivial, args.out / "t_serial", serial=True)
+        t_warm_wall, _, t_warm = _timed(trivial, args.out / "t_warm", client, scheduler=address)
     finally:
         client.close()
         cluster.close()
@@ -132,17 +149,30 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"## {cells} CPU-bound cells (`process`, synthetic world, {args.frames} frames, seeds 0-{cells - 1})",
         "",
-        "| run | wall [s] | speed-up vs serial | sum of cell times [s] |",
-        "|---|---:|---:|---:|",
-        f"| serial (`--serial`) | {serial_wall:.1f} | 1.00 | {busy_serial:.1f} |",
-        f"| 2 workers, warm cluster | {warm_wall:.1f} | {serial_wall / warm_wall:.2f} | {busy_warm:.1f} |",
+        "| run | wall [s] | speed-up vs serial | sum of cell times [s] | CPU [s] | cores used (CPU / wall) |",
+        "|---|---:|---:|---:|---:|---:|",
+        f"| serial (`--serial`) | {serial_wall:.1f} | 1.00 | {busy_serial:.1f} | {serial_cpu:.1f} | "
+        f"{serial_cpu / serial_wall:.2f} |",
+        f"| 2 workers, warm cluster | {warm_wall:.1f} | {serial_wall / warm_wall:.2f} | {busy_warm:.1f} | "
+        f"{warm_cpu:.1f} | {warm_cpu / warm_wall:.2f} |",
         f"| 2 workers, cold (`--workers 2`: cluster start included) | {cold_wall:.1f} | "
-        f"{serial_wall / cold_wall:.2f} | |",
+        f"{serial_wall / cold_wall:.2f} | | | |",
         "",
+        "CPU: the CPU time of the processes that ran the cells (serial: this process; warm cluster: "
+        "the two workers), so `cores used` is how many cores the cells got on average. "
         f"Starting the warm 2-worker `LocalCluster` and importing the cell code on it took "
-        f"{cluster_start:.1f} s. "
-        "The sum of the cells' own times shows how much each cell slowed down when two ran at once on "
-        "the shared cores (the ideal speed-up is 2 x serial sum / parallel sum).",
+        f"{cluster_start:.1f} s.",
+        "",
+        f"The cells need {serial_cpu / cells:.2f} CPU-s each in this process and "
+        f"{warm_cpu / cells:.2f} CPU-s each on the workers (the work Dask adds is the difference). "
+        "The speed-up the cores allowed, `serial wall / warm wall`, is bounded by the cores the run "
+        "was given: this kernel shares the CPU between sessions first (CFS autogroup, "
+        "`/proc/sys/kernel/sched_autogroup_enabled` = "
+        f"{_autogroup()}), so on a machine kept busy by other sessions a second worker process "
+        "of the same session does not get a second core's worth of time. With each worker on its "
+        "own core the wall time is the CPU time per cell x cells / workers: "
+        f"{warm_cpu / cells * cells / WORKERS:.1f} s against {serial_cpu:.1f} s serial, a speed-up of "
+        f"{serial_cpu / (warm_cpu / WORKERS):.2f} (derived from the CPU times, not measured).",
         "",
         f"## Overhead per cell ({len(t_serial)} trivial cells: `optimize` of a 20-node graph)",
         "",
