@@ -4,9 +4,9 @@ Runs, side by side in one process (the machine's load is noted before and after)
 
 1. the 12-cell sweep (``process`` on the synthetic world, ``--frames`` frames, seeds 0-11: CPU-bound
    cells of one size) in this process (``serial``), on a 2-worker ``LocalCluster`` started and
-   warmed beforehand (``dask, warm``: the speed-up of the cells themselves) and through
+   warmed beforehand (``dask, warm``: the speed-up of the cells themselves), through
    ``run_sweep(workers=2)`` as the command runs it (``dask, cold``: cluster start-up and the
-   workers' first imports included);
+   workers' first imports included) and serially again (how much the machine's load drifted);
 2. ``--trivial`` cells that cost almost nothing (``optimize`` of a 20-node pose graph): the time per
    cell that is not the cell's own work, serial and on the warm cluster. On the cluster that is
    ``(wall x workers - sum of cell times) / cells``: scheduling, transfer, the record's folder.
@@ -127,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         serial_wall, serial_cpu, serial_records = _timed(cpu, args.out / "serial", serial=True)
         warm_wall, warm_cpu, warm_records = _timed(cpu, args.out / "warm", client, scheduler=address)
         cold_wall, _, _ = _timed(cpu, args.out / "cold", workers=WORKERS)
+        again_wall, again_cpu, _ = _timed(cpu, args.out / "serial_again", serial=True)
         t_serial_wall, _, t_serial = _timed(trivial, args.out / "t_serial", serial=True)
         t_warm_wall, _, t_warm = _timed(trivial, args.out / "t_warm", client, scheduler=address)
     finally:
@@ -157,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{warm_cpu:.1f} | {warm_cpu / warm_wall:.2f} |",
         f"| 2 workers, cold (`--workers 2`: cluster start included) | {cold_wall:.1f} | "
         f"{serial_wall / cold_wall:.2f} | | | |",
+        f"| serial again (the load may have changed) | {again_wall:.1f} | {serial_wall / again_wall:.2f} | | "
+        f"{again_cpu:.1f} | {again_cpu / again_wall:.2f} |",
         "",
         "CPU: the CPU time of the processes that ran the cells (serial: this process; warm cluster: "
         "the two workers), so `cores used` is how many cores the cells got on average. "

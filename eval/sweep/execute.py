@@ -37,7 +37,7 @@ from loopgraph.eval.sweep.cells import Cell
 from loopgraph.frontend.atomic import atomic_write_text, remove_tree, staged_folder
 from loopgraph.frontend.errors import DataError
 
-__all__ = ["RECORD", "RUN", "read_record", "run_cell", "one_line"]
+__all__ = ["RECORD", "RUN", "read_record", "cell_record", "run_cell", "one_line"]
 
 RECORD = "result.json"
 RUN = "run"
@@ -57,7 +57,8 @@ def one_line(exc: BaseException) -> str:
     return text[0] if isinstance(exc, DataError | OSError) else f"{type(exc).__name__}: {text[0]}"
 
 
-def _record(cell: Cell, status: str, metrics: dict | None = None, error: str | None = None) -> dict:
+def cell_record(cell: Cell, status: str, metrics: dict | None = None, error: str | None = None) -> dict:
+    """A cell's record without its timing (``cell_seconds``, ``time_limit``: ``run_cell`` adds them)."""
     return {"id": cell.id, "name": cell.name, "kind": cell.kind, "axes": cell.axes, "status": status,
             "error": error, "metrics": metrics or {}, "job": cell.job}  # fmt: skip
 
@@ -67,10 +68,10 @@ def _run_here(cell: Cell, stage: Path, reference: Path) -> dict[str, Any]:
     from loopgraph.eval.sweep.jobs import run_job
 
     try:
-        return _record(cell, "ok", run_job(cell.kind, cell.job, stage / RUN, reference))
+        return cell_record(cell, "ok", run_job(cell.kind, cell.job, stage / RUN, reference))
     except Exception as exc:
         atomic_write_text(stage / "error.txt", traceback.format_exc())
-        return _record(cell, "failed", error=one_line(exc))
+        return cell_record(cell, "failed", error=one_line(exc))
 
 
 def _clear(folder: Path) -> None:
@@ -97,12 +98,12 @@ def _run_child(cell: Cell, stage: Path, reference: Path, limit: float) -> dict[s
         child.kill()
         child.communicate()
         _clear(stage)
-        return _record(cell, "timed out", error=f"timed out (> {limit:g} s)")
+        return cell_record(cell, "timed out", error=f"timed out (> {limit:g} s)")
     record = read_record(stage)
     if record is None:
         last = (err or "").strip().splitlines()
         why = last[-1] if last else f"exit status {child.returncode}"
-        return _record(cell, "failed", error=f"cell process died: {why}")
+        return cell_record(cell, "failed", error=f"cell process died: {why}")
     return record
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from loopgraph.eval.sweep.cells import Cell, code_version, expand_cells
-from loopgraph.eval.sweep.execute import read_record, run_cell
+from loopgraph.eval.sweep.execute import cell_record, one_line, read_record, run_cell
 from loopgraph.eval.sweep.spec import SweepSpec
 from loopgraph.frontend.atomic import remove_tree
 
@@ -108,9 +108,7 @@ def _remove_staged(folder: Path) -> None:
 
 def _lost(cell: Cell, exc: BaseException) -> dict[str, Any]:
     """The record of a task Dask gave up on (not written: the next run tries the cell again)."""
-    error = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
-    return {"id": cell.id, "name": cell.name, "kind": cell.kind, "axes": cell.axes, "status": "failed",
-            "error": error, "metrics": {}, "job": cell.job}  # fmt: skip
+    return {**cell_record(cell, "failed", error=one_line(exc)), "cell_seconds": None, "time_limit": None}
 
 
 def _quiet_dask_logs() -> None:
