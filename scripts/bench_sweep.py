@@ -130,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         again_wall, again_cpu, _ = _timed(cpu, args.out / "serial_again", serial=True)
         t_serial_wall, _, t_serial = _timed(trivial, args.out / "t_serial", serial=True)
         t_warm_wall, _, t_warm = _timed(trivial, args.out / "t_warm", client, scheduler=address)
+        t_child_wall, _, _ = _timed(trivial, args.out / "t_child", serial=True, time_limit=600.0)
     finally:
         client.close()
         cluster.close()
@@ -185,10 +186,24 @@ def main(argv: list[str] | None = None) -> int:
         f"{1e3 * overhead_serial:.0f} |",
         f"| 2 workers, warm cluster | {t_warm_wall:.2f} | {1e3 * t_warm_wall / len(t_warm):.0f} | "
         f"{1e3 * overhead_warm:.0f} |",
+        f"| serial, `time_limit` set (a child process per cell) | {t_child_wall:.2f} | "
+        f"{1e3 * t_child_wall / len(t_serial):.0f} | "
+        f"{1e3 * (t_child_wall - t_serial_wall) / len(t_serial):.0f} more than serial |",
         "",
         "On the cluster the overhead is `(wall x workers - sum of cell times) / cells`: submitting, "
         "scheduling, sending the cell and its record, the driver's bookkeeping. A cell's own time "
         "(`cell_seconds`) includes writing its run folder and record.",
+        "",
+        "## Notes",
+        "",
+        "- Dask's nanny starts its workers with `MALLOC_TRIM_THRESHOLD_=65536`. With it a 40-frame "
+        "`process` cell took 0.63 CPU-s in a worker against 0.41 CPU-s in a plain process (the same "
+        "in a plain child process started with that variable), so the sweep's local cluster "
+        "(`eval.sweep.runner.local_cluster`) starts its workers with the BLAS settings only. "
+        "Workers started with `dask worker` get Dask's default.",
+        "- A cell with a time limit runs in a child process of the worker (`python -m "
+        "loopgraph.eval.sweep.execute`), killed at the limit; the last row above is what the "
+        "child's start and imports cost per cell. The CPU-bound runs have no limit.",
         "",
     ]
     args.doc.parent.mkdir(parents=True, exist_ok=True)
