@@ -155,13 +155,15 @@ def test_two_worker_local_cluster_gives_the_serial_figures(serial_sweep, tmp_pat
     assert [r["metrics"]["seconds"] > 0 for r in distributed.records] == [True] * 4
 
 
-def test_resuming_skips_done_cells_and_never_reads_half_written_ones(serial_sweep, tmp_path):
+def test_resuming_skips_done_cells_and_never_reads_half_written_ones(serial_sweep, tmp_path, capsys):
     import shutil
 
     spec, out, serial = serial_sweep
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
-    assert run_sweep(spec, copy, serial=True).ran == 0
+    assert main(["sweep", str(spec.path), "--out", str(copy), "--serial"]) == 0
+    captured = capsys.readouterr()
+    assert "4 cells, 4 done before, 0 to run" in captured.err and "4 ok, 0 failed" in captured.out
     # a killed attempt's staged folder, and a cell whose folder is gone
     gone = serial.cells[1]
     shutil.move(copy / "cells" / gone.name, copy / "cells" / f".{gone.name}.0123456789ab.part")
