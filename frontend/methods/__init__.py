@@ -21,6 +21,9 @@ __all__ = [
 ]
 
 REGISTRY: dict[str, str] = {
+    "appearance-map": "loopgraph.frontend.methods.appearance_map:AppearanceMapMethod",
+    "gist": "loopgraph.frontend.methods.appearance_map:GistMapMethod",
+    "hog": "loopgraph.frontend.methods.appearance_map:HogMapMethod",
     "ds-cluster": "loopgraph.frontend.methods.ds_cluster:DsClusterMethod",
     "fs": "loopgraph.frontend.methods.fourier_signature:FourierSignatureMethod",
     "laser-bayes": "loopgraph.frontend.methods.laser_bayes:LaserBayesMethod",

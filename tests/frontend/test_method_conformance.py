@@ -9,6 +9,12 @@ from loopgraph.frontend.types import Frame, LaserScan
 
 METHODS = sorted(REGISTRY)
 
+# The frames below are i.i.d. noise per place: every two have the same global statistics, so a
+# global-appearance descriptor puts any two about 0.09 apart (fs, gist and hog alike) and the
+# topological-map methods' default Th_min (1 / 0.15, set for real panoramas) merges them all
+# into one node. Here they get a Th_min that separates noise images (identical ones are 0 apart).
+OPTIONS = {name: {"min_similarity": 1 / 0.05} for name in ("appearance-map", "gist", "hog")}
+
 
 def _frame(index: int, place: int) -> Frame:
     """A frame whose image, scan and odometry pose depend only on ``place`` (same place, same data).
@@ -36,7 +42,7 @@ def _run(method, places):
 
 @pytest.fixture(params=METHODS)
 def method(request):
-    return make_method(request.param)
+    return make_method(request.param, OPTIONS.get(request.param))
 
 
 def test_registered_classes_satisfy_the_protocol(method):
