@@ -18,8 +18,12 @@ __all__ = [
     "INCREMENTAL_OPTIONS",
     "ROBUST_OPTIONS",
     "BackendConfig",
+    "SOLVERS",
     "split_robust",
 ]
+
+SOLVERS = ("gtsam", "mcl")
+"""``[backend] solver``: the GTSAM factor graph, or Monte-Carlo localisation (``backend.mcl``)."""
 
 # The solver's options, here so that they are known without importing gtsam (the adapter uses them).
 BASE_OPTIONS = ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
@@ -81,6 +85,23 @@ class BackendConfig:
         Extra iSAM2 updates after the last node.
     place_radius : float
         Radius of a place of the topological map [m].
+    solver : str
+        ``"gtsam"`` (the factor graph, every option above) or ``"mcl"``: Monte-Carlo
+        localisation updated only at loop closures (``backend.mcl``, Payá et al.), which uses
+        ``odometry_sigmas`` and the ``mcl_*`` and ``particles`` options and ignores the solver's.
+    particles : int
+        MCL: number of particles.
+    mcl_seed : int
+        MCL: seed of every draw.
+    mcl_sigma : float
+        MCL: sigma of eq. 3's landmark term [m].
+    mcl_descriptor_sigma : float
+        MCL: sigma of eq. 3's descriptor term [descriptor distance].
+    mcl_gate : float
+        MCL: a loop whose landmark is farther than this many ``mcl_sigma`` from every particle
+        is rejected.
+    mcl_landmark : str
+        MCL: ``"particle"`` (each particle's own landmark estimate) or ``"mean"`` (one position).
     """
 
     robust: str | None = None
@@ -97,8 +118,16 @@ class BackendConfig:
     relinearize_skip: int = 1
     final_updates: int = 5
     place_radius: float = 1.5
+    solver: str = "gtsam"
+    particles: int = 200
+    mcl_seed: int = 0
+    mcl_sigma: float = 0.5
+    mcl_descriptor_sigma: float = 0.1
+    mcl_gate: float = 3.0
+    mcl_landmark: str = "particle"
 
     def __post_init__(self) -> None:
+        self._check_mcl()
         robust = self.robust
         if robust is None:
             robust = INCREMENTAL_DEFAULT if self.incremental else BATCH_DEFAULT
@@ -131,6 +160,16 @@ class BackendConfig:
             raise ValueError("dcs_phi and relative_error_tol must be positive")
         if self.relinearize_skip < 1 or self.final_updates < 0 or not self.relinearize_threshold > 0:
             raise ValueError("relinearize_skip must be >= 1, final_updates >= 0, relinearize_threshold > 0")
+
+    def _check_mcl(self) -> None:
+        if self.solver not in SOLVERS:
+            raise ValueError(f"unknown solver {self.solver!r}; choose one of {', '.join(SOLVERS)}")
+        if isinstance(self.particles, bool) or not isinstance(self.particles, int) or self.particles < 1:
+            raise ValueError(f"particles must be an integer >= 1, got {self.particles!r}")
+        if not (self.mcl_sigma > 0 and self.mcl_descriptor_sigma > 0 and self.mcl_gate > 0):
+            raise ValueError("mcl_sigma, mcl_descriptor_sigma and mcl_gate must be positive")
+        if self.mcl_landmark not in ("particle", "mean"):
+            raise ValueError(f"mcl_landmark must be particle or mean, got {self.mcl_landmark!r}")
 
     @property
     def label(self) -> str:

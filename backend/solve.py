@@ -23,6 +23,9 @@ def solve(
 ) -> OptimizationResult:
     """Reject outlier loops (``config.rejection``), then solve with ``config.robust``.
 
+    With ``config.solver == "mcl"`` the graph goes to Monte-Carlo localisation instead
+    (``backend.mcl.localize``; no rejection stage, robust option unused).
+
     Parameters
     ----------
     graph : PoseGraph
@@ -37,9 +40,13 @@ def solve(
     OptimizationResult
         ``robust`` is ``config.label`` (``"pcm+gnc"``); ``seconds`` includes the rejection stage.
     """
+    config = config if config is not None else BackendConfig()
+    if config.solver == "mcl":
+        from loopgraph.backend.mcl import localize
+
+        return localize(graph, config)
     from loopgraph.backend.gtsam_adapter import optimize, optimize_incremental
 
-    config = config if config is not None else BackendConfig()
     start = time.perf_counter()
     if keep is None and config.rejection != "none":
         keep = make_rejection(config.rejection, config.pcm_probability).reject(graph)

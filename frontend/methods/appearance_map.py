@@ -57,9 +57,10 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-DEFAULT_MIN_SIMILARITY = {"fs": 1 / 0.15, "gist": 1 / 0.12, "hog": 1 / 0.15}
-"""``Th_min`` per descriptor when none is given: 1 / D for a distance of about one and a half
-frame steps (0.5 m) on the synthetic world (``docs/benchmarks/paya.md``)."""
+DEFAULT_MIN_SIMILARITY = {"fs": 1 / 0.10, "gist": 1 / 0.12, "hog": 1 / 0.10}
+"""``Th_min`` per descriptor when none is given: of D_max in 0.08, 0.10, 0.12, 0.15, 0.20, the one
+whose accepted loops were most precise on synthetic seed 0 (``docs/benchmarks/paya.md``); about the
+distance of two frames 0.35 m apart (median 0.09 fs, 0.07 gist and hog)."""
 
 LOOP_RULES = ("revisit", "paper")
 
@@ -212,12 +213,13 @@ class AppearanceMapMethod:
         if sharpness < c.min_sharpness:
             return []
         distance = float(distances[slot])
+        representative = self.map.nodes[insertion.node].representative  # may be the query itself
         evidence = {
             "distance": distance,
             "node": float(insertion.node),
             "step": float(insertion.step),
             "similarity": min(insertion.similarity, 1e12),
-            "representative": float(self._frames[self.map.nodes[insertion.node].representative]),
+            "representative": float(frame.index if representative == len(frames) else frames[representative]),
             "dtheta": dtheta,
             "sharpness": sharpness,
         }

@@ -11,7 +11,7 @@ METHODS = sorted(REGISTRY)
 
 # The frames below are i.i.d. noise per place: every two have the same global statistics, so a
 # global-appearance descriptor puts any two about 0.09 apart (fs, gist and hog alike) and the
-# topological-map methods' default Th_min (1 / 0.15, set for real panoramas) merges them all
+# topological-map methods' default Th_min (1 / 0.10-0.12, set for real panoramas) merges them all
 # into one node. Here they get a Th_min that separates noise images (identical ones are 0 apart).
 OPTIONS = {name: {"min_similarity": 1 / 0.05} for name in ("appearance-map", "gist", "hog")}
 
