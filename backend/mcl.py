@@ -108,7 +108,10 @@ class MclRun:
         self.history, self.events, self.accepted, self.step_seconds = history, events, accepted, step_seconds
 
     def ancestors(self, node: int, after: int | None = None) -> np.ndarray:
-        """Index in ``history[node]`` of each particle of the set after ``after`` events (default all), (M,)."""
+        """Index in ``history[node]`` of each particle of the set after ``after`` events, shape (M,).
+
+        ``after`` None: after every event so far.
+        """
         events = self.events if after is None else self.events[:after]
         a = np.arange(self.history.shape[1])
         for frame, indices in reversed(events):
@@ -135,14 +138,16 @@ class MclRun:
 
 
 def _chain(graph: PoseGraph) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per node k >= 1: the odometry increment (x, y, theta) from k-1 and the Cholesky factor of its covariance."""
+    """Per node k >= 1: the odometry increment (x, y, theta) from k-1 and its covariance's Cholesky factor."""
     steps: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for c in graph.constraints:
         if c.kind == "odometry" and c.j == c.i + 1:
             steps[c.j] = (se2_params(c.T_i_j), np.linalg.cholesky(np.linalg.inv(c.information)))
     missing = [k for k in range(1, len(graph)) if k not in steps]
     if missing:
-        raise ValueError(f"mcl needs an odometry constraint k-1 -> k for every node; node {missing[0]} has none")
+        raise ValueError(
+            f"mcl needs an odometry constraint k-1 -> k for every node; node {missing[0]} has none"
+        )
     return [steps[k] for k in range(1, len(graph))]
 
 
@@ -195,7 +200,7 @@ def run_mcl(graph: PoseGraph, config: BackendConfig) -> MclRun:
 
 
 def graph_error(graph: PoseGraph, poses: np.ndarray) -> float:
-    """``0.5 sum e^T Omega e`` over the constraints at planar ``poses`` (N, 3, 3); e = (x, y, theta) of the error."""
+    """``0.5 sum e^T Omega e`` at planar ``poses`` (N, 3, 3); e: (x, y, theta) of the error."""
     total = 0.0
     for c in graph.constraints:
         if c.kind == "prior":
@@ -218,9 +223,9 @@ def localize(graph: PoseGraph, config: BackendConfig | None = None) -> Optimizat
     params = run.smoothed()
     poses = se2(params[:, 0], params[:, 1], params[:, 2])
     seconds = time.perf_counter() - start
-    residuals = np.array([
-        float(np.sqrt(max(2.0 * graph_error(graph.with_constraints([c]), poses), 0.0))) for c in graph.loops
-    ])
+    residuals = np.array(
+        [float(np.sqrt(max(2.0 * graph_error(graph.with_constraints([c]), poses), 0.0))) for c in graph.loops]
+    )
     return OptimizationResult(
         poses=poses,
         loop_weights=run.accepted.astype(np.float64),

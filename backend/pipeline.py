@@ -20,7 +20,7 @@ from loopgraph.backend.config import BackendConfig
 from loopgraph.backend.observer import PipelineObserver
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph, build_pose_graph
 from loopgraph.backend.solve import solve
-from loopgraph.backend.topology import TopologicalMap, build_topology
+from loopgraph.backend.topology import TopologicalMap, build_topology, topology_from_appearance
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, DsFilterResult, ds_filter
 from loopgraph.frontend.methods.base import LoopClosureMethod
@@ -36,13 +36,17 @@ log = logging.getLogger(__name__)
 class PipelineResult:
     """Everything a run produced.
 
+    An *appearance-only* run (a sequence without odometry, a method that builds its own
+    topological map: ``appearance-map``, ``gist``, ``hog``) has no metric part: ``odometry``,
+    ``optimized``, ``graph`` and ``result`` are None and ``topology`` is the method's map.
+
     Attributes
     ----------
     stamps : ndarray, shape (N,)
         Frame times [s].
-    odometry : ndarray, shape (N, 3, 3)
+    odometry : ndarray, shape (N, 3, 3), or None
         Odometry poses ``T_odom_body``.
-    optimized : ndarray, shape (N, 3, 3)
+    optimized : ndarray, shape (N, 3, 3), or None
         Optimised poses ``T_world_body``.
     ground_truth : ndarray or None, shape (N, 3, 3)
         Reference poses when every frame has one.
@@ -51,8 +55,8 @@ class PipelineResult:
     hypotheses : list of LoopHypothesis
         The loop hypotheses handed to the back end (before its decision): the method's final
         ones, or those the filter kept.
-    graph : PoseGraph
-    result : OptimizationResult
+    graph : PoseGraph or None
+    result : OptimizationResult or None
     topology : TopologicalMap
     timing : dict of str to float
         Wall time of the stages [s]: ``frontend`` (the filter included), ``backend``,
@@ -64,20 +68,27 @@ class PipelineResult:
     """
 
     stamps: np.ndarray
-    odometry: np.ndarray
-    optimized: np.ndarray
+    odometry: np.ndarray | None
+    optimized: np.ndarray | None
     ground_truth: np.ndarray | None
     detections: list[LoopDetection]
     hypotheses: list[LoopHypothesis]
-    graph: PoseGraph
-    result: OptimizationResult
+    graph: PoseGraph | None
+    result: OptimizationResult | None
     topology: TopologicalMap
     timing: dict[str, float] = field(default_factory=dict)
     proposed: list[LoopHypothesis] | None = None
     filtered: DsFilterResult | None = None
 
+    @property
+    def appearance_only(self) -> bool:
+        """True for a run without odometry (no metric part)."""
+        return self.result is None
+
     def accepted_loops(self) -> np.ndarray:
-        """(query, match) pairs the back end kept, shape (K, 2), int."""
+        """(query, match) pairs the back end kept (appearance-only: the method's), shape (K, 2), int."""
+        if self.result is None:
+            return np.asarray([(h.query, h.match) for h in self.hypotheses], dtype=int).reshape(-1, 2)
         pairs = [(c.j, c.i) for c, ok in zip(self.graph.loops, self.result.loop_accepted, strict=True) if ok]
         return np.asarray(pairs, dtype=int).reshape(-1, 2)
 
@@ -183,20 +194,33 @@ def run_pipeline(
         Run the Dempster-Shafer filter (``frontend.evidence.ds_filter``, with the run's odometry)
         on the method's hypotheses; only those it keeps reach the pose graph. None: all do.
 
+    A sequence without odometry (``"odometry"`` not among its sensors) is run appearance-only
+    when the method builds a topological map of its own (``appearance_map``): the method's map is
+    the result's topology and there is no pose graph, solve or filter.
+
     Raises
     ------
     DataError
-        The sequence is empty or a frame lacks odometry.
+        The sequence is empty, or a frame lacks odometry (and the method cannot run
+        appearance-only).
     """
     config = config if config is not None else BackendConfig()
     observers = tuple(observers)
     start = time.perf_counter()
     _notify(observers, "on_start", sequence, {"backend": config, "method": method.config})
+    if "odometry" not in sequence.sensors and hasattr(method, "appearance_map"):
+        run = _appearance_only(sequence, method, observers, start)
+        outputs = dict(finish(run)) if finish is not None else {}
+        _notify(observers, "on_finished", outputs)
+        return run
     odometry, truth = [], []
 
     def collect(frame: Frame) -> None:
         if frame.odometry is None:
-            raise DataError(_source(sequence), f"frame {frame.index} has no odometry")
+            hint = f"; method {method.name} needs odometry (appearance-map, gist and hog run without)"
+            if hasattr(method, "appearance_map"):
+                hint = ""
+            raise DataError(_source(sequence), f"frame {frame.index} has no odometry{hint}")
         odometry.append(frame.odometry)
         truth.append(frame.ground_truth)
 
@@ -236,3 +260,21 @@ def run_pipeline(
     outputs = dict(finish(run)) if finish is not None else {}
     _notify(observers, "on_finished", outputs)
     return run
+
+
+def _appearance_only(
+    sequence: Sequence, method: LoopClosureMethod, observers: tuple, start: float
+) -> PipelineResult:
+    """The method alone; its own topological map is the result's topology (no metric part)."""
+    front = run_frontend(sequence, method, observers)
+    frontend_done = time.perf_counter()
+    topology = topology_from_appearance(method.appearance_map())  # type: ignore[attr-defined]
+    _notify(observers, "on_topology", topology)
+    end = time.perf_counter()
+    places = topology.graph.number_of_nodes()
+    log.info("appearance-only run: %d places, %d loops", places, len(front.hypotheses))
+    timing = {"frontend": frontend_done - start, "backend": 0.0, "topology": end - frontend_done,
+              "total": end - start}  # fmt: skip
+    return PipelineResult(
+        front.stamps, None, None, None, front.detections, list(front.hypotheses), None, None, topology, timing
+    )

@@ -41,7 +41,14 @@ from loopgraph.frontend.atomic import atomic_write
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import se2_params, se3_to_se2
 
-__all__ = ["TopologicalMap", "build_topology", "write_graphml", "read_graphml", "planar_poses"]
+__all__ = [
+    "TopologicalMap",
+    "build_topology",
+    "topology_from_appearance",
+    "write_graphml",
+    "read_graphml",
+    "planar_poses",
+]
 
 _NODE_KEYS = ("members", "representative", "x", "y", "theta")
 _EDGE_KEYS = ("kind", "count", "traversals", "loops")
@@ -196,6 +203,50 @@ def build_topology(
         graph.add_edge(
             int(a), int(b), kind=kind, count=traversals or n_loops, traversals=traversals, loops=n_loops
         )
+    return TopologicalMap(graph, place_of)
+
+
+def topology_from_appearance(snapshot, poses: np.ndarray | None = None) -> TopologicalMap:
+    """The topological map a method built from appearance (``frontend.appearance_map.MapSnapshot``).
+
+    Nodes and edges are the method's (Payá et al.'s incremental map), not the proximity rules
+    above: each node is a place with its member frames and representative (eq. 2), each edge a
+    ``"traversal"`` counted by the moves between its two nodes, and ``loops`` counts the images
+    that joined the node by a loop closure (step 3).
+
+    Parameters
+    ----------
+    snapshot : MapSnapshot
+        Members, representatives, edges and loop counts in frame indices (members partition the
+        frames ``0 .. N-1``).
+    poses : ndarray, shape (N, 3, 3) or (N, 4, 4), optional
+        ``T_world_frame`` of every frame: a place's ``x``, ``y``, ``theta`` are its
+        representative's. Without poses (an appearance-only run) they are a drawing layout, not
+        metres: the nodes on a circle in the order they were founded, about a unit apart, so the
+        first traversal runs round it and the loops cut across (``theta = 0``; linear time, where
+        a force layout took 16 s for Lip6's thousand nodes); ``graph.graph["coordinates"]`` says
+        ``"layout"`` instead of ``"poses"``.
+    """
+    n_frames = sum(len(m) for m in snapshot.members)
+    place_of = np.empty(n_frames, dtype=np.int64)
+    for node, members in enumerate(snapshot.members):
+        place_of[list(members)] = node
+    graph = nx.Graph(coordinates="poses" if poses is not None else "layout")
+    for node, (members, rep) in enumerate(zip(snapshot.members, snapshot.representatives, strict=True)):
+        graph.add_node(node, members=tuple(int(m) for m in members), representative=int(rep),
+                       loops=int(snapshot.loops[node]))  # fmt: skip
+    for (a, b), count in snapshot.edges.items():
+        graph.add_edge(int(a), int(b), kind="traversal", count=int(count), traversals=int(count), loops=0)
+    if poses is not None:
+        planar = planar_poses(poses)
+        coordinates = {node: planar[rep] for node, rep in enumerate(snapshot.representatives)}
+    else:
+        count = graph.number_of_nodes()
+        angle = 2.0 * np.pi * np.arange(count) / max(count, 1)
+        radius = count / (2.0 * np.pi)
+        coordinates = {node: (radius * np.cos(a), radius * np.sin(a), 0.0) for node, a in enumerate(angle)}
+    for node, (x, y, theta) in coordinates.items():
+        graph.nodes[node].update(x=float(x), y=float(y), theta=float(theta))
     return TopologicalMap(graph, place_of)
 
 

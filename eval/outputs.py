@@ -5,6 +5,9 @@ stages the folder, ``frontend.atomic.staged_folder``):
 ``trajectory_optimized.tum``, ``trajectory_odometry.tum``, ``trajectory_ground_truth.tum`` (when
 the dataset has ground truth), ``loops.csv``, ``graph.g2o``,
 ``topology.graphml``, ``config.toml`` and ``metrics.json``.
+
+An appearance-only run (no odometry, ``PipelineResult.appearance_only``) has no metric part: only
+``topology.graphml``, ``config.toml`` and ``metrics.json`` (``APPEARANCE_ONLY_FILES``) are written.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from loopgraph.frontend.evidence.ds_filter import MASS_KEYS
 from loopgraph.frontend.types import Sequence
 
 __all__ = [
+    "APPEARANCE_ONLY_FILES",
     "OUTPUT_FILES",
     "LOOPS_HEADER",
     "accepted_graph",
@@ -49,6 +53,9 @@ OUTPUT_FILES = {
 }
 
 
+APPEARANCE_ONLY_FILES = ("topology", "config", "metrics")
+
+
 def _pairs(hypotheses) -> np.ndarray:
     return np.asarray([(h.query, h.match) for h in hypotheses], dtype=int).reshape(-1, 2)
 
@@ -61,8 +68,15 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
     (``loop_*``) and, separately, those the front end handed over (``frontend_loop_*``: after the
     filter when one ran, and then ``proposed_loop_*`` before it); a precision
     is None (``null``) when nothing was accepted. ``warnings`` lists what the user must know
-    (optimization made the run worse; odometry that is the reference itself).
+    (optimization made the run worse; odometry that is the reference itself). With ground truth
+    ``mu_odometry`` / ``mu_optimized`` are the Procrustes shape difference (Payá et al.,
+    ``eval.procrustes``) of the places' representative positions against the truth.
+
+    An appearance-only run reports counts and timing (``appearance_only: true``; its loops are the
+    method's, scored against the loop truth when the dataset has one) and no metric figure.
     """
+    if run.appearance_only:
+        return _appearance_metrics(sequence, run, loop_tolerance)
     metrics: dict[str, Any] = {
         "frames": len(run.stamps),
         "seconds": round(run.timing["total"], 4),
@@ -81,6 +95,7 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
         metrics["ate_rmse_odometry"] = odo.rmse
         metrics["ate_rmse_optimized"] = opt.rmse
         metrics["ate_ratio"] = opt.rmse / odo.rmse if odo.rmse > 0 else None
+        metrics.update(_place_shape_differences(run))
         if opt.rmse > odo.rmse:
             warnings.append(
                 f"optimization made the run worse than its odometry (ATE {opt.rmse:.3f} m after, "
@@ -109,6 +124,48 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
             "nothing (use --odometry reference+noise or log-increments)"
         )
     metrics["warnings"] = warnings
+    return metrics
+
+
+def _place_shape_differences(run: PipelineResult) -> dict[str, float | None]:
+    """Procrustes mu of the places' representative positions: odometry and optimised against the truth."""
+    from loopgraph.backend.topology import planar_poses
+    from loopgraph.eval.procrustes import shape_difference
+
+    reps = np.array([rep for _, rep in run.topology.graph.nodes(data="representative")], dtype=int)
+    if len(reps) < 3:
+        return {"mu_odometry": None, "mu_optimized": None}
+    truth = planar_poses(run.ground_truth[reps])[:, :2]
+    out = {}
+    for key, poses in (("mu_odometry", run.odometry), ("mu_optimized", run.optimized)):
+        try:
+            out[key] = shape_difference(truth, planar_poses(poses[reps])[:, :2], allow_reflection=False)
+        except ValueError:  # every representative at one position
+            out[key] = None
+    return out
+
+
+def _appearance_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int) -> dict[str, Any]:
+    metrics: dict[str, Any] = {
+        "appearance_only": True,
+        "frames": len(run.stamps),
+        "seconds": round(run.timing["total"], 4),
+        "seconds_frontend": round(run.timing["frontend"], 4),
+        "loops_proposed": len(run.hypotheses),
+        "loops_accepted": len(run.hypotheses),
+        "places": run.topology.graph.number_of_nodes(),
+        "robust": None,
+    }
+    if sequence.loop_truth is not None:
+        scored = loop_precision_recall(_pairs(run.hypotheses), sequence.loop_truth, loop_tolerance)
+        metrics["loop_precision"] = scored["precision"]
+        metrics["loop_recall"] = scored["recall"]
+        metrics["loop_true_positives"] = scored["true_positives"]
+        metrics["loop_false_positives"] = scored["false_positives"]
+        metrics["loop_tolerance_frames"] = loop_tolerance
+    metrics["warnings"] = [
+        "appearance-only run (no odometry): the topological map only, no trajectory, pose graph or ATE"
+    ]
     return metrics
 
 
@@ -177,6 +234,11 @@ def write_outputs(
     out = Path(out_dir)
     metrics = run_metrics(sequence, run, config.outputs.loop_tolerance)
     files = {name: out / filename for name, filename in OUTPUT_FILES.items()}
+    if run.appearance_only:
+        write_graphml(run.topology, files["topology"])
+        atomic_write_text(files["config"], dumps_run_config(config))
+        atomic_write_text(files["metrics"], json_text(metrics))
+        return metrics
     if run.ground_truth is not None:
         write_tum(files["trajectory_ground_truth"], trajectory_from_se2(run.stamps, run.ground_truth))
     write_tum(files["trajectory_optimized"], trajectory_from_se2(run.stamps, run.optimized))

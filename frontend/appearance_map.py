@@ -160,7 +160,9 @@ class AppearanceMap:
         slot = len(self.node_of)
         distances = np.asarray(distances, dtype=np.float64)
         if distances.shape != (slot,):
-            raise ValueError(f"image {slot} needs distances to the {slot} earlier images, got {distances.shape}")
+            raise ValueError(
+                f"image {slot} needs distances to the {slot} earlier images, got {distances.shape}"
+            )
         previous, threshold = self.current, self.min_similarity
         step, node, similarity = 4, -1, 0.0
         if previous >= 0:

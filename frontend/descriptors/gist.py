@@ -87,7 +87,12 @@ def gabor_energies(image: np.ndarray, height: int = 32, scales: int = 4, orienta
 
 
 def gist(
-    image: np.ndarray, blocks: int = 4, cells: int = 64, height: int = 32, scales: int = 4, orientations: int = 8
+    image: np.ndarray,
+    blocks: int = 4,
+    cells: int = 64,
+    height: int = 32,
+    scales: int = 4,
+    orientations: int = 8,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Heading-invariant Gist vector and the per-column-cell profile of a panorama.
 

@@ -80,7 +80,7 @@ class PanoramaDescriptor:
         return Description(vector, profile)
 
     def relative_heading(self, query: Description, match: Description) -> tuple[float, float]:
-        """Yaw of the query view in the match view's frame [rad] in [-pi, pi), and the peak's sharpness in [0, 1]."""
+        """Yaw of the query view in the match view's frame [rad] in [-pi, pi), and the peak's sharpness."""
         if self.name == "fs":
             return fs.relative_heading(query.heading_data, match.heading_data)
         return shift_heading(query.heading_data, match.heading_data)

@@ -52,7 +52,9 @@ def orientation_votes(image: np.ndarray, bins: int = 8) -> np.ndarray:
     return np.stack([np.where(low == b, below, 0.0) + np.where(high == b, above, 0.0) for b in range(bins)])
 
 
-def hog(image: np.ndarray, cells: int = 8, column_cells_count: int = 64, bins: int = 8) -> tuple[np.ndarray, np.ndarray]:
+def hog(
+    image: np.ndarray, cells: int = 8, column_cells_count: int = 64, bins: int = 8
+) -> tuple[np.ndarray, np.ndarray]:
     """Heading-invariant HOG vector and the per-column-cell profile of a panorama.
 
     Parameters

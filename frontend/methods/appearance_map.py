@@ -1,4 +1,4 @@
-"""Methods ``appearance-map``, ``gist`` and ``hog``: Payá et al.'s topological map as the loop decision (seed 003).
+"""Methods ``appearance-map``, ``gist``, ``hog``: Payá et al.'s topological map decides the loops (seed 003).
 
 Per query panorama: its description by the configured global-appearance descriptor (``fs``,
 ``gist`` or ``hog``, ``frontend.descriptors.global_appearance``), the distance of eq. 1 to every
@@ -225,7 +225,9 @@ class AppearanceMapMethod:
         }
         score = float(np.clip(1.0 - distance**2 / 2.0, 0.0, 1.0))
         T = se2(0.0, 0.0, dtheta)
-        return [LoopHypothesis(frame.index, int(frames[slot]), score, self.name, evidence, T, self._information())]
+        return [
+            LoopHypothesis(frame.index, int(frames[slot]), score, self.name, evidence, T, self._information())
+        ]
 
     def _store(self, index: int, description: Description) -> None:
         """Append a frame, doubling the capacity of the vector matrix when full."""
@@ -256,7 +258,9 @@ class GistMapConfig(AppearanceMapConfig):
 
     def __post_init__(self) -> None:
         if self.descriptor != "gist":
-            raise ValueError(f"method gist uses descriptor gist, got {self.descriptor!r} (see appearance-map)")
+            raise ValueError(
+                f"method gist uses descriptor gist, got {self.descriptor!r} (see appearance-map)"
+            )
         super().__post_init__()
 
 
