@@ -60,6 +60,9 @@ from loopgraph.frontend.types import Sequence  # noqa: E402
 COMPONENTS = {"fs": (8, 16, 32, 64), "gist": (1, 2, 4, 8), "hog": (2, 4, 8, 16)}
 PAPER = {"fs": 32, "gist": 4, "hog": 8}  # fs: the paper's worked example; gist, hog: our defaults
 PARTICLES = (50, 100, 200, 500, 1000, 2000)
+VARIANTS = (("revisit", "particle"), ("paper", "particle"), ("revisit", "mean"))
+"""(method ``loops`` rule, MCL ``mcl_landmark``): the defaults first, then the paper read literally."""
+NOTES_MARKER = "<!-- notes: kept when the tables are rewritten -->"
 
 
 def _cache(out: Path) -> dict[str, dict]:
@@ -90,17 +93,20 @@ def _ate(stamps, truth, poses) -> float:
     return ate(trajectory_from_se2(stamps, poses), trajectory_from_se2(stamps, truth), align="se2").rmse
 
 
-def _front(sequence, descriptor, components):
-    method = AppearanceMapMethod(AppearanceMapConfig(descriptor=descriptor, components=components))
+def _front(sequence, descriptor, components, loops):
+    config = AppearanceMapConfig(descriptor=descriptor, components=components, loops=loops)
+    method = AppearanceMapMethod(config)
     front = run_frontend(sequence, method)
     return front, np.asarray(method.appearance_map().representatives)
 
 
-def _cells(sequence, seed, descriptor, components, particles_list, cache, out):
-    keys = [f"{seed}/{descriptor}/{components}/{p}" for p in particles_list]
+def _cells(sequence, seed, descriptor, components, particles_list, cache, out, variant=VARIANTS[0]):
+    loops, landmark = variant
+    suffix = "" if variant == VARIANTS[0] else f"/{loops}/{landmark}"
+    keys = [f"{seed}/{descriptor}/{components}/{p}{suffix}" for p in particles_list]
     if all(k in cache for k in keys):
         return
-    front, nodes = _front(sequence, descriptor, components)
+    front, nodes = _front(sequence, descriptor, components, loops)
     odometry = np.stack([f.odometry for f in sequence.frames])
     truth = np.stack([f.ground_truth for f in sequence.frames])
     config = BackendConfig()
@@ -114,6 +120,7 @@ def _cells(sequence, seed, descriptor, components, particles_list, cache, out):
     n = len(graph)
     base = {
         "seed": seed, "descriptor": descriptor, "components": components, "frames": n,
+        "loops": loops, "landmark": landmark,
         "nodes": len(nodes), "hypotheses": len(front.hypotheses), "correct": int(correct),
         "observe_ms": 1000 * float(front.frame_seconds.mean()),
         "mu_odometry": _mu(truth, odometry, nodes), "ate_odometry": _ate(front.stamps, truth, odometry),
@@ -126,7 +133,8 @@ def _cells(sequence, seed, descriptor, components, particles_list, cache, out):
         if key in cache:
             continue
         tick = time.perf_counter()
-        mcl = solve(graph, BackendConfig(solver="mcl", particles=particles, mcl_seed=seed))
+        mcl_config = BackendConfig(solver="mcl", particles=particles, mcl_seed=seed, mcl_landmark=landmark)
+        mcl = solve(graph, mcl_config)
         mcl_ms = 1000 * (time.perf_counter() - tick) / n
         row = {**base, "key": key, "particles": particles, "mu_mcl": _mu(truth, mcl.poses, nodes),
                "ate_mcl": _ate(front.stamps, truth, mcl.poses), "mcl_ms_per_step": mcl_ms,
@@ -182,8 +190,13 @@ def _row(rows, *columns) -> str:
     return "| " + " | ".join(parts) + " |"
 
 
+def _variant(row: dict) -> tuple[str, str]:
+    return row.get("loops", "revisit"), row.get("landmark", "particle")
+
+
 def _doc(cache: dict) -> str:
-    cells = [r for k, r in cache.items() if not k.startswith("heading/")]
+    every = [r for k, r in cache.items() if not k.startswith("heading/")]
+    cells = [r for r in every if _variant(r) == VARIANTS[0]]
     seeds = ", ".join(map(str, sorted({r["seed"] for r in cells})))
     lines = [
         "# Payá et al. (seed 003): descriptors, topological map, MCL against GTSAM",
@@ -245,6 +258,24 @@ def _doc(cache: dict) -> str:
                               ("gtsam_ms_per_step", ".2f")))  # fmt: skip
     lines += [
         "",
+        "## The paper read literally (default components, 200 particles)",
+        "",
+        "`loops = paper`: only step-3 joins are loops (one frame per revisit); `mcl_landmark = mean`: one "
+        "landmark position for every particle (eq. 3 as printed). Default: `revisit` and `particle`.",
+        "",
+        "| descriptor | loops | landmark | seeds | loops in | accepted MCL | mu odometry | mu MCL | mu GTSAM "
+        "| ATE MCL [m] | ATE GTSAM [m] |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name in COMPONENTS:
+        for loops, landmark in VARIANTS:
+            rows = [r for r in _select(every, name, PAPER[name], 200) if _variant(r) == (loops, landmark)]
+            if rows:
+                lines.append(_row(rows, name, loops, landmark, str(len(rows)), ("hypotheses", ".0f"),
+                                  ("mcl_accepted", ".0f"), ("mu_odometry", ".4f"), ("mu_mcl", ".5f"),
+                                  ("mu_gtsam", ".5f"), ("ate_mcl", ".3f"), ("ate_gtsam", ".3f")))  # fmt: skip
+    lines += [
+        "",
         "## Heading error",
         "",
         "Same place at two headings (noise-free renders at random route poses, random turn), and the "
@@ -282,8 +313,14 @@ def main(argv: list[str] | None = None) -> int:
         for name, comps in COMPONENTS.items():  # Fig. 2 first (every descriptor), then Fig. 3
             for c in comps:
                 _cells(sequence, seed, name, c, (200,) if c != PAPER[name] else PARTICLES, cache, args.out)
+        for name in COMPONENTS:  # the paper read literally
+            for variant in VARIANTS[1:]:
+                _cells(sequence, seed, name, PAPER[name], (200,), cache, args.out, variant)
     if args.doc is not None:
-        atomic_write_text(args.doc, _doc(cache))
+        # the hand-written findings below NOTES_MARKER survive a rewrite of the tables
+        old = args.doc.read_text() if args.doc.exists() else ""
+        notes = old[old.index(NOTES_MARKER) :] if NOTES_MARKER in old else NOTES_MARKER + "\n"
+        atomic_write_text(args.doc, _doc(cache) + "\n" + notes)
     return 0
 
 
