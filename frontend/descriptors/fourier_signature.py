@@ -29,8 +29,10 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     """Grey image in [0, 1], shape (H, W), float64, from (H, W) or (H, W, 3) uint8 RGB."""
     image = np.asarray(image)
     if image.ndim == 3:
-        # ITU-R BT.601 luma weights, as OpenCV's RGB2GRAY.
-        image = image @ np.array([0.299, 0.587, 0.114])
+        # ITU-R BT.601 luma weights, as OpenCV's RGB2GRAY; a float64 (H W, 3) matrix times the weights
+        # is one BLAS matrix-vector product (uint8 @ float64 takes numpy's slow generic loop)
+        luma = image.reshape(-1, 3).astype(np.float64) @ np.array([0.299, 0.587, 0.114])
+        return luma.reshape(image.shape[:2]) / 255.0
     return np.asarray(image, dtype=np.float64) / 255.0
 
 
@@ -189,9 +191,13 @@ def relative_heading(
     if query.shape != match.shape:
         raise ValueError(f"signatures differ in shape: {query.shape} vs {match.shape}")
     cross = (query[:, 1:] * np.conj(match[:, 1:])).sum(axis=0)  # (k-1,)
-    orders = np.arange(1, query.shape[1])
-    angles = np.arange(resolution) * (2.0 * np.pi / resolution)
-    corr = (cross[None, :] * np.exp(1j * np.outer(angles, orders))).real.sum(axis=1)
+    if query.shape[1] > resolution:
+        raise ValueError(f"resolution {resolution} is below the {query.shape[1]} coefficients per row")
+    # C(2 pi p / R) = Re sum_k cross[k] exp(2 pi i k p / R) for every p at once: an inverse DFT of
+    # the zero-padded cross spectrum (R log R operations instead of an (R, k) matrix of exponentials)
+    spectrum = np.zeros(resolution, dtype=np.complex128)
+    spectrum[1 : query.shape[1]] = cross
+    corr = resolution * np.fft.ifft(spectrum).real
     peak = int(np.argmax(corr))
     left, centre, right = corr[peak - 1], corr[peak], corr[(peak + 1) % resolution]
     denom = left - 2.0 * centre + right
