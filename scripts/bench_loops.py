@@ -56,7 +56,7 @@ DATASETS = {
 }
 IBOW_TRUTH = {"lip6-angeli": "groundtruth_angeli2008.mat", "lip6-tsintotas": "groundtruth_tsintotas.mat"}
 NEEDS = {"laser-bayes": "scan"}  # sensors a method needs beyond images
-PANORAMA_ONLY = {"fs"}  # methods that assume 360-degree equirectangular panoramas
+PANORAMA_ONLY = {"fs", "appearance-map", "gist", "hog"}  # methods that assume 360-degree panoramas
 
 
 def _source(name: str, data: Path) -> str:

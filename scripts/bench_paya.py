@@ -171,6 +171,34 @@ def _heading_views(seed: int, views: int, cache: dict, out: Path) -> None:
     cache[key] = row
 
 
+def _timing(sequence, seed: int, repeats: int, cache: dict, out: Path) -> None:
+    """Step time at the default components and 200 particles, ``repeats`` passes: the least-loaded one counts.
+
+    The machine is shared; the fastest of several identical passes is the best estimate of the cost
+    itself (contention only adds time).
+    """
+    for name in COMPONENTS:
+        key = f"timing/{seed}/{name}/{repeats}"
+        if key in cache:
+            continue
+        passes = []
+        for _ in range(repeats):
+            front, _ = _front(sequence, name, PAPER[name], "revisit")
+            odometry = np.stack([f.odometry for f in sequence.frames])
+            graph = build_pose_graph(odometry, np.asarray(BackendConfig().odometry_sigmas), front.hypotheses)
+            tick = time.perf_counter()
+            solve(graph, BackendConfig(solver="mcl", particles=200, mcl_seed=seed))
+            mcl_ms = 1000 * (time.perf_counter() - tick) / len(graph)
+            passes.append((1000 * float(front.frame_seconds.mean()), mcl_ms))
+        observe, mcl = min(passes, key=sum)
+        row = {"key": key, "seed": seed, "descriptor": name, "components": PAPER[name], "repeats": repeats,
+               "observe_ms": observe, "mcl_ms": mcl, "step_ms": observe + mcl,
+               "step_ms_all": [sum(p) for p in passes]}  # fmt: skip
+        _append(out, row)
+        cache[key] = row
+        print(f"{key}: step {row['step_ms']:.2f} ms (passes {row['step_ms_all']})", flush=True)
+
+
 def _mean(rows, field):
     values = [r[field] for r in rows if r.get(field) is not None]
     return float(np.mean(values)) if values else float("nan")
@@ -195,7 +223,7 @@ def _variant(row: dict) -> tuple[str, str]:
 
 
 def _doc(cache: dict) -> str:
-    every = [r for k, r in cache.items() if not k.startswith("heading/")]
+    every = [r for k, r in cache.items() if not k.startswith(("heading/", "timing/"))]
     cells = [r for r in every if _variant(r) == VARIANTS[0]]
     seeds = ", ".join(map(str, sorted({r["seed"] for r in cells})))
     lines = [
@@ -256,6 +284,27 @@ def _doc(cache: dict) -> str:
                               ("mu_gtsam", ".5f"), ("ate_odometry", ".3f"), ("ate_mcl", ".3f"),
                               ("ate_gtsam", ".3f"), ("mcl_ms_per_step", ".2f"),
                               ("gtsam_ms_per_step", ".2f")))  # fmt: skip
+    timing = [r for k, r in cache.items() if k.startswith("timing/")]
+    if timing:
+        lines += [
+            "",
+            "## Step time, fastest of repeated passes (default components, 200 particles)",
+            "",
+            "The same pass run several times side by side; the fastest counts (on a shared machine "
+            "contention only adds time). Paper: under 0.25 s a step; target with FS: at least 50x faster "
+            "(<= 5 ms).",
+            "",
+            "| descriptor | components | seed | passes | step ms | observe ms | MCL ms | every pass [ms] "
+            "| 0.25 s / step |",
+            "|---|---:|---:|---:|---:|---:|---:|---|---:|",
+        ]
+        for r in sorted(timing, key=lambda r: (list(COMPONENTS).index(r["descriptor"]), r["seed"])):
+            passes = ", ".join(f"{v:.2f}" for v in r["step_ms_all"])
+            head = f"| {r['descriptor']} | {r['components']} | {r['seed']} | {r['repeats']} "
+            lines.append(
+                head + f"| {r['step_ms']:.2f} | {r['observe_ms']:.2f} | {r['mcl_ms']:.2f} | {passes} "
+                f"| {250 / r['step_ms']:.0f}x |"
+            )
     lines += [
         "",
         "## The paper read literally (default components, 200 particles)",
@@ -303,6 +352,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2], help="none: only --doc")
     parser.add_argument("--heading-views", type=int, default=40)
+    parser.add_argument(
+        "--timing-repeats", type=int, default=3, help="passes of the step-time table (first seed)"
+    )
     parser.add_argument("--doc", type=Path, default=None, help="write the tables here (from the cache)")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -313,6 +365,8 @@ def main(argv: list[str] | None = None) -> int:
         for name, comps in COMPONENTS.items():  # Fig. 2 first (every descriptor), then Fig. 3
             for c in comps:
                 _cells(sequence, seed, name, c, (200,) if c != PAPER[name] else PARTICLES, cache, args.out)
+        if seed == args.seeds[0]:
+            _timing(sequence, seed, args.timing_repeats, cache, args.out)
         for name in COMPONENTS:  # the paper read literally
             for variant in VARIANTS[1:]:
                 _cells(sequence, seed, name, PAPER[name], (200,), cache, args.out, variant)

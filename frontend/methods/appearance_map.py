@@ -2,7 +2,7 @@
 
 Per query panorama: its description by the configured global-appearance descriptor (``fs``,
 ``gist`` or ``hog``, ``frontend.descriptors.global_appearance``), the distance of eq. 1 to every
-earlier image (one matrix-vector product over the stored unit-norm vectors), then the paper's
+earlier image (one matrix-vector product over the stored unit-norm vectors, kept in float32), then the paper's
 four-step insertion into the incremental topological map (``frontend.appearance_map``). A loop
 is detected when the image joins a node that is neither the current one nor one of its
 neighbours (step 3). The accepted hypothesis pairs the query with the member of that node
@@ -136,7 +136,7 @@ class AppearanceMapMethod:
         """Forget every inserted frame and the map."""
         self.map = AppearanceMap(self.config.threshold)
         self._frames: list[int] = []
-        self._vectors = np.empty((0, 0))  # (capacity, D), rows [:count] in use
+        self._vectors = np.empty((0, 0), dtype=np.float32)  # (capacity, D), rows [:count] in use
         self._descriptions: list[Description] = []
         self._accepted: list[LoopHypothesis] = []
         self._warned_camera = False
@@ -171,8 +171,13 @@ class AppearanceMapMethod:
                 f"{self._vectors.shape[1]}; method {self.name} needs one image size"
             )
         stored = self._vectors[:count]
-        # unit-norm vectors: |q|^2 = |d|^2 = 1
-        squared = squared_distances(vector, stored, np.ones(count), 1.0) if count else np.empty(0)
+        # unit-norm vectors: |q|^2 = |d|^2 = 1; float32 storage halves the memory one query reads (the
+        # matrix-vector product is the step's largest cost), at an error below 1e-6 in D
+        if count:
+            squared = squared_distances(vector.astype(np.float32), stored, np.ones(count, np.float32), 1.0)
+            squared = squared.astype(np.float64)
+        else:
+            squared = np.empty(0)
         distances = np.sqrt(squared)
         insertion = self.map.insert(distances)
         frames = np.asarray(self._frames, dtype=np.int64)
@@ -233,7 +238,7 @@ class AppearanceMapMethod:
         """Append a frame, doubling the capacity of the vector matrix when full."""
         n, vector = len(self._frames), description.vector
         if n >= len(self._vectors) or self._vectors.shape[1] != len(vector):
-            grown = np.empty((max(64, 2 * len(self._vectors)), len(vector)))
+            grown = np.empty((max(64, 2 * len(self._vectors)), len(vector)), dtype=np.float32)
             if n:
                 grown[:n] = self._vectors[:n]
             self._vectors = grown
