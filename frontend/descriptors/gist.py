@@ -2,9 +2,10 @@
 
 Payá et al. compare the Fourier Signature with Gist-Gabor (Oliva and Torralba's "gist": the energy
 of a bank of Gabor filters at several scales and orientations, averaged over blocks of the
-image). On a panorama the authors' version averages over *horizontal* blocks (bands of rows
-spanning all 360 degrees): a rotation of the robot shifts the columns circularly, which leaves
-each band's mean energy unchanged, so the vector is heading-invariant. The number of bands is the
+image). The paper does not spell out how its panoramic gist is made heading-invariant; here the
+blocks are *horizontal* bands of rows spanning all 360 degrees: a rotation of the robot shifts the
+columns circularly, which leaves each band's mean energy unchanged, so the vector is
+heading-invariant. The number of bands is the
 "number of components" knob of the paper's Fig. 2 ("the size of the mask", since fewer bands
 mean taller blocks); the vector has ``scales * orientations * blocks`` values.
 

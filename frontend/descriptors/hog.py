@@ -1,8 +1,8 @@
-"""Histogram of Oriented Gradients of a panorama over horizontal cells (seed 003, after Amorós et al. 2010).
+"""Histogram of Oriented Gradients of a panorama over horizontal cells (seed 003; after Amorós et al.).
 
-The panoramic HOG that Payá et al. compare divides the panorama into *horizontal* cells (bands of
-rows spanning 360 degrees) and keeps, per cell, the histogram of gradient orientations weighted
-by gradient magnitude: a rotation of the robot shifts the columns circularly and leaves every
+The paper says only that the window size sets the HOG's size; here, as for gist, the panorama is
+divided into *horizontal* cells (bands of rows spanning 360 degrees), each keeping the histogram
+of gradient orientations weighted by gradient magnitude: a rotation of the robot shifts the columns circularly and leaves every
 cell's histogram unchanged (the gradients themselves do not turn), so the vector is
 heading-invariant. The number of cells ("the size of the window": fewer cells, taller windows) is
 the "number of components" knob of the paper's Fig. 2; the vector has ``cells * bins`` values.
