@@ -4,8 +4,9 @@ The paper says only that the window size sets the HOG's size; here, as for gist,
 divided into *horizontal* cells (bands of rows spanning 360 degrees), each keeping the histogram
 of gradient orientations weighted by gradient magnitude: a rotation of the robot shifts the
 columns circularly and leaves every cell's histogram unchanged (the gradients themselves do not
-turn), so the vector is heading-invariant. The number of cells ("the size of the window": fewer cells, taller windows) is
-the "number of components" knob of the paper's Fig. 2; the vector has ``cells * bins`` values.
+turn), so the vector is heading-invariant. The number of cells ("the size of the window": fewer
+cells, taller windows) is the "number of components" knob of the paper's Fig. 2; the vector has
+``cells * bins`` values.
 
 The same histograms over vertical column cells (``profile``, shape (F, C)) give the heading by
 the circular column shift that aligns two profiles (``frontend.descriptors.column_shift``).
