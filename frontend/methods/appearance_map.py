@@ -42,7 +42,7 @@ from loopgraph.frontend.appearance_map import AppearanceMap, MapSnapshot
 from loopgraph.frontend.descriptors.fourier_signature import squared_distances
 from loopgraph.frontend.descriptors.global_appearance import DESCRIPTORS, Description, make_descriptor
 from loopgraph.frontend.geometry import se2
-from loopgraph.frontend.methods.fourier_signature import top_candidates
+from loopgraph.frontend.methods.fourier_signature import grown, top_candidates
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = [
@@ -237,11 +237,8 @@ class AppearanceMapMethod:
     def _store(self, index: int, description: Description) -> None:
         """Append a frame, doubling the capacity of the vector matrix when full."""
         n, vector = len(self._frames), description.vector
-        if n >= len(self._vectors) or self._vectors.shape[1] != len(vector):
-            grown = np.empty((max(64, 2 * len(self._vectors)), len(vector)), dtype=np.float32)
-            if n:
-                grown[:n] = self._vectors[:n]
-            self._vectors = grown
+        if n >= len(self._vectors) or self._vectors.shape[1] != len(vector):  # full, or first
+            self._vectors = grown(self._vectors[:n], (max(64, 2 * len(self._vectors)), len(vector)))
         self._vectors[n] = vector
         self._frames.append(index)
         self._descriptions.append(description)

@@ -49,7 +49,7 @@ from loopgraph.frontend.descriptors.fourier_signature import (
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
-__all__ = ["FourierSignatureConfig", "FourierSignatureMethod", "top_candidates"]
+__all__ = ["FourierSignatureConfig", "FourierSignatureMethod", "grown", "top_candidates"]
 
 _log = logging.getLogger(__name__)
 
@@ -195,9 +195,9 @@ class FourierSignatureMethod:
         n = self._count
         if n >= len(self._magnitudes) or self._magnitudes.shape[1] != len(magnitudes):  # full, or first
             capacity = max(64, 2 * len(self._magnitudes))
-            self._magnitudes = _grown(self._magnitudes[:n], (capacity, len(magnitudes)))
-            self._sq_norms = _grown(self._sq_norms[:n], (capacity,))
-            self._frame_indices = _grown(self._frame_indices[:n], (capacity,))
+            self._magnitudes = grown(self._magnitudes[:n], (capacity, len(magnitudes)))
+            self._sq_norms = grown(self._sq_norms[:n], (capacity,))
+            self._frame_indices = grown(self._frame_indices[:n], (capacity,))
         self._magnitudes[n] = magnitudes
         self._sq_norms[n] = sq_norm
         self._frame_indices[n] = index
@@ -209,7 +209,7 @@ class FourierSignatureMethod:
         return list(self._accepted)
 
 
-def _grown(used: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+def grown(used: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     """A new array of ``shape`` whose leading rows are a copy of ``used`` (rest uninitialised)."""
     out = np.empty(shape, dtype=used.dtype)
     if len(used):
