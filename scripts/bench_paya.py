@@ -62,6 +62,7 @@ PAPER = {"fs": 32, "gist": 4, "hog": 8}  # fs: the paper's worked example; gist,
 PARTICLES = (50, 100, 200, 500, 1000, 2000)
 VARIANTS = (("revisit", "particle"), ("paper", "particle"), ("revisit", "mean"))
 """(method ``loops`` rule, MCL ``mcl_landmark``): the defaults first, then the paper read literally."""
+D_MAX = (0.08, 0.10, 0.12, 0.15, 0.20)  # Th_min = 1 / D_max tried for the defaults
 NOTES_MARKER = "<!-- notes: kept when the tables are rewritten -->"
 
 
@@ -171,6 +172,27 @@ def _heading_views(seed: int, views: int, cache: dict, out: Path) -> None:
     cache[key] = row
 
 
+def _thresholds(sequence, seed: int, cache: dict, out: Path) -> None:
+    """Accepted loops and their precision against ``Th_min = 1 / D_max`` (how the defaults were chosen)."""
+    for name in COMPONENTS:
+        for d_max in D_MAX:
+            key = f"threshold/{seed}/{name}/{d_max}"
+            if key in cache:
+                continue
+            config = AppearanceMapConfig(descriptor=name, min_similarity=1.0 / d_max)
+            method = AppearanceMapMethod(config)
+            front = run_frontend(sequence, method)
+            correct = sum(bool(sequence.loop_truth[h.query, h.match]) for h in front.hypotheses)
+            row = {"key": key, "seed": seed, "descriptor": name, "d_max": d_max,
+                   "nodes": len(method.appearance_map().members), "hypotheses": len(front.hypotheses),
+                   "correct": int(correct)}  # fmt: skip
+            _append(out, row)
+            cache[key] = row
+            print(
+                f"{key}: {row['hypotheses']} loops, {row['correct']} true, {row['nodes']} nodes", flush=True
+            )
+
+
 def _timing(sequence, seed: int, repeats: int, cache: dict, out: Path) -> None:
     """Step time at the default components and 200 particles, ``repeats`` passes: the least-loaded one counts.
 
@@ -223,7 +245,7 @@ def _variant(row: dict) -> tuple[str, str]:
 
 
 def _doc(cache: dict) -> str:
-    every = [r for k, r in cache.items() if not k.startswith(("heading/", "timing/"))]
+    every = [r for k, r in cache.items() if not k.startswith(("heading/", "timing/", "threshold/"))]
     cells = [r for r in every if _variant(r) == VARIANTS[0]]
     seeds = ", ".join(map(str, sorted({r["seed"] for r in cells})))
     lines = [
@@ -323,6 +345,24 @@ def _doc(cache: dict) -> str:
                 lines.append(_row(rows, name, loops, landmark, str(len(rows)), ("hypotheses", ".0f"),
                                   ("mcl_accepted", ".0f"), ("mu_odometry", ".4f"), ("mu_mcl", ".5f"),
                                   ("mu_gtsam", ".5f"), ("ate_mcl", ".3f"), ("ate_gtsam", ".3f")))  # fmt: skip
+    thresholds = [r for k, r in cache.items() if k.startswith("threshold/")]
+    if thresholds:
+        lines += [
+            "",
+            "## Th_min (how the defaults were chosen; default components)",
+            "",
+            "Th_min = 1 / D_max; accepted loops, how many are true (the world's 1.5 m loop truth) and their "
+            "precision. The default per descriptor is the most precise (`DEFAULT_MIN_SIMILARITY`).",
+            "",
+            "| descriptor | seed | D_max | nodes | loops | true | precision |",
+            "|---|---:|---:|---:|---:|---:|---:|",
+        ]
+        for r in thresholds:
+            precision = r["correct"] / r["hypotheses"] if r["hypotheses"] else float("nan")
+            lines.append(
+                f"| {r['descriptor']} | {r['seed']} | {r['d_max']:.2f} | {r['nodes']} | {r['hypotheses']} "
+                f"| {r['correct']} | {precision:.2f} |"
+            )
     lines += [
         "",
         "## Heading error",
@@ -367,6 +407,7 @@ def main(argv: list[str] | None = None) -> int:
                 _cells(sequence, seed, name, c, (200,) if c != PAPER[name] else PARTICLES, cache, args.out)
         if seed == args.seeds[0]:
             _timing(sequence, seed, args.timing_repeats, cache, args.out)
+            _thresholds(sequence, seed, cache, args.out)
         for name in COMPONENTS:  # the paper read literally
             for variant in VARIANTS[1:]:
                 _cells(sequence, seed, name, PAPER[name], (200,), cache, args.out, variant)
