@@ -40,7 +40,7 @@ DATASETS = {
 }
 IBOW_TRUTH = {"lip6-angeli": "groundtruth_angeli2008.mat", "lip6-tsintotas": "groundtruth_tsintotas.mat"}
 NEEDS = {"laser-bayes": "scan"}  # sensors a method needs beyond images
-PANORAMA_ONLY = {"fs"}  # methods that assume 360-degree equirectangular panoramas
+PANORAMA_ONLY = {"fs", "appearance-map", "gist", "hog"}  # methods that assume 360-degree panoramas
 
 
 FIGURES = (
@@ -120,9 +120,10 @@ def markdown(rows: list[dict], command: str, datasets: list[str] | None = None) 
         "frames), features included. Scorer: `eval/loop_metrics.py` (every query with a true loop counts; a",
         "query without an answer scores 0; one best match per query). Lip6 Outdoor: ±10 frames, matches",
         "more than 40 frames back; synthetic world: its own 1.5 m radius truth, ±0 frames, more than 40",
-        "frames back. † outside the method's assumptions (`fs` assumes 360° panoramas; Lip6 is a pinhole",
-        "camera). iBoW-LCD: its published per-frame output scored by the same function (score = RANSAC",
-        "inliers, 0 when unverified; its time is the one it reports, on its authors' machine).",
+        "frames back. † outside the method's assumptions (`fs`, `gist`, `hog` and `appearance-map` assume",
+        "360° panoramas; Lip6 is a pinhole camera). iBoW-LCD: its published per-frame output scored by",
+        "the same function (score = RANSAC inliers, 0 when unverified; its time is the one it reports,",
+        "on its authors' machine).",
         "",
         "| method | " + " | ".join(datasets) + " |",
         "|---|" + "---|" * len(datasets),
