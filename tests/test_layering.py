@@ -49,7 +49,7 @@ def test_gtsam_and_rerun_each_have_one_importer():
                 importers[match.group(2)].add(path.relative_to(REPO).as_posix())
     # gtsam only inside the backend/gtsam_adapter/ package
     assert all(path.startswith("backend/gtsam_adapter/") for path in importers["gtsam"]), importers["gtsam"]
-    assert importers["rerun"] <= {"eval/recording.py"}
+    assert {path.rsplit("/", 1)[0] for path in importers["rerun"]} <= {"eval/recording"}
 
 
 def test_code_imports_only_the_installed_package():

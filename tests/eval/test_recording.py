@@ -14,6 +14,7 @@ import cv2
 import networkx as nx
 import numpy as np
 import pytest
+import rerun as rr
 
 from loopgraph.backend.pose_graph import OptimizationResult, build_pose_graph
 from loopgraph.eval import recording, recording_layout
@@ -400,7 +401,7 @@ def test_position_errors_are_the_ate_of_metrics_json(tmp_path):
     odometry = np.stack([f.odometry for f in frames])
     optimized = truth @ se2(0.0, 0.05, 0.0)  # a smaller circle: no rigid motion removes it
     path = tmp_path / "errors.rrd"
-    stream = recording.rr.RecordingStream("errors-test")
+    stream = rr.RecordingStream("errors-test")
     stream.save(path)
     errors = recording.log_position_errors(stream, np.arange(N_FRAMES), stamps, truth, odometry, optimized)
     stream.flush()
@@ -436,7 +437,7 @@ def test_laser_loops_overlay_the_two_scans_in_the_query_frame(tmp_path):
 def test_one_result_can_be_logged_without_the_pipeline(tmp_path):
     """The notebook use: a stream of one's own, one log_* call, no recorder."""
     path = tmp_path / "one.rrd"
-    stream = recording.rr.RecordingStream("notebook")
+    stream = rr.RecordingStream("notebook")
     stream.save(path, default_blueprint=recording.default_blueprint())
     recording.log_topology(stream, _topology(), frame=3)
     stream.flush()

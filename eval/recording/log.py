@@ -1,36 +1,16 @@
-"""A rerun recording of a pipeline run: stateless ``log_*`` functions and the observer on top.
-
-This is the only module of loopgraph that imports rerun. Each ``log_*(stream, ...)`` function
-logs one kind of result to an explicit ``rerun.RecordingStream`` (never the global one), so a
-notebook can log a single result without running the pipeline::
-
-    stream = rr.RecordingStream("loopgraph")
-    stream.spawn(default_blueprint=default_blueprint())
-    log_loops(stream, run.graph, run.result)
-
-``RerunRecorder`` implements ``backend.observer.PipelineObserver`` with these functions and
-writes an ``.rrd`` file that appears only when the run has finished. Entity paths, timelines
-and colours are ``eval.recording_layout``'s (its docstring lists what is logged where). Events
-after the frames (solve, topology, end) are logged at the last frame.
+"""Stateless ``log_*(stream, ...)`` functions: each logs one kind of result to an explicit
+``rerun.RecordingStream`` (never the global one), so a notebook can log a single result without
+running the pipeline. Entity paths, timelines and colours are ``eval.recording_layout``'s.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
-import uuid
-import weakref
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
-import pyarrow.compute as pc
 import rerun as rr
-import rerun.blueprint as rrb
-import rerun.blueprint.archetypes as rrba
-from rerun.chunk import RrdReader
 
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.eval.metrics import position_errors
@@ -39,14 +19,10 @@ from loopgraph.eval.recording_layout import (
     ACCEPTED_COUNT,
     CANDIDATE_COLOUR,
     CANDIDATES,
-    COUNTS,
     DIAGNOSTICS,
     ERROR_ODOMETRY,
     ERROR_OPTIMIZED,
-    ERRORS,
     GRAPH_SCALE,
-    GROUND_TRUTH,
-    GROUND_TRUTH_COLOUR,
     LOOP_RADII,
     LOOP_SCORE,
     LOOPS_ACCEPTED,
@@ -55,7 +31,6 @@ from loopgraph.eval.recording_layout import (
     MATCH_QUERY,
     MATCH_SCAN_MATCHED,
     MATCH_SCAN_QUERY,
-    MATCH_SCANS,
     MATCHED_SCAN_COLOUR,
     ODOMETRY,
     ODOMETRY_COLOUR,
@@ -68,7 +43,6 @@ from loopgraph.eval.recording_layout import (
     REJECTED_COLOUR,
     ROBOT,
     SCORE_THRESHOLD,
-    SCORES,
     SIMILARITY,
     THRESHOLD_COLOUR,
     TIMELINE_FRAME,
@@ -81,111 +55,21 @@ from loopgraph.eval.recording_layout import (
     WORLD,
     place_label,
     similarity_image,
-    threshold_of,
 )
-from loopgraph.frontend.errors import DataError
-from loopgraph.frontend.scan_matching import scan_points
-from loopgraph.frontend.types import Frame, LoopDetection, Sequence, Trajectory
-
-__all__ = [
-    "RerunRecorder",
-    "default_blueprint",
-    "encode_image",
-    "thumbnail",
-    "log_world",
-    "log_odometry_step",
-    "log_odometry_steps",
-    "log_image",
-    "log_images",
-    "log_detection",
-    "log_detections",
-    "log_threshold",
-    "log_trajectory",
-    "log_loops",
-    "log_topology",
-    "log_position_errors",
-    "log_loop_images",
-    "log_loop_scans",
-    "log_similarity",
-    "read_recording_summary",
-    "read_recording_instances",
-    "read_recording_values",
-    "read_recording_stores",
-]
+from loopgraph.frontend.types import LoopDetection, Trajectory
 
 _JPEG_QUALITY = 85
-_FLUSH_FRAMES = 256  # frames buffered between two sends (see RerunRecorder._flush)
 _THUMBNAIL_WIDTH = 256  # loop views: half a demo panorama, so hundreds of loops stay a few MB
 _WORLD_Y_UP = rr.Transform3D(scale=[1.0, -1.0, 1.0])
 
 
-def default_blueprint() -> rrb.Blueprint:
-    """The layout sent with every recording.
-
-    The map shows the odometry path up to the selected frame (one segment per frame is logged)
-    and hides the raw candidates until the user switches them on. Scores (in [0, 1], with the
-    threshold), counts and position errors each get their own plot, fitted to its own data; the topology
-    graph keeps the places at their optimised positions (no force layout).
-    """
-    since_start = {"start": rrb.TimeRangeBoundary.infinite(), "end": rrb.TimeRangeBoundary.cursor_relative()}
-    cumulative = rrb.VisibleTimeRange(TIMELINE_FRAME, **since_start)
-    cumulative_time = rrb.VisibleTimeRange(TIMELINE_TIME, **since_start)
-    world = rrb.Spatial2DView(
-        origin=WORLD,
-        name="map",
-        overrides={
-            ODOMETRY: rrb.VisibleTimeRanges([cumulative, cumulative_time]),
-            CANDIDATES: rrb.EntityBehavior(visible=False),
-        },
-    )
-    still = {"enabled": False}
-    topology = rrb.GraphView(
-        origin=TOPOLOGY,
-        name="topology",
-        force_link=rrba.ForceLink(**still),
-        force_many_body=rrba.ForceManyBody(**still),
-        force_position=rrba.ForcePosition(**still),
-        force_collision_radius=rrba.ForceCollisionRadius(**still),
-        force_center=rrba.ForceCenter(**still),
-    )
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                world, rrb.TimeSeriesView(origin=ERRORS, name="position error [m]"), row_shares=[3, 1]
-            ),
-            rrb.Vertical(
-                rrb.Spatial2DView(origin="camera", name="camera"),
-                # No fixed range: fs scores crowd just below 1, laser-bayes posteriors spread over [0, 1].
-                rrb.TimeSeriesView(origin=SCORES, name="loop scores"),
-                rrb.TimeSeriesView(origin=COUNTS, name="accepted loops"),
-                rrb.Tabs(
-                    rrb.TimeSeriesView(origin=DIAGNOSTICS, name="diagnostics"),
-                    rrb.BarChartView(origin=POSTERIORS, name="posterior"),
-                ),
-            ),
-            # Query above match: panoramas are wide. One view each, or the two would be drawn on top.
-            rrb.Vertical(
-                rrb.Spatial2DView(origin=MATCH_QUERY, name="kept loop: query"),
-                rrb.Spatial2DView(origin=MATCH_MATCHED, name="kept loop: matched"),
-                rrb.Tabs(
-                    topology,
-                    rrb.Spatial2DView(origin=MATCH_SCANS, name="kept loop: scans"),
-                    rrb.Spatial2DView(origin="analysis", name="similarity"),
-                ),
-                row_shares=[1, 1, 4],
-            ),
-            column_shares=[3, 2, 2],
-        ),
-    )
-
-
-def _xy(poses: np.ndarray) -> np.ndarray:
+def xy_of(poses: np.ndarray) -> np.ndarray:
     """Planar positions (N, 2) [m] of SE(2) (N, 3, 3) or SE(3) (N, 4, 4) poses (last column)."""
     poses = np.asarray(poses, dtype=np.float64)
     return poses[..., :2, -1]
 
 
-def _at(stream: rr.RecordingStream, frame: int | None, stamp: float | None = None) -> None:
+def set_time(stream: rr.RecordingStream, frame: int | None, stamp: float | None = None) -> None:
     """Put the stream at frame ``frame`` (and time ``stamp`` [s], when known); None leaves it."""
     if frame is not None:
         stream.set_time(TIMELINE_FRAME, sequence=int(frame))
@@ -389,7 +273,7 @@ def log_detections(
         _send(stream, f"{DIAGNOSTICS}/{key}", at(rows), rr.Scalars.columns(scalars=np.asarray(values)))
     for k, d in enumerate(detections):
         if d.distributions:  # a bar chart is one tensor per row: rerun has no column form for it
-            _at(stream, int(frames[k]), None if stamps is None else float(stamps[k]))
+            set_time(stream, int(frames[k]), None if stamps is None else float(stamps[k]))
             for name, vector in d.distributions.items():
                 _log(stream, f"{POSTERIORS}/{name}", rr.BarChart(vector))
     positions = positions or {}
@@ -432,12 +316,12 @@ def log_trajectory(
 ) -> None:  # fmt: skip
     """Log a whole trajectory (positions (N, 2) [m], or poses (N, 3, 3) / (N, 4, 4)) as one strip."""
     positions = np.asarray(positions, dtype=np.float64)
-    xy = _xy(positions) if positions.ndim == 3 else positions.reshape(-1, 2)
-    _at(stream, frame)
+    xy = xy_of(positions) if positions.ndim == 3 else positions.reshape(-1, 2)
+    set_time(stream, frame)
     _log(stream, entity, rr.LineStrips2D([xy], colors=[colour]), static=static)
 
 
-def _check_result(graph: PoseGraph, result: OptimizationResult) -> tuple[np.ndarray, np.ndarray]:
+def check_result(graph: PoseGraph, result: OptimizationResult) -> tuple[np.ndarray, np.ndarray]:
     accepted = np.asarray(result.loop_accepted, dtype=bool)
     weights = np.asarray(result.loop_weights, dtype=np.float64)
     n = len(graph.loops)
@@ -464,9 +348,9 @@ def log_loops(
         Frame to log at (the recorder uses the last one).
     """
     loops = graph.loops
-    accepted, weights = _check_result(graph, result)
-    positions = _xy(result.poses)
-    _at(stream, frame)
+    accepted, weights = check_result(graph, result)
+    positions = xy_of(result.poses)
+    set_time(stream, frame)
     _log(stream, OPTIMIZED, rr.LineStrips2D([positions], colors=[OPTIMIZED_COLOUR]))
     kinds = ((LOOPS_ACCEPTED, True, ACCEPTED_COLOUR), (LOOPS_REJECTED, False, REJECTED_COLOUR))
     for entity, keep, colour in kinds:
@@ -510,7 +394,7 @@ def log_topology(stream: rr.RecordingStream, topology: Any, frame: int | None = 
     links = [(u, v) for u, v, kind in edges if kind == "loop"]
     colours = [ACCEPTED_COLOUR if kind == "loop" else TRAVERSAL_COLOUR for _, _, kind in edges]
     labels = [place_label(n, graph.nodes[n]) for n in nodes]
-    _at(stream, frame)
+    set_time(stream, frame)
     _log(
         stream,
         TOPOLOGY,
@@ -601,7 +485,7 @@ def log_position_errors(
 
 def _query_and_match(graph: PoseGraph, result: OptimizationResult) -> list[tuple[int, int, np.ndarray]]:
     """``(query, match, T_match_query)`` of every kept loop; the query is the later frame."""
-    accepted, _ = _check_result(graph, result)
+    accepted, _ = check_result(graph, result)
     kept = []
     for loop, ok in zip(graph.loops, accepted, strict=True):
         if not ok:
@@ -641,7 +525,7 @@ def log_loop_images(
     for query, match, _ in _query_and_match(graph, result):
         if query not in images or match not in images:
             continue
-        _at(stream, query, stamps.get(query))
+        set_time(stream, query, stamps.get(query))
         for entity, frame in ((MATCH_QUERY, query), (MATCH_MATCHED, match)):
             _log(stream, entity, _jpeg(thumbnail(images[frame])))
         logged += 1
@@ -679,7 +563,7 @@ def log_loop_scans(
             continue
         T_query_match = np.linalg.inv(T_match_query)
         matched = scans[match] @ T_query_match[:2, :2].T + T_query_match[:2, 2]
-        _at(stream, query, stamps.get(query))
+        set_time(stream, query, stamps.get(query))
         _log(stream, MATCH_SCAN_QUERY, rr.Points2D(scans[query], colors=[QUERY_SCAN_COLOUR], radii=[0.03]))
         _log(stream, MATCH_SCAN_MATCHED, rr.Points2D(matched, colors=[MATCHED_SCAN_COLOUR], radii=[0.03]))
         logged += 1
@@ -690,393 +574,5 @@ def log_similarity(
     stream: rr.RecordingStream, scores: Mapping[tuple[int, int], float], n: int, frame: int | None = None
 ) -> None:
     """Log the similarity matrix of ``(query, match) -> score`` over ``n`` frames (see layout)."""
-    _at(stream, frame)
+    set_time(stream, frame)
     _log(stream, SIMILARITY, rr.Image(similarity_image(dict(scores), n), color_model="L"))
-
-
-def _file_batching() -> rr.ChunkBatcherConfig:
-    """Few, large chunks: nobody watches a file live, and rerun's default 200 ms flush turns a slow
-    run's every log call into its own chunk (each ~1 kB of schema: a third of the demo's file)."""
-    return rr.ChunkBatcherConfig(flush_tick=10.0, flush_num_bytes=8 * 1024 * 1024, flush_num_rows=4096)
-
-
-def _discard(stream: rr.RecordingStream, tmp: Path) -> None:
-    """Close ``stream`` and delete its unfinished file (also run when a recorder is dropped)."""
-    stream.disconnect()
-    with contextlib.suppress(FileNotFoundError):
-        os.unlink(tmp)
-
-
-class RerunRecorder:
-    """Pipeline observer writing a rerun recording (``.rrd``) with the ``log_*`` functions.
-
-    Data go to a hidden temporary file beside ``path``; ``on_finished`` flushes and closes the
-    stream and renames the file to ``path``, so no half-written recording is ever left there.
-    Used as a context manager, a run that raises discards the temporary file, and one that ends
-    without ``on_finished`` is finished on exit.
-
-    Kept per frame for the views made after the solve: the odometry and ground-truth poses, a
-    JPEG thumbnail of the image (a few kB) and the scan's end points.
-
-    Parameters
-    ----------
-    path : path-like
-        Output ``.rrd`` file; its folder must exist.
-    application_id : str
-        Rerun application id (the viewer keys blueprints by it).
-    image_every : int
-        Log the frame image every this many frames (>= 1); the first frame is always logged.
-    recording_id : str or None
-        Rerun recording id; a random UUID when None.
-    """
-
-    def __init__(
-        self,
-        path: str | Path,
-        application_id: str = "loopgraph",
-        *,
-        image_every: int = 1,
-        recording_id: str | None = None,
-    ) -> None:
-        path = Path(path)
-        if not path.parent.is_dir():
-            raise DataError(path, f"output folder {path.parent} does not exist")
-        if path.is_dir():
-            raise DataError(path, "is a folder, not a recording file")
-        if isinstance(image_every, bool) or int(image_every) != image_every or image_every < 1:
-            raise ValueError(f"image_every must be a positive integer, got {image_every!r}")
-        self.path = path
-        self.application_id = application_id
-        self.image_every = int(image_every)
-        self.recording_id = recording_id or str(uuid.uuid4())
-        self._tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.part")
-        self._stream = rr.RecordingStream(
-            application_id, recording_id=self.recording_id, batcher_config=_file_batching()
-        )
-        self._stream.save(self._tmp, default_blueprint=default_blueprint())
-        # A recorder dropped (or left at exit) before on_finished leaves no temporary file.
-        self._finalizer = weakref.finalize(self, _discard, self._stream, self._tmp)
-        self._open = True
-        self._frames = 0
-        self._last_index: int | None = None
-        self._stamps: dict[int, float] = {}
-        self._odometry: dict[int, np.ndarray] = {}  # T_odom_body per frame
-        self._odometry_xy: dict[int, np.ndarray] = {}
-        self._ground_truth: dict[int, np.ndarray] = {}  # T_world_body (3, 3) or (4, 4) per frame
-        self._images: dict[int, bytes] = {}
-        self._scans: dict[int, np.ndarray] = {}
-        self._first_odometry: np.ndarray | None = None
-        self._threshold: float | None = None
-        self._detected: tuple[int, int] | None = None  # first and last query frame
-        self._accepted_total = 0
-        self._similarity: dict[tuple[int, int], float] = {}
-        # Buffered until the next _flush: frame indices, (frame, JPEG) pairs, (detection, total).
-        self._pending_steps: list[int] = []
-        self._pending_images: list[tuple[int, bytes]] = []
-        self._pending_detections: list[tuple[LoopDetection, int]] = []
-        self._last_step: int | None = None  # last frame whose odometry segment was sent
-
-    # -- context manager ---------------------------------------------------------------------
-
-    def __enter__(self) -> RerunRecorder:
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if not self._open:
-            return
-        if exc_type is None:
-            self.on_finished({})
-        else:
-            self.abort()
-
-    def abort(self) -> None:
-        """Close the stream and delete the temporary file; ``path`` is left untouched."""
-        self._open = False
-        self._finalizer()  # runs once; later calls do nothing
-
-    def _check_open(self) -> None:
-        if not self._open:
-            raise RuntimeError(f"recorder for {self.path} is already finished")
-
-    def _at_last_frame(self) -> None:
-        if self._last_index is not None:
-            _at(self._stream, self._last_index, self._stamps.get(self._last_index))
-
-    # -- PipelineObserver --------------------------------------------------------------------
-
-    def on_start(self, sequence: Sequence, config: dict[str, Any]) -> None:
-        """Name the recording after the sequence and note the method's acceptance threshold."""
-        self._check_open()
-        self._stream.send_recording_name(sequence.name)
-        log_world(self._stream)
-        method = (config or {}).get("method")
-        self._threshold = None if method is None else threshold_of(method)
-
-    def on_frame(self, frame: Frame, T_odom_body: np.ndarray) -> None:
-        """Buffer the new odometry segment, the robot position and (every few frames) the image;
-        they are sent every ``_FLUSH_FRAMES`` frames and before the solve.
-
-        Parameters
-        ----------
-        frame : Frame
-            The frame; its ground truth, image and scan are kept for the views after the solve.
-        T_odom_body : ndarray or None, shape (3, 3) or (4, 4)
-            Odometry pose of the frame; without one only the image is logged.
-        """
-        self._check_open()
-        index = frame.index
-        self._stamps[index] = float(frame.stamp)
-        if frame.ground_truth is not None:
-            self._ground_truth[index] = np.asarray(frame.ground_truth, dtype=np.float64)
-        if frame.scan is not None:
-            self._scans[index] = scan_points(frame.scan).astype(np.float32)
-        self._last_index = index
-        if T_odom_body is not None:
-            pose = np.asarray(T_odom_body, dtype=np.float64)
-            if self._first_odometry is None:
-                self._first_odometry = pose
-            self._odometry[index] = pose
-            self._odometry_xy[index] = _xy(pose)
-            self._pending_steps.append(index)
-        if frame.image is not None:
-            # A thumbnail is kept for the loop views (a few kB a frame); the full image is logged.
-            self._images[index] = thumbnail(frame.image)
-            if self._frames % self.image_every == 0:
-                self._pending_images.append((index, encode_image(frame.image)))
-        self._frames += 1
-        if self._frames % _FLUSH_FRAMES == 0:
-            self._flush()
-
-    def on_detection(self, detection: LoopDetection) -> None:
-        """Note the best candidate score, the running count of accepted loops and their segments
-        (logged with the next batch of frames)."""
-        self._check_open()
-        self._accepted_total += len(detection.accepted)
-        self._pending_detections.append((detection, self._accepted_total))
-        first = detection.query if self._detected is None else self._detected[0]
-        self._detected = (first, detection.query)
-        for h in detection.candidates:
-            key = (h.query, h.match)
-            self._similarity[key] = max(h.score, self._similarity.get(key, 0.0))
-
-    def _stamps_of(self, frames: list[int]) -> np.ndarray | None:
-        """The frames' stamps (F,) [s], or None when one is unknown (the time timeline is then left out)."""
-        if not all(k in self._stamps for k in frames):
-            return None
-        return np.array([self._stamps[k] for k in frames], dtype=np.float64)
-
-    def _flush(self) -> None:
-        """Send the buffered frames and detections, a few ``send_columns`` calls per entity.
-
-        Logging every frame on its own costs rerun ~0.3 ms per call and ~9 calls a frame; buffering
-        ``_FLUSH_FRAMES`` frames is what keeps the recording's share of a run small.
-        """
-        if self._pending_steps:
-            frames = self._pending_steps
-            before = self._odometry_xy.get(self._last_step) if self._last_step is not None else None
-            xy = np.stack([self._odometry_xy[k] for k in frames])
-            log_odometry_steps(self._stream, frames, xy, before, self._stamps_of(frames))
-            self._last_step = frames[-1]
-        if self._pending_images:
-            frames = [k for k, _ in self._pending_images]
-            log_images(
-                self._stream, frames, [jpeg for _, jpeg in self._pending_images], self._stamps_of(frames)
-            )
-        if self._pending_detections:
-            detections = [d for d, _ in self._pending_detections]
-            totals = [total for _, total in self._pending_detections]
-            stamps = self._stamps_of([d.query for d in detections])
-            log_detections(self._stream, detections, totals, self._odometry_xy, stamps)
-        self._pending_steps, self._pending_images, self._pending_detections = [], [], []
-
-    def on_optimized(self, graph: PoseGraph, result: OptimizationResult) -> None:
-        """Log the optimised trajectory, the kept / rejected loops, their images or scans and
-        (with ground truth for every frame) the position errors before and after the solve.
-
-        Parameters
-        ----------
-        graph : PoseGraph
-            The solved graph, nodes in frame order.
-        result : OptimizationResult
-            Optimised poses; ``loop_accepted`` and ``loop_weights`` (L,) in ``graph.loops`` order.
-        """
-        self._check_open()
-        _check_result(graph, result)
-        self._flush()
-        self._at_last_frame()
-        log_loops(self._stream, graph, result)
-        log_loop_images(self._stream, graph, result, self._images, self._stamps)
-        log_loop_scans(self._stream, graph, result, self._scans, self._stamps)
-        frames = sorted(self._odometry)
-        poses = np.asarray(result.poses)
-        stamps = np.array([self._stamps[k] for k in frames])
-        complete = len(frames) == len(poses) and all(k in self._ground_truth for k in frames)
-        # A trajectory needs strictly increasing stamps; a run without them gets no error plot.
-        if complete and frames and np.all(np.diff(stamps) > 0):
-            log_position_errors(
-                self._stream,
-                np.array(frames),
-                stamps,
-                np.stack([self._ground_truth[k] for k in frames]),
-                np.stack([self._odometry[k] for k in frames]),
-                poses,
-            )
-
-    def on_topology(self, topology: Any) -> None:
-        """Log the topological map (see ``log_topology``)."""
-        self._check_open()
-        self._flush()
-        self._at_last_frame()
-        log_topology(self._stream, topology)
-
-    def _ground_truth_in_odometry(self) -> np.ndarray:
-        """Ground-truth positions (N, 2) [m] moved so the first pose sits on the first odometry pose."""
-        truth = np.stack(list(self._ground_truth.values()))
-        if self._first_odometry is None or self._first_odometry.shape != truth.shape[1:]:
-            return _xy(truth)
-        T_odom_world = self._first_odometry @ np.linalg.inv(truth[0])
-        return _xy(T_odom_world @ truth)
-
-    def on_finished(self, outputs: dict[str, Any]) -> None:
-        """Log the ground truth, threshold and similarity; flush, close and move the file to ``path``."""
-        if not self._open:
-            return
-        self._flush()
-        if self._ground_truth:
-            # Static: the reference is shown at every time, not only after the run.
-            log_trajectory(
-                self._stream, self._ground_truth_in_odometry(), GROUND_TRUTH, GROUND_TRUTH_COLOUR, static=True
-            )
-        if self._threshold is not None and self._detected is not None:
-            log_threshold(self._stream, self._threshold, *self._detected)
-        if self._similarity:
-            n = 1 + max(max(self._stamps, default=0), *(max(k) for k in self._similarity))
-            self._at_last_frame()
-            log_similarity(self._stream, self._similarity, n)
-        self._finalizer.detach()
-        self._open = False
-        self._stream.flush()
-        self._stream.disconnect()  # closes the file sink (writes the footer) before the rename
-        try:
-            os.replace(self._tmp, self.path)
-        except OSError:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(self._tmp)
-            raise
-
-
-# -- reading a recording back -----------------------------------------------------------------
-
-
-def _reader(path: str | Path) -> RrdReader:
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(path, "recording not found")
-    try:
-        return RrdReader(path)
-    except (RuntimeError, ValueError) as exc:
-        raise DataError(path, f"cannot read recording: {exc}") from None
-
-
-def _chunks(path: str | Path):
-    """The chunks of the file's first recording store (not its blueprint)."""
-    try:
-        yield from _reader(path).stream()
-    except (RuntimeError, ValueError) as exc:
-        raise DataError(path, f"cannot read recording: {exc}") from None
-
-
-def _user_entity(entity_path: str) -> str | None:
-    """``world/x`` for ``/world/x``; None for rerun's own entities (``/__properties`` ...)."""
-    name = entity_path.lstrip("/")
-    return None if name.startswith("__") else name
-
-
-def read_recording_summary(path: str | Path) -> dict[str, Any]:
-    """Which entities an ``.rrd`` file's recording holds, and how many rows (log calls) each.
-
-    Parameters
-    ----------
-    path : path-like
-        An ``.rrd`` file.
-
-    Returns
-    -------
-    dict
-        ``"entities"``: set of entity paths without the leading slash (``"camera/panorama"``);
-        ``"counts"``: dict entity path → number of rows. Rerun's own entities
-        (``__properties``) are left out.
-    """
-    counts: dict[str, int] = {}
-    for chunk in _chunks(path):
-        name = _user_entity(chunk.entity_path)
-        if name is not None:
-            counts[name] = counts.get(name, 0) + chunk.num_rows
-    return {"entities": set(counts), "counts": counts}
-
-
-def read_recording_instances(path: str | Path, entity_path: str, component: str) -> list[int]:
-    """Number of instances (strips, points, nodes ...) in each row of one entity, in log order.
-
-    Parameters
-    ----------
-    path : path-like
-        An ``.rrd`` file.
-    entity_path : str
-        E.g. ``"world/loops/accepted"``.
-    component : str
-        Column name ``Archetype:field``, e.g. ``"LineStrips2D:strips"``.
-
-    Returns
-    -------
-    list of int
-        One count per row that holds the component, ordered by rerun row id (log order).
-    """
-    return _component_rows(
-        path, entity_path, component, lambda column: pc.fill_null(pc.list_value_length(column), 0).to_pylist()
-    )
-
-
-def read_recording_values(path: str | Path, entity_path: str, component: str) -> list[Any]:
-    """The values of one component of one entity, one Python list per row, in log order.
-
-    Parameters
-    ----------
-    path : path-like
-        An ``.rrd`` file.
-    entity_path : str
-        E.g. ``"world/topology"``.
-    component : str
-        Column name ``Archetype:field``, e.g. ``"GraphNodes:positions"``.
-
-    Returns
-    -------
-    list
-        Per row, the component's instances as Python values (``[x, y]`` pairs, strings ...).
-    """
-    return _component_rows(path, entity_path, component, lambda column: column.to_pylist())
-
-
-def _component_rows(path: str | Path, entity_path: str, component: str, per_row) -> list[Any]:
-    """``per_row(column)`` of one component of one entity, the rows of all chunks in log order."""
-    rows: list[tuple[bytes, Any]] = []
-    for chunk in _chunks(path):
-        if _user_entity(chunk.entity_path) != entity_path.lstrip("/"):
-            continue
-        batch = chunk.to_record_batch()
-        if component not in batch.schema.names:
-            continue
-        ids = batch.column("rerun.controls.RowId").to_pylist()
-        rows.extend(zip(ids, per_row(batch.column(component)), strict=True))
-    # Row ids are time-ordered UIDs whose bytes sort chronologically.
-    return [value for _, value in sorted(rows, key=lambda row: row[0])]
-
-
-def read_recording_stores(path: str | Path) -> list[tuple[str, str]]:
-    """``(kind, application_id)`` of every store in the file: ``"recording"`` and ``"blueprint"``."""
-    reader = _reader(path)
-    try:
-        stores = [*reader.recordings(), *reader.blueprints()]
-    except (RuntimeError, ValueError) as exc:
-        raise DataError(path, f"cannot read recording: {exc}") from None
-    return [(s.kind, s.application_id) for s in stores]
