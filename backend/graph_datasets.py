@@ -255,8 +255,14 @@ def load_vertigo(name: str, root: str | Path) -> BenchmarkGraph:
     return BenchmarkGraph(name, graph, truth)
 
 
-def load_wheel(name: str, graph_path: str | Path, truth_path: str | Path) -> BenchmarkGraph:
-    """One of ``WHEEL_GRAPHS`` from its two files."""
+def load_wheel(
+    name: str, graph_path: str | Path | None = None, truth_path: str | Path | None = None
+) -> BenchmarkGraph:
+    """One of ``WHEEL_GRAPHS`` from its two files (default: the installed gtsam wheel's)."""
+    if graph_path is None or truth_path is None:
+        from loopgraph.backend.gtsam_adapter import example_data_file
+
+        graph_path, truth_path = (example_data_file(f) for f in WHEEL_GRAPHS[name])
     if name == "sphere2500":
         graph = read_edge3(graph_path)
         truth = read_edge3(truth_path).poses

@@ -119,6 +119,7 @@ Modules
 """
 
 from loopgraph.backend.gtsam_adapter.batch import BASE_OPTIONS, optimize
+from loopgraph.backend.gtsam_adapter.example_data import example_data_file
 from loopgraph.backend.gtsam_adapter.factors import ANCHOR_SIGMA, MIN_BELIEF, SWITCH_PRIOR_SIGMA, kernel_width
 from loopgraph.backend.gtsam_adapter.incremental import INCREMENTAL_OPTIONS, optimize_incremental
 from loopgraph.backend.gtsam_adapter.solvers import GNC_COST_TOL
@@ -130,6 +131,7 @@ __all__ = [
     "MIN_BELIEF",
     "GNC_COST_TOL",
     "SWITCH_PRIOR_SIGMA",
+    "example_data_file",
     "kernel_width",
     "optimize",
     "optimize_incremental",

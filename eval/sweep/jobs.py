@@ -21,11 +21,14 @@ __all__ = ["run_job", "benchmark_graph"]
 
 
 def benchmark_graph(graph: dict[str, str]):
-    """The ``BenchmarkGraph`` a cell's ``job["graph"]`` names (a Vertigo graph or a file)."""
-    from loopgraph.backend.graph_datasets import BenchmarkGraph, load_vertigo, read_pose_graph
+    """The ``BenchmarkGraph`` a cell's ``job["graph"]`` names (a Vertigo graph, one of the gtsam
+    wheel's, or a file)."""
+    from loopgraph.backend.graph_datasets import BenchmarkGraph, load_vertigo, load_wheel, read_pose_graph
 
     if "root" in graph:
         return load_vertigo(graph["name"], graph["root"])
+    if "wheel" in graph:
+        return load_wheel(graph["wheel"])
     return BenchmarkGraph(graph["name"], read_pose_graph(graph["path"]), None)
 
 

@@ -297,6 +297,17 @@ def test_optimize_cells_score_as_the_robust_benchmark_and_give_its_tables(tmp_pa
     assert (tmp_path / "out" / "robust" / "bench_robust_grouped.png").is_file()
 
 
+def test_the_gtsam_wheels_graphs_are_sweep_datasets(tmp_path):
+    """sphere2500 and city10000 are named like the Vertigo graphs; the cell loads the wheel's files."""
+    from loopgraph.eval.sweep.jobs import benchmark_graph
+
+    text = '[sweep]\nkind = "optimize"\ndatasets = ["sphere2500"]\nmethods = ["none"]\nseeds = [0]\n'
+    (cell,) = expand_cells(read_spec(_spec(tmp_path, text)))
+    assert cell.job["graph"] == {"name": "sphere2500", "wheel": "sphere2500"}
+    bench = benchmark_graph(cell.job["graph"])
+    assert len(bench.graph) == 2500 and bench.truth.shape == (2500, 4, 4)
+
+
 def test_detect_cells_give_the_loop_benchmark_table(tmp_path):
     text = (
         '[sweep]\nkind = "detect"\nmethods = ["fs"]\nreport = "loops"\ndatasets = [\n'
