@@ -26,12 +26,14 @@ from loopgraph.eval.run_config import RunConfig, dumps_run_config
 from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
 from loopgraph.frontend.atomic import atomic_write, atomic_write_text
 from loopgraph.frontend.evidence.ds_filter import MASS_KEYS
+from loopgraph.frontend.evidence.fusion import FUSION_KEYS
 from loopgraph.frontend.types import Sequence
 
 __all__ = [
     "OUTPUT_FILES",
     "LOOPS_HEADER",
     "accepted_graph",
+    "evidence_columns",
     "run_metrics",
     "write_loops_csv",
     "write_outputs",
@@ -122,6 +124,7 @@ def write_loops_csv(
     truth: np.ndarray | None = None,
     ids: np.ndarray | None = None,
     masses: Mapping[tuple[int, int], Mapping[str, float]] | None = None,
+    columns: tuple[str, ...] = MASS_KEYS,
 ) -> None:
     """One row per loop candidate the back end saw: the ``loops.csv`` of ``process`` and ``optimize``.
 
@@ -143,10 +146,13 @@ def write_loops_csv(
     masses : mapping of (query, match) to mapping, optional
         The Dempster-Shafer filter's numbers per loop (``frontend.evidence.ds_filter.MASS_KEYS``):
         written as extra columns after the fixed ones, masses before and after evidence.
+    columns : tuple of str
+        The evidence keys written when ``masses`` is given (default ``MASS_KEYS``; see
+        ``evidence_columns``); a loop without a key leaves its cell empty.
     """
     ids = np.arange(len(graph)) if ids is None else np.asarray(ids)
     with atomic_write(path) as out:
-        out.write(LOOPS_HEADER + ("," + ",".join(MASS_KEYS) if masses is not None else "") + "\n")
+        out.write(LOOPS_HEADER + ("," + ",".join(columns) if masses is not None else "") + "\n")
         for k, c in enumerate(graph.loops):
             correct = "" if truth is None else str(int(truth[c.j, c.i]))
             out.write(
@@ -156,8 +162,17 @@ def write_loops_csv(
             )
             if masses is not None:
                 row = masses.get((int(c.j), int(c.i)), {})
-                out.write("," + ",".join(f"{row[k]:.6f}" if k in row else "" for k in MASS_KEYS))
+                out.write("," + ",".join(f"{row[k]:.6f}" if k in row else "" for k in columns))
             out.write("\n")
+
+
+def evidence_columns(run: PipelineResult) -> tuple[str, ...]:
+    """The evidence columns of a run's ``loops.csv``: ``MASS_KEYS`` when the DS filter ran, and the
+    ``FUSION_KEYS`` (fused masses, conflict) when the method fused evidence; empty otherwise."""
+    columns = MASS_KEYS if run.filtered is not None else ()
+    if any(FUSION_KEYS[0] in h.evidence for h in run.hypotheses):
+        columns = (*columns, *FUSION_KEYS)
+    return columns
 
 
 def accepted_graph(graph: PoseGraph, result: OptimizationResult) -> PoseGraph:
@@ -181,10 +196,11 @@ def write_outputs(
         write_tum(files["trajectory_ground_truth"], trajectory_from_se2(run.stamps, run.ground_truth))
     write_tum(files["trajectory_optimized"], trajectory_from_se2(run.stamps, run.optimized))
     write_tum(files["trajectory_odometry"], trajectory_from_se2(run.stamps, run.odometry))
-    masses = None
-    if run.filtered is not None:
-        masses = {(h.query, h.match): h.evidence for h in run.hypotheses}
-    write_loops_csv(files["loops"], run.graph, run.result, sequence.loop_truth, masses=masses)
+    columns = evidence_columns(run)
+    masses = {(h.query, h.match): h.evidence for h in run.hypotheses} if columns else None
+    write_loops_csv(
+        files["loops"], run.graph, run.result, sequence.loop_truth, masses=masses, columns=columns
+    )
     write_g2o(accepted_graph(run.graph, run.result), files["graph"], poses=run.optimized)
     write_graphml(run.topology, files["topology"])
     atomic_write_text(files["config"], dumps_run_config(config))

@@ -11,7 +11,7 @@ RUN/config.toml --out NEW`` repeats the run without naming the dataset again. Th
     frames = 692             # SyntheticConfig fields; CARMEN: CarmenConfig (+ [dataset.noise])
 
     [method]                 # MethodConfig: name + the method's Config fields
-    name = "fs"
+    name = "appearance"      # or "fusion" with methods = ["appearance", "fs"], or "fs", ...
 
     [filter]                 # FilterConfig: "none" (default, no table written) or "ds"
     name = "ds"              # + frontend.evidence.ds_filter.DsFilterConfig fields
@@ -79,8 +79,10 @@ class MethodConfig:
     Attributes
     ----------
     name : str or None
-        A name of ``frontend.methods.REGISTRY``; None: chosen from the dataset's sensors when the
-        run starts (``fs`` on images, ``laser-bayes`` on scans only; ``resolve_method``).
+        A name of ``frontend.methods.REGISTRY``, or members joined by ``+`` (``"appearance+laser-bayes"``
+        is ``fusion`` with ``methods = ["appearance", "laser-bayes"]``); None: chosen from the
+        dataset's sensors when the run starts (``appearance`` on images, ``laser-bayes`` on scans
+        only; ``resolve_method``).
     options : dataclass
         That method's ``Config``; a mapping (or None, the defaults) is built into it.
     """
@@ -94,7 +96,17 @@ class MethodConfig:
                 raise ConfigError("[method] options need a method name (method.name)")
             object.__setattr__(self, "options", None)
             return
-        object.__setattr__(self, "options", _method_options(self.name, self.options))
+        from loopgraph.frontend.methods import method_spelling
+
+        try:
+            name, implied = method_spelling(self.name)
+        except ValueError as exc:
+            raise ConfigError(f"[method] name: {exc}") from None
+        options = self.options
+        if implied:
+            options = {**implied, **dict(options or {})}
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "options", _method_options(name, options))
 
 
 def _filter_options(name: str, options: Any) -> Any:

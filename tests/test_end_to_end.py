@@ -15,7 +15,7 @@ from loopgraph.eval.recording import read_recording_summary
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    """The README's demo: default world, default seed, method fs, with a recording."""
+    """The README's demo: default world, default seed, default method (appearance), with a recording."""
     out = tmp_path_factory.mktemp("demo")
     recording = out / "recording.rrd"
     code = main(["process", "synthetic", "--out", str(out), "--save", str(recording), "--no-progress"])
@@ -67,7 +67,7 @@ def test_recording_holds_the_run(demo):
 def test_written_config_reproduces_the_run(demo, tmp_path):
     out, _, metrics = demo
     text = (out / "config.toml").read_text()
-    assert 'name = "fs"' in text and "seed = 0" in text
+    assert 'name = "appearance"' in text and "seed = 0" in text
     again = tmp_path / "again"
     config = out / "config.toml"
     assert main(["process", "synthetic", "--config", str(config), "--out", str(again), "--no-progress"]) == 0

@@ -59,6 +59,8 @@ def test_wheel_holds_one_top_level_package(wheel: Path):
     for layer in ("frontend", "backend", "eval"):
         for source in (REPO / layer).rglob("*.py"):
             assert f"loopgraph/{source.relative_to(REPO).as_posix()}" in names
+    # data files the code reads at run time
+    assert "loopgraph/frontend/evidence/calibration.toml" in names
 
 
 def test_installed_wheel_imports_loopgraph_only(wheel: Path, tmp_path: Path):

@@ -14,6 +14,8 @@ from loopgraph.frontend.methods.base import LoopClosureMethod, config_from_mappi
 __all__ = [
     "REGISTRY",
     "default_method",
+    "FUSION_SEPARATOR",
+    "method_spelling",
     "LoopClosureMethod",
     "method_class",
     "make_method",
@@ -21,6 +23,8 @@ __all__ = [
 ]
 
 REGISTRY: dict[str, str] = {
+    "appearance": "loopgraph.frontend.methods.fusion:AppearanceMethod",
+    "fusion": "loopgraph.frontend.methods.fusion:FusionMethod",
     "ds-cluster": "loopgraph.frontend.methods.ds_cluster:DsClusterMethod",
     "fs": "loopgraph.frontend.methods.fourier_signature:FourierSignatureMethod",
     "laser-bayes": "loopgraph.frontend.methods.laser_bayes:LaserBayesMethod",
@@ -29,10 +33,26 @@ REGISTRY: dict[str, str] = {
 }
 
 
+FUSION_SEPARATOR = "+"
+
+
+def method_spelling(name: str) -> tuple[str, dict[str, Any]]:
+    """A method name as written and the options it implies: ``"a+b"`` is ``fusion`` of ``a`` and ``b``.
+
+    Returns ``(registered name, options)``; options are empty unless the name lists members.
+    """
+    if FUSION_SEPARATOR not in name:
+        return name, {}
+    members = [part.strip() for part in name.split(FUSION_SEPARATOR)]
+    if any(not part for part in members):
+        raise ValueError(f"method {name!r}: an empty name between {FUSION_SEPARATOR!r}")
+    return "fusion", {"methods": members}
+
+
 def default_method(sensors: tuple[str, ...] | list[str]) -> str:
-    """The method a dataset gets when none is named: ``fs`` on images, ``laser-bayes`` on scans only."""
+    """The method a dataset gets when none is named: ``appearance`` on images, else ``laser-bayes`` (scans)."""
     if "image" in sensors:
-        return "fs"
+        return "appearance"
     if "scan" in sensors:
         return "laser-bayes"
     raise ValueError(f"no loop-closure method works on a dataset with sensors {tuple(sensors)}")
@@ -49,8 +69,10 @@ def method_class(name: str) -> type:
 
 
 def make_method(name: str, options: Any = None) -> LoopClosureMethod:
-    """Instantiate method ``name`` with ``options``: its ``Config``, or a mapping built into one."""
+    """Instantiate method ``name`` (``"a+b"``: ``fusion``, see ``method_spelling``) with ``options``:
+    its ``Config``, or a mapping built into one."""
+    name, implied = method_spelling(name)
     cls = method_class(name)
     if isinstance(options, cls.Config):
         return cls(options)
-    return cls(config_from_mapping(cls.Config, options, "method"))
+    return cls(config_from_mapping(cls.Config, {**implied, **dict(options or {})}, "method"))

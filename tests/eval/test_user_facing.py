@@ -55,7 +55,7 @@ def test_a_run_made_worse_than_odometry_warns(demo, capsys) -> None:
 
 
 def test_the_method_is_picked_from_what_the_dataset_holds() -> None:
-    assert default_method(("image", "scan", "odometry")) == "fs"
+    assert default_method(("image", "scan", "odometry")) == "appearance"
     assert default_method(("scan", "odometry", "ground_truth")) == "laser-bayes"  # a CARMEN log
     with pytest.raises(ValueError, match="no loop-closure method"):
         default_method(("odometry",))

@@ -1,0 +1,311 @@
+"""Fusion of several loop-closure methods' hypotheses by Dempster's rule, as pure functions.
+
+Each *source* (a method run on the same frames) hands its best candidate of every query frame.
+Per source (``source_evidence``):
+
+1. its score becomes a belief through the source's calibration (``frontend.evidence.calibration``),
+   and its own masses over ``{H, notH}`` are eq. 7 of seed 000 with that belief and the source's
+   *measured* ignorance on ``Theta``;
+2. the source's other hypotheses within ``d_th`` along the path add their eq. 5-7 evidence
+   (``frontend.evidence.neighbours``), a neighbour whose loop cannot close a consistent cycle
+   with this one through odometry counting against it (``ds_filter.cycle_agreement``).
+
+Across sources (``group_hypotheses``, ``fuse_groups``): hypotheses of different sources for the
+same or neighbouring frame pairs, ``d_H = |q - q'| + |m - m'| <= tolerance`` frames, form one
+group (at most one hypothesis per source, greedily from the highest support down); a group's
+masses are the Dempster combination of its members' (a source with no hypothesis there adds
+nothing: the vacuous mass), and the conflict ``K`` of that combination is reported. Last, the
+odometry source (``frontend.evidence.odometry``, when the frames carry odometry) is combined once
+by Yager's rule, as in the DS filter. A group whose support reaches ``threshold`` is decided a loop.
+
+With one source this is the DS filter of ``frontend.evidence.ds_filter`` on calibrated beliefs,
+with the source's measured ignorance in place of the fixed 0.25: method ``appearance``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from loopgraph.frontend.evidence.calibration import Calibration
+from loopgraph.frontend.evidence.dempster_shafer import (
+    NOT_H,
+    H,
+    MassFunction,
+    combine_all,
+    combine_yager,
+    support,
+)
+from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, cycle_agreement, odometry_evidence
+from loopgraph.frontend.evidence.neighbours import collect_evidence, hypothesis_distances
+from loopgraph.frontend.types import LoopDetection, LoopHypothesis
+
+__all__ = [
+    "FUSION_KEYS",
+    "FusedHypothesis",
+    "source_hypotheses",
+    "calibration_key",
+    "source_evidence",
+    "group_hypotheses",
+    "fuse_groups",
+    "fuse_sources",
+]
+
+FUSION_KEYS = (
+    "fusion_sources", "fusion_conflict", "fusion_odometry_conflict",
+    "fused_h", "fused_not_h", "fused_theta", "fused_support", "fused_plausibility",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class FusedHypothesis:
+    """One group of agreeing hypotheses and its combined evidence.
+
+    Attributes
+    ----------
+    hypothesis : LoopHypothesis
+        The group's representative (its member of highest support; the relative pose of the
+        member with the most informative constraint), ``score`` = fused support, ``FUSION_KEYS``
+        and ``belief_<source>`` / ``support_<source>`` of each member in ``evidence``.
+    mass : MassFunction
+        The fused masses (odometry included).
+    conflict : float
+        Conflict ``K`` of the Dempster combination across sources (0 with one member).
+    members : tuple of (str, int)
+        ``(source, index into that source's hypotheses)`` of each member.
+    """
+
+    hypothesis: LoopHypothesis
+    mass: MassFunction
+    conflict: float
+    members: tuple[tuple[str, int], ...]
+
+
+def source_hypotheses(detections: Iterable[LoopDetection]) -> tuple[list[LoopHypothesis], np.ndarray]:
+    """One hypothesis per query of a source: the one it accepted, else its best-scoring candidate.
+
+    Returns the hypotheses in query order and whether the method accepted each, shape (K,), bool
+    (its own decision is information the calibration keeps apart: ``calibration_key``).
+    """
+    out, accepted = [], []
+    for d in detections:
+        if d.accepted:
+            out.append(max(d.accepted, key=lambda h: h.score))
+        elif d.candidates:
+            out.append(max(d.candidates, key=lambda h: h.score))
+        else:
+            continue
+        accepted.append(bool(d.accepted))
+    return out, np.array(accepted, dtype=bool)
+
+
+def calibration_key(method: str, accepted: bool) -> str:
+    """Name of the calibration table of a method's accepted hypotheses or of its other candidates."""
+    return f"{method}.{'accepted' if accepted else 'candidate'}"
+
+
+def source_evidence(
+    hypotheses: Sequence[LoopHypothesis],
+    accepted: np.ndarray,
+    calibration: Calibration,
+    config: DsFilterConfig,
+    odometry: np.ndarray | None = None,
+) -> tuple[np.ndarray, list[MassFunction]]:
+    """Calibrated beliefs and masses after neighbour evidence of one source's hypotheses.
+
+    Parameters
+    ----------
+    hypotheses : sequence of LoopHypothesis, length K
+    accepted : ndarray, shape (K,), bool
+        Whether the source accepted each (``source_hypotheses``).
+    calibration : Calibration
+        The source's score-to-belief maps and measured ignorance.
+    config : DsFilterConfig
+        ``d_th``, ``rule``, ``cycle_tolerance`` and ``odometry_drift`` are read (``ignorance``
+        is the calibration's, the odometry source is combined after the fusion).
+    odometry : ndarray, shape (N, 3, 3), optional
+        Odometry poses per frame, for the cycle test.
+
+    Returns
+    -------
+    beliefs : ndarray, shape (K,)
+    masses : list of MassFunction, length K
+    """
+    if not hypotheses:
+        return np.zeros(0), []
+    pairs = np.array([(h.query, h.match) for h in hypotheses], dtype=np.int64)
+    beliefs = calibration.belief([h.score for h in hypotheses], accepted)
+    consistent = None
+    if odometry is not None:
+        consistent = cycle_agreement(list(hypotheses), np.asarray(odometry, dtype=np.float64), config)
+    evidence = collect_evidence(
+        pairs, beliefs, calibration.ignorance, config.d_th, config.rule, consistent=consistent
+    )
+    return beliefs, [e.after for e in evidence]
+
+
+def group_hypotheses(
+    pairs: Mapping[str, np.ndarray], supports: Mapping[str, np.ndarray], tolerance: int
+) -> list[tuple[tuple[str, int], ...]]:
+    """Groups of hypotheses of different sources within ``tolerance`` frames of each other.
+
+    Greedy, from the highest support down: an ungrouped hypothesis opens a group, and each other
+    source adds its ungrouped hypothesis nearest to it (``d_H``, ties to the higher support) when
+    that one is within ``tolerance``.
+
+    Parameters
+    ----------
+    pairs : mapping of source to ndarray, shape (K_s, 2), int
+        ``(query, match)`` of each source's hypotheses.
+    supports : mapping of source to ndarray, shape (K_s,)
+        Their support after the source's own evidence (the order of the greedy pass).
+    tolerance : int
+        Largest ``d_H`` [frames] between members of one group.
+
+    Returns
+    -------
+    list of tuple of (source, index)
+        Each group's members, its opener first; every hypothesis is in exactly one group.
+    """
+    names = list(pairs)
+    taken = {s: np.zeros(len(pairs[s]), dtype=bool) for s in names}
+    order = sorted(
+        ((float(supports[s][k]), i, k) for i, s in enumerate(names) for k in range(len(pairs[s]))),
+        key=lambda t: (-t[0], t[1], t[2]),
+    )
+    groups = []
+    for _, i, k in order:
+        s = names[i]
+        if taken[s][k]:
+            continue
+        taken[s][k] = True
+        members = [(s, k)]
+        for other in names:
+            if other == s or not len(pairs[other]):
+                continue
+            both = np.vstack([pairs[s][k : k + 1], pairs[other]])
+            d = hypothesis_distances(both, 0)[1:].astype(np.float64)
+            d[taken[other]] = np.inf
+            d[d > tolerance] = np.inf
+            if np.isfinite(d).any():
+                best = np.flatnonzero(d == d.min())
+                j = int(best[np.argmax(supports[other][best])])
+                taken[other][j] = True
+                members.append((other, j))
+        groups.append(tuple(members))
+    return groups
+
+
+def _pose_source(members: Sequence[LoopHypothesis]) -> LoopHypothesis:
+    """The member whose relative pose is the most informative (largest log-determinant)."""
+
+    def information(h: LoopHypothesis) -> float:
+        if h.information is None:
+            return -np.inf
+        sign, logdet = np.linalg.slogdet(np.asarray(h.information))
+        return logdet if sign > 0 else -np.inf
+
+    return max(members, key=information)
+
+
+def fuse_groups(
+    groups: Sequence[tuple[tuple[str, int], ...]],
+    hypotheses: Mapping[str, Sequence[LoopHypothesis]],
+    beliefs: Mapping[str, np.ndarray],
+    masses: Mapping[str, Sequence[MassFunction]],
+    name: str,
+    odometry_masses: Sequence[MassFunction] | None = None,
+) -> list[FusedHypothesis]:
+    """Dempster's rule over each group's members, then the odometry source by Yager's rule.
+
+    Parameters
+    ----------
+    groups : from ``group_hypotheses``
+    hypotheses, beliefs, masses : mappings of source to per-hypothesis values
+        From ``source_evidence``.
+    name : str
+        Method name the fused hypotheses carry.
+    odometry_masses : sequence of MassFunction, optional
+        One per group (for its opener's pair).
+
+    Returns
+    -------
+    list of FusedHypothesis, one per group, in the order of ``groups``
+    """
+    out = []
+    for g, members in enumerate(groups):
+        combined, conflicts = combine_all([masses[s][k] for s, k in members], "dempster")
+        cross = max(conflicts, default=0.0)
+        odo_conflict = 0.0
+        if odometry_masses is not None:
+            combined, odo_conflict = combine_yager(combined, odometry_masses[g])
+        opener = hypotheses[members[0][0]][members[0][1]]
+        posed = _pose_source([hypotheses[s][k] for s, k in members])
+        spt = float(min(max(support(combined, {H}), 0.0), 1.0))
+        evidence = {
+            **opener.evidence,
+            "fusion_sources": float(len(members)), "fusion_conflict": cross,
+            "fusion_odometry_conflict": odo_conflict, "fused_h": combined[{H}],
+            "fused_not_h": combined[{NOT_H}], "fused_theta": combined.ignorance, "fused_support": spt,
+            "fused_plausibility": 1.0 - support(combined, {NOT_H}),
+        }  # fmt: skip
+        for s, k in members:
+            evidence[f"belief_{s}"] = float(beliefs[s][k])
+            evidence[f"support_{s}"] = float(support(masses[s][k], {H}))
+        fused = dataclasses.replace(
+            opener, score=spt, method=name, evidence=evidence,
+            T_match_query=posed.T_match_query, information=posed.information,
+        )  # fmt: skip
+        out.append(FusedHypothesis(fused, combined, cross, tuple(members)))
+    return out
+
+
+def fuse_sources(
+    hypotheses: Mapping[str, Sequence[LoopHypothesis]],
+    accepted: Mapping[str, np.ndarray],
+    calibrations: Mapping[str, Calibration],
+    config: DsFilterConfig,
+    tolerance: int,
+    name: str,
+    odometry: np.ndarray | None = None,
+) -> list[FusedHypothesis]:
+    """The whole fusion (see the module docstring): per-source evidence, groups, Dempster, odometry.
+
+    Parameters
+    ----------
+    hypotheses, accepted : mappings of source name to its hypotheses and whether it accepted each
+        (``source_hypotheses`` of its detections)
+    calibrations : mapping of source name to Calibration
+    config : DsFilterConfig
+        Neighbour and odometry parameters (``ignorance`` unused: each source's is measured).
+    tolerance : int
+        Frames (``d_H``) within which hypotheses of different sources are one.
+    name : str
+        Method name of the fused hypotheses.
+    odometry : ndarray, shape (N, 3, 3), optional
+        Odometry poses per frame; None: images only (no cycle test, no odometry source).
+
+    Returns
+    -------
+    list of FusedHypothesis, best support first
+    """
+    use_odometry = odometry is not None and config.odometry_drift > 0
+    beliefs, masses, pairs = {}, {}, {}
+    for source, hyps in hypotheses.items():
+        beliefs[source], masses[source] = source_evidence(
+            hyps, accepted[source], calibrations[source], config, odometry if use_odometry else None
+        )
+        pairs[source] = np.array([(h.query, h.match) for h in hyps], dtype=np.int64).reshape(-1, 2)
+    supports = {s: np.array([support(m, {H}) for m in masses[s]]) for s in masses}
+    groups = group_hypotheses(pairs, supports, tolerance)
+    odometry_masses = None
+    if use_odometry and groups:
+        poses = np.asarray(odometry, dtype=np.float64)
+        positions = poses[:, :2, -1] if poses.ndim == 3 else poses.reshape(-1, 2)
+        openers = np.array([pairs[g[0][0]][g[0][1]] for g in groups], dtype=np.int64)
+        odometry_masses = odometry_evidence(openers, positions, config)
+    fused = fuse_groups(groups, hypotheses, beliefs, masses, name, odometry_masses)
+    return sorted(fused, key=lambda f: -f.hypothesis.score)

@@ -1,0 +1,218 @@
+"""Methods ``appearance`` and ``fusion``: loop-closure methods side by side, their evidence fused.
+
+``fusion`` runs its member methods (``methods``) on every frame, then decides in ``finish`` with
+``frontend.evidence.fusion.fuse_sources``: each member's hypothesis per query (the one it
+accepted, else its best candidate), its score calibrated to a belief (the shipped table of
+``frontend.evidence.calibration``, fitted on the synthetic world's seeds 10-12), the member's
+measured ignorance, neighbour evidence and the odometry cycle test within the member, Dempster's
+rule across members for hypotheses within ``tolerance`` frames, the odometry source last (Yager).
+With odometry the calibration's ``odometry`` variant is used, else its ``images`` one.
+Hypotheses whose fused support reaches ``threshold`` go to the back end; every fused hypothesis,
+kept or not, is in ``fused`` after ``finish``.
+
+``appearance`` is the design card's front end: ``fusion`` of ``sphere-tsidf`` alone, i.e. the
+spherical ts-idf bag of words proposes, its Bayes filter's integrated posterior (times the
+inlier ratio of its geometric check) scores, and the Dempster-Shafer evidence of neighbours and
+odometry decides. In a member list, ``appearance`` stands for its proposer ``sphere-tsidf``
+(the DS stage is the fusion's own): ``appearance+laser-bayes`` fuses ``sphere-tsidf`` and
+``laser-bayes``.
+
+Odometry is used when every frame carries a planar one (``(3, 3)``); otherwise (Lip6 Outdoor:
+images only) the evidence is the images' alone. Members run with their default configuration.
+
+Online (``observe``), each member's candidates are reported with their calibrated belief as the
+score (the raw score in ``evidence["raw_score"]``) and nothing is accepted: the decisions need
+the neighbours that come later.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from loopgraph.frontend.evidence.calibration import VARIANTS, Calibration, calibration_for
+from loopgraph.frontend.evidence.ds_filter import DsFilterConfig
+from loopgraph.frontend.evidence.fusion import FusedHypothesis, fuse_sources, source_hypotheses
+from loopgraph.frontend.evidence.neighbours import RULES
+from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
+
+__all__ = ["FusionConfig", "AppearanceConfig", "FusionMethod", "AppearanceMethod", "member_name"]
+
+ALIASES = {"appearance": "sphere-tsidf"}  # a member name standing for the method that proposes for it
+NOT_MEMBERS = ("fusion",)  # no fusion inside a fusion
+
+
+def member_name(name: str) -> str:
+    """The method a member name runs (``appearance`` -> ``sphere-tsidf``)."""
+    return ALIASES.get(name, name)
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Parameters of ``fusion`` (the ``[method]`` table; ``name = "fusion"``).
+
+    Attributes
+    ----------
+    methods : tuple of str
+        Member methods, registered names (``appearance`` for ``sphere-tsidf``); each at least once.
+    tolerance : int
+        Hypotheses of different members with ``|q - q'| + |m - m'| <= tolerance`` [frames] are
+        one hypothesis (fused by Dempster's rule).
+    threshold : float in [0, 1]
+        A fused hypothesis reaches the back end when its support is at least this (the DS
+        filter's 0.9).
+    d_th : float
+        Eq. 5's neighbour distance within a member [frames] (``DsFilterConfig.d_th``).
+    rule : {"dempster", "yager"}
+        Rule combining a member's neighbours.
+    odometry_drift, odometry_min_sigma : float
+        The odometry source (``DsFilterConfig``); ``odometry_drift = 0`` turns odometry off.
+    cycle_tolerance : float or None
+        The cycle test of neighbours [m] (``DsFilterConfig``); None: every neighbour agrees.
+    calibration : str
+        A calibration TOML (``scripts/calibrate_methods.py`` writes one); empty: the shipped table.
+    """
+
+    methods: tuple[str, ...] = ("appearance", "fs")
+    tolerance: int = 10
+    threshold: float = 0.9
+    d_th: float = 20.0
+    rule: str = "dempster"
+    odometry_drift: float = 0.15
+    odometry_min_sigma: float = 1.0
+    cycle_tolerance: float | None = 0.75
+    calibration: str = ""
+
+    def __post_init__(self) -> None:
+        from loopgraph.frontend.methods import REGISTRY
+
+        methods = tuple(self.methods) if not isinstance(self.methods, str) else (self.methods,)
+        object.__setattr__(self, "methods", methods)
+        unknown = [m for m in methods if m in NOT_MEMBERS or member_name(m) not in REGISTRY]
+        if not methods or unknown:
+            got = ", got " + ", ".join(map(repr, unknown)) if unknown else ""
+            raise ValueError(f"methods must list registered methods other than {', '.join(NOT_MEMBERS)}{got}")
+        members = [member_name(m) for m in methods]
+        if len(set(members)) != len(members):
+            raise ValueError(f"methods lists a method twice: {', '.join(methods)}")
+        if isinstance(self.tolerance, bool) or not isinstance(self.tolerance, int) or self.tolerance < 0:
+            raise ValueError(f"tolerance must be an integer >= 0 [frames], got {self.tolerance!r}")
+        if not 0.0 <= self.threshold <= 1.0:
+            raise ValueError(f"threshold must be in [0, 1], got {self.threshold}")
+        if self.rule not in RULES:
+            raise ValueError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+        self.evidence_config()  # the DS parameters' own checks
+
+    def evidence_config(self) -> DsFilterConfig:
+        """The DS filter parameters the fusion reads (its ``ignorance`` is each member's measured one)."""
+        return DsFilterConfig(
+            d_th=self.d_th, threshold=self.threshold, rule=self.rule, odometry_drift=self.odometry_drift,
+            odometry_min_sigma=self.odometry_min_sigma, cycle_tolerance=self.cycle_tolerance,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class AppearanceConfig(FusionConfig):
+    """Parameters of ``appearance``: those of ``FusionConfig`` with ``sphere-tsidf`` the only member."""
+
+    methods: tuple[str, ...] = ("sphere-tsidf",)
+
+
+def _planar_odometry(poses: list) -> np.ndarray | None:
+    """The run's odometry as (N, 3, 3) when every frame has a planar one, else None (images only)."""
+    if not poses or any(p is None or np.shape(p) != (3, 3) for p in poses):
+        return None
+    return np.asarray(poses, dtype=np.float64)
+
+
+class FusionMethod:
+    """Member methods side by side, decided by fused Dempster-Shafer evidence; see the module docstring."""
+
+    name: ClassVar[str] = "fusion"
+    Config: ClassVar[type] = FusionConfig
+
+    def __init__(self, config: FusionConfig | None = None) -> None:
+        from loopgraph.frontend.methods import make_method
+
+        self.config = config or self.Config()
+        self.members = {member_name(m): make_method(member_name(m)) for m in self.config.methods}
+        self.calibrations: dict[str, dict[str, Calibration]] = {
+            v: {m: calibration_for(m, v, self.config.calibration or None) for m in self.members}
+            for v in VARIANTS
+        }
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every frame, member state and decision."""
+        for member in self.members.values():
+            member.reset()
+        self._detections: dict[str, list[LoopDetection]] = {m: [] for m in self.members}
+        self._odometry: list = []
+        self.fused: list[FusedHypothesis] = []
+        self.timing: dict[str, list[float]] = {m: [] for m in self.members}
+        self.timing["fusion"] = []
+
+    def _rescored(self, name: str, detection: LoopDetection, variant: str) -> list[LoopHypothesis]:
+        """The member's candidates with their calibrated belief as score."""
+        if not detection.candidates:
+            return []
+        accepted = {(h.query, h.match) for h in detection.accepted}
+        flags = np.array([(h.query, h.match) in accepted for h in detection.candidates])
+        scores = [h.score for h in detection.candidates]
+        beliefs = self.calibrations[variant][name].belief(scores, flags)
+        return [
+            dataclasses.replace(h, score=float(b), evidence={**h.evidence, "raw_score": h.score})
+            for h, b in zip(detection.candidates, beliefs, strict=True)
+        ]
+
+    def observe(self, frame: Frame) -> LoopDetection:
+        """Every member observes ``frame``; their candidates come back calibrated, none accepted."""
+        candidates: list[LoopHypothesis] = []
+        diagnostics: dict[str, float] = {}
+        distributions: dict[str, np.ndarray] = {}
+        single = len(self.members) == 1
+        variant = "odometry" if _planar_odometry([frame.odometry]) is not None else "images"
+        for name, member in self.members.items():
+            tick = time.perf_counter()
+            detection = member.observe(frame)
+            self.timing[name].append(time.perf_counter() - tick)
+            self._detections[name].append(detection)
+            candidates.extend(self._rescored(name, detection, variant))
+            prefix = "" if single else f"{name}/"
+            diagnostics.update({prefix + k: v for k, v in detection.diagnostics.items()})
+            distributions.update({prefix + k: v for k, v in detection.distributions.items()})
+        self._odometry.append(frame.odometry)
+        candidates.sort(key=lambda h: -h.score)
+        return LoopDetection(frame.index, tuple(candidates), (), diagnostics, distributions)
+
+    def finish(self) -> list[LoopHypothesis]:
+        """Fuse the members' evidence; the hypotheses whose support reaches ``threshold``, by query."""
+        tick = time.perf_counter()
+        hypotheses, accepted = {}, {}
+        for name, member in self.members.items():
+            member.finish()
+            hypotheses[name], accepted[name] = source_hypotheses(self._detections[name])
+        c = self.config
+        odometry = _planar_odometry(self._odometry)
+        calibrations = self.calibrations["images" if odometry is None else "odometry"]
+        self.fused = fuse_sources(
+            hypotheses, accepted, calibrations, c.evidence_config(), c.tolerance, self.name, odometry
+        )
+        kept = [
+            f.hypothesis
+            for f in self.fused
+            if f.hypothesis.score >= c.threshold and f.hypothesis.T_match_query is not None
+        ]
+        self.timing["fusion"].append(time.perf_counter() - tick)
+        return sorted(kept, key=lambda h: (h.query, h.match))
+
+
+class AppearanceMethod(FusionMethod):
+    """The card's front end: ``sphere-tsidf`` proposes and scores, DS evidence decides."""
+
+    name: ClassVar[str] = "appearance"
+    Config: ClassVar[type] = AppearanceConfig

@@ -1,0 +1,142 @@
+"""Calibration (isotonic knots, measured ignorance) and the fusion of sources by Dempster's rule."""
+
+import numpy as np
+import pytest
+
+from loopgraph.frontend.evidence.calibration import (
+    VARIANTS,
+    Calibration,
+    Knots,
+    calibration_for,
+    fit_calibration,
+    isotonic_knots,
+    load_calibrations,
+    roc_auc,
+)
+from loopgraph.frontend.evidence.dempster_shafer import binary_mass, combine_dempster
+from loopgraph.frontend.evidence.ds_filter import DsFilterConfig
+from loopgraph.frontend.evidence.fusion import (
+    FUSION_KEYS,
+    fuse_sources,
+    group_hypotheses,
+    source_hypotheses,
+)
+from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.types import LoopDetection, LoopHypothesis
+
+
+def test_isotonic_knots_pool_violators_by_hand():
+    # bins of one score each: labels 0, 1, 0, 1 -> PAV merges the middle pair to 0.5
+    knots_s, knots_b = isotonic_knots(np.array([0.1, 0.2, 0.3, 0.4]), np.array([0, 1, 0, 1]), bins=4)
+    np.testing.assert_allclose(knots_s, [0.1, 0.25, 0.4])
+    np.testing.assert_allclose(knots_b, [0.0, 0.5, 1.0])
+
+
+def test_isotonic_fit_is_monotone_and_tracks_the_frequency():
+    rng = np.random.default_rng(3)
+    scores = rng.uniform(0, 1, 4000)
+    labels = rng.uniform(0, 1, 4000) < scores**2  # P(correct | s) = s^2
+    knots = Knots(*isotonic_knots(scores, labels))
+    grid = np.linspace(0.1, 0.9, 9)
+    assert np.all(np.diff(knots(grid)) >= 0)
+    np.testing.assert_allclose(knots(grid), grid**2, atol=0.08)
+    assert knots(-1.0) == knots.beliefs[0] and knots(2.0) == knots.beliefs[-1]  # clamped
+
+
+def test_roc_auc_and_ignorance():
+    assert roc_auc([0.1, 0.2, 0.8, 0.9], [0, 0, 1, 1]) == 1.0
+    assert roc_auc([0.5, 0.5], [0, 1]) == 0.5  # a tie counts half
+    assert np.isnan(roc_auc([0.1, 0.2], [1, 1]))
+    perfect = fit_calibration([0.1, 0.2, 0.8, 0.9], [False, False, True, True], [False, False, True, True])
+    assert perfect.ignorance == 0.0 and perfect.belief([0.9], [True])[0] == 1.0
+    chance = fit_calibration([0.1, 0.2, 0.3, 0.4], [False] * 4, [True, False, True, False])  # flat fit
+    assert chance.ignorance == pytest.approx(1.0)  # AUC 0.5 after calibration: knows nothing
+
+
+def test_knots_reject_decreasing_beliefs():
+    with pytest.raises(ValueError, match="non-decreasing"):
+        Knots((0.0, 1.0), (0.8, 0.2))
+
+
+def test_shipped_table_covers_every_fusable_method():
+    tables = load_calibrations()
+    for method in ("sphere-tsidf", "fs", "laser-bayes"):
+        for variant in VARIANTS:
+            cal = calibration_for(method, variant)
+            assert 0.0 <= cal.ignorance <= 1.0 and cal.accepted.samples + cal.candidate.samples > 100
+            assert (method, variant) in tables
+        # the odometry variant keeps only what odometry leaves standing: never more samples
+        everything, consistent = calibration_for(method, "images"), calibration_for(method, "odometry")
+        assert consistent.accepted.samples <= everything.accepted.samples
+    with pytest.raises(ValueError, match="no calibration for method 'nope'"):
+        calibration_for("nope", "images")
+
+
+def _flat(belief: float, ignorance: float) -> Calibration:
+    """Every score maps to ``belief``."""
+    return Calibration(Knots((0.0, 1.0), (belief, belief)), Knots((0.0, 1.0), (belief, belief)), ignorance)
+
+
+def _hyp(q, m, score=0.5, method="a", info=1.0):
+    return LoopHypothesis(q, m, score, method, {}, se2(0.0, 0.0, 0.0), np.eye(3) * info)
+
+
+def test_source_hypotheses_prefer_the_accepted_one():
+    best, taken, other = _hyp(100, 10, 0.9), _hyp(100, 50, 0.4), _hyp(102, 30, 0.3)
+    detections = [
+        LoopDetection(100, (best, taken), (taken,)),
+        LoopDetection(101),
+        LoopDetection(102, (other,)),
+    ]
+    hyps, accepted = source_hypotheses(detections)
+    assert hyps == [taken, other] and accepted.tolist() == [True, False]
+
+
+def test_groups_join_neighbouring_pairs_of_different_sources_only():
+    pairs = {"a": np.array([[100, 10], [101, 11]]), "b": np.array([[103, 12], [300, 200]])}
+    supports = {"a": np.array([0.9, 0.8]), "b": np.array([0.5, 0.7])}
+    groups = group_hypotheses(pairs, supports, tolerance=5)
+    # a0 opens and takes b0 (d_H 5); a1 cannot join a group of its own source; b1 is alone
+    assert groups == [(("a", 0), ("b", 0)), (("a", 1),), (("b", 1),)]
+    # at 4 frames a0 stays alone and a1 takes b0 (d_H 3); at 2 nothing joins (order: support)
+    assert group_hypotheses(pairs, supports, tolerance=4) == [(("a", 0),), (("a", 1), ("b", 0)), (("b", 1),)]
+    assert group_hypotheses(pairs, supports, tolerance=2) == [
+        (("a", 0),),
+        (("a", 1),),
+        (("b", 1),),
+        (("b", 0),),
+    ]
+
+
+def test_two_agreeing_sources_by_hand():
+    config = DsFilterConfig(odometry_drift=0.0, cycle_tolerance=None)
+    hyps = {"a": [_hyp(100, 10)], "b": [_hyp(102, 11, method="b", info=4.0)]}
+    accepted = {"a": np.array([True]), "b": np.array([True])}
+    cals = {"a": _flat(0.8, 0.25), "b": _flat(0.7, 0.5)}
+    (fused,) = fuse_sources(hyps, accepted, cals, config, tolerance=5, name="fusion")
+    expected, k = combine_dempster(binary_mass(0.8, 0.75), binary_mass(0.7, 0.5))
+    assert fused.hypothesis.score == pytest.approx(expected[{"H"}])
+    assert fused.conflict == pytest.approx(k) and k > 0
+    ev = fused.hypothesis.evidence
+    assert set(FUSION_KEYS) <= set(ev) and ev["fusion_sources"] == 2.0
+    assert ev["belief_a"] == pytest.approx(0.8) and ev["belief_b"] == pytest.approx(0.7)
+    assert fused.hypothesis.method == "fusion" and fused.hypothesis.query == 100  # a's support is higher
+    np.testing.assert_allclose(fused.hypothesis.information, np.eye(3) * 4.0)  # b's pose is more informative
+
+
+def test_odometry_that_disagrees_leaves_doubt():
+    config = DsFilterConfig(cycle_tolerance=None)
+    n = 120
+    straight = np.stack([se2(float(i), 0.0, 0.0) for i in range(n)])  # a straight line: no revisit
+    hyps = {"a": [_hyp(110, 10)]}
+    cals = {"a": _flat(0.95, 0.1)}
+    (with_odo,) = fuse_sources(hyps, {"a": np.array([True])}, cals, config, 5, "appearance", straight)
+    (images,) = fuse_sources(hyps, {"a": np.array([True])}, cals, config, 5, "appearance")
+    assert images.hypothesis.score == pytest.approx(0.95 * 0.9)
+    # 100 m apart by odometry after 100 m driven: m(notH) = 1 from odometry, Yager turns the
+    # conflict with m(H) = 0.855 into ignorance
+    ev = with_odo.hypothesis.evidence
+    assert with_odo.hypothesis.score < 1e-6
+    assert ev["fusion_odometry_conflict"] == pytest.approx(0.855) and ev["fused_theta"] == pytest.approx(
+        0.855
+    )

@@ -1,0 +1,115 @@
+"""Methods ``appearance`` and ``fusion``: registry, spelling, config, a scripted run through the pipeline."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from loopgraph.backend.pipeline import run_pipeline
+from loopgraph.eval.config_io import dumps_toml
+from loopgraph.eval.outputs import evidence_columns
+from loopgraph.eval.run_config import dumps_run_config, load_run_config, run_config_from_mapping
+from loopgraph.frontend.config import ConfigError
+from loopgraph.frontend.evidence.fusion import FUSION_KEYS
+from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.methods import default_method, make_method
+from loopgraph.frontend.methods.fusion import AppearanceMethod, FusionConfig, FusionMethod
+from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
+
+
+def test_appearance_is_the_default_on_images_and_plus_spells_a_fusion(tmp_path: Path) -> None:
+    assert default_method(("image", "scan", "odometry")) == "appearance"
+    appearance = make_method("appearance")
+    assert isinstance(appearance, AppearanceMethod) and list(appearance.members) == ["sphere-tsidf"]
+    fused = make_method("appearance+laser-bayes")
+    assert isinstance(fused, FusionMethod) and list(fused.members) == ["sphere-tsidf", "laser-bayes"]
+    config = run_config_from_mapping({"method": {"name": "appearance+fs", "tolerance": 6}})
+    assert config.method.name == "fusion"
+    assert config.method.options == FusionConfig(methods=("appearance", "fs"), tolerance=6)
+    path = tmp_path / "config.toml"
+    path.write_text(dumps_run_config(config))
+    assert load_run_config(path) == config
+
+
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("appearance+", "empty name"),
+        ("fusion+fs", "other than fusion, got 'fusion'"),
+        ("appearance+sphere-tsidf", "lists a method twice"),
+        ("fs+nope", "got 'nope'"),
+    ],
+)
+def test_bad_member_lists_are_errors_naming_them(name: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        run_config_from_mapping({"method": {"name": name}})
+
+
+class _Scripted:
+    """A member that proposes (and accepts) fixed hypotheses at their query frames."""
+
+    config = None
+
+    def __init__(self, name: str, hypotheses: list[LoopHypothesis]) -> None:
+        self.name = name
+        self._by_query = {h.query: h for h in hypotheses}
+
+    def observe(self, frame: Frame) -> LoopDetection:
+        h = self._by_query.get(frame.index)
+        return LoopDetection(frame.index, (h,) if h else (), (h,) if h else ())
+
+    def finish(self) -> list[LoopHypothesis]:
+        return list(self._by_query.values())
+
+    def reset(self) -> None:
+        pass
+
+
+def _circle(n: int = 130, period: int = 100) -> Sequence:
+    """Frames driving a circle of ``period`` frames; odometry equals the truth."""
+    poses = [se2(10 * np.cos(2 * np.pi * k / period), 10 * np.sin(2 * np.pi * k / period),
+                 2 * np.pi * k / period + np.pi / 2) for k in range(n)]  # fmt: skip
+    return Sequence("circle", [Frame(k, 0.5 * k, odometry=p, ground_truth=p) for k, p in enumerate(poses)],
+                    ("odometry", "ground_truth"))  # fmt: skip
+
+
+def _loop(query: int, match: int, method: str) -> LoopHypothesis:
+    return LoopHypothesis(query, match, 0.9, method, {}, se2(0.0, 0.0, 0.0), np.diag([11.0, 11.0, 400.0]))
+
+
+def _calibration(path: Path, belief: float, ignorance: float) -> Path:
+    """A calibration file in which every score of fs and laser-bayes maps to ``belief``."""
+    knots = {"scores": [0.0, 1.0], "beliefs": [belief, belief]}
+    variant = {"ignorance": ignorance, "accepted": knots, "candidate": knots}
+    path.write_text(dumps_toml({m: {"odometry": variant, "images": variant} for m in ("fs", "laser-bayes")}))
+    return path
+
+
+def _run(members: dict[str, list[LoopHypothesis]], calibration: Path):
+    method = FusionMethod(FusionConfig(methods=tuple(members), calibration=str(calibration), d_th=4.0))
+    method.members = {name: _Scripted(name, hyps) for name, hyps in members.items()}
+    method.reset()
+    return method, run_pipeline(_circle(), method)
+
+
+def test_two_sources_agreeing_pass_where_one_alone_does_not(tmp_path: Path) -> None:
+    calibration = _calibration(tmp_path / "cal.toml", belief=0.8, ignorance=0.5)
+    revisit_fs = [_loop(100 + 3 * k, 3 * k, "fs") for k in range(8)]  # one lap later, sparse: no neighbours
+    revisit_laser = [_loop(101 + 3 * k, 1 + 3 * k, "laser-bayes") for k in range(8)]  # d_H 2 from fs's
+    wrong = [_loop(60, 5, "laser-bayes")]  # 19 m away by odometry
+    alone, run_alone = _run({"fs": revisit_fs}, calibration)
+    assert run_alone.hypotheses == []  # 0.8 x 0.5 = 0.4 support each: below 0.9
+    both, run = _run({"fs": revisit_fs, "laser-bayes": revisit_laser + wrong}, calibration)
+    # fs (100, 0) with laser (101, 1): Dempster of two (0.4, 0.1, 0.5) masses -> support 0.6 / 0.96
+    supports = sorted(f.hypothesis.score for f in both.fused)
+    assert supports[0] < 1e-3  # the wrong one: odometry
+    assert supports[-1] == pytest.approx((0.4 * 0.4 + 2 * 0.4 * 0.5) / (1 - 2 * 0.4 * 0.1))
+    assert all(f.conflict == pytest.approx(0.08) for f in both.fused if len(f.members) == 2)
+    assert run.hypotheses == []  # 0.625 < 0.9: two moderately sure sources are not enough here
+    sure = _calibration(tmp_path / "sure.toml", belief=0.98, ignorance=0.1)
+    _, run = _run({"fs": revisit_fs, "laser-bayes": revisit_laser + wrong}, sure)
+    assert [(h.query, h.match) for h in run.hypotheses] == [(h.query, h.match) for h in revisit_fs]
+    assert set(FUSION_KEYS) <= set(run.hypotheses[0].evidence)
+    assert set(FUSION_KEYS) <= set(evidence_columns(run))
