@@ -76,11 +76,16 @@ def main(argv=None) -> int:
     parser.add_argument("--cache", type=Path, required=True)
     parser.add_argument("--out", type=Path, default=CALIBRATION_FILE)
     parser.add_argument("--methods", nargs="+", default=list(METHODS))
+    parser.add_argument(
+        "--seeds-of", nargs="*", default=[], metavar="METHOD=N",
+        help="train METHOD on the first N training seeds only (a slow method when compute is short)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
+    limits = {k: int(v) for k, v in (item.split("=") for item in args.seeds_of)}
     tables = {}
     for method in args.methods:
-        rows = training_rows(method, args.cache)
-        tables[method] = {}
+        rows = training_rows(method, args.cache, TRAINING[: limits.get(method, len(TRAINING))])
+        tables[method] = {"training": list(TRAINING[: limits.get(method, len(TRAINING))])}
         for variant in VARIANTS:
             keep = rows["consistent"] if variant == "odometry" else np.ones(len(rows["scores"]), dtype=bool)
             cal = fit_calibration(rows["scores"][keep], rows["accepted"][keep], rows["correct"][keep])
@@ -89,10 +94,11 @@ def main(argv=None) -> int:
                   f"{rows['accepted'][keep].sum()} accepted, AUC {cal.auc:.3f}, "
                   f"ignorance {cal.ignorance:.3f}",
                   flush=True)  # fmt: skip
+    command = COMMAND + "".join(f" --seeds-of {item}" for item in args.seeds_of)
     header = (
         "Score-to-belief calibration of each method (frontend.evidence.calibration), fitted on the\n"
-        f"synthetic world's seeds {', '.join(d.split('-')[1] for d in TRAINING)}. Regenerate with:\n"
-        f"  {COMMAND}"
+        "synthetic world's training seeds (each method's `training`). Regenerate with:\n"
+        f"  {command}"
     )
     atomic_write_text(args.out, dumps_toml(tables, header=header))
     print(f"wrote {args.out}")

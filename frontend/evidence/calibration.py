@@ -235,6 +235,8 @@ def _read(path: str) -> dict[tuple[str, str], Calibration]:
     out = {}
     for name, variants in tables.items():
         for variant, table in variants.items():
+            if variant == "training":  # the datasets it was fitted on, for the record
+                continue
             try:
                 if variant not in VARIANTS:
                     raise ValueError(f"unknown variant (allowed: {', '.join(VARIANTS)})")

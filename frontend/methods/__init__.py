@@ -50,7 +50,7 @@ def method_spelling(name: str) -> tuple[str, dict[str, Any]]:
 
 
 def default_method(sensors: tuple[str, ...] | list[str]) -> str:
-    """The method a dataset gets when none is named: ``appearance`` on images, else ``laser-bayes`` (scans)."""
+    """The method a dataset gets when none is named: ``appearance`` on images, ``laser-bayes`` on scans."""
     if "image" in sensors:
         return "appearance"
     if "scan" in sensors:
