@@ -43,6 +43,7 @@ from loopgraph.backend.pipeline import run_frontend, run_pipeline  # noqa: E402
 from loopgraph.eval.loop_metrics import evaluate_loops, near_truth  # noqa: E402
 from loopgraph.eval.outputs import run_metrics  # noqa: E402
 from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
+from loopgraph.frontend.evidence.ds_filter import DsFilterConfig  # noqa: E402
 from loopgraph.frontend.types import Sequence  # noqa: E402
 
 SINGLES = ("fs", "sphere-tsidf", "laser-bayes")
@@ -50,7 +51,16 @@ COMPOSITIONS = {
     "lip6": ("appearance", "appearance+fs"),
     "synthetic": ("appearance", "appearance+fs", "appearance+laser-bayes", "appearance+fs+laser-bayes"),
 }
+FILTERED = ("fs|ds", "sphere-tsidf|ds", "laser-bayes|ds")  # a single method + the [filter] ds stage
 TWIN_FRAMES = 3
+
+
+def member_cached(method: str, dataset: str, cache: Path) -> bool:
+    """Whether the member run is in the cache (the tables show what has been run; ``--run`` runs the rest)."""
+    return RUN_MISSING or (cache / "members" / f"{method}__{dataset}.pkl").is_file()
+
+
+RUN_MISSING = False
 
 
 def _members(composition: str) -> list[str]:
@@ -123,12 +133,14 @@ def end_to_end_row(front_end: str, dataset: str, cache: Path) -> dict:
     """Optimised ATE, back-end loop precision / recall and twin joins of one front end."""
 
     def compute() -> dict:
-        first = member_cell(_members(front_end)[0], dataset, cache)
-        if "+" not in front_end and front_end != "appearance":
+        name, _, stage = front_end.partition("|")
+        first = member_cell(_members(name)[0], dataset, cache)
+        loop_filter = DsFilterConfig() if stage == "ds" else None
+        if "+" not in name and name != "appearance":
             method = Replay(first)
         else:
-            cells = {m: member_cell(m, dataset, cache) for m in _members(front_end)}
-            method = replayed_fusion("appearance" if front_end == "appearance" else "fusion", cells)
+            cells = {m: member_cell(m, dataset, cache) for m in _members(name)}
+            method = replayed_fusion("appearance" if name == "appearance" else "fusion", cells)
         sequence = Sequence(
             first["name"],
             replay_frames(first),
@@ -136,15 +148,16 @@ def end_to_end_row(front_end: str, dataset: str, cache: Path) -> dict:
             first["truth"],
             first["provenance"],
         )
-        run = run_pipeline(sequence, method)
+        run = run_pipeline(sequence, method, loop_filter=loop_filter)
         m = run_metrics(sequence, run, 0)
+        _, wrong = _wrong([(h.query, h.match) for h in run.hypotheses], first["truth"], 0)
         return {"ate": m["ate_rmse_optimized"], "ate_odometry": m["ate_rmse_odometry"],
                 "precision": m["loop_precision"], "recall": m["loop_recall"],
-                "to_backend": len(run.hypotheses), "accepted": m["loops_accepted"],
+                "to_backend": len(run.hypotheses), "to_backend_wrong": wrong, "accepted": m["loops_accepted"],
                 "false_accepted": m["loop_false_positives"],
                 "twin_joins": _twin_joins(run.accepted_loops(), first["twins"])}  # fmt: skip
 
-    return _cached(cache / "rows" / f"e2e__{front_end}__{dataset}.json", compute)
+    return _cached(cache / "rows" / f"e2e__{front_end.replace('|', '_')}__{dataset}.json", compute)
 
 
 def timing_row(composition: str, frames: int, cache: Path) -> dict:
@@ -184,7 +197,10 @@ def main(argv=None) -> int:
     parser.add_argument("--lip6", action="store_true")
     parser.add_argument("--timing", type=int, nargs="*", default=[])
     parser.add_argument("--out", type=Path, help="write the tables (markdown) here")
+    parser.add_argument("--run", action="store_true", help="run missing member cells (else skip their rows)")
     args = parser.parse_args(argv)
+    global RUN_MISSING
+    RUN_MISSING = args.run
     lines = []
     datasets = (["lip6"] if args.lip6 else []) + [f"synthetic-{s}" for s in args.seeds]
     lines += ["## Front end", "",
@@ -193,6 +209,8 @@ def main(argv=None) -> int:
     for dataset in datasets:
         kind = "lip6" if dataset == "lip6" else "synthetic"
         for front_end in (*[m for m in SINGLES if available(m, dataset)], *COMPOSITIONS[kind]):
+            if not all(member_cached(m, dataset, args.cache) for m in _members(front_end)):
+                continue
             tick = time.perf_counter()
             r = frontend_row(front_end, dataset, args.cache)
             print(
@@ -201,20 +219,23 @@ def main(argv=None) -> int:
             lines.append(f"| {dataset} | {front_end} | {_pct(r['r100'])} | {_f(r['auc'])} | "
                          f"{r['right']} / {r['wrong']} | {_f(r['ms'], 1)} |")  # fmt: skip
     lines += ["", "## End to end (synthetic, gnc back end)", "",
-              "| dataset | front end | ATE [m] (odometry) | loop precision | loop recall | to back end "
-              "| accepted (wrong) | twin joins |",
+              "| dataset | front end | ATE [m] (odometry) | loop precision | loop recall "
+              "| to back end (wrong) | accepted (wrong) | twin joins |",
               "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for dataset in datasets:
         if dataset == "lip6":
             continue
-        for front_end in (*SINGLES, *COMPOSITIONS["synthetic"]):
+        for front_end in (*SINGLES, *FILTERED, *COMPOSITIONS["synthetic"]):
+            if not all(member_cached(m, dataset, args.cache) for m in _members(front_end.split("|")[0])):
+                continue
             tick = time.perf_counter()
             r = end_to_end_row(front_end, dataset, args.cache)
             print(
                 f"e2e {front_end} {dataset} {time.perf_counter() - tick:.1f} s", file=sys.stderr, flush=True
             )
             lines.append(f"| {dataset} | {front_end} | {_f(r['ate'])} ({_f(r['ate_odometry'])}) | "
-                         f"{_f(r['precision'])} | {_f(r['recall'])} | {r['to_backend']} | "
+                         f"{_f(r['precision'])} | {_f(r['recall'])} | "
+                         f"{r['to_backend']} ({r['to_backend_wrong']}) | "
                          f"{r['accepted']} ({r['false_accepted']}) | {r['twin_joins']} |")  # fmt: skip
     if args.timing:
         lines += ["", "## Time per frame (synthetic seed 0, one run each, observe + finish)", "",
