@@ -6,8 +6,9 @@ method's score means something different (``fs``: a cosine similarity crowded at
 posterior), and the fusion needs, for every source, a belief in ``H`` and how much the source
 knows at all (its ignorance, the mass it leaves on ``Theta``).
 
-- **Belief**: isotonic regression (pool-adjacent-violators) of the 0/1 label on the score,
-  after pooling the scores into at most ``bins`` quantile bins, so the stored table is a few
+- **Belief**: isotonic regression (pool-adjacent-violators) of the 0/1 label on the score, each
+  block's rate by Laplace's rule of succession, after pooling the scores into at most ``bins``
+  quantile bins, so the stored table is a few
   knots ``(score, belief)`` read back by linear interpolation (clamped at both ends). Isotonic,
   not logistic: the scores of these methods are not a logistic function of anything (``fs``'s
   correct and wrong loops overlap just below 1), and monotonicity is all one may assume.
@@ -123,6 +124,11 @@ class Calibration:
         return np.where(np.asarray(accepted, dtype=bool), self.accepted(scores), self.candidate(scores))
 
 
+def _rate(block: list[float]) -> float:
+    """Laplace's rule of succession over a block ``[sum of scores, correct, count]``."""
+    return (block[1] + 1.0) / (block[2] + 2.0)
+
+
 def isotonic_knots(scores: np.ndarray, labels: np.ndarray, bins: int = 24) -> tuple[np.ndarray, np.ndarray]:
     """Knots of the isotonic (non-decreasing) regression of ``labels`` on ``scores``.
 
@@ -138,8 +144,10 @@ def isotonic_knots(scores: np.ndarray, labels: np.ndarray, bins: int = 24) -> tu
     -------
     knot_scores : ndarray, shape (B,), strictly increasing
         Mean score of each pooled block.
-    knot_beliefs : ndarray, shape (B,), non-decreasing, in [0, 1]
-        Fraction of correct labels in each block.
+    knot_beliefs : ndarray, shape (B,), non-decreasing, in (0, 1)
+        Each block's rate of correct labels by Laplace's rule of succession, ``(k + 1) / (n + 2)``:
+        a block of 3 correct of 3 gives 0.8, not a dogmatic 1 that no other source could
+        contradict in Dempster's rule (the PAV merges compare these rates too).
     """
     s = np.asarray(scores, dtype=np.float64).reshape(-1)
     y = np.asarray(labels, dtype=np.float64).reshape(-1)
@@ -154,11 +162,11 @@ def isotonic_knots(scores: np.ndarray, labels: np.ndarray, bins: int = 24) -> tu
     for b in np.unique(bin_of):
         member = bin_of == b
         blocks.append([float(s[member].sum()), float(y[member].sum()), float(member.sum())])
-        while len(blocks) > 1 and blocks[-2][1] / blocks[-2][2] >= blocks[-1][1] / blocks[-1][2]:
+        while len(blocks) > 1 and _rate(blocks[-2]) >= _rate(blocks[-1]):
             last = blocks.pop()
             blocks[-1] = [a + c for a, c in zip(blocks[-1], last, strict=True)]
     arr = np.array(blocks)
-    knot_scores, knot_beliefs = arr[:, 0] / arr[:, 2], arr[:, 1] / arr[:, 2]
+    knot_scores, knot_beliefs = arr[:, 0] / arr[:, 2], (arr[:, 1] + 1.0) / (arr[:, 2] + 2.0)
     if len(knot_scores) == 1:  # one block: a flat map, given two knots so that it spans the scores
         knot_scores = np.array([s[0], max(s[-1], s[0] + 1e-9)])
         knot_beliefs = np.repeat(knot_beliefs, 2)

@@ -17,12 +17,17 @@ odometry decides. In a member list, ``appearance`` stands for its proposer ``sph
 (the DS stage is the fusion's own): ``appearance+laser-bayes`` fuses ``sphere-tsidf`` and
 ``laser-bayes``.
 
+Every member's candidates younger than the largest of the members' exclusion windows are dropped
+(``exclusion_window``), so that all members answer about the same pairs.
+
 Odometry is used when every frame carries a planar one (``(3, 3)``); otherwise (Lip6 Outdoor:
 images only) the evidence is the images' alone. Members run with their default configuration.
 
 Online (``observe``), each member's candidates are reported with their calibrated belief as the
-score (the raw score in ``evidence["raw_score"]``) and nothing is accepted: the decisions need
-the neighbours that come later.
+score (the raw score in ``evidence["raw_score"]``), those a member accepted first, and the members'
+own decisions are reported
+as provisional accepts (the best one by calibrated belief). The decisions that reach the back end
+are ``finish``'s: they need the neighbours that come later.
 """
 
 from __future__ import annotations
@@ -107,6 +112,13 @@ class FusionConfig:
             raise ValueError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
         self.evidence_config()  # the DS parameters' own checks
 
+    @property
+    def exclusion_window(self) -> int:
+        """The largest exclusion window of the members [frames]; younger candidates are dropped."""
+        from loopgraph.frontend.methods import method_class
+
+        return max(method_class(member_name(m)).Config().exclusion_window for m in self.methods)
+
     def evidence_config(self) -> DsFilterConfig:
         """The DS filter parameters the fusion reads (its ``ignorance`` is each member's measured one)."""
         return DsFilterConfig(
@@ -129,6 +141,20 @@ def _planar_odometry(poses: list) -> np.ndarray | None:
     return np.asarray(poses, dtype=np.float64)
 
 
+def _outside_window(detection: LoopDetection, window: int) -> LoopDetection:
+    """``detection`` without the candidates (and decisions) younger than ``window`` frames."""
+    limit = detection.query - window
+    if all(h.match <= limit for h in detection.candidates) and all(
+        h.match <= limit for h in detection.accepted
+    ):
+        return detection
+    return dataclasses.replace(
+        detection,
+        candidates=tuple(h for h in detection.candidates if h.match <= limit),
+        accepted=tuple(h for h in detection.accepted if h.match <= limit),
+    )
+
+
 class FusionMethod:
     """Member methods side by side, decided by fused Dempster-Shafer evidence; see the module docstring."""
 
@@ -140,6 +166,7 @@ class FusionMethod:
 
         self.config = config or self.Config()
         self.members = {member_name(m): make_method(member_name(m)) for m in self.config.methods}
+        self._window = self.config.exclusion_window
         self.calibrations: dict[str, dict[str, Calibration]] = {
             v: {m: calibration_for(m, v, self.config.calibration or None) for m in self.members}
             for v in VARIANTS
@@ -165,12 +192,14 @@ class FusionMethod:
         scores = [h.score for h in detection.candidates]
         beliefs = self.calibrations[variant][name].belief(scores, flags)
         return [
-            dataclasses.replace(h, score=float(b), evidence={**h.evidence, "raw_score": h.score})
-            for h, b in zip(detection.candidates, beliefs, strict=True)
+            dataclasses.replace(
+                h, score=float(b), evidence={**h.evidence, "raw_score": h.score, "member_accepted": float(f)}
+            )
+            for h, b, f in zip(detection.candidates, beliefs, flags, strict=True)
         ]
 
     def observe(self, frame: Frame) -> LoopDetection:
-        """Every member observes ``frame``; their candidates come back calibrated, none accepted."""
+        """Every member observes ``frame``; its candidates come back calibrated (module docstring)."""
         candidates: list[LoopHypothesis] = []
         diagnostics: dict[str, float] = {}
         distributions: dict[str, np.ndarray] = {}
@@ -178,7 +207,7 @@ class FusionMethod:
         variant = "odometry" if _planar_odometry([frame.odometry]) is not None else "images"
         for name, member in self.members.items():
             tick = time.perf_counter()
-            detection = member.observe(frame)
+            detection = _outside_window(member.observe(frame), self._window)
             self.timing[name].append(time.perf_counter() - tick)
             self._detections[name].append(detection)
             candidates.extend(self._rescored(name, detection, variant))
@@ -186,8 +215,13 @@ class FusionMethod:
             diagnostics.update({prefix + k: v for k, v in detection.diagnostics.items()})
             distributions.update({prefix + k: v for k, v in detection.distributions.items()})
         self._odometry.append(frame.odometry)
-        candidates.sort(key=lambda h: -h.score)
-        return LoopDetection(frame.index, tuple(candidates), (), diagnostics, distributions)
+        # a member's own decision first, then calibrated belief: a candidate its method turned down
+        # does not outrank one it accepted
+        candidates.sort(key=lambda h: (-h.evidence["member_accepted"], -h.score))
+        provisional = [h for h in candidates if h.evidence["member_accepted"]]
+        return LoopDetection(
+            frame.index, tuple(candidates), tuple(provisional[:1]), diagnostics, distributions
+        )
 
     def finish(self) -> list[LoopHypothesis]:
         """Fuse the members' evidence; the hypotheses whose support reaches ``threshold``, by query."""

@@ -21,7 +21,9 @@ from loopgraph.frontend.methods import default_method
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory: pytest.TempPathFactory):
     out = tmp_path_factory.mktemp("user") / "run"
-    return loopgraph.process("synthetic", dataset_options={"frames": 250}, out=out)
+    # fs, not the default appearance: fs hands the back end wrong candidates to reject (appearance,
+    # with its odometry evidence, handed over 28 of which the back end rejected none)
+    return loopgraph.process("synthetic", method="fs", dataset_options={"frames": 250}, out=out)
 
 
 def test_graph_g2o_holds_only_the_accepted_loops(demo) -> None:

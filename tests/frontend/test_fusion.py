@@ -26,10 +26,11 @@ from loopgraph.frontend.types import LoopDetection, LoopHypothesis
 
 
 def test_isotonic_knots_pool_violators_by_hand():
-    # bins of one score each: labels 0, 1, 0, 1 -> PAV merges the middle pair to 0.5
+    # bins of one score each: labels 0, 1, 0, 1 -> Laplace rates 1/3, 2/3, 1/3, 2/3; PAV merges
+    # the middle pair to (1 + 1) / (2 + 2)
     knots_s, knots_b = isotonic_knots(np.array([0.1, 0.2, 0.3, 0.4]), np.array([0, 1, 0, 1]), bins=4)
     np.testing.assert_allclose(knots_s, [0.1, 0.25, 0.4])
-    np.testing.assert_allclose(knots_b, [0.0, 0.5, 1.0])
+    np.testing.assert_allclose(knots_b, [1 / 3, 0.5, 2 / 3])
 
 
 def test_isotonic_fit_is_monotone_and_tracks_the_frequency():
@@ -48,7 +49,7 @@ def test_roc_auc_and_ignorance():
     assert roc_auc([0.5, 0.5], [0, 1]) == 0.5  # a tie counts half
     assert np.isnan(roc_auc([0.1, 0.2], [1, 1]))
     perfect = fit_calibration([0.1, 0.2, 0.8, 0.9], [False, False, True, True], [False, False, True, True])
-    assert perfect.ignorance == 0.0 and perfect.belief([0.9], [True])[0] == 1.0
+    assert perfect.ignorance == 0.0 and perfect.belief([0.9], [True])[0] == pytest.approx(0.75)  # 2 of 2
     chance = fit_calibration([0.1, 0.2, 0.3, 0.4], [False] * 4, [True, False, True, False])  # flat fit
     assert chance.ignorance == pytest.approx(1.0)  # AUC 0.5 after calibration: knows nothing
 
