@@ -112,10 +112,13 @@ def frontend_row(front_end: str, dataset: str, cache: Path) -> dict:
         ev = evaluate_loops(q, mm, s, cell["truth"], tolerance, min_gap).summary()
         kept = method.finish()
         right, wrong = _wrong([(h.query, h.match) for h in kept], cell["truth"], tolerance)
-        ms = sum(float(np.mean(member_cell(x, dataset, cache)["frame_seconds"])) for x in _members(front_end))
+        members = _members(front_end)
+        ms = sum(float(np.mean(member_cell(x, dataset, cache)["frame_seconds"])) for x in members)
         conflicts = [h.evidence["fusion_conflict"] for h in kept]
+        fusion_ms = 1000 * method.timing["fusion"][0] / len(cell["stamps"])  # run_frontend's finish
         return {"r100": ev["recall_at_100_precision"], "auc": ev["auc"], "right": right, "wrong": wrong,
-                "ms": 1000 * ms, "kept_conflict_max": max(conflicts, default=0.0)}  # fmt: skip
+                "ms": 1000 * ms, "kept_conflict_max": max(conflicts, default=0.0),
+                "fusion_ms": fusion_ms}  # fmt: skip
 
     return _cached(cache / "rows" / f"front__{front_end}__{dataset}.json", compute)
 
@@ -204,8 +207,9 @@ def main(argv=None) -> int:
     lines = []
     datasets = (["lip6"] if args.lip6 else []) + [f"synthetic-{s}" for s in args.seeds]
     lines += ["## Front end", "",
-              "| dataset | front end | R@100P | AUC | right / wrong to back end | ms / frame (members) |",
-              "|---|---|---|---|---|---|"]  # fmt: skip
+              "| dataset | front end | R@100P | AUC | right / wrong to back end | ms / frame (members) "
+              "| fusion's own ms / frame | largest conflict kept |",
+              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for dataset in datasets:
         kind = "lip6" if dataset == "lip6" else "synthetic"
         for front_end in (*[m for m in SINGLES if available(m, dataset)], *COMPOSITIONS[kind]):
@@ -217,7 +221,8 @@ def main(argv=None) -> int:
                 f"front {front_end} {dataset} {time.perf_counter() - tick:.1f} s", file=sys.stderr, flush=True
             )
             lines.append(f"| {dataset} | {front_end} | {_pct(r['r100'])} | {_f(r['auc'])} | "
-                         f"{r['right']} / {r['wrong']} | {_f(r['ms'], 1)} |")  # fmt: skip
+                         f"{r['right']} / {r['wrong']} | {_f(r['ms'], 1)} | {_f(r.get('fusion_ms'), 2)} | "
+                         f"{_f(r.get('kept_conflict_max'), 3)} |")  # fmt: skip
     lines += ["", "## End to end (synthetic, gnc back end)", "",
               "| dataset | front end | ATE [m] (odometry) | loop precision | loop recall "
               "| to back end (wrong) | accepted (wrong) | twin joins |",
