@@ -248,7 +248,7 @@ def main(argv=None) -> int:
                   "| sum of parts | fusion's own (finish) ms / frame |",
                   "|---|---|---|---|---|---|"]  # fmt: skip
         for frames in args.timing:
-            for composition in ("appearance+fs+laser-bayes",):
+            for composition in ("appearance+fs",):
                 r = timing_row(composition, frames, args.cache)
                 parts = ", ".join(f"{k} {v:.1f}" for k, v in r["parts_ms"].items())
                 lines.append(f"| {composition} | {r['frames']} | {r['composition_ms']:.1f} | {parts} | "

@@ -50,6 +50,7 @@ __all__ = [
     "calibration_key",
     "source_evidence",
     "group_hypotheses",
+    "representative",
     "fuse_groups",
     "fuse_sources",
 ]
@@ -67,8 +68,8 @@ class FusedHypothesis:
     Attributes
     ----------
     hypothesis : LoopHypothesis
-        The group's representative (its member of highest support; the relative pose of the
-        member with the most informative constraint), ``score`` = fused support, ``FUSION_KEYS``
+        The group's ``representative`` (pair and relative pose of its member with the most
+        informative constraint), ``score`` = fused support, ``FUSION_KEYS``
         and ``belief_<source>`` / ``support_<source>`` of each member in ``evidence``.
     mass : MassFunction
         The fused masses (odometry included).
@@ -199,16 +200,21 @@ def group_hypotheses(
     return groups
 
 
-def _pose_source(members: Sequence[LoopHypothesis]) -> LoopHypothesis:
-    """The member whose relative pose is the most informative (largest log-determinant)."""
+def representative(
+    members: Sequence[tuple[str, int]], hypotheses: Mapping[str, Sequence[LoopHypothesis]]
+) -> LoopHypothesis:
+    """The member of a group whose relative pose is the most informative (largest log-determinant
+    of its information; the opener on ties or when none has one): its pair and pose stand for the group."""
 
-    def information(h: LoopHypothesis) -> float:
-        if h.information is None:
+    def information(member: tuple[str, int]) -> float:
+        h = hypotheses[member[0]][member[1]]
+        if h.information is None or h.T_match_query is None:
             return -np.inf
         sign, logdet = np.linalg.slogdet(np.asarray(h.information))
         return logdet if sign > 0 else -np.inf
 
-    return max(members, key=information)
+    s, k = max(members, key=information)
+    return hypotheses[s][k]
 
 
 def fuse_groups(
@@ -229,7 +235,7 @@ def fuse_groups(
     name : str
         Method name the fused hypotheses carry.
     odometry_masses : sequence of MassFunction, optional
-        One per group (for its opener's pair).
+        One per group (for its ``representative``'s pair).
 
     Returns
     -------
@@ -242,11 +248,10 @@ def fuse_groups(
         odo_conflict = 0.0
         if odometry_masses is not None:
             combined, odo_conflict = combine_yager(combined, odometry_masses[g])
-        opener = hypotheses[members[0][0]][members[0][1]]
-        posed = _pose_source([hypotheses[s][k] for s, k in members])
+        base = representative(members, hypotheses)
         spt = float(min(max(support(combined, {H}), 0.0), 1.0))
         evidence = {
-            **opener.evidence,
+            **base.evidence,
             "fusion_sources": float(len(members)), "fusion_conflict": cross,
             "fusion_odometry_conflict": odo_conflict, "fused_h": combined[{H}],
             "fused_not_h": combined[{NOT_H}], "fused_theta": combined.ignorance, "fused_support": spt,
@@ -255,10 +260,7 @@ def fuse_groups(
         for s, k in members:
             evidence[f"belief_{s}"] = float(beliefs[s][k])
             evidence[f"support_{s}"] = float(support(masses[s][k], {H}))
-        fused = dataclasses.replace(
-            opener, score=spt, method=name, evidence=evidence,
-            T_match_query=posed.T_match_query, information=posed.information,
-        )  # fmt: skip
+        fused = dataclasses.replace(base, score=spt, method=name, evidence=evidence)
         out.append(FusedHypothesis(fused, combined, cross, tuple(members)))
     return out
 
@@ -305,7 +307,8 @@ def fuse_sources(
     if use_odometry and groups:
         poses = np.asarray(odometry, dtype=np.float64)
         positions = poses[:, :2, -1] if poses.ndim == 3 else poses.reshape(-1, 2)
-        openers = np.array([pairs[g[0][0]][g[0][1]] for g in groups], dtype=np.int64)
-        odometry_masses = odometry_evidence(openers, positions, config)
+        chosen = [representative(g, hypotheses) for g in groups]
+        pairs_of = np.array([(h.query, h.match) for h in chosen], dtype=np.int64)
+        odometry_masses = odometry_evidence(pairs_of, positions, config)
     fused = fuse_groups(groups, hypotheses, beliefs, masses, name, odometry_masses)
     return sorted(fused, key=lambda f: -f.hypothesis.score)

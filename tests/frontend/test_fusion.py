@@ -121,8 +121,11 @@ def test_two_agreeing_sources_by_hand():
     ev = fused.hypothesis.evidence
     assert set(FUSION_KEYS) <= set(ev) and ev["fusion_sources"] == 2.0
     assert ev["belief_a"] == pytest.approx(0.8) and ev["belief_b"] == pytest.approx(0.7)
-    assert fused.hypothesis.method == "fusion" and fused.hypothesis.query == 100  # a's support is higher
-    np.testing.assert_allclose(fused.hypothesis.information, np.eye(3) * 4.0)  # b's pose is more informative
+    # a opens the group (higher support), b has the more informative pose: its pair and pose stand
+    assert fused.members == (("a", 0), ("b", 0))
+    assert fused.hypothesis.method == "fusion"
+    assert (fused.hypothesis.query, fused.hypothesis.match) == (102, 11)
+    np.testing.assert_allclose(fused.hypothesis.information, np.eye(3) * 4.0)
 
 
 def test_odometry_that_disagrees_leaves_doubt():
