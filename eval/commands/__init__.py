@@ -23,13 +23,23 @@ def command_names() -> list[str]:
 
 def add_method_argument(parser: argparse.ArgumentParser) -> None:
     """``--method``, the same for every command that runs a loop-closure method."""
-    from loopgraph.frontend.methods import REGISTRY
+    from loopgraph.frontend.methods import FUSION_SEPARATOR, REGISTRY
+
+    def method_name(text: str) -> str:
+        unknown = [part for part in text.split(FUSION_SEPARATOR) if part not in REGISTRY]
+        if unknown:
+            raise argparse.ArgumentTypeError(
+                f"unknown method {', '.join(map(repr, unknown))}; choose from {', '.join(sorted(REGISTRY))}, "
+                f"or several joined by {FUSION_SEPARATOR!r}"
+            )
+        return text
 
     parser.add_argument(
         "--method",
         default=None,
-        choices=sorted(REGISTRY),
+        type=method_name,
         metavar="METHOD",
-        help=f"loop-closure method: {', '.join(sorted(REGISTRY))} "
-        "(default: fs on images, laser-bayes on scans)",
+        help=f"loop-closure method: {', '.join(sorted(REGISTRY))}, or several joined by "
+        f"{FUSION_SEPARATOR!r} to fuse them (e.g. appearance+laser-bayes); default: appearance on "
+        "images, laser-bayes on scans",
     )

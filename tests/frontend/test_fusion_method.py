@@ -113,3 +113,17 @@ def test_two_sources_agreeing_pass_where_one_alone_does_not(tmp_path: Path) -> N
     assert [(h.query, h.match) for h in run.hypotheses] == [(h.query, h.match) for h in revisit_fs]
     assert set(FUSION_KEYS) <= set(run.hypotheses[0].evidence)
     assert set(FUSION_KEYS) <= set(evidence_columns(run))
+
+
+def test_command_line_takes_the_plus_spelling(tmp_path: Path, capsys) -> None:
+    from loopgraph.eval.cli import main
+    from loopgraph.eval.run_config import RunConfig, with_overrides
+
+    config = with_overrides(RunConfig(), method="appearance+laser-bayes")
+    assert config.method.name == "fusion" and config.method.options.methods == ("appearance", "laser-bayes")
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as exit_:
+        main(["process", "synthetic", "--method", "appearance+nope", "--out", str(out), "--no-progress"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown method 'nope'" in err[-1] and not out.exists()
