@@ -126,4 +126,4 @@ def test_command_line_takes_the_plus_spelling(tmp_path: Path, capsys) -> None:
         main(["process", "synthetic", "--method", "appearance+nope", "--out", str(out), "--no-progress"])
     assert exit_.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert "argument --method: unknown method 'nope'" in err[-1] and not out.exists()  # argparse's usage above
+    assert "argument --method: unknown method 'nope'" in err[-1] and not out.exists()
