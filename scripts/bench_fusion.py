@@ -167,11 +167,10 @@ def timing_row(composition: str, frames: int, cache: Path) -> dict:
     """One real run of a composition on ``frames`` synthetic frames: its time per frame and its parts'."""
 
     def compute() -> dict:
-        from loopgraph.frontend.datasets import open_dataset
-        from loopgraph.frontend.datasets.synthetic import SyntheticConfig
+        from loopgraph.frontend.datasets.synthetic import SyntheticConfig, generate
         from loopgraph.frontend.methods import make_method
 
-        sequence = open_dataset(SyntheticConfig(seed=0, frames=frames))
+        sequence = generate(SyntheticConfig(seed=0, frames=frames))
         method = make_method(composition)
         front = run_frontend(sequence, method)
         n = len(front.frame_seconds)
