@@ -25,6 +25,7 @@ Inputs are ``LoopDetection`` objects (their scored candidates), a CSV of ``query
 score`` rows (``loops.csv`` of a run qualifies), or the per-frame output file of iBoW-LCD
 (Garcia-Fidalgo & Ortiz 2018), parsed and turned into candidates by ``eval.ibow_lcd``.
 """
+
 from __future__ import annotations
 
 import csv
@@ -40,6 +41,8 @@ from loopgraph.frontend.types import LoopDetection
 
 __all__ = [
     "loop_precision_recall",
+    "loop_pose_errors",
+    "wrong_pose",
     "OUTCOMES",
     "LoopEvaluation",
     "near_truth",
@@ -384,6 +387,43 @@ def pr_from_labels(scores: np.ndarray, correct: np.ndarray) -> dict:
         "average_precision": float(np.sum((recall - r_prev) * precision)),
         "recall_at_100_precision": float(recall[clean].max()) if np.any(clean) else 0.0,
     }
+
+
+def loop_pose_errors(pairs: np.ndarray, T_match_query: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Metric error of each loop's relative pose against the reference, shape (K, 2).
+
+    Parameters
+    ----------
+    pairs : ndarray, shape (K, 2), int
+        ``(query, match)`` frame indices.
+    T_match_query : ndarray, shape (K, 3, 3)
+        Each loop's measured pose of the query in the match's frame (SE(2)).
+    reference : ndarray, shape (N, 3, 3)
+        Reference poses ``T_world_frame``.
+
+    Returns
+    -------
+    ndarray, shape (K, 2)
+        Translation error [m] and absolute heading error [rad] of
+        ``T_ref_match_query^-1 T_match_query``.
+    """
+    from loopgraph.frontend.geometry import relative, se2_params
+
+    pairs = check_frame_pairs(pairs, len(reference))
+    if len(pairs) == 0:
+        return np.zeros((0, 2))
+    ref = np.asarray(reference, dtype=np.float64)
+    T_ref = relative(ref[pairs[:, 1]], ref[pairs[:, 0]])
+    err = se2_params(relative(T_ref, np.asarray(T_match_query, dtype=np.float64).reshape(-1, 3, 3)))
+    return np.stack([np.hypot(err[:, 0], err[:, 1]), np.abs(err[:, 2])], axis=1)
+
+
+def wrong_pose(errors: np.ndarray, max_translation: float = 0.5, max_rotation: float = 0.1) -> np.ndarray:
+    """Loops whose pose error (``loop_pose_errors``) exceeds ``max_translation`` [m] or
+    ``max_rotation`` [rad], shape (K,), bool: a wrong constraint, whatever the distance between
+    the two places (a correct constraint between scans 3.02 m apart is not a false loop)."""
+    errors = np.asarray(errors, dtype=np.float64).reshape(-1, 2)
+    return (errors[:, 0] > max_translation) | (errors[:, 1] > max_rotation)
 
 
 def loop_precision_recall(accepted_pairs: np.ndarray, truth: np.ndarray, tolerance: int = 0) -> dict:

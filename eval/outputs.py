@@ -20,7 +20,7 @@ from loopgraph.backend.pipeline import PipelineResult
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.backend.topology import write_graphml
 from loopgraph.eval.config_io import json_text
-from loopgraph.eval.loop_metrics import loop_precision_recall
+from loopgraph.eval.loop_metrics import loop_pose_errors, loop_precision_recall, wrong_pose
 from loopgraph.eval.metrics import ate
 from loopgraph.eval.run_config import RunConfig, dumps_run_config
 from loopgraph.eval.trajectory_io import trajectory_from_se2, write_tum
@@ -86,6 +86,13 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
                 f"optimization made the run worse than its odometry (ATE {opt.rmse:.3f} m after, "
                 f"{odo.rmse:.3f} m before): check the accepted loops"
             )
+    if run.ground_truth is not None and run.ground_truth.shape[-2:] == (3, 3):
+        kept = [c for c, ok in zip(run.graph.loops, run.result.loop_accepted, strict=True) if ok]
+        pairs = np.asarray([(c.j, c.i) for c in kept], dtype=int).reshape(-1, 2)
+        poses = np.asarray([c.T_i_j for c in kept]).reshape(-1, 3, 3)
+        wrong = wrong_pose(loop_pose_errors(pairs, poses, run.ground_truth))
+        metrics["loop_wrong_pose"] = int(wrong.sum())
+        metrics["loop_pose_precision"] = float(1.0 - wrong.mean()) if len(wrong) else None
     if sequence.loop_truth is not None:
         backend = loop_precision_recall(run.accepted_loops(), sequence.loop_truth, loop_tolerance)
         frontend = loop_precision_recall(_pairs(run.hypotheses), sequence.loop_truth, loop_tolerance)

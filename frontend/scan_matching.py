@@ -23,7 +23,7 @@ from scipy.spatial import cKDTree
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.types import LaserScan
 
-__all__ = ["IcpResult", "icp_2d", "icp_2d_multistart", "line_normals", "scan_points"]
+__all__ = ["IcpResult", "icp_2d", "icp_2d_batch", "icp_2d_multistart", "line_normals", "scan_points"]
 
 
 @dataclass(frozen=True)
@@ -139,52 +139,155 @@ def icp_2d(
     -------
     IcpResult
     """
+    T = np.eye(3) if T_init is None else np.asarray(T_init, dtype=np.float64)
+    return icp_2d_batch(
+        source,
+        target,
+        T[None],
+        max_iterations=max_iterations,
+        initial_gate=initial_gate,
+        final_gate=final_gate,
+        inlier_distance=inlier_distance,
+        tolerance=tolerance,
+        min_matches=min_matches,
+        target_tree=target_tree,
+        target_normals=target_normals,
+    )[0]
+
+
+def _sorted_median(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Median of the first ``counts[k]`` entries of each row of a row-sorted array, shape (K,)."""
+    rows = np.arange(len(counts))
+    return 0.5 * (values[rows, counts // 2] + values[rows, (counts - 1) // 2])
+
+
+def icp_2d_batch(
+    source: np.ndarray,
+    target: np.ndarray,
+    T_inits: np.ndarray,
+    *,
+    max_iterations: int = 30,
+    initial_gate: float = 2.0,
+    final_gate: float = 0.3,
+    inlier_distance: float = 0.1,
+    tolerance: float = 1e-4,
+    min_matches: int = 20,
+    target_tree: cKDTree | None = None,
+    target_normals: tuple[np.ndarray, np.ndarray] | None = None,
+    screen: tuple[int, float] = (0, 0.0),
+    coarse_stride: int = 1,
+) -> list[IcpResult]:
+    """``icp_2d`` from several initial poses at once: one tree query per iteration for all of them.
+
+    Each start runs exactly the iterations ``icp_2d`` would run from it (same gates, Huber
+    weights and stopping rule); only the bookkeeping is shared, which makes five starts cost
+    about as much as two single runs.
+
+    Parameters
+    ----------
+    source, target, max_iterations, initial_gate, final_gate, inlier_distance, tolerance,
+    min_matches, target_tree, target_normals
+        As for ``icp_2d``.
+    T_inits : ndarray, shape (K, 3, 3)
+        Initial ``T_target_source`` of each run.
+    screen : (int, float)
+        ``(iteration, fraction)``: after that iteration a run whose matches within
+        ``inlier_distance`` (point-to-line) are fewer than ``fraction`` of the source points is
+        stopped as a failure (not converged). ``(0, 0.0)`` screens nothing. A run that far from
+        the fitness an accepted loop needs almost never recovers, and most candidate scans of a
+        loop search are not the place.
+    coarse_stride : int
+        Up to the screening iteration only every ``coarse_stride``-th source point is matched
+        (coarse to fine: the wide early gates need few points to find the basin, and the
+        tree queries are most of the cost); 1 uses every point throughout.
+
+    Returns
+    -------
+    list of IcpResult, one per start, in order.
+    """
     source = np.asarray(source, dtype=np.float64).reshape(-1, 2)
     target = np.asarray(target, dtype=np.float64).reshape(-1, 2)
-    T = np.eye(3) if T_init is None else np.array(T_init, dtype=np.float64)
-    failed = IcpResult(T, np.zeros((3, 3)), 0.0, float("inf"), False, 0)
-    if len(source) < min_matches or len(target) < max(3, min_matches // 2):
-        return failed
+    T = np.array(T_inits, dtype=np.float64).reshape(-1, 3, 3)
+    K, P = len(T), len(source)
+    if P < min_matches or len(target) < max(3, min_matches // 2):
+        return [IcpResult(T[k], np.zeros((3, 3)), 0.0, float("inf"), False, 0) for k in range(K)]
     tree = target_tree if target_tree is not None else cKDTree(target)
     normals, valid = target_normals if target_normals is not None else line_normals(target, tree)
     half = max(1, max_iterations // 2)
     decay = (final_gate / initial_gate) ** (1.0 / half)
-    converged = False
-    iterations = 0
-    for iterations in range(1, max_iterations + 1):
-        gate = max(final_gate, initial_gate * decay ** (iterations - 1))
-        moved = source @ T[:2, :2].T + T[:2, 2]
-        dist, idx = tree.query(moved, distance_upper_bound=gate)
+    active = np.ones(K, dtype=bool)
+    converged = np.zeros(K, dtype=bool)
+    failed = np.zeros(K, dtype=bool)
+    iterations = np.zeros(K, dtype=int)
+    screen_at, screen_fraction = int(screen[0]), float(screen[1])
+    coarse = source[:: max(1, int(coarse_stride))] if screen_at else source
+    for iteration in range(1, max_iterations + 1):
+        run = np.flatnonzero(active)
+        if len(run) == 0:
+            break
+        iterations[run] = iteration
+        gate = max(final_gate, initial_gate * decay ** (iteration - 1))
+        points = coarse if iteration <= screen_at else source
+        P = len(points)
+        R, t = T[run, :2, :2], T[run, :2, 2]
+        moved = points @ np.swapaxes(R, 1, 2) + t[:, None, :]  # (k, P, 2)
+        dist, idx = tree.query(moved.reshape(-1, 2), distance_upper_bound=gate)
+        dist, idx = dist.reshape(len(run), P), idx.reshape(len(run), P)
         ok = np.isfinite(dist)
         ok[ok] &= valid[idx[ok]]
-        if ok.sum() < min_matches:
-            return IcpResult(T, np.zeros((3, 3)), 0.0, float("inf"), False, iterations)
-        n = normals[idx[ok]]
-        q = moved[ok]
-        r = np.einsum("pi,pi->p", n, q - target[idx[ok]])
+        counts = ok.sum(axis=1)
+        # the coarse points must hold as large a share of matches as the full scan would
+        short = counts < (min_matches if points is source else -(-min_matches * P // len(source)))
+        if short.any():
+            failed[run[short]] = True
+            active[run[short]] = False
+        idx = np.where(ok, idx, 0)
+        n = normals[idx]  # (k, P, 2)
+        r = np.where(ok, (n * (moved - target[idx])).sum(axis=2), 0.0)
+        if screen_at and iteration == screen_at:
+            close = (ok & (np.abs(r) <= inlier_distance)).sum(axis=1)
+            weak = ~short & (close < screen_fraction * P)
+            failed[run[weak]] = True
+            active[run[weak]] = False
+            short |= weak
+        if short.all():
+            continue
+        keep = ~short
+        run, ok, n, r, moved, counts = run[keep], ok[keep], n[keep], r[keep], moved[keep], counts[keep]
         # left perturbation exp(delta) T: d q / d theta = J q
-        J = np.concatenate([n, (n[:, 0] * -q[:, 1] + n[:, 1] * q[:, 0])[:, None]], axis=1)
-        scale = max(np.median(np.abs(r)) * 1.4826, 0.01)
-        w = 1.0 / np.maximum(1.0, np.abs(r) / (1.345 * scale))  # Huber weights
-        H = J.T @ (J * w[:, None]) + 1e-9 * np.eye(3)
-        delta = -np.linalg.solve(H, J.T @ (w * r))
-        T = se2(*delta) @ T
-        if np.linalg.norm(delta) < tolerance and gate <= final_gate:
-            converged = True
-            break
-    return _finish(
-        T,
-        source,
-        target,
-        tree,
-        normals,
-        valid,
-        final_gate,
-        inlier_distance,
-        converged,
-        iterations,
-        min_matches,
-    )
+        J = np.concatenate([n, (n[..., 0] * -moved[..., 1] + n[..., 1] * moved[..., 0])[..., None]], axis=2)
+        absr = np.where(ok, np.abs(r), np.inf)
+        absr.sort(axis=1)
+        scale = np.maximum(_sorted_median(absr, counts) * 1.4826, 0.01)
+        w = np.where(ok, 1.0 / np.maximum(1.0, np.abs(r) / (1.345 * scale[:, None])), 0.0)
+        Jt = np.swapaxes(J, 1, 2)
+        H = Jt @ (J * w[..., None]) + 1e-9 * np.eye(3)
+        delta = -np.linalg.solve(H, Jt @ (w * r)[..., None])[..., 0]
+        T[run] = se2(delta[:, 0], delta[:, 1], delta[:, 2]) @ T[run]
+        done = (np.linalg.norm(delta, axis=1) < tolerance) & (gate <= final_gate)
+        converged[run[done]] = True
+        active[run[done]] = False
+    results = []
+    for k in range(K):
+        if failed[k]:
+            results.append(IcpResult(T[k], np.zeros((3, 3)), 0.0, float("inf"), False, int(iterations[k])))
+            continue
+        results.append(
+            _finish(
+                T[k],
+                source,
+                target,
+                tree,
+                normals,
+                valid,
+                final_gate,
+                inlier_distance,
+                bool(converged[k]),
+                int(iterations[k]),
+                min_matches,
+            )
+        )
+    return results
 
 
 def _finish(
@@ -246,10 +349,14 @@ def icp_2d_multistart(
     target = np.asarray(target, dtype=np.float64).reshape(-1, 2)
     tree = target_tree if target_tree is not None else cKDTree(target)
     normals = target_normals if target_normals is not None else line_normals(target, tree)
-    results = [
-        icp_2d(source, target, se2(0.0, 0.0, float(a)), target_tree=tree, target_normals=normals, **options)
-        for a in start_angles
-    ]
+    results = icp_2d_batch(
+        source,
+        target,
+        se2(0.0, 0.0, np.asarray(start_angles, dtype=np.float64)),
+        target_tree=tree,
+        target_normals=normals,
+        **options,
+    )
     converged = [r for r in results if r.converged]
     if not converged:
         return results[0]

@@ -1,18 +1,22 @@
-"""Speed of method ``laser-bayes``: time per scan and PCA rebuild time, against the paper's figures.
+"""Speed of method ``laser-bayes``: today's verification against the fast one, side by side.
 
-The paper (Matlab, one 2 GHz Pentium IV): under 20 ms to project a scan, under 10 s to compute
-the PCA for 2000 scans. Measured here: the method's own per-scan wall time on each CARMEN log,
-split into the appearance part (segmentation, projection, submap models, inference: what the
-paper timed) and the ICP verification this project adds, the PCA rebuild
-time inside those runs, and a synthetic rebuild of the map space for 2000 scans of 361 beams
-(the paper's scanner), both as the exact incremental rebuild this method uses and as a batch
-SVD over the stored scans (what the paper's cost grows like).
+Per CARMEN log (``reference+noise`` odometry, seed 0) the method runs twice, with the
+configuration that reproduces the verification as it was (``TODAY``: every candidate scan, five
+full ICP runs each) and with the defaults (odometry prefilter, batched starts, coarse-to-fine
+screening), and reports the per-scan wall time (split into the appearance part the paper
+timed and the ICP verification added here) and the loops each accepted, scored by the metric
+error of their pose against the reference (*wrong pose*: > 0.5 m or 0.1 rad). The accepted
+loops of both runs are compared pair by pair. A synthetic rebuild of the map space for 2000
+scans of 361 beams (the paper's scanner) is timed too.
 
+Every (log, variant) row is cached in ``--cache`` (JSON, written atomically) and reused on the
+next call: today's runs on Freiburg 079 take about half an hour. Delete a row to re-measure it.
 BLAS runs on one thread unless ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS`` say otherwise.
 
 Usage::
 
-    PYTHONPATH=. python scripts/bench_laser_bayes.py --out results/bench_laser_bayes
+    PYTHONPATH=. python scripts/bench_laser_bayes.py --out results/bench_laser_bayes \\
+        --cache results/bench_laser_bayes/cache.json
 """
 
 from __future__ import annotations
@@ -32,38 +36,55 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
+from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
 from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
 
 DATA = data_root()
+LOGS = ("intel", "aces", "csail", "freiburg-079")
+# the configuration that reproduces the verification before the speed-up (same loops, verified)
+TODAY = {"icp_prefilter": False, "icp_screen": (0, 0.0), "icp_coarse_stride": 1}
+VARIANTS = {"today": TODAY, "default": {}}
 
 
-def bench_log(name: str) -> dict:
-    """Per-scan and PCA rebuild times of one full run on a CARMEN log."""
+def bench_log(name: str, overrides: dict) -> dict:
+    """Per-scan times and accepted loops of one method run on a CARMEN log."""
+    from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
     from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence
     from loopgraph.frontend.methods import make_method
 
     sequence = carmen_sequence(
         DATA / "carmen" / f"{name}-corrected.log.gz", odometry="reference+noise", seed=0
     )
-    method = make_method("laser-bayes")
+    method = make_method("laser-bayes", overrides)
+    cpu = time.process_time()
     for frame in sequence.frames:
         method.observe(frame)
+    cpu = time.process_time() - cpu
     observe = np.asarray(method.timing["observe"]) * 1000
     verify = np.asarray(method.timing["verify"]) * 1000
     appearance = observe - verify
     rebuild = np.asarray(method.timing["pca_rebuild"]) * 1000
+    loops = method.finish()
+    pairs = np.asarray([(h.query, h.match) for h in loops], dtype=int).reshape(-1, 2)
+    poses = np.asarray([h.T_match_query for h in loops]).reshape(-1, 3, 3)
+    reference = np.asarray([f.ground_truth for f in sequence.frames])
+    wrong = wrong_pose(loop_pose_errors(pairs, poses, reference))
     return {
         "log": name,
         "scans": len(sequence),
         "beams": int(sequence.frames[0].scan.ranges.size),
         "ms_per_scan_mean": float(observe.mean()),
         "ms_per_scan_p95": float(np.percentile(observe, 95)),
+        "cpu_ms_per_scan": 1000 * cpu / len(sequence),
         "ms_appearance_mean": float(appearance.mean()),
-        "ms_appearance_p95": float(np.percentile(appearance, 95)),
         "ms_verify_mean": float(verify.mean()),
         "ms_pca_rebuild_mean": float(rebuild.mean()),
         "ms_pca_rebuild_max": float(rebuild.max()),
         "pca_rebuilds": len(rebuild),
+        "accepted": len(loops),
+        "wrong_pose": int(wrong.sum()),
+        "pairs": pairs.tolist(),
+        "load_average": os.getloadavg()[0],
     }
 
 
@@ -101,42 +122,35 @@ def bench_pca(frames: int = 2000, beams: int = 361, dimension: int = 40) -> dict
     }
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Write ``bench.json`` and ``bench.md`` into ``--out``."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--logs", nargs="*", default=["intel", "aces", "csail"])
-    args = parser.parse_args(argv)
-    logging.disable(logging.WARNING)
-    args.out.mkdir(parents=True, exist_ok=True)
-    result = {
-        "pca_2000": bench_pca(),
-        "logs": [bench_log(name) for name in args.logs],
-        "cpu_count": os.cpu_count(),
-        "load_average": os.getloadavg(),
-    }
-    (args.out / "bench.json").write_text(json.dumps(result, indent=1))
-    p = result["pca_2000"]
+def report(rows: dict, pca: dict) -> str:
+    """Markdown table: per log, today's and the default verification side by side."""
     lines = [
-        "# laser-bayes speed",
-        "",
-        f"Load average during the run: {result['load_average'][0]:.1f} on {os.cpu_count()} cores; "
-        f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS')}.",
-        "",
-        "Per scan [ms]: *appearance* is segmentation, projection, submap models and the Bayes",
-        "update (what the paper's < 20 ms covers); *ICP* is the metric verification added here.",
-        "",
-        "| log | scans | beams | appearance mean | appearance p95 | ICP mean | total mean | total p95 "
-        "| PCA rebuild mean | max | rebuilds |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| log | scans | beams | variant | appearance mean [ms] | ICP mean | total mean | total p95 "
+        "| CPU mean [ms] | loops accepted | wrong pose | same loops as today | load |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---|---:|",
     ]
-    for r in result["logs"]:
-        lines.append(
-            f"| {r['log']} | {r['scans']} | {r['beams']} | {r['ms_appearance_mean']:.1f} | "
-            f"{r['ms_appearance_p95']:.1f} | {r['ms_verify_mean']:.1f} | {r['ms_per_scan_mean']:.1f} | "
-            f"{r['ms_per_scan_p95']:.1f} | {r['ms_pca_rebuild_mean']:.1f} | {r['ms_pca_rebuild_max']:.1f} | "
-            f"{r['pca_rebuilds']} |"
-        )
+    for log in LOGS:
+        for variant in VARIANTS:
+            r = rows.get(f"{log}/{variant}")
+            if r is None:
+                continue
+            today = rows.get(f"{log}/today")
+            same = (
+                "-"
+                if variant == "today" or today is None
+                else (
+                    "yes"
+                    if sorted(map(tuple, r["pairs"])) == sorted(map(tuple, today["pairs"]))
+                    else f"{len(set(map(tuple, r['pairs'])) & set(map(tuple, today['pairs'])))} shared"
+                )
+            )
+            lines.append(
+                f"| {log} | {r['scans']} | {r['beams']} | {variant} | {r['ms_appearance_mean']:.1f} | "
+                f"{r['ms_verify_mean']:.1f} | {r['ms_per_scan_mean']:.1f} | {r['ms_per_scan_p95']:.1f} | "
+                f"{r['cpu_ms_per_scan']:.1f} | {r['accepted']} | {r['wrong_pose']} | {same} | "
+                f"{r['load_average']:.1f} |"
+            )
+    p = pca
     lines += [
         "",
         f"PCA for {p['frames']} scans x {p['beams']} beams, lambda {p['dimension']}: accumulate "
@@ -144,8 +158,34 @@ def main(argv: list[str] | None = None) -> int:
         f"{p['ms_rebuild_and_reproject']:.1f} ms, one scan's projection {p['ms_project_one_scan']:.4f} ms, "
         f"batch SVD {p['ms_batch_svd']:.1f} ms (paper: < 10 s; projection < 20 ms/scan).",
     ]
-    (args.out / "bench.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write ``bench.json`` and ``bench.md`` into ``--out``."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--cache", type=Path, default=None, help="JSON of finished rows (resumable)")
+    parser.add_argument("--logs", nargs="*", default=list(LOGS))
+    parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
+    args = parser.parse_args(argv)
+    logging.disable(logging.WARNING)
+    args.out.mkdir(parents=True, exist_ok=True)
+    cache = args.cache or args.out / "cache.json"
+    rows = json.loads(cache.read_text()) if cache.exists() else {}
+    for log in args.logs:
+        for variant in args.variants:
+            key = f"{log}/{variant}"
+            if key in rows:
+                continue
+            rows[key] = bench_log(log, VARIANTS[variant])
+            atomic_write_text(cache, json.dumps(rows, indent=1))
+            print(key, f"{rows[key]['ms_per_scan_mean']:.1f} ms/scan", flush=True)
+    pca = bench_pca()
+    text = report(rows, pca)
+    atomic_write_text(args.out / "bench.json", json.dumps({"rows": rows, "pca_2000": pca}, indent=1))
+    atomic_write_text(args.out / "bench.md", text)
+    print(text)
     return 0
 
 

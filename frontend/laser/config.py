@@ -65,6 +65,16 @@ class LaserBayesConfig:
     icp_start_degrees : tuple of float
         Initial rotations of the ICP runs on each candidate scan [deg]; the converged run with the
         most inliers is kept (``frontend.scan_matching.icp_2d_multistart``).
+    icp_screen : tuple
+        ``(iteration, fraction)``: an ICP run with fewer point-to-line inliers than ``fraction``
+        of the query's points after that iteration is stopped as failed
+        (``frontend.scan_matching.icp_2d_batch``); ``(0, 0.0)`` runs every start to the end.
+    icp_coarse_stride : int
+        Until the screening iteration ICP matches only every ``icp_coarse_stride``-th query
+        point (coarse to fine); 1 matches every point.
+    icp_prefilter : bool
+        Skip ICP on a candidate scan whose odometry distance from the query already fails the
+        odometry gate for any translation ICP may accept (exact: the same loops, less work).
     icp_min_inliers : float
         Smallest ICP inlier fraction of an accepted loop.
     icp_max_rmse : float
@@ -99,6 +109,12 @@ class LaserBayesConfig:
     consistency_sigma : tuple
         Sigmas of that agreement test: translation ``a + b L`` [m] and heading ``c + d L`` [rad],
         ``L`` the path driven between the two queries plus between the two matches [m].
+    accept_partners : bool
+        When a verified match is accepted by the sequence check, accept the earlier verified
+        matches it agrees with as well (the first match of a revisit is otherwise lost).
+    track_window : int
+        Scans after an accepted loop during which the query is also aligned where that loop and
+        the odometry predict it (``LaserBayesMethod._track``); 0 turns the tracking off.
     record_posteriors : bool
         Keep every scan's posteriors in ``history``.
     """
@@ -124,6 +140,9 @@ class LaserBayesConfig:
     icp_nodes: int = 8
     icp_candidates: int = 3
     icp_start_degrees: tuple = (0.0, 20.0, -20.0, 40.0, -40.0)
+    icp_screen: tuple = (0, 0.0)
+    icp_coarse_stride: int = 1
+    icp_prefilter: bool = True
     icp_min_inliers: float = 0.6
     icp_max_rmse: float = 0.04
     icp_max_translation: float = 3.0
@@ -137,6 +156,8 @@ class LaserBayesConfig:
     icp_max_condition: float = 50.0
     consistency_window: int = 10
     consistency_sigma: tuple = (0.1, 0.05, 0.02, 0.01)
+    accept_partners: bool = False
+    track_window: int = 0
     record_posteriors: bool = True
 
     def __post_init__(self) -> None:
@@ -148,6 +169,7 @@ class LaserBayesConfig:
             "candidates",
             "icp_nodes",
             "icp_candidates",
+            "icp_coarse_stride",
         )
         for name in ints:
             if int(getattr(self, name)) < 1:
@@ -183,6 +205,8 @@ class LaserBayesConfig:
             raise ValueError(f"range_clip must be >= 0, got {self.range_clip}")
         if min(self.odometry_sigma_xy, self.odometry_sigma_xy_quadratic, self.odometry_sigma_theta) < 0:
             raise ValueError("odometry_sigma_xy, _xy_quadratic and odometry_sigma_theta must be >= 0")
+        if self.track_window < 0:
+            raise ValueError(f"track_window must be >= 0, got {self.track_window}")
         if self.consistency_window < 0 or not self.icp_max_condition >= 1:
             raise ValueError("consistency_window must be >= 0 and icp_max_condition >= 1")
         sigma = tuple(self.consistency_sigma)

@@ -117,7 +117,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.stats import chi2
 
-from loopgraph.frontend.geometry import se3_to_se2
+from loopgraph.frontend.geometry import relative, se3_to_se2
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.markov import (
     combine_levels,
@@ -134,7 +134,13 @@ from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
 from loopgraph.frontend.laser.verification import cycle_chi2, icp_fit_accepted, odometry_chi2
 from loopgraph.frontend.laser.wavelet import haar_approximation
-from loopgraph.frontend.scan_matching import IcpResult, icp_2d_multistart, line_normals, scan_points
+from loopgraph.frontend.scan_matching import (
+    IcpResult,
+    icp_2d_batch,
+    icp_2d_multistart,
+    line_normals,
+    scan_points,
+)
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["LaserBayesConfig", "LaserBayesMethod"]
@@ -181,7 +187,10 @@ class LaserBayesMethod:
         self._odometry: list[np.ndarray | None] = []
         self._path: list[float] = []
         self._accepted: list[LoopHypothesis] = []
-        self._verified: list[tuple[int, int, np.ndarray]] = []
+        # verified matches of the last queries: (query slot, match slot, T_match_query, hypothesis)
+        self._verified: list[tuple[int, int, np.ndarray, LoopHypothesis]] = []
+        self._accepted_pairs: set[tuple[int, int]] = set()
+        self._last_accepted: tuple[int, int, np.ndarray, LoopHypothesis] | None = None
         self.history: list[dict] = []
         # seconds per scan: the whole observe, its ICP verification, and each PCA rebuild
         self.timing: dict[str, list[float]] = {"observe": [], "verify": [], "pca_rebuild": []}
@@ -287,14 +296,31 @@ class LaserBayesMethod:
         """``verification.cycle_chi2`` of two matches ``(query slot, match slot, T_match_query)``."""
         return cycle_chi2(first, second, self._odometry, self._path, self.config.consistency_sigma)
 
-    def _consistent(self, match: tuple[int, int, np.ndarray]) -> bool:
-        """Whether ``match`` agrees with a verified match of the last ``consistency_window`` queries."""
+    def _odometry_excludes(self, slot_query: int, slot_match: int, gate: float) -> bool:
+        """Whether no alignment ICP may accept can pass the odometry gate (skip ICP, exact).
+
+        An accepted alignment moves at most ``icp_max_translation``, so its translation error
+        against the odometry's relative pose is at least ``|t_odometry| - icp_max_translation``
+        and its chi-square at least that over the gate's translation sigma, squared.
+        """
         c = self.config
-        if c.consistency_window == 0:
-            return True
+        odo_q, odo_m = self._odometry[slot_query], self._odometry[slot_match]
+        if not np.isfinite(gate) or odo_q is None or odo_m is None:
+            return False
+        path = abs(self._path[slot_query] - self._path[slot_match])
+        s_xy = max(
+            float(c.odometry_sigma_floor[0]),
+            c.odometry_sigma_xy * path + c.odometry_sigma_xy_quadratic * path**2,
+        )
+        distance = float(np.linalg.norm(relative(odo_m, odo_q)[:2, 2]))
+        return max(0.0, distance - c.icp_max_translation) ** 2 / s_xy**2 > gate
+
+    def _partners(self, match: tuple[int, int, np.ndarray]) -> list:
+        """Verified matches of the last ``consistency_window`` queries that ``match`` agrees with."""
+        c = self.config
         gate = float(chi2.ppf(0.99, 3))
         recent = [v for v in self._verified if 0 < match[0] - v[0] <= c.consistency_window]
-        return any(self.cycle_chi2(v, match) <= gate for v in recent)
+        return [v for v in recent if self.cycle_chi2(v[:3], match) <= gate]
 
     def _verify(self, query_points, slots: np.ndarray, slot_query: int) -> tuple[int, IcpResult] | None:
         """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
@@ -303,6 +329,8 @@ class LaserBayesMethod:
         gate = float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
         best: tuple[int, IcpResult] | None = None
         for slot in slots:
+            if c.icp_prefilter and self._odometry_excludes(slot_query, int(slot), gate):
+                continue
             target, tree, normals = self._points_of(int(slot))
             res = icp_2d_multistart(
                 query_points,
@@ -311,6 +339,8 @@ class LaserBayesMethod:
                 inlier_distance=c.icp_inlier_distance,
                 target_tree=tree,
                 target_normals=normals,
+                screen=tuple(c.icp_screen),
+                coarse_stride=c.icp_coarse_stride,
             )
             ok = icp_fit_accepted(res, c)
             if ok and np.isfinite(gate):
@@ -346,6 +376,8 @@ class LaserBayesMethod:
             self._stop_inference()
         else:
             candidates, accepted = self._decide(frame, slot_now, n_mapped, shifted, travel, diagnostics)
+            if not any(h.query == frame.index for h in accepted):
+                self._track(frame, slot_now, n_mapped, accepted)
         self._accepted.extend(accepted)
         elapsed = time.perf_counter() - start
         self.timing["observe"].append(elapsed)
@@ -437,38 +469,122 @@ class LaserBayesMethod:
                 if found is None:
                     continue
                 slot, res = found
-                match = (slot_now, slot, res.T_target_source)
-                consistent = self._consistent(match)
-                window = c.consistency_window
-                self._verified = [v for v in self._verified if slot_now - v[0] <= window] + [match]
-                if not consistent:
-                    continue
-                evidence = dict(candidates[rank].evidence)
-                evidence.update(
-                    icp_inlier_fraction=res.inlier_fraction,
-                    icp_rmse=res.rmse,
-                    node_rank=float(rank),
-                    icp_iterations=float(res.iterations),
-                    eigen_distance=float(distances[slot]),
-                    odometry_chi2=self.odometry_chi2(slot_now, slot, res.T_target_source),
-                    path_length=float(self._path[slot_now] - self._path[slot]),
-                )
-                hyp = LoopHypothesis(
+                hyp = self._hypothesis(
                     frame.index,
-                    self._indices[slot],
+                    slot_now,
+                    slot,
+                    res,
                     candidates[rank].score,
-                    self.name,
-                    evidence,
-                    res.T_target_source,
-                    res.information * c.information_scale,
+                    {
+                        **candidates[rank].evidence,
+                        "node_rank": float(rank),
+                        "eigen_distance": float(distances[slot]),
+                    },
                 )
-                candidates[rank] = hyp
-                accepted.append(hyp)
-                diagnostics["icp_inlier_fraction"] = res.inlier_fraction
-                break
+                if self._judge(slot_now, slot, res, hyp, accepted):
+                    candidates[rank] = hyp
+                    diagnostics["icp_inlier_fraction"] = res.inlier_fraction
+                    break
         if self._conflicts >= c.conflict_frames:
             self._stop_inference()
         return candidates, accepted
+
+    def _hypothesis(self, query: int, slot_now: int, slot: int, res: IcpResult, score: float, evidence: dict):
+        """The loop hypothesis of an ICP alignment of the query (slot ``slot_now``) onto ``slot``."""
+        evidence = dict(evidence)
+        evidence.update(
+            icp_inlier_fraction=res.inlier_fraction,
+            icp_rmse=res.rmse,
+            icp_iterations=float(res.iterations),
+            odometry_chi2=self.odometry_chi2(slot_now, slot, res.T_target_source),
+            path_length=float(self._path[slot_now] - self._path[slot]),
+        )
+        return LoopHypothesis(
+            query,
+            self._indices[slot],
+            float(np.clip(score, 0.0, 1.0)),
+            self.name,
+            evidence,
+            res.T_target_source,
+            res.information * self.config.information_scale,
+        )
+
+    def _judge(self, slot_now: int, slot: int, res: IcpResult, hyp: LoopHypothesis, accepted: list) -> bool:
+        """Accept a verified match when the sequence agrees with it (appends to ``accepted``).
+
+        The match joins the recent verified matches; it is accepted when it closes a consistent
+        cycle with one of them (``consistency_window``; always when that is 0), and with
+        ``accept_partners`` so is every such partner not yet accepted (the first verified match
+        of a revisit, which had nothing to agree with when it was made).
+        """
+        c = self.config
+        match = (slot_now, slot, res.T_target_source, hyp)
+        partners = self._partners(match[:3]) if c.consistency_window else []
+        self._verified = [v for v in self._verified if slot_now - v[0] <= c.consistency_window] + [match]
+        if c.consistency_window and not partners:
+            return False
+        for v in ([*partners] if c.accept_partners else []) + [match]:
+            key = (v[3].query, v[3].match)
+            if key not in self._accepted_pairs:
+                self._accepted_pairs.add(key)
+                accepted.append(v[3])
+        self._last_accepted = match
+        return True
+
+    def _track(self, frame: Frame, slot_now: int, n_mapped: int, accepted: list) -> None:
+        """Follow a confirmed revisit: align the query where the last accepted loop predicts it.
+
+        Within ``track_window`` scans of the last accepted loop ``(q, m, T_m_q)``, the query is
+        predicted in the frame of ``m`` by the odometry since ``q`` (accurate over a short
+        stretch), the mapped scan nearest that prediction (by the odometry around ``m``) is the
+        target, and one ICP run starts from the predicted pose. The result passes the same
+        fitness, degeneracy, odometry and sequence checks as any other match; the partner of the
+        cycle test is the last accepted loop itself. A revisit thus gives a constraint per scan
+        while the appearance inference hesitates, and a turn inside a revisited place keeps the
+        overlap a 180 deg scanner still has.
+        """
+        c = self.config
+        last = self._last_accepted
+        if c.track_window == 0 or last is None or not 0 < slot_now - last[0] <= c.track_window:
+            return
+        q0, m0, T0, _ = last
+        odo = self._odometry
+        if any(odo[k] is None for k in (q0, m0, slot_now)):
+            return
+        T_m0_now = T0 @ relative(odo[q0], odo[slot_now])
+        span = np.arange(max(0, m0 - c.track_window * 4), min(n_mapped, m0 + c.track_window * 4 + 1))
+        if len(span) == 0:
+            return
+        T_m0_s = relative(odo[m0], np.asarray([odo[k] for k in span]))
+        offsets = np.linalg.norm(T_m0_s[:, :2, 2] - T_m0_now[:2, 2], axis=1)
+        slot = int(span[np.argmin(offsets)])
+        if offsets.min() > c.icp_max_translation:
+            return
+        started = time.perf_counter()
+        target, tree, normals = self._points_of(slot)
+        T_init = relative(T_m0_s[int(np.argmin(offsets))], T_m0_now)
+        res = icp_2d_batch(
+            scan_points(frame.scan),
+            target,
+            T_init[None],
+            inlier_distance=c.icp_inlier_distance,
+            target_tree=tree,
+            target_normals=normals,
+        )[0]
+        self._verify_seconds += time.perf_counter() - started
+        gate = float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
+        if not icp_fit_accepted(res, c) or self.odometry_chi2(slot_now, slot, res.T_target_source) > gate:
+            return
+        match = (slot_now, slot, res.T_target_source)
+        if self.cycle_chi2(last[:3], match) > float(chi2.ppf(0.99, 3)):
+            return
+        hyp = self._hypothesis(frame.index, slot_now, slot, res, last[3].score, {"tracked": 1.0})
+        self._verified = [v for v in self._verified if slot_now - v[0] <= c.consistency_window] + [
+            (*match, hyp)
+        ]
+        self._accepted_pairs.add((hyp.query, hyp.match))
+        accepted.append(hyp)
+        self._last_accepted = (*match, hyp)
 
     def finish(self) -> list[LoopHypothesis]:
         """Every loop accepted online."""
