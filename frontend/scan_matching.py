@@ -161,6 +161,18 @@ def _sorted_median(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
     return 0.5 * (values[rows, counts // 2] + values[rows, (counts - 1) // 2])
 
 
+def _duplicates(T: np.ndarray, close: np.ndarray, alive: np.ndarray) -> np.ndarray:
+    """Runs at the pose (within 0.05 m, 0.02 rad) of an alive run with more close matches, (K,)."""
+    K = len(T)
+    theta = np.arctan2(T[:, 1, 0], T[:, 0, 0])
+    same = np.linalg.norm(T[:, None, :2, 2] - T[None, :, :2, 2], axis=2) < 0.05
+    same &= np.abs((theta[:, None] - theta[None, :] + np.pi) % (2 * np.pi) - np.pi) < 0.02
+    better = (close[None, :] > close[:, None]) | (
+        (close[None, :] == close[:, None]) & (np.arange(K)[None, :] < np.arange(K)[:, None])
+    )
+    return (same & better & alive[None, :] & alive[:, None]).any(axis=1)
+
+
 def icp_2d_batch(
     source: np.ndarray,
     target: np.ndarray,
@@ -174,7 +186,7 @@ def icp_2d_batch(
     min_matches: int = 20,
     target_tree: cKDTree | None = None,
     target_normals: tuple[np.ndarray, np.ndarray] | None = None,
-    screen: tuple[int, float] = (0, 0.0),
+    screen: Sequence[tuple[int, float]] = (),
     coarse_stride: int = 1,
 ) -> list[IcpResult]:
     """``icp_2d`` from several initial poses at once: one tree query per iteration for all of them.
@@ -190,14 +202,15 @@ def icp_2d_batch(
         As for ``icp_2d``.
     T_inits : ndarray, shape (K, 3, 3)
         Initial ``T_target_source`` of each run.
-    screen : (int, float)
-        ``(iteration, fraction)``: after that iteration a run whose matches within
+    screen : sequence of (int, float)
+        ``(iteration, fraction)`` pairs: at that iteration a run whose matches within
         ``inlier_distance`` (point-to-line) are fewer than ``fraction`` of the source points is
-        stopped as a failure (not converged). ``(0, 0.0)`` screens nothing. A run that far from
-        the fitness an accepted loop needs almost never recovers, and most candidate scans of a
-        loop search are not the place.
+        stopped as a failure (not converged), and so is a run that has reached the pose of a
+        run with more such matches (within 0.05 m and 0.02 rad: it would end where that one
+        ends). Empty screens nothing. A run that far from the fitness an accepted loop needs
+        almost never recovers, and most candidate scans of a loop search are not the place.
     coarse_stride : int
-        Up to the screening iteration only every ``coarse_stride``-th source point is matched
+        Up to the first screening iteration only every ``coarse_stride``-th source point is matched
         (coarse to fine: the wide early gates need few points to find the basin, and the
         tree queries are most of the cost); 1 uses every point throughout.
 
@@ -219,7 +232,8 @@ def icp_2d_batch(
     converged = np.zeros(K, dtype=bool)
     failed = np.zeros(K, dtype=bool)
     iterations = np.zeros(K, dtype=int)
-    screen_at, screen_fraction = int(screen[0]), float(screen[1])
+    screens = {int(i): float(f) for i, f in screen if int(i) > 0}
+    screen_at = min(screens, default=0)
     coarse = source[:: max(1, int(coarse_stride))] if screen_at else source
     for iteration in range(1, max_iterations + 1):
         run = np.flatnonzero(active)
@@ -244,9 +258,10 @@ def icp_2d_batch(
         idx = np.where(ok, idx, 0)
         n = normals[idx]  # (k, P, 2)
         r = np.where(ok, (n * (moved - target[idx])).sum(axis=2), 0.0)
-        if screen_at and iteration == screen_at:
+        if iteration in screens:
             close = (ok & (np.abs(r) <= inlier_distance)).sum(axis=1)
-            weak = ~short & (close < screen_fraction * P)
+            weak = ~short & (close < screens[iteration] * P)
+            weak |= ~short & ~weak & _duplicates(T[run], close, ~short & ~weak)
             failed[run[weak]] = True
             active[run[weak]] = False
             short |= weak

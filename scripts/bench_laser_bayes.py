@@ -42,7 +42,7 @@ from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
 DATA = data_root()
 LOGS = ("intel", "aces", "csail", "freiburg-079")
 # the configuration that reproduces the verification before the speed-up (same loops, verified)
-TODAY = {"icp_prefilter": False, "icp_screen": (0, 0.0), "icp_coarse_stride": 1}
+TODAY = {"icp_prefilter": False, "icp_screen": (), "icp_coarse_points": 0}
 VARIANTS = {"today": TODAY, "default": {}}
 
 

@@ -38,7 +38,6 @@ def run_case(case: dict) -> dict:
     from loopgraph.backend.pipeline import BackendConfig, run_pipeline
     from loopgraph.eval.outputs import run_metrics
     from loopgraph.frontend.datasets import load_sequence
-    from loopgraph.frontend.geometry import relative, se2_params
     from loopgraph.frontend.methods import make_method
 
     if case["log"] == "synthetic":
@@ -49,13 +48,6 @@ def run_case(case: dict) -> dict:
     method = make_method("laser-bayes", case.get("method", {}))
     run = run_pipeline(sequence, method, BackendConfig())
     metrics = run_metrics(sequence, run)
-    wrong = 0
-    kept = run.accepted_loops()
-    for query, match in kept:
-        hyp = next(h for h in run.hypotheses if h.query == query and h.match == match)
-        ref = relative(sequence.frames[match].ground_truth, sequence.frames[query].ground_truth)
-        err = se2_params(relative(ref, hyp.T_match_query))
-        wrong += int(np.hypot(err[0], err[1]) > 0.5 or abs(err[2]) > 0.1)
     observe = np.asarray(method.timing["observe"])
     rebuild = np.asarray(method.timing["pca_rebuild"])
     return {
@@ -70,10 +62,11 @@ def run_case(case: dict) -> dict:
                 "loops_accepted",
                 "loop_precision",
                 "loop_recall",
+                "loop_pose_precision",
                 "frames",
             )
         },
-        "wrong_pose_loops": wrong,
+        "wrong_pose_loops": metrics["loop_wrong_pose"],
         "ms_per_scan": 1000 * float(observe.mean()),
         "ms_pca_rebuild": 1000 * float(rebuild.mean()),
         "submaps": int(method._submap_of[-1] + 1),

@@ -65,13 +65,15 @@ class LaserBayesConfig:
     icp_start_degrees : tuple of float
         Initial rotations of the ICP runs on each candidate scan [deg]; the converged run with the
         most inliers is kept (``frontend.scan_matching.icp_2d_multistart``).
-    icp_screen : tuple
-        ``(iteration, fraction)``: an ICP run with fewer point-to-line inliers than ``fraction``
-        of the query's points after that iteration is stopped as failed
-        (``frontend.scan_matching.icp_2d_batch``); ``(0, 0.0)`` runs every start to the end.
-    icp_coarse_stride : int
-        Until the screening iteration ICP matches only every ``icp_coarse_stride``-th query
-        point (coarse to fine); 1 matches every point.
+    icp_screen : tuple of (int, float)
+        ``(iteration, fraction)`` pairs: an ICP run with fewer point-to-line inliers than
+        ``fraction`` of the query's points at that iteration, or at the pose of a better run, is
+        stopped as failed (``frontend.scan_matching.icp_2d_batch``); empty runs every start to
+        the end.
+    icp_coarse_points : int
+        Until the first screening iteration ICP matches only about this many query points,
+        evenly spaced (coarse to fine; the stride is the query's point count over this);
+        0 matches every point.
     icp_prefilter : bool
         Skip ICP on a candidate scan whose odometry distance from the query already fails the
         odometry gate for any translation ICP may accept (exact: the same loops, less work).
@@ -140,8 +142,8 @@ class LaserBayesConfig:
     icp_nodes: int = 8
     icp_candidates: int = 3
     icp_start_degrees: tuple = (0.0, 20.0, -20.0, 40.0, -40.0)
-    icp_screen: tuple = (0, 0.0)
-    icp_coarse_stride: int = 1
+    icp_screen: tuple = ((3, 0.3), (8, 0.4))
+    icp_coarse_points: int = 60
     icp_prefilter: bool = True
     icp_min_inliers: float = 0.6
     icp_max_rmse: float = 0.04
@@ -169,7 +171,6 @@ class LaserBayesConfig:
             "candidates",
             "icp_nodes",
             "icp_candidates",
-            "icp_coarse_stride",
         )
         for name in ints:
             if int(getattr(self, name)) < 1:
@@ -205,6 +206,8 @@ class LaserBayesConfig:
             raise ValueError(f"range_clip must be >= 0, got {self.range_clip}")
         if min(self.odometry_sigma_xy, self.odometry_sigma_xy_quadratic, self.odometry_sigma_theta) < 0:
             raise ValueError("odometry_sigma_xy, _xy_quadratic and odometry_sigma_theta must be >= 0")
+        if self.icp_coarse_points < 0:
+            raise ValueError(f"icp_coarse_points must be >= 0, got {self.icp_coarse_points}")
         if self.track_window < 0:
             raise ValueError(f"track_window must be >= 0, got {self.track_window}")
         if self.consistency_window < 0 or not self.icp_max_condition >= 1:

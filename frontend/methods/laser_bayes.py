@@ -339,8 +339,8 @@ class LaserBayesMethod:
                 inlier_distance=c.icp_inlier_distance,
                 target_tree=tree,
                 target_normals=normals,
-                screen=tuple(c.icp_screen),
-                coarse_stride=c.icp_coarse_stride,
+                screen=tuple(tuple(x) for x in c.icp_screen),
+                coarse_stride=max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1,
             )
             ok = icp_fit_accepted(res, c)
             if ok and np.isfinite(gate):
@@ -387,7 +387,10 @@ class LaserBayesMethod:
         if c.record_posteriors:
             self.history.append({"query": frame.index, **diagnostics, **self.posterior()})
         distributions = self.posterior() if self._tracking else {}
-        return LoopDetection(frame.index, tuple(candidates), tuple(accepted), diagnostics, distributions)
+        # a partner accepted late belongs to an earlier query: it reaches the back end by finish()
+        own = tuple(h for h in accepted if h.query == frame.index)
+        diagnostics["late_accepted"] = float(len(accepted) - len(own))
+        return LoopDetection(frame.index, tuple(candidates), own, diagnostics, distributions)
 
     def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics):
         c = self.config
