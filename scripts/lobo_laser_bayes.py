@@ -82,7 +82,7 @@ def _cell(r: dict) -> str:
     prec = "n/a" if r["loop_precision"] is None else f"{r['loop_precision']:.2f}"
     return (
         f"{r['ate_ratio']:.3f} / {r['loop_recall'] or 0:.3f} / {r['wrong_pose_loops']} / {prec} / "
-        f"{r['ms_per_scan']:.0f}"
+        f"{r['cpu_ms_per_scan']:.0f}"
     )
 
 
@@ -90,7 +90,7 @@ def report(rows: dict) -> str:
     """Markdown: every grid entry on every case, then the leave-one-building-out choices."""
     complete = {n: r for n, r in rows.items() if len(r) == len(LOGS) + len(SYNTHETIC_SEEDS)}
     lines = [
-        "Cells: ATE ratio / recall (3 m truth) / wrong-pose loops / precision (3 m truth) / ms per scan.",
+        "Cells: ATE ratio / recall (3 m truth) / wrong-pose loops / precision (3 m truth) / CPU ms per scan.",
         "",
         "| configuration | "
         + " | ".join(LOGS)

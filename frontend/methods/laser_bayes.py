@@ -192,8 +192,15 @@ class LaserBayesMethod:
         self._accepted_pairs: set[tuple[int, int]] = set()
         self._last_accepted: tuple[int, int, np.ndarray, LoopHypothesis] | None = None
         self.history: list[dict] = []
-        # seconds per scan: the whole observe, its ICP verification, and each PCA rebuild
-        self.timing: dict[str, list[float]] = {"observe": [], "verify": [], "pca_rebuild": []}
+        # seconds per scan: the whole observe (wall and this process's CPU time: on a shared
+        # machine the wall time counts the other processes too), its ICP verification, and
+        # each PCA rebuild
+        self.timing: dict[str, list[float]] = {
+            "observe": [],
+            "observe_cpu": [],
+            "verify": [],
+            "pca_rebuild": [],
+        }
         self._verify_seconds = 0.0
         self._stop_inference()
 
@@ -354,7 +361,7 @@ class LaserBayesMethod:
         """Answer ``frame`` against the mapped scans, then add it to the map."""
         if frame.scan is None:
             raise ValueError(f"method laser-bayes needs a laser scan, frame {frame.index} has none")
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         self._verify_seconds = 0.0
         c = self.config
         ranges = np.asarray(frame.scan.ranges, dtype=np.float64)
@@ -381,6 +388,7 @@ class LaserBayesMethod:
         self._accepted.extend(accepted)
         elapsed = time.perf_counter() - start
         self.timing["observe"].append(elapsed)
+        self.timing["observe_cpu"].append(time.process_time() - cpu)
         self.timing["verify"].append(self._verify_seconds)
         diagnostics["seconds"] = elapsed
         diagnostics["verify_seconds"] = self._verify_seconds

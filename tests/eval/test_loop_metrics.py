@@ -183,3 +183,23 @@ def test_ibow_reference_row(shared_data):
     assert lm.evaluate_loops(*ibow.ibow_lcd_scores(out), truth, 0).recall_at_full_precision == pytest.approx(
         5 / 603
     )
+
+
+def test_wrong_pose_scores_the_constraint_not_the_distance_between_the_places():
+    from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
+    from loopgraph.frontend.geometry import relative, se2
+
+    reference = se2(np.array([0.0, 1.0, 3.02, 10.0]), np.zeros(4), np.array([0.0, 0.0, 0.3, 0.0]))
+    pairs = np.array([[2, 0], [3, 1], [3, 0], [2, 1]])
+    exact = relative(reference[pairs[:, 1]], reference[pairs[:, 0]])
+    measured = exact.copy()
+    measured[1] = measured[1] @ se2(0.6, 0.0, 0.0)  # 0.6 m off
+    measured[2] = measured[2] @ se2(0.0, 0.0, 0.11)  # 0.11 rad off
+    measured[3] = measured[3] @ se2(0.3, -0.3, 0.05)  # 0.42 m, 0.05 rad: within both bounds
+    errors = loop_pose_errors(pairs, measured, reference)
+    np.testing.assert_allclose(errors[0], [0.0, 0.0], atol=1e-12)  # 3.02 m apart, exact pose
+    np.testing.assert_allclose(errors[1], [0.6, 0.0], atol=1e-12)
+    np.testing.assert_allclose(errors[2], [0.0, 0.11], atol=1e-12)
+    np.testing.assert_allclose(errors[3], [np.hypot(0.3, 0.3), 0.05], atol=1e-12)
+    assert wrong_pose(errors).tolist() == [False, True, True, False]
+    assert loop_pose_errors(np.zeros((0, 2), dtype=int), np.zeros((0, 3, 3)), reference).shape == (0, 2)

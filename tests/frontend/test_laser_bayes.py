@@ -11,10 +11,11 @@ from loopgraph.frontend.types import Frame, LaserScan
 ANGLES = np.linspace(-np.pi, np.pi, 181)
 
 
-def _box_scan(x: float, length: float) -> np.ndarray:
-    """Ranges from (x, 0), heading +x, inside a corridor 4 m wide and ``length`` long with notches."""
-    ranges = np.full(len(ANGLES), 30.0)
-    c, s = np.cos(ANGLES), np.sin(ANGLES)
+def _box_scan(x: float, length: float, angles: np.ndarray = ANGLES) -> np.ndarray:
+    """Ranges from (x, 0) at world bearings ``angles`` (heading +x: the beam angles), inside a
+    corridor 4 m wide and ``length`` long with notches."""
+    ranges = np.full(len(angles), 30.0)
+    c, s = np.cos(angles), np.sin(angles)
     with np.errstate(divide="ignore", invalid="ignore"):
         for wall_y in (-2.0, 2.0):
             t = wall_y / s
@@ -188,3 +189,69 @@ def test_a_lone_match_waits_for_a_consistent_successor():
     first_free, first_lone = free.finish()[0].query, lone.finish()[0].query
     assert first_lone > first_free  # the first verified match of a revisit needs a successor
     assert len(lone.finish()) >= len(free.finish()) - 3
+
+
+def test_partners_and_tracking_add_correct_constraints_to_a_revisit():
+    frames = _corridor_run(odometry="truth")
+    base = dict(exclusion_window=30, node_length=3.0, epsilon=0.001)
+    plain, more = (
+        LaserBayesMethod(LaserBayesConfig(**base)),
+        LaserBayesMethod(LaserBayesConfig(**base, accept_partners=True, track_window=10)),
+    )
+    for f in frames:
+        plain.observe(f)
+        more.observe(f)
+    few, many = plain.finish(), more.finish()
+    assert few and len({h.query for h in many}) > len({h.query for h in few})
+    # the first verified match of the revisit, dropped before, is a constraint now
+    assert min(h.query for h in many) < min(h.query for h in few)
+    for h in many:
+        ref = relative(frames[h.match].ground_truth, frames[h.query].ground_truth)
+        err = se2_params(relative(ref, h.T_match_query))
+        assert np.hypot(err[0], err[1]) < 0.3 and abs(err[2]) < 0.05
+
+
+def test_tracking_follows_a_real_revisit_with_correct_poses(shared_data):
+    """ACES up to scan 280 (a revisit from scan 248): tracked loops where appearance hesitates."""
+    from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
+    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence
+
+    sequence = carmen_sequence(
+        shared_data / "carmen" / "aces-corrected.log.gz", odometry="reference+noise", seed=0
+    )
+    frames = sequence.frames[:280]
+    reference = np.asarray([f.ground_truth for f in frames])
+    runs = {}
+    for name, extra in (("plain", {}), ("tracked", {"accept_partners": True, "track_window": 10})):
+        method = LaserBayesMethod(LaserBayesConfig(record_posteriors=False, **extra))
+        for f in frames:
+            method.observe(f)
+        runs[name] = method.finish()
+    tracked = [h for h in runs["tracked"] if h.evidence.get("tracked")]
+    assert tracked and len({h.query for h in runs["tracked"]}) > len({h.query for h in runs["plain"]})
+    pairs = np.asarray([(h.query, h.match) for h in tracked])
+    errors = loop_pose_errors(pairs, np.asarray([h.T_match_query for h in tracked]), reference)
+    assert not wrong_pose(errors).any()
+
+
+def test_a_half_scan_driven_the_other_way_does_not_pass_the_fitness_bounds():
+    """A 180 deg scanner turned around at the same place sees what it had behind it."""
+    from loopgraph.frontend.laser.verification import icp_fit_accepted
+    from loopgraph.frontend.scan_matching import icp_2d_batch, scan_points
+
+    config = LaserBayesConfig()
+    half = np.linspace(-np.pi / 2, np.pi / 2, 181)
+    x, length = 12.0, 40.0
+    forward = LaserScan(_box_scan(x, length, half), half, 30.0)
+    turned = LaserScan(_box_scan(x + 1.0, length, half + np.pi), half, 30.0)
+    T_true = se2(1.0, 0.0, np.pi)  # the turned scan in the forward scan's frame
+    res = icp_2d_batch(scan_points(turned), scan_points(forward), T_true[None])[0]
+    assert not icp_fit_accepted(res, config)
+    # the same two places seen by full circles overlap and align
+    full = np.linspace(-np.pi, np.pi, 361)[:-1]
+    a = LaserScan(_box_scan(x, length, full), full, 30.0)
+    b = LaserScan(_box_scan(x + 1.0, length, full + np.pi), full, 30.0)
+    res = icp_2d_batch(scan_points(b), scan_points(a), T_true[None])[0]
+    assert icp_fit_accepted(res, config)
+    err = se2_params(relative(T_true, res.T_target_source))
+    assert np.hypot(err[0], err[1]) < 0.05 and abs(err[2]) < 0.01

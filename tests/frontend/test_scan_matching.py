@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from loopgraph.frontend.geometry import se2, se2_params
+from loopgraph.frontend.geometry import relative, se2, se2_params
 from loopgraph.frontend.laser.verification import translation_condition
-from loopgraph.frontend.scan_matching import icp_2d, icp_2d_multistart, scan_points
+from loopgraph.frontend.scan_matching import icp_2d, icp_2d_batch, icp_2d_multistart, scan_points
 from loopgraph.frontend.types import LaserScan
 
 
@@ -73,3 +73,58 @@ def test_translation_condition_flags_a_corridor():
     room = icp_2d(_room(seed=1), _room())
     assert corridor.converged and room.converged
     assert translation_condition(corridor.information) > 50 > translation_condition(room.information)
+
+
+def test_batch_runs_each_start_as_a_single_run_would():
+    target = _room()
+    T_true = se2(0.4, -0.3, np.radians(25))
+    source = (_room(seed=2) - T_true[:2, 2]) @ T_true[:2, :2]
+    starts = se2(np.zeros(4), np.zeros(4), np.radians([0.0, 20.0, -20.0, 40.0]))
+    batch = icp_2d_batch(source, target, starts)
+    for T0, res in zip(starts, batch, strict=True):
+        single = icp_2d(source, target, T0)
+        assert res.converged == single.converged and res.iterations == single.iterations
+        np.testing.assert_allclose(res.T_target_source, single.T_target_source, atol=1e-12)
+        assert res.inlier_fraction == single.inlier_fraction
+
+
+def test_screen_stops_runs_far_from_a_fit_and_keeps_the_one_that_fits():
+    target = _room()
+    T_true = se2(0.2, 0.1, np.radians(30))
+    source = (_room(seed=1) - T_true[:2, 2]) @ T_true[:2, :2]
+    starts = se2(np.zeros(3), np.zeros(3), np.radians([30.0, 150.0, -120.0]))
+    res = icp_2d_batch(source, target, starts, screen=((3, 0.3), (8, 0.4)), coarse_stride=4)
+    assert res[0].converged and res[0].inlier_fraction > 0.95
+    np.testing.assert_allclose(se2_params(res[0].T_target_source), se2_params(T_true), atol=0.01)
+    assert not res[1].converged and not res[2].converged
+    assert res[1].iterations <= 8 and res[2].iterations <= 8  # stopped by a screen, not the limit
+
+
+@pytest.fixture(scope="module")
+def aces(shared_data):
+    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence
+
+    return carmen_sequence(
+        shared_data / "carmen" / "aces-corrected.log.gz", odometry="reference+noise", seed=0
+    )
+
+
+@pytest.mark.parametrize(
+    "query, match",
+    [(30, 28), (254, 1), (381, 291), (390, 331)],  # last three: revisits
+)
+def test_screened_matcher_recovers_the_reference_motion_of_real_scan_pairs(aces, query, match):
+    """Real ACES scans; the corrected log poses are the reference (scan-matched, ~cm)."""
+    frames = aces.frames
+    T_ref = relative(frames[match].ground_truth, frames[query].ground_truth)
+    assert np.linalg.norm(T_ref[:2, 2]) < 3.0
+    res = icp_2d_multistart(
+        scan_points(frames[query].scan),
+        scan_points(frames[match].scan),
+        np.radians([0.0, 20.0, -20.0, 40.0, -40.0]),
+        screen=((3, 0.3), (8, 0.4)),
+        coarse_stride=3,
+    )
+    assert res.converged and res.inlier_fraction >= 0.6
+    err = se2_params(relative(T_ref, res.T_target_source))
+    assert np.hypot(err[0], err[1]) < 0.15 and abs(err[2]) < 0.03
