@@ -1,12 +1,14 @@
 """Speed of method ``laser-bayes``: today's verification against the fast one, side by side.
 
-Per CARMEN log (``reference+noise`` odometry, seed 0) the method runs twice, with the
+Per CARMEN log (``reference+noise`` odometry, seed 0) the method runs three times, with the
 configuration that reproduces the verification as it was (``TODAY``: every candidate scan, five
 full ICP runs each) and with the defaults (odometry prefilter, batched starts, coarse-to-fine
-screening), and reports the per-scan wall time (split into the appearance part the paper
+screening; and whatever the leave-one-building-out protocol chose for recall), and with the
+exact speed-ups only (``EXACT``: prefilter and batched starts, today's recall settings), and
+reports the per-scan wall time (split into the appearance part the paper
 timed and the ICP verification added here) and the loops each accepted, scored by the metric
 error of their pose against the reference (*wrong pose*: > 0.5 m or 0.1 rad). The accepted
-loops of both runs are compared pair by pair. A synthetic rebuild of the map space for 2000
+loops of each run are compared with today's pair by pair. A synthetic rebuild of the map space for 2000
 scans of 361 beams (the paper's scanner) is timed too.
 
 Every (log, variant) row is cached in ``--cache`` (JSON, written atomically) and reused on the
@@ -42,8 +44,12 @@ from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
 DATA = data_root()
 LOGS = ("intel", "aces", "csail", "freiburg-079")
 # the configuration that reproduces the verification before the speed-up (same loops, verified)
-TODAY = {"icp_prefilter": False, "icp_screen": (), "icp_coarse_points": 0}
-VARIANTS = {"today": TODAY, "default": {}}
+# the recall-related parameters as they were before issue 20
+TODAY_RECALL = {"accept_partners": False, "track_window": 0, "odometry_sigma_xy_quadratic": 3e-4}
+TODAY = {**TODAY_RECALL, "icp_prefilter": False, "icp_screen": (), "icp_coarse_points": 0}
+# the exact speed-ups alone: odometry prefilter and batched starts, no screening
+EXACT = {**TODAY_RECALL, "icp_screen": (), "icp_coarse_points": 0}
+VARIANTS = {"today": TODAY, "exact": EXACT, "default": {}}
 
 
 def bench_log(name: str, overrides: dict) -> dict:

@@ -23,7 +23,8 @@ Per scan (``observe``), following the paper's sections:
   the map space of the matched node; when none aligns, the next nodes in posterior order are
   tried, up to ``icp_nodes``. The first node that aligns gives ``T_match_query`` and its
   information; a loop whose alignment fails (not converged, inlier fraction, RMSE, translation or
-  degeneracy out of bounds, odometry or sequence inconsistent) is not accepted.
+  degeneracy out of bounds, odometry or sequence inconsistent) is not accepted. A confirmed
+  revisit may then be followed by tracking (``track_window``, see the deviations).
 
 Score of a candidate: the posterior probability of its topological node (eq. 13), in [0, 1].
 Candidates are the ``candidates`` nodes of highest posterior, each represented by its frame
@@ -100,9 +101,37 @@ Deviations from the paper, and why:
   verified match is accepted only when the cycle it closes with another verified match of the
   last ``consistency_window`` (10) queries and the odometry between them is the identity within
   ``consistency_sigma`` (chi-square, 3 DoF, 0.99); the odometry between nearby scans is accurate
-  where the odometry across the loop is not. A revisit's first verified match is therefore not
-  a constraint. Seed 0, with range clipping, multi-start and both gates, ATE ratios went from
-  0.118 / 0.100 (Intel / ACES, 1 and 4 accepted false loops) to 0.157 / 0.113 with none.
+  where the odometry across the loop is not. Without ``accept_partners`` a revisit's first
+  verified match is therefore not a constraint. Seed 0, with range clipping, multi-start and
+  both gates, ATE ratios went from 0.118 / 0.100 (Intel / ACES, 1 and 4 accepted false loops)
+  to 0.157 / 0.113 with none.
+- Partners and tracking (issue 20, not in the paper): with ``accept_partners`` the earlier
+  verified match a new one agrees with is accepted too; with ``track_window`` a confirmed
+  revisit is followed scan by scan where the last accepted loop and the odometry since it
+  predict the query (one ICP run from that pose onto the mapped scan nearest the prediction,
+  the same fitness, odometry and cycle checks). This uses the odometry as a local pose estimate,
+  as the paper's node motion model (eq. 21) does at the level of nodes. Whether they are on by
+  default is decided by the leave-one-building-out protocol of ``docs/benchmarks/laser_bayes.md``
+  (``scripts/lobo_laser_bayes.py``).
+- Revisits driven the other way are not matched: a 180 deg scanner turned around sees the
+  half-plane it had behind it. Measured on the reference poses (``scripts/measure_laser_opposite.py``,
+  seed 0): of the revisiting scans whose every true match was seen with a heading more than
+  90 deg off (ACES 5, CSAIL 39, Intel 47), ICP started *at the reference pose* onto the nearest
+  true match passed the fitness bounds with a correct pose for 0, 0 and 1 (same-direction
+  rows: 33 of 79, 18 of 45, 154 of 353): the overlap that exists (side walls between the two
+  positions) is far below the inlier fraction an accepted loop needs, so no constraint can be
+  made from it without accepting the wrong ones too.
+- Speed of the verification (issue 20): the five starts of a candidate run as one batch (one
+  tree query per iteration for all, ``scan_matching.icp_2d_batch``; each start does exactly
+  the iterations a single run would), a candidate whose odometry distance already fails the
+  odometry gate for any translation ICP may accept is skipped (``icp_prefilter``, exact), and
+  the runs are screened coarse to fine (``icp_screen``, ``icp_coarse_points``): until iteration
+  3 only about 60 query points are matched; a run with fewer than 30 % of its points within the
+  inlier distance at iteration 3, or 40 % at iteration 8, or at the pose of a better run, stops.
+  The prefilter and the batch alone gave the same loops as before on ACES (25 of 25, identical
+  poses) at 5.7x less time; the screening is not exact (one ACES sequential pair that the full
+  run aligns is lost) and is judged by the loops of whole runs
+  (``docs/benchmarks/laser_bayes.md``).
 - The paper's loop-closing decision is a batch decision after the whole sequence agrees; here
   each scan of a confirmed inference is decided online (the back end needs per-scan constraints)
   and the ICP check replaces the paper's manual inspection against GPS.
