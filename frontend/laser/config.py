@@ -158,8 +158,8 @@ class LaserBayesConfig:
     icp_max_condition: float = 50.0
     consistency_window: int = 10
     consistency_sigma: tuple = (0.1, 0.05, 0.02, 0.01)
-    accept_partners: bool = False
-    track_window: int = 0
+    accept_partners: bool = True
+    track_window: int = 10
     record_posteriors: bool = True
 
     def __post_init__(self) -> None:

@@ -181,21 +181,26 @@ def test_cycle_check_tells_consistent_matches_from_a_slid_one():
 
 def test_a_lone_match_waits_for_a_consistent_successor():
     frames = _corridor_run(odometry="truth")
-    lone = _method(consistency_window=10)
-    free = _method(consistency_window=0)
+    lone = _method(consistency_window=10, accept_partners=False, track_window=0)
+    free = _method(consistency_window=0, accept_partners=False, track_window=0)
     for f in frames:
         lone.observe(f)
         free.observe(f)
     first_free, first_lone = free.finish()[0].query, lone.finish()[0].query
     assert first_lone > first_free  # the first verified match of a revisit needs a successor
     assert len(lone.finish()) >= len(free.finish()) - 3
+    # with partners (the default) that first match is accepted once its successor agrees
+    partners = _method(consistency_window=10, accept_partners=True, track_window=0)
+    for f in frames:
+        partners.observe(f)
+    assert partners.finish()[0].query == first_free
 
 
 def test_partners_and_tracking_add_correct_constraints_to_a_revisit():
     frames = _corridor_run(odometry="truth")
     base = dict(exclusion_window=30, node_length=3.0, epsilon=0.001)
     plain, more = (
-        LaserBayesMethod(LaserBayesConfig(**base)),
+        LaserBayesMethod(LaserBayesConfig(**base, accept_partners=False, track_window=0)),
         LaserBayesMethod(LaserBayesConfig(**base, accept_partners=True, track_window=10)),
     )
     for f in frames:
@@ -222,7 +227,8 @@ def test_tracking_follows_a_real_revisit_with_correct_poses(shared_data):
     frames = sequence.frames[:280]
     reference = np.asarray([f.ground_truth for f in frames])
     runs = {}
-    for name, extra in (("plain", {}), ("tracked", {"accept_partners": True, "track_window": 10})):
+    plain = {"accept_partners": False, "track_window": 0}
+    for name, extra in (("plain", plain), ("tracked", {"accept_partners": True, "track_window": 10})):
         method = LaserBayesMethod(LaserBayesConfig(record_posteriors=False, **extra))
         for f in frames:
             method.observe(f)
