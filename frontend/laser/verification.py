@@ -19,6 +19,7 @@ __all__ = [
     "translation_condition",
     "icp_fit_accepted",
     "odometry_chi2",
+    "odometry_sigmas",
     "cycle_chi2",
 ]
 
@@ -35,9 +36,7 @@ def planar_chi2(T_error: np.ndarray, sigma_xy: float, sigma_theta: float) -> flo
     return float((err[0] ** 2 + err[1] ** 2) / sigma_xy**2 + wrap_angle(err[2]) ** 2 / sigma_theta**2)
 
 
-def cycle_error(
-    T_m1_q1: np.ndarray, T_m2_q2: np.ndarray, odo_q1, odo_q2, odo_m1, odo_m2
-) -> np.ndarray:
+def cycle_error(T_m1_q1: np.ndarray, T_m2_q2: np.ndarray, odo_q1, odo_q2, odo_m1, odo_m2) -> np.ndarray:
     """Error pose of the cycle closed by two loop matches and the odometry between them, (3, 3).
 
     ``T_m1_q1 T_q1_q2 (T_m1_m2 T_m2_q2)^-1``: the identity when both matches agree with the
@@ -64,7 +63,10 @@ def icp_fit_accepted(res, config: LaserBayesConfig) -> bool:
 
 
 def odometry_chi2(
-    T_odom_query: np.ndarray, T_odom_match: np.ndarray, path: float, T_match_query: np.ndarray,
+    T_odom_query: np.ndarray,
+    T_odom_match: np.ndarray,
+    path: float,
+    T_match_query: np.ndarray,
     config: LaserBayesConfig,
 ) -> float:
     """Squared Mahalanobis distance of ``T_match_query`` from the odometry's relative pose.
@@ -73,16 +75,29 @@ def odometry_chi2(
     ``odometry_sigma_xy * path + odometry_sigma_xy_quadratic * path**2`` and
     ``odometry_sigma_theta * path``, each at least ``odometry_sigma_floor``.
     """
+    s_xy, s_th = odometry_sigmas(path, config)
+    return planar_chi2(relative(relative(T_odom_match, T_odom_query), T_match_query), s_xy, s_th)
+
+
+def odometry_sigmas(path: float, config: LaserBayesConfig) -> tuple[float, float]:
+    """Sigmas [m, rad] of the odometry's relative pose between two scans ``path`` [m] apart.
+
+    ``odometry_sigma_xy * path + odometry_sigma_xy_quadratic * path**2`` and
+    ``odometry_sigma_theta * path``, each at least ``odometry_sigma_floor``.
+    """
     c = config
     s_xy = c.odometry_sigma_xy * path + c.odometry_sigma_xy_quadratic * path**2
     s_xy = max(float(c.odometry_sigma_floor[0]), s_xy)
     s_th = max(float(c.odometry_sigma_floor[1]), c.odometry_sigma_theta * path)
-    return planar_chi2(relative(relative(T_odom_match, T_odom_query), T_match_query), s_xy, s_th)
+    return s_xy, s_th
 
 
 def cycle_chi2(
-    first: tuple[int, int, np.ndarray], second: tuple[int, int, np.ndarray],
-    odometry: Sequence[np.ndarray | None], path: Sequence[float], sigma: Sequence[float],
+    first: tuple[int, int, np.ndarray],
+    second: tuple[int, int, np.ndarray],
+    odometry: Sequence[np.ndarray | None],
+    path: Sequence[float],
+    sigma: Sequence[float],
 ) -> float:
     """Squared Mahalanobis error of the cycle closed by two matches and the odometry between them.
 

@@ -161,7 +161,12 @@ from loopgraph.frontend.laser.markov import (
 from loopgraph.frontend.laser.pca_space import MapSpace, ScanScatter, project
 from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
-from loopgraph.frontend.laser.verification import cycle_chi2, icp_fit_accepted, odometry_chi2
+from loopgraph.frontend.laser.verification import (
+    cycle_chi2,
+    icp_fit_accepted,
+    odometry_chi2,
+    odometry_sigmas,
+)
 from loopgraph.frontend.laser.wavelet import haar_approximation
 from loopgraph.frontend.scan_matching import (
     IcpResult,
@@ -332,6 +337,11 @@ class LaserBayesMethod:
         """``verification.cycle_chi2`` of two matches ``(query slot, match slot, T_match_query)``."""
         return cycle_chi2(first, second, self._odometry, self._path, self.config.consistency_sigma)
 
+    def _odometry_gate(self) -> float:
+        """Chi-square bound (3 DoF) of the odometry gate; inf when the gate is off."""
+        c = self.config
+        return float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
+
     def _odometry_excludes(self, slot_query: int, slot_match: int, gate: float) -> bool:
         """Whether no alignment ICP may accept can pass the odometry gate (skip ICP, exact).
 
@@ -344,10 +354,7 @@ class LaserBayesMethod:
         if not np.isfinite(gate) or odo_q is None or odo_m is None:
             return False
         path = abs(self._path[slot_query] - self._path[slot_match])
-        s_xy = max(
-            float(c.odometry_sigma_floor[0]),
-            c.odometry_sigma_xy * path + c.odometry_sigma_xy_quadratic * path**2,
-        )
+        s_xy, _ = odometry_sigmas(path, c)
         distance = float(np.linalg.norm(relative(odo_m, odo_q)[:2, 2]))
         return max(0.0, distance - c.icp_max_translation) ** 2 / s_xy**2 > gate
 
@@ -362,7 +369,7 @@ class LaserBayesMethod:
         """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
         c = self.config
         started = time.perf_counter()
-        gate = float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
+        gate = self._odometry_gate()
         best: tuple[int, IcpResult] | None = None
         for slot in slots:
             if c.icp_prefilter and self._odometry_excludes(slot_query, int(slot), gate):
@@ -612,7 +619,7 @@ class LaserBayesMethod:
             target_normals=normals,
         )[0]
         self._verify_seconds += time.perf_counter() - started
-        gate = float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
+        gate = self._odometry_gate()
         if not icp_fit_accepted(res, c) or self.odometry_chi2(slot_now, slot, res.T_target_source) > gate:
             return
         match = (slot_now, slot, res.T_target_source)
