@@ -599,7 +599,9 @@ class LaserBayesMethod:
         if any(odo[k] is None for k in (q0, m0, slot_now)):
             return
         T_m0_now = T0 @ relative(odo[q0], odo[slot_now])
+        # the mapped scans around m0 (four per tracked scan either way) that have odometry
         span = np.arange(max(0, m0 - c.track_window * 4), min(n_mapped, m0 + c.track_window * 4 + 1))
+        span = np.asarray([k for k in span if odo[k] is not None], dtype=int)
         if len(span) == 0:
             return
         T_m0_s = relative(odo[m0], np.asarray([odo[k] for k in span]))
