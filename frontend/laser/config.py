@@ -163,6 +163,12 @@ class LaserBayesConfig:
     record_posteriors: bool = True
 
     def __post_init__(self) -> None:
+        # a TOML / JSON round trip gives lists: the screens are pairs, kept as tuples
+        try:
+            screens = tuple((int(i), float(f)) for i, f in self.icp_screen)
+        except (TypeError, ValueError):
+            raise ValueError(f"icp_screen must be (iteration, fraction) pairs, got {self.icp_screen!r}") from None
+        object.__setattr__(self, "icp_screen", screens)
         ints = (
             "dimension",
             "min_submap_frames",

@@ -382,7 +382,7 @@ class LaserBayesMethod:
                 inlier_distance=c.icp_inlier_distance,
                 target_tree=tree,
                 target_normals=normals,
-                screen=tuple(tuple(x) for x in c.icp_screen),
+                screen=c.icp_screen,
                 coarse_stride=max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1,
             )
             ok = icp_fit_accepted(res, c)
