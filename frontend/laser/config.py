@@ -167,7 +167,9 @@ class LaserBayesConfig:
         try:
             screens = tuple((int(i), float(f)) for i, f in self.icp_screen)
         except (TypeError, ValueError):
-            raise ValueError(f"icp_screen must be (iteration, fraction) pairs, got {self.icp_screen!r}") from None
+            raise ValueError(
+                f"icp_screen must be (iteration, fraction) pairs, got {self.icp_screen!r}"
+            ) from None
         object.__setattr__(self, "icp_screen", screens)
         ints = (
             "dimension",
