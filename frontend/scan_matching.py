@@ -203,8 +203,8 @@ def icp_2d_batch(
     T_inits : ndarray, shape (K, 3, 3)
         Initial ``T_target_source`` of each run.
     screen : sequence of (int, float)
-        ``(iteration, fraction)`` pairs: at that iteration a run whose matches within
-        ``inlier_distance`` (point-to-line) are fewer than ``fraction`` of the source points is
+        ``(iteration, fraction)`` pairs: at that iteration a run whose inliers (counted as for
+        ``inlier_fraction``) are fewer than ``fraction`` of the source points is
         stopped as a failure (not converged), and so is a run that has reached the pose of a
         run with more such matches (within 0.05 m and 0.02 rad: it would end where that one
         ends). Empty screens nothing. A run that far from the fitness an accepted loop needs
@@ -259,7 +259,10 @@ def icp_2d_batch(
         n = normals[idx]  # (k, P, 2)
         r = np.where(ok, (n * (moved - target[idx])).sum(axis=2), 0.0)
         if iteration in screens:
-            close = (ok & (np.abs(r) <= inlier_distance)).sum(axis=1)
+            # counted as _finish counts inliers: point-to-line where the target is line-like,
+            # point-to-point elsewhere
+            point_close = ~ok & (dist <= inlier_distance)
+            close = (ok & (np.abs(r) <= inlier_distance)).sum(axis=1) + point_close.sum(axis=1)
             weak = ~short & (close < screens[iteration] * P)
             weak |= ~short & ~weak & _duplicates(T[run], close, ~short & ~weak)
             failed[run[weak]] = True
