@@ -23,7 +23,8 @@ Per scan (``observe``), following the paper's sections:
   the map space of the matched node; when none aligns, the next nodes in posterior order are
   tried, up to ``icp_nodes``. The first node that aligns gives ``T_match_query`` and its
   information; a loop whose alignment fails (not converged, inlier fraction, RMSE, translation or
-  degeneracy out of bounds, odometry or sequence inconsistent) is not accepted.
+  degeneracy out of bounds, odometry or sequence inconsistent) is not accepted. A confirmed
+  revisit may then be followed by tracking (``track_window``, see the deviations).
 
 Score of a candidate: the posterior probability of its topological node (eq. 13), in [0, 1].
 Candidates are the ``candidates`` nodes of highest posterior, each represented by its frame
@@ -100,9 +101,37 @@ Deviations from the paper, and why:
   verified match is accepted only when the cycle it closes with another verified match of the
   last ``consistency_window`` (10) queries and the odometry between them is the identity within
   ``consistency_sigma`` (chi-square, 3 DoF, 0.99); the odometry between nearby scans is accurate
-  where the odometry across the loop is not. A revisit's first verified match is therefore not
-  a constraint. Seed 0, with range clipping, multi-start and both gates, ATE ratios went from
-  0.118 / 0.100 (Intel / ACES, 1 and 4 accepted false loops) to 0.157 / 0.113 with none.
+  where the odometry across the loop is not. Without ``accept_partners`` a revisit's first
+  verified match is therefore not a constraint. Seed 0, with range clipping, multi-start and
+  both gates, ATE ratios went from 0.118 / 0.100 (Intel / ACES, 1 and 4 accepted false loops)
+  to 0.157 / 0.113 with none.
+- Partners and tracking (issue 20, not in the paper): with ``accept_partners`` the earlier
+  verified match a new one agrees with is accepted too; with ``track_window`` a confirmed
+  revisit is followed scan by scan where the last accepted loop and the odometry since it
+  predict the query (one ICP run from that pose onto the mapped scan nearest the prediction,
+  the same fitness, odometry and cycle checks). This uses the odometry as a local pose estimate,
+  as the paper's node motion model (eq. 21) does at the level of nodes. Whether they are on by
+  default is decided by the leave-one-building-out protocol of ``docs/benchmarks/laser_bayes.md``
+  (``scripts/lobo_laser_bayes.py``).
+- Revisits driven the other way are not matched: a 180 deg scanner turned around sees the
+  half-plane it had behind it. Measured on the reference poses (``scripts/measure_laser_opposite.py``,
+  seed 0): of the revisiting scans whose every true match was seen with a heading more than
+  90 deg off (ACES 5, CSAIL 39, Intel 47), ICP started *at the reference pose* onto the nearest
+  true match passed the fitness bounds with a correct pose for 0, 0 and 1 (same-direction
+  rows: 33 of 79, 18 of 45, 154 of 353): the overlap that exists (side walls between the two
+  positions) is far below the inlier fraction an accepted loop needs, so no constraint can be
+  made from it without accepting the wrong ones too.
+- Speed of the verification (issue 20): the five starts of a candidate run as one batch (one
+  tree query per iteration for all, ``scan_matching.icp_2d_batch``; each start does exactly
+  the iterations a single run would), a candidate whose odometry distance already fails the
+  odometry gate for any translation ICP may accept is skipped (``icp_prefilter``, exact), and
+  the runs are screened coarse to fine (``icp_screen``, ``icp_coarse_points``): until iteration
+  3 only about 60 query points are matched; a run with fewer than 30 % of its points within the
+  inlier distance at iteration 3, or 40 % at iteration 8, or at the pose of a better run, stops.
+  The prefilter and the batch alone gave the same loops as before on ACES (25 of 25, identical
+  poses) at 5.7x less time; the screening is not exact (one ACES sequential pair that the full
+  run aligns is lost) and is judged by the loops of whole runs
+  (``docs/benchmarks/laser_bayes.md``).
 - The paper's loop-closing decision is a batch decision after the whole sequence agrees; here
   each scan of a confirmed inference is decided online (the back end needs per-scan constraints)
   and the ICP check replaces the paper's manual inspection against GPS.
@@ -117,7 +146,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.stats import chi2
 
-from loopgraph.frontend.geometry import se3_to_se2
+from loopgraph.frontend.geometry import relative, se3_to_se2
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.markov import (
     combine_levels,
@@ -132,9 +161,20 @@ from loopgraph.frontend.laser.markov import (
 from loopgraph.frontend.laser.pca_space import MapSpace, ScanScatter, project
 from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
-from loopgraph.frontend.laser.verification import cycle_chi2, icp_fit_accepted, odometry_chi2
+from loopgraph.frontend.laser.verification import (
+    cycle_chi2,
+    icp_fit_accepted,
+    odometry_chi2,
+    odometry_sigmas,
+)
 from loopgraph.frontend.laser.wavelet import haar_approximation
-from loopgraph.frontend.scan_matching import IcpResult, icp_2d_multistart, line_normals, scan_points
+from loopgraph.frontend.scan_matching import (
+    IcpResult,
+    icp_2d_batch,
+    icp_2d_multistart,
+    line_normals,
+    scan_points,
+)
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["LaserBayesConfig", "LaserBayesMethod"]
@@ -181,10 +221,20 @@ class LaserBayesMethod:
         self._odometry: list[np.ndarray | None] = []
         self._path: list[float] = []
         self._accepted: list[LoopHypothesis] = []
-        self._verified: list[tuple[int, int, np.ndarray]] = []
+        # verified matches of the last queries: (query slot, match slot, T_match_query, hypothesis)
+        self._verified: list[tuple[int, int, np.ndarray, LoopHypothesis]] = []
+        self._accepted_pairs: set[tuple[int, int]] = set()
+        self._last_accepted: tuple[int, int, np.ndarray, LoopHypothesis] | None = None
         self.history: list[dict] = []
-        # seconds per scan: the whole observe, its ICP verification, and each PCA rebuild
-        self.timing: dict[str, list[float]] = {"observe": [], "verify": [], "pca_rebuild": []}
+        # seconds per scan: the whole observe (wall and this process's CPU time: on a shared
+        # machine the wall time counts the other processes too), its ICP verification, and
+        # each PCA rebuild
+        self.timing: dict[str, list[float]] = {
+            "observe": [],
+            "observe_cpu": [],
+            "verify": [],
+            "pca_rebuild": [],
+        }
         self._verify_seconds = 0.0
         self._stop_inference()
 
@@ -287,22 +337,43 @@ class LaserBayesMethod:
         """``verification.cycle_chi2`` of two matches ``(query slot, match slot, T_match_query)``."""
         return cycle_chi2(first, second, self._odometry, self._path, self.config.consistency_sigma)
 
-    def _consistent(self, match: tuple[int, int, np.ndarray]) -> bool:
-        """Whether ``match`` agrees with a verified match of the last ``consistency_window`` queries."""
+    def _odometry_gate(self) -> float:
+        """Chi-square bound (3 DoF) of the odometry gate; inf when the gate is off."""
         c = self.config
-        if c.consistency_window == 0:
-            return True
+        return float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
+
+    def _odometry_excludes(self, slot_query: int, slot_match: int, gate: float) -> bool:
+        """Whether no alignment ICP may accept can pass the odometry gate (skip ICP, exact).
+
+        An accepted alignment moves at most ``icp_max_translation``, so its translation error
+        against the odometry's relative pose is at least ``|t_odometry| - icp_max_translation``
+        and its chi-square at least that over the gate's translation sigma, squared.
+        """
+        c = self.config
+        odo_q, odo_m = self._odometry[slot_query], self._odometry[slot_match]
+        if not np.isfinite(gate) or odo_q is None or odo_m is None:
+            return False
+        path = abs(self._path[slot_query] - self._path[slot_match])
+        s_xy, _ = odometry_sigmas(path, c)
+        distance = float(np.linalg.norm(relative(odo_m, odo_q)[:2, 2]))
+        return max(0.0, distance - c.icp_max_translation) ** 2 / s_xy**2 > gate
+
+    def _partners(self, match: tuple[int, int, np.ndarray]) -> list:
+        """Verified matches of the last ``consistency_window`` queries that ``match`` agrees with."""
+        c = self.config
         gate = float(chi2.ppf(0.99, 3))
         recent = [v for v in self._verified if 0 < match[0] - v[0] <= c.consistency_window]
-        return any(self.cycle_chi2(v, match) <= gate for v in recent)
+        return [v for v in recent if self.cycle_chi2(v[:3], match) <= gate]
 
     def _verify(self, query_points, slots: np.ndarray, slot_query: int) -> tuple[int, IcpResult] | None:
         """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
         c = self.config
         started = time.perf_counter()
-        gate = float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
+        gate = self._odometry_gate()
         best: tuple[int, IcpResult] | None = None
         for slot in slots:
+            if c.icp_prefilter and self._odometry_excludes(slot_query, int(slot), gate):
+                continue
             target, tree, normals = self._points_of(int(slot))
             res = icp_2d_multistart(
                 query_points,
@@ -311,6 +382,8 @@ class LaserBayesMethod:
                 inlier_distance=c.icp_inlier_distance,
                 target_tree=tree,
                 target_normals=normals,
+                screen=c.icp_screen,
+                coarse_stride=max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1,
             )
             ok = icp_fit_accepted(res, c)
             if ok and np.isfinite(gate):
@@ -324,7 +397,7 @@ class LaserBayesMethod:
         """Answer ``frame`` against the mapped scans, then add it to the map."""
         if frame.scan is None:
             raise ValueError(f"method laser-bayes needs a laser scan, frame {frame.index} has none")
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         self._verify_seconds = 0.0
         c = self.config
         ranges = np.asarray(frame.scan.ranges, dtype=np.float64)
@@ -346,16 +419,22 @@ class LaserBayesMethod:
             self._stop_inference()
         else:
             candidates, accepted = self._decide(frame, slot_now, n_mapped, shifted, travel, diagnostics)
+            if not any(h.query == frame.index for h in accepted):
+                self._track(frame, slot_now, n_mapped, accepted)
         self._accepted.extend(accepted)
         elapsed = time.perf_counter() - start
         self.timing["observe"].append(elapsed)
+        self.timing["observe_cpu"].append(time.process_time() - cpu)
         self.timing["verify"].append(self._verify_seconds)
         diagnostics["seconds"] = elapsed
         diagnostics["verify_seconds"] = self._verify_seconds
         if c.record_posteriors:
             self.history.append({"query": frame.index, **diagnostics, **self.posterior()})
         distributions = self.posterior() if self._tracking else {}
-        return LoopDetection(frame.index, tuple(candidates), tuple(accepted), diagnostics, distributions)
+        # a partner accepted late belongs to an earlier query: it reaches the back end by finish()
+        own = tuple(h for h in accepted if h.query == frame.index)
+        diagnostics["late_accepted"] = float(len(accepted) - len(own))
+        return LoopDetection(frame.index, tuple(candidates), own, diagnostics, distributions)
 
     def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics):
         c = self.config
@@ -437,38 +516,124 @@ class LaserBayesMethod:
                 if found is None:
                     continue
                 slot, res = found
-                match = (slot_now, slot, res.T_target_source)
-                consistent = self._consistent(match)
-                window = c.consistency_window
-                self._verified = [v for v in self._verified if slot_now - v[0] <= window] + [match]
-                if not consistent:
-                    continue
-                evidence = dict(candidates[rank].evidence)
-                evidence.update(
-                    icp_inlier_fraction=res.inlier_fraction,
-                    icp_rmse=res.rmse,
-                    node_rank=float(rank),
-                    icp_iterations=float(res.iterations),
-                    eigen_distance=float(distances[slot]),
-                    odometry_chi2=self.odometry_chi2(slot_now, slot, res.T_target_source),
-                    path_length=float(self._path[slot_now] - self._path[slot]),
-                )
-                hyp = LoopHypothesis(
+                hyp = self._hypothesis(
                     frame.index,
-                    self._indices[slot],
+                    slot_now,
+                    slot,
+                    res,
                     candidates[rank].score,
-                    self.name,
-                    evidence,
-                    res.T_target_source,
-                    res.information * c.information_scale,
+                    {
+                        **candidates[rank].evidence,
+                        "node_rank": float(rank),
+                        "eigen_distance": float(distances[slot]),
+                    },
                 )
-                candidates[rank] = hyp
-                accepted.append(hyp)
-                diagnostics["icp_inlier_fraction"] = res.inlier_fraction
-                break
+                if self._judge(slot_now, slot, res, hyp, accepted):
+                    candidates[rank] = hyp
+                    diagnostics["icp_inlier_fraction"] = res.inlier_fraction
+                    break
         if self._conflicts >= c.conflict_frames:
             self._stop_inference()
         return candidates, accepted
+
+    def _hypothesis(self, query: int, slot_now: int, slot: int, res: IcpResult, score: float, evidence: dict):
+        """The loop hypothesis of an ICP alignment of the query (slot ``slot_now``) onto ``slot``."""
+        evidence = dict(evidence)
+        evidence.update(
+            icp_inlier_fraction=res.inlier_fraction,
+            icp_rmse=res.rmse,
+            icp_iterations=float(res.iterations),
+            odometry_chi2=self.odometry_chi2(slot_now, slot, res.T_target_source),
+            path_length=float(self._path[slot_now] - self._path[slot]),
+        )
+        return LoopHypothesis(
+            query,
+            self._indices[slot],
+            float(np.clip(score, 0.0, 1.0)),
+            self.name,
+            evidence,
+            res.T_target_source,
+            res.information * self.config.information_scale,
+        )
+
+    def _judge(self, slot_now: int, slot: int, res: IcpResult, hyp: LoopHypothesis, accepted: list) -> bool:
+        """Accept a verified match when the sequence agrees with it (appends to ``accepted``).
+
+        The match joins the recent verified matches; it is accepted when it closes a consistent
+        cycle with one of them (``consistency_window``; always when that is 0), and with
+        ``accept_partners`` so is every such partner not yet accepted (the first verified match
+        of a revisit, which had nothing to agree with when it was made).
+        """
+        c = self.config
+        match = (slot_now, slot, res.T_target_source, hyp)
+        partners = self._partners(match[:3]) if c.consistency_window else []
+        self._verified = [v for v in self._verified if slot_now - v[0] <= c.consistency_window] + [match]
+        if c.consistency_window and not partners:
+            return False
+        for v in ([*partners] if c.accept_partners else []) + [match]:
+            key = (v[3].query, v[3].match)
+            if key not in self._accepted_pairs:
+                self._accepted_pairs.add(key)
+                accepted.append(v[3])
+        self._last_accepted = match
+        return True
+
+    def _track(self, frame: Frame, slot_now: int, n_mapped: int, accepted: list) -> None:
+        """Follow a confirmed revisit: align the query where the last accepted loop predicts it.
+
+        Within ``track_window`` scans of the last accepted loop ``(q, m, T_m_q)``, the query is
+        predicted in the frame of ``m`` by the odometry since ``q`` (accurate over a short
+        stretch), the mapped scan nearest that prediction (by the odometry around ``m``) is the
+        target, and one ICP run starts from the predicted pose. The result passes the same
+        fitness, degeneracy, odometry and sequence checks as any other match; the partner of the
+        cycle test is the last accepted loop itself. A revisit thus gives a constraint per scan
+        while the appearance inference hesitates, and a turn inside a revisited place keeps the
+        overlap a 180 deg scanner still has.
+        """
+        c = self.config
+        last = self._last_accepted
+        if c.track_window == 0 or last is None or not 0 < slot_now - last[0] <= c.track_window:
+            return
+        q0, m0, T0, _ = last
+        odo = self._odometry
+        if any(odo[k] is None for k in (q0, m0, slot_now)):
+            return
+        T_m0_now = T0 @ relative(odo[q0], odo[slot_now])
+        # the mapped scans around m0 (four per tracked scan either way) that have odometry
+        span = np.arange(max(0, m0 - c.track_window * 4), min(n_mapped, m0 + c.track_window * 4 + 1))
+        span = np.asarray([k for k in span if odo[k] is not None], dtype=int)
+        if len(span) == 0:
+            return
+        T_m0_s = relative(odo[m0], np.asarray([odo[k] for k in span]))
+        offsets = np.linalg.norm(T_m0_s[:, :2, 2] - T_m0_now[:2, 2], axis=1)
+        slot = int(span[np.argmin(offsets)])
+        if offsets.min() > c.icp_max_translation:
+            return
+        started = time.perf_counter()
+        target, tree, normals = self._points_of(slot)
+        T_init = relative(T_m0_s[int(np.argmin(offsets))], T_m0_now)
+        res = icp_2d_batch(
+            scan_points(frame.scan),
+            target,
+            T_init[None],
+            inlier_distance=c.icp_inlier_distance,
+            target_tree=tree,
+            target_normals=normals,
+        )[0]
+        self._verify_seconds += time.perf_counter() - started
+        gate = self._odometry_gate()
+        if not icp_fit_accepted(res, c) or self.odometry_chi2(slot_now, slot, res.T_target_source) > gate:
+            return
+        match = (slot_now, slot, res.T_target_source)
+        if self.cycle_chi2(last[:3], match) > float(chi2.ppf(0.99, 3)):
+            return
+        hyp = self._hypothesis(frame.index, slot_now, slot, res, last[3].score, {"tracked": 1.0})
+        self._verified = [v for v in self._verified if slot_now - v[0] <= c.consistency_window] + [
+            (*match, hyp)
+        ]
+        self._accepted_pairs.add((hyp.query, hyp.match))
+        accepted.append(hyp)
+        self._last_accepted = (*match, hyp)
 
     def finish(self) -> list[LoopHypothesis]:
         """Every loop accepted online."""
