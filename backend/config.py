@@ -15,6 +15,8 @@ __all__ = [
     "BATCH_DEFAULT",
     "INCREMENTAL_DEFAULT",
     "BASE_OPTIONS",
+    "SOLVER_OPTIONS",
+    "STAGED",
     "INCREMENTAL_OPTIONS",
     "ROBUST_OPTIONS",
     "BackendConfig",
@@ -22,12 +24,16 @@ __all__ = [
 ]
 
 # The solver's options, here so that they are known without importing gtsam (the adapter uses them).
-BASE_OPTIONS = ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
+SOLVER_OPTIONS = ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
+"""The options ``backend.gtsam_adapter`` solves in one go."""
+STAGED = "staged"
+"""Local support, least squares, DCS hypotheses and a chi-square gate in turn (``backend.staged``)."""
+BASE_OPTIONS = SOLVER_OPTIONS + (STAGED,)
 INCREMENTAL_OPTIONS = ("none", "huber", "cauchy", "dcs")
 ROBUST_OPTIONS = BASE_OPTIONS + tuple(f"pcm+{name}" for name in BASE_OPTIONS)
 """What ``--robust`` accepts: a solver option, or ``pcm+NAME`` for PCM rejection, then ``NAME``."""
 
-BATCH_DEFAULT = "gnc"
+BATCH_DEFAULT = STAGED
 INCREMENTAL_DEFAULT = "cauchy"
 """iSAM2's default kernel (GNC has no incremental form). Measured with seed 0 (``python
 scripts/bench_robust.py --out DIR --graphs city10000 --levels 0 --isam-kernels cauchy dcs``; intel

@@ -28,6 +28,11 @@ and loop constraint in graph order. Prior constraints are skipped: g2o has no un
 in this vocabulary (``FIX`` pins a vertex exactly, which is not the same). A constraint's kind,
 source and belief are not stored. Numbers use ``'%.17g'``, which reads back to the same double.
 
+A file without vertex lines (edges only, as some public collections ship their graphs) gets an
+initial guess composed along the edges (``pose_graph.spanning_tree_poses``: the odometry chain,
+then loops for nodes it does not reach), from the smallest vertex id at the origin; one line on
+stderr says so.
+
 Reading back, vertex ids are mapped to ``0 .. N-1`` in sorted order; an edge between consecutive
 indices (``|i - j| == 1``) is ``"odometry"``, any other ``"loop"``; source ``"g2o"``, belief 1.
 Translations and information matrices round-trip bit for bit; rotations pass through an angle or
@@ -36,12 +41,13 @@ a quaternion and come back within one or two units in the last place.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.backend.pose_graph import Constraint, PoseGraph, spanning_tree_poses
 from loopgraph.frontend.atomic import atomic_write
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import quat_to_rotation, rotation_to_quat, se2, se2_params, se3
@@ -185,7 +191,8 @@ def read_g2o(path: str | Path) -> PoseGraph:
     ------
     DataError
         Naming file and line: unknown tag, wrong field count, bad number, NaN, 2D and 3D mixed,
-        duplicate vertex, edge to an unknown vertex, self-edge; or no vertices at all.
+        duplicate vertex, edge to an unknown vertex, self-edge; no vertices nor edges; edges
+        only that leave some vertex unconnected.
     """
     path = Path(path)
     dim: int | None = None
@@ -220,9 +227,9 @@ def read_g2o(path: str | Path) -> PoseGraph:
         T = _pose(values[:n_pose], dim, path, number)
         info = information_from_upper(values[n_pose:], 3 * (dim - 1), translation_first=dim == 3)
         edges.append((number, i, j, T, info))
-    if not vertices:
-        raise DataError(path, "no VERTEX_SE2 or VERTEX_SE3:QUAT lines")
-    ids = sorted(vertices)
+    if not vertices and not edges:
+        raise DataError(path, "no VERTEX_SE2, VERTEX_SE3:QUAT, EDGE_SE2 or EDGE_SE3:QUAT lines")
+    ids = sorted(vertices) if vertices else sorted({vid for _, i, j, _, _ in edges for vid in (i, j)})
     index = {vid: k for k, vid in enumerate(ids)}
     constraints = []
     for number, i, j, T, info in edges:
@@ -232,4 +239,12 @@ def read_g2o(path: str | Path) -> PoseGraph:
         a, b = index[i], index[j]
         kind = "odometry" if abs(a - b) == 1 else "loop"
         constraints.append(Constraint(a, b, T, info, kind, "g2o", 1.0))
-    return PoseGraph(np.stack([vertices[vid] for vid in ids]), tuple(constraints))
+    if vertices:
+        return PoseGraph(np.stack([vertices[vid] for vid in ids]), tuple(constraints))
+    try:
+        poses = spanning_tree_poses(len(ids), constraints, np.eye(dim + 1))
+    except ValueError as exc:
+        raise DataError(path, f"no vertices, and the edges cannot place every node: {exc}") from None
+    print(f"{path}: no vertex lines; initial guess composed along the edges from vertex {ids[0]} "
+          "(odometry chain first)", file=sys.stderr)  # fmt: skip
+    return PoseGraph(poses, tuple(constraints))

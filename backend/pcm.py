@@ -27,6 +27,8 @@ with the most neighbours among the remaining candidates; the largest clique foun
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import networkx as nx
 import numpy as np
 from scipy.stats import chi2
@@ -34,7 +36,17 @@ from scipy.stats import chi2
 from loopgraph.backend.pose_graph import PoseGraph
 from loopgraph.frontend.geometry import inverse, se2_log, se3_log
 
-__all__ = ["EXACT_LIMIT", "odometry_chain", "pairwise_consistency", "maximum_clique", "pcm_inliers"]
+__all__ = [
+    "EXACT_LIMIT",
+    "LoopDiscrepancies",
+    "odometry_chain",
+    "loop_discrepancies",
+    "pair_distances",
+    "odometry_distances",
+    "pairwise_consistency",
+    "maximum_clique",
+    "pcm_inliers",
+]
 
 EXACT_LIMIT = 200
 """Largest number of loops whose maximum clique is found exactly."""
@@ -112,6 +124,64 @@ def _loop_arrays(graph: PoseGraph, poses: np.ndarray):
     return i, j, D, A_j @ S @ np.transpose(A_j, (0, 2, 1))
 
 
+@dataclass(frozen=True)
+class LoopDiscrepancies:
+    """Each loop's disagreement with the dead-reckoned odometry, what the pairwise test needs.
+
+    Attributes
+    ----------
+    i, j : ndarray, shape (L,), int
+        Loop ends, ``i < j`` (a loop stated the other way round is inverted).
+    D : ndarray, shape (L, 3, 3) or (L, 4, 4)
+        World-frame discrepancy ``T_j Z^-1 T_i^-1`` (identity for a loop that agrees).
+    W : ndarray, shape (L, d, d)
+        World-frame covariance of each loop's measurement.
+    C : ndarray, shape (N, d, d)
+        Cumulative world-frame covariance of the odometry chain from node 0 to node k.
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    D: np.ndarray
+    W: np.ndarray
+    C: np.ndarray
+
+
+def loop_discrepancies(graph: PoseGraph) -> LoopDiscrepancies:
+    """``LoopDiscrepancies`` of a graph with a complete odometry chain (``odometry_chain``)."""
+    poses, step_cov = odometry_chain(graph)
+    A = _adjoint(poses[1:])
+    world_steps = A @ step_cov @ np.transpose(A, (0, 2, 1))
+    C = np.concatenate([np.zeros((1, graph.dim, graph.dim)), np.cumsum(world_steps, 0)])
+    if not graph.loops:
+        none = np.zeros(0, dtype=int)
+        return LoopDiscrepancies(none, none, np.zeros((0, *poses.shape[1:])), np.zeros((0, *C.shape[1:])), C)
+    return LoopDiscrepancies(*_loop_arrays(graph, poses), C)
+
+
+def pair_distances(loops: LoopDiscrepancies, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distance of each loop pair ``(a[k], b[k])``'s disagreement, shape (K,)."""
+    i, j, C = loops.i, loops.j, loops.C
+    log = se2_log if C.shape[-1] == 3 else se3_log
+    e = log(inverse(loops.D[a]) @ loops.D[b])
+    lo, hi = np.maximum(i[a], i[b]), np.minimum(j[a], j[b])
+    overlap = np.where((lo < hi)[:, None, None], C[np.maximum(hi, lo)] - C[np.minimum(hi, lo)], 0.0)
+    cov = (C[j[a]] - C[i[a]]) + (C[j[b]] - C[i[b]]) - 2.0 * overlap + loops.W[a] + loops.W[b]
+    return np.einsum("ki,ki->k", e, np.linalg.solve(cov, e[..., None])[..., 0])
+
+
+def odometry_distances(loops: LoopDiscrepancies) -> np.ndarray:
+    """Squared Mahalanobis distance of each loop's disagreement with the odometry alone, shape (L,).
+
+    The covariance is the chain's between the loop's ends plus the loop's own: small for a loop
+    that spans few odometry steps, which odometry then confirms or refutes by itself.
+    """
+    log = se2_log if loops.C.shape[-1] == 3 else se3_log
+    e = log(loops.D)
+    cov = loops.C[loops.j] - loops.C[loops.i] + loops.W
+    return np.einsum("ki,ki->k", e, np.linalg.solve(cov, e[..., None])[..., 0])
+
+
 def pairwise_consistency(graph: PoseGraph, probability: float = 0.99) -> np.ndarray:
     """Boolean adjacency of pairwise-consistent loops.
 
@@ -129,28 +199,18 @@ def pairwise_consistency(graph: PoseGraph, probability: float = 0.99) -> np.ndar
     """
     if not 0.0 < probability < 1.0:
         raise ValueError(f"probability must be in (0, 1), got {probability}")
-    poses, step_cov = odometry_chain(graph)
     n_loops = len(graph.loops)
     adjacency = np.zeros((n_loops, n_loops), dtype=bool)
     if n_loops < 2:
+        odometry_chain(graph)  # the same error for a broken chain as with loops
         return adjacency
-    A = _adjoint(poses[1:])
-    world_steps = A @ step_cov @ np.transpose(A, (0, 2, 1))
-    C = np.concatenate([np.zeros((1, graph.dim, graph.dim)), np.cumsum(world_steps, 0)])
-    i, j, D, W = _loop_arrays(graph, poses)
-    log = se2_log if graph.dim == 3 else se3_log
+    loops = loop_discrepancies(graph)
     gate = chi2.ppf(probability, graph.dim)
-    D_inv = inverse(D)
     a_all, b_all = np.triu_indices(n_loops, 1)
     chunk = _CHUNK_VALUES // graph.dim**2
     for start in range(0, len(a_all), chunk):
         a, b = a_all[start : start + chunk], b_all[start : start + chunk]
-        e = log(D_inv[a] @ D[b])
-        lo, hi = np.maximum(i[a], i[b]), np.minimum(j[a], j[b])
-        overlap = np.where((lo < hi)[:, None, None], C[np.maximum(hi, lo)] - C[np.minimum(hi, lo)], 0.0)
-        cov = (C[j[a]] - C[i[a]]) + (C[j[b]] - C[i[b]]) - 2.0 * overlap + W[a] + W[b]
-        m2 = np.einsum("ki,ki->k", e, np.linalg.solve(cov, e[..., None])[..., 0])
-        ok = m2 <= gate
+        ok = pair_distances(loops, a, b) <= gate
         adjacency[a[ok], b[ok]] = True
     return adjacency | adjacency.T
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from loopgraph.frontend.geometry import relative
+from loopgraph.frontend.geometry import inverse, relative
 from loopgraph.frontend.types import LoopHypothesis
 
 __all__ = [
@@ -22,6 +22,7 @@ __all__ = [
     "odometry_constraints",
     "loop_constraints",
     "build_pose_graph",
+    "spanning_tree_poses",
 ]
 
 CONSTRAINT_KINDS = ("odometry", "loop", "prior")
@@ -136,6 +137,10 @@ class PoseGraph:
         """A copy of this graph holding other constraints."""
         return PoseGraph(self.poses, tuple(constraints), self.stamps)
 
+    def with_poses(self, poses: np.ndarray) -> PoseGraph:
+        """A copy of this graph starting from other initial poses (same shape)."""
+        return PoseGraph(poses, self.constraints, self.stamps)
+
 
 @dataclass(frozen=True)
 class OptimizationResult:
@@ -216,3 +221,51 @@ def build_pose_graph(
     """Pose graph with odometry chain and loop constraints, initialised at the odometry."""
     constraints = odometry_constraints(odometry, odometry_sigmas) + loop_constraints(hypotheses)
     return PoseGraph(np.asarray(odometry, dtype=np.float64), tuple(constraints), stamps)
+
+
+def spanning_tree_poses(n_nodes: int, constraints: Iterable[Constraint], origin: np.ndarray) -> np.ndarray:
+    """An initial guess composed along a spanning tree of the constraints, for graphs without one.
+
+    Breadth-first from node 0 (placed at ``origin``), taking at each node first the constraints to
+    its neighbours in index order (the odometry chain, when it is complete), then the others in
+    their order: the guess is the dead-reckoned odometry where there is odometry, and reaches the
+    other nodes through loops. Priors are not used.
+
+    Parameters
+    ----------
+    n_nodes : int
+    constraints : iterable of Constraint
+        Between nodes in ``[0, n_nodes)``.
+    origin : ndarray, shape (3, 3) or (4, 4)
+        Pose of node 0.
+
+    Returns
+    -------
+    ndarray, shape (n_nodes, 3, 3) or (n_nodes, 4, 4)
+
+    Raises
+    ------
+    ValueError
+        When some node is not linked to node 0 by the constraints.
+    """
+    links: list[list[tuple[int, np.ndarray]]] = [[] for _ in range(n_nodes)]
+    for c in constraints:
+        if c.kind != "prior":
+            links[c.i].append((c.j, c.T_i_j))
+            links[c.j].append((c.i, inverse(c.T_i_j)))
+    for k, out in enumerate(links):  # stable: the chain neighbours k -/+ 1 first
+        out.sort(key=lambda link, k=k: abs(link[0] - k) != 1)
+    poses: list[np.ndarray | None] = [None] * n_nodes
+    poses[0] = np.asarray(origin, dtype=np.float64)
+    queue, head = [0], 0
+    while head < len(queue):
+        k = queue[head]
+        head += 1
+        for other, T in links[k]:
+            if poses[other] is None:
+                poses[other] = poses[k] @ T
+                queue.append(other)
+    missing = [k for k, T in enumerate(poses) if T is None]
+    if missing:
+        raise ValueError(f"nodes not linked to node 0 by any constraint: {missing[:10]}")
+    return np.stack(poses)

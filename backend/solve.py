@@ -11,9 +11,10 @@ import time
 
 import numpy as np
 
-from loopgraph.backend.config import BackendConfig
+from loopgraph.backend.config import STAGED, BackendConfig
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.backend.rejection import make_rejection
+from loopgraph.backend.staged import solve_staged
 
 __all__ = ["solve", "solve_robust"]
 
@@ -54,6 +55,14 @@ def solve(
             inlier_probability=config.inlier_probability,
             dcs_phi=config.dcs_phi,
         )
+    elif config.robust == STAGED:
+        result = solve_staged(
+            graph,
+            keep=keep,
+            inlier_probability=config.inlier_probability,
+            max_iterations=config.max_iterations,
+            relative_error_tol=config.relative_error_tol,
+        )
     else:
         result = optimize(
             graph,
@@ -69,7 +78,7 @@ def solve(
 
 
 def solve_robust(
-    graph: PoseGraph, robust: str = "gnc", *, keep: np.ndarray | None = None, **options
+    graph: PoseGraph, robust: str = STAGED, *, keep: np.ndarray | None = None, **options
 ) -> OptimizationResult:
     """``solve`` with ``BackendConfig(robust=robust, **options)``: a ``--robust`` spelling in one call.
 

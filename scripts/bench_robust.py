@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from loopgraph.backend.config import INCREMENTAL_OPTIONS, ROBUST_OPTIONS
+from loopgraph.backend.g2o import read_g2o
 from loopgraph.backend.graph_datasets import (
     VERTIGO_GRAPHS,
     WHEEL_GRAPHS,
@@ -45,16 +46,33 @@ from loopgraph.eval.benchmarking.robust_cells import (
 )
 from loopgraph.eval.benchmarking.robust_report import report
 from loopgraph.eval.benchmarking.wrong_loops import OUTLIER_KINDS
+from loopgraph.frontend.atomic import atomic_write_text
 from loopgraph.frontend.datasets.data_root import data_root
 
 __all__ = ["main"]
 
-GRAPHS = tuple(VERTIGO_GRAPHS) + tuple(WHEEL_GRAPHS)
+EDGE_ONLY = {"manhattan-edges": "manhattan"}
+"""Graphs read from a copy of a Vertigo graph without its vertex lines (written under
+``OUT/edge_only/`` at run time), so the initial guess is composed along the edges."""
+GRAPHS = tuple(VERTIGO_GRAPHS) + tuple(WHEEL_GRAPHS) + tuple(EDGE_ONLY)
 LEVELS = (0, 10, 100, 500, 1000)
 SEEDS = (0, 1, 2)
 
 
-def _load(name: str, data_root: Path) -> BenchmarkGraph:
+def _edge_only(name: str, data_root: Path, out: Path) -> BenchmarkGraph:
+    """``EDGE_ONLY[name]`` read back from a copy without its ``VERTEX_*`` lines, with its truth."""
+    base = load_vertigo(EDGE_ONLY[name], data_root / "posegraphs")
+    source = data_root / "posegraphs" / VERTIGO_GRAPHS[EDGE_ONLY[name]][0]
+    edges = [line for line in source.read_text().splitlines() if not line.startswith("VERTEX")]
+    path = out / "edge_only" / f"{name}.g2o"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, "\n".join(edges) + "\n")
+    return BenchmarkGraph(name, read_g2o(path), base.truth)
+
+
+def _load(name: str, data_root: Path, out: Path) -> BenchmarkGraph:
+    if name in EDGE_ONLY:
+        return _edge_only(name, data_root, out)
     if name in VERTIGO_GRAPHS:
         return load_vertigo(name, data_root / "posegraphs")
     import gtsam  # only to find the wheel's data folder
@@ -89,10 +107,10 @@ def main(argv: list[str] | None = None) -> int:
         report(args.out, plot=True)
         return 0
     if args.isam and not (args.out / "isam_city10000.json").exists():
-        isam_city10000(_load("city10000", args.data_root), args.out / "isam_city10000.json")
+        isam_city10000(_load("city10000", args.data_root, args.out), args.out / "isam_city10000.json")
         report(args.out, plot=False)
     for name in args.graphs:
-        bench = _load(name, args.data_root)
+        bench = _load(name, args.data_root, args.out)
         clean = clean_reference(bench, cells)
         truth = bench.truth if bench.truth is not None else np.load(cells / f"{name}_clean.npy")
         print(

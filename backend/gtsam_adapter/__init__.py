@@ -6,8 +6,8 @@ plus ``Values`` at ``PoseGraph.poses``; the solution comes back as numpy ``(N, 3
 ``(N, 4, 4)``. A graph without a prior is anchored by a tight prior (sigma ``ANCHOR_SIGMA``) on
 node 0 at its initial pose.
 
-Robust options (``BASE_OPTIONS``)
----------------------------------
+Robust options (``SOLVER_OPTIONS``)
+-----------------------------------
 ``"none"``
     Batch Levenberg--Marquardt, every loop kept (weight 1, accepted).
 ``"huber"``, ``"cauchy"``
@@ -118,13 +118,13 @@ Modules
     ``optimize_incremental`` (iSAM2).
 """
 
-from loopgraph.backend.gtsam_adapter.batch import BASE_OPTIONS, optimize
+from loopgraph.backend.gtsam_adapter.batch import SOLVER_OPTIONS, optimize
 from loopgraph.backend.gtsam_adapter.factors import ANCHOR_SIGMA, MIN_BELIEF, SWITCH_PRIOR_SIGMA, kernel_width
 from loopgraph.backend.gtsam_adapter.incremental import INCREMENTAL_OPTIONS, optimize_incremental
 from loopgraph.backend.gtsam_adapter.solvers import GNC_COST_TOL
 
 __all__ = [
-    "BASE_OPTIONS",
+    "SOLVER_OPTIONS",
     "INCREMENTAL_OPTIONS",
     "ANCHOR_SIGMA",
     "MIN_BELIEF",

@@ -11,7 +11,7 @@ import gtsam
 import numpy as np
 from scipy.stats import chi2
 
-from loopgraph.backend.config import BASE_OPTIONS
+from loopgraph.backend.config import SOLVER_OPTIONS
 from loopgraph.backend.gtsam_adapter.factors import MIN_BELIEF, Problem, build, kernel_width, m_estimator
 from loopgraph.backend.gtsam_adapter.solvers import lm_params, solve_gnc, solve_lm
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
@@ -23,8 +23,8 @@ def _poses(values: gtsam.Values, n: int, dim: int) -> np.ndarray:
 
 
 def check_arguments(graph: PoseGraph, robust: str, max_iterations: int, inlier_probability: float) -> None:
-    if robust not in BASE_OPTIONS:
-        raise ValueError(f"unknown robust option {robust!r}; choose one of {', '.join(BASE_OPTIONS)}")
+    if robust not in SOLVER_OPTIONS:
+        raise ValueError(f"unknown robust option {robust!r}; choose one of {', '.join(SOLVER_OPTIONS)}")
     if len(graph) == 0:
         raise ValueError("cannot optimise a pose graph with zero nodes")
     if max_iterations < 1:
@@ -78,7 +78,7 @@ def optimize(
     graph : PoseGraph
         Initial poses ``(N, 3, 3)`` or ``(N, 4, 4)`` and constraints; N >= 1.
     robust : str
-        One of ``BASE_OPTIONS`` (see the package docstring).
+        One of ``SOLVER_OPTIONS`` (see the package docstring; ``"staged"`` is ``backend.staged``).
     max_iterations : int
         Levenberg--Marquardt iteration limit (per LM solve inside GNC).
     relative_error_tol : float

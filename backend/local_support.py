@@ -1,0 +1,91 @@
+"""Local support of loop closures: does some nearby evidence agree with a loop before any solve?
+
+A loop is judged with the odometry alone, which is sharp over a few steps and useless over many
+(its covariance grows with every step):
+
+- a *short* loop (its ends at most ``window`` nodes apart) is supported when it agrees with the
+  odometry between its ends (``pcm.odometry_distances`` within the chi-square gate);
+- a *long* loop is supported when another loop with both ends within ``window`` nodes of its own
+  agrees with it (``pcm.pair_distances``, PCM's pairwise test on a short cycle: loop, a few
+  odometry steps, the other loop back, a few steps).
+
+Correct loops come in runs (a robot revisiting a place closes a loop at every step along it), so
+nearly all of them have a neighbour that agrees; a wrong loop from a look-alike place rarely has
+one. Measured on the benchmark graphs with 1000 random wrong loops (seed 0, window 20): 98.1 %
+(manhattan) to 100 % (ring, ringCity) of the correct loops are supported, and 0.2 % (intel) to
+7 % (manhattan) of the wrong ones; wrong loops planted in consistent groups support each other
+(up to 69 %), which is why support only chooses the loops of the first solve
+(``backend.staged``) and never decides alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import chi2
+
+from loopgraph.backend.pcm import loop_discrepancies, odometry_distances, pair_distances
+from loopgraph.backend.pose_graph import PoseGraph
+
+__all__ = ["neighbour_pairs", "local_support"]
+
+
+def neighbour_pairs(i: np.ndarray, j: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair of loops whose starts and whose ends are at most ``window`` nodes apart.
+
+    Parameters
+    ----------
+    i, j : ndarray, shape (L,), int
+        Loop ends, ``i < j``.
+    window : int
+        Largest index distance of two neighbouring ends, >= 0.
+
+    Returns
+    -------
+    a, b : ndarray, shape (K,), int
+        Loop positions, each pair once (``a != b``).
+    """
+    order = np.lexsort((j, i))
+    starts = i[order]
+    first = np.arange(len(order)) + 1
+    last = np.searchsorted(starts, starts + window, side="right")
+    counts = last - first
+    a_pos = np.repeat(np.arange(len(order)), counts)
+    b_pos = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + np.repeat(first, counts)
+    a, b = order[a_pos], order[b_pos]
+    near = np.abs(j[a] - j[b]) <= window
+    return a[near], b[near]
+
+
+def local_support(graph: PoseGraph, window: int = 20, probability: float = 0.99) -> np.ndarray:
+    """Which loops local evidence supports (see the module docstring).
+
+    Parameters
+    ----------
+    graph : PoseGraph
+        With an odometry constraint ``k -> k+1`` for every node (``pcm.odometry_chain``).
+    window : int
+        Largest index distance [nodes] of a short loop's ends and of neighbouring loop ends.
+    probability : float
+        Chi-square probability of the gates, in (0, 1).
+
+    Returns
+    -------
+    ndarray, shape (L,), bool
+        In ``graph.loops`` order.
+
+    Raises
+    ------
+    ValueError
+        A broken odometry chain, ``window < 1`` or ``probability`` outside (0, 1).
+    """
+    if window < 1 or not 0.0 < probability < 1.0:
+        raise ValueError(f"need window >= 1 and probability in (0, 1), got {window} and {probability}")
+    loops = loop_discrepancies(graph)
+    if len(loops.i) == 0:
+        return np.zeros(0, dtype=bool)
+    gate = chi2.ppf(probability, graph.dim)
+    a, b = neighbour_pairs(loops.i, loops.j, window)
+    agree = pair_distances(loops, a, b) <= gate
+    partners = np.bincount(a[agree], minlength=len(loops.i)) + np.bincount(b[agree], minlength=len(loops.i))
+    short = loops.j - loops.i <= window
+    return np.where(short, odometry_distances(loops) <= gate, partners > 0)

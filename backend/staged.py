@@ -1,0 +1,164 @@
+"""The ``"staged"`` robust option: choose the loops first, then solve plain least squares on them.
+
+Why stages. What decides whether a robust solver keeps the correct loops is the estimate it
+judges them at (``docs/benchmarks/robust.md``): at a dead-reckoned initial guess a correct loop
+can be as far off as a wrong one, so DCS and switches drop it, while GNC starts from the least-
+squares solve of *every* loop, which 1000 random wrong loops pull far from the truth. Here each
+stage hands the next a better estimate, and the answer is the least-squares solve of the kept
+loops from the graph's own initial guess, the same solve as the outlier-free reference:
+
+1. **Local support** (``backend.local_support``): loops that a neighbouring loop or the
+   odometry between their ends agrees with. No solve, and it removes most random and local wrong
+   loops (but not wrong loops planted in consistent groups).
+2. **Least squares on the supported loops.** When every supported loop fits the solution
+   (squared Mahalanobis residual within ``chi2.ppf(p, d)``), none contradicts the others: the
+   loops that fit (supported or not) are kept. On an outlier-free graph this is the whole cost,
+   one least-squares solve plus a short warm-started one.
+3. Otherwise two robust hypotheses, each from the initial guess: DCS with ``Phi =
+   chi2.ppf(p, d)`` on the supported loops (its Phi is the gate of a d-dof residual: a correct
+   loop at a drifted estimate keeps a weight that still pulls, where the paper's Phi = 1
+   switches it off), and DCS with the paper's ``Phi = 1`` on every loop (what holds when the
+   initial guess is already good and supported wrong loops are many), both on the supported
+   loops only (random wrong loops left in would fill in every linear solve). Each hypothesis keeps the
+   loops that fit its solution and is settled (step 4); the one that keeps more loops wins (a
+   wrong hypothesis fits fewer: the loops it bent the trajectory for contradict the others).
+4. **Settle**: least squares on the kept loops from the initial guess, then the loops that fit
+   this solution are kept and the solve is repeated (warm) until the kept set no longer
+   changes (at most ``SETTLE_ROUNDS`` rounds).
+
+Deviation from the papers: DCS (Agarwal et al. 2013) uses Phi = 1 and keeps the DCS solution;
+here DCS only proposes which loops fit, and the answer is a plain least-squares solve of those.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from scipy.stats import chi2
+
+from loopgraph.backend.local_support import local_support
+from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
+
+__all__ = ["FIRST_ITERATIONS", "NEAR", "SETTLE_ROUNDS", "SUPPORT_WINDOW", "PAPER_PHI", "solve_staged"]
+
+SETTLE_ROUNDS = 4
+"""Largest number of least-squares solves in one settle (step 4)."""
+
+NEAR = 4.0
+"""A loop whose squared residual is within this many gates (twice the gate's Mahalanobis radius)
+is tried once in the settle. Measured on manhattan (seed 0, 1000 wrong loops of each kind) at
+the least-squares solve of the supported correct loops: the two correct loops that did not fit
+had r^2 13.4 and 17.9 (gate 11.3), the wrong ones 64 and more (local), 118 (random)."""
+
+SUPPORT_WINDOW = 20
+"""Local support's window [nodes] (``local_support``)."""
+
+FIRST_ITERATIONS = 30
+"""Iteration limit of step 2's solve before it is judged: a solve that wrong loops pull around
+need not be followed to the end; one whose supported loops all fit is then finished warm."""
+
+PAPER_PHI = 1.0
+"""DCS Phi of Agarwal et al. (2013), the second hypothesis of step 3."""
+
+
+def _fits(result: OptimizationResult, gate: float) -> np.ndarray:
+    return result.loop_residuals**2 <= gate
+
+
+def _settle(graph: PoseGraph, result: OptimizationResult, allowed: np.ndarray, gate: float,
+            solve) -> tuple[OptimizationResult, int]:  # fmt: skip
+    """Step 4: from a least-squares solve, re-solve (warm) on the loops that fit until stable.
+
+    Each round keeps the loops that fit the last solution, and tries once each loop that nearly
+    fits (``r^2 <= NEAR * gate``): a correct loop can be what pulls the estimate the last way to
+    where it fits. Returns the last solve (its kept set is the loops that fit it, unless the
+    rounds ran out) and the iterations of the solves it added.
+    """
+    iterations, tried = 0, result.loop_accepted.copy()
+    for _ in range(SETTLE_ROUNDS):
+        r2 = result.loop_residuals**2
+        fits = (r2 <= gate) & allowed
+        near = (r2 <= NEAR * gate) & allowed & ~tried & ~fits
+        if np.array_equal(fits, result.loop_accepted) and not near.any():
+            break
+        tried |= near
+        result = solve(graph.with_poses(result.poses), "none", keep=fits | near)
+        iterations += result.iterations
+    return result, iterations
+
+
+def solve_staged(
+    graph: PoseGraph,
+    *,
+    keep: np.ndarray | None = None,
+    inlier_probability: float = 0.99,
+    max_iterations: int = 100,
+    relative_error_tol: float = 1e-6,
+) -> OptimizationResult:
+    """Solve a pose graph with the staged robust option (see the module docstring).
+
+    Parameters
+    ----------
+    graph : PoseGraph
+        As for ``gtsam_adapter.optimize``. Without an odometry constraint ``k -> k+1`` for every
+        node, local support is skipped (every loop counts as supported).
+    keep : ndarray, shape (L,), bool, optional
+        Loops an outlier-rejection stage kept; the others are never kept. Default: every loop.
+    inlier_probability : float
+        Chi-square probability ``p`` of the gate and of local support.
+    max_iterations, relative_error_tol
+        Of each Levenberg--Marquardt solve.
+
+    Returns
+    -------
+    OptimizationResult
+        The final least-squares solve: ``loop_accepted`` the kept loops (weight 1, others 0);
+        ``iterations`` and ``seconds`` summed over every stage; ``robust`` is ``"staged"``.
+    """
+    from loopgraph.backend.gtsam_adapter import optimize
+
+    def solve(g: PoseGraph, robust: str, **options) -> OptimizationResult:
+        return optimize(g, robust, max_iterations=max_iterations, relative_error_tol=relative_error_tol,
+                        inlier_probability=inlier_probability, **options)  # fmt: skip
+
+    tick = time.perf_counter()
+    n_loops = len(graph.loops)
+    allowed = np.ones(n_loops, dtype=bool) if keep is None else np.asarray(keep, dtype=bool).reshape(n_loops)
+    gate = float(chi2.ppf(inlier_probability, graph.dim))
+    try:
+        supported = local_support(graph, SUPPORT_WINDOW, inlier_probability) & allowed
+    except ValueError:  # no complete odometry chain: nothing to judge locally against
+        supported = allowed.copy()
+    first = optimize(graph, "none", max_iterations=min(max_iterations, FIRST_ITERATIONS),
+                     relative_error_tol=relative_error_tol, keep=supported)  # fmt: skip
+    iterations = first.iterations
+    if np.all(_fits(first, gate)[supported]):  # no supported loop contradicts the others
+        if first.iterations >= FIRST_ITERATIONS:  # not converged yet (sphere2500 takes ~40)
+            first = solve(graph.with_poses(first.poses), "none", keep=supported)
+            iterations += first.iterations
+        result, more = _settle(graph, first, allowed, gate, solve)
+        return _finished(result, iterations + more, tick)
+    best = None
+    for hypothesis in (
+        solve(graph, "dcs", dcs_phi=gate, keep=supported),
+        solve(graph, "dcs", dcs_phi=PAPER_PHI, keep=supported),
+    ):
+        start = solve(graph, "none", keep=_fits(hypothesis, gate) & allowed)  # from the initial guess
+        result, more = _settle(graph, start, allowed, gate, solve)
+        iterations += hypothesis.iterations + start.iterations + more
+        if best is None or _better(result, best):
+            best = result
+    return _finished(best, iterations, tick)
+
+
+def _better(a: OptimizationResult, b: OptimizationResult) -> bool:
+    """More loops kept wins; at a tie, the lower error."""
+    count_a, count_b = int(a.loop_accepted.sum()), int(b.loop_accepted.sum())
+    return count_a > count_b or (count_a == count_b and a.final_error < b.final_error)
+
+
+def _finished(result: OptimizationResult, iterations: int, tick: float) -> OptimizationResult:
+    seconds = time.perf_counter() - tick
+    return dataclasses.replace(result, iterations=iterations, seconds=seconds, robust="staged")
