@@ -17,6 +17,7 @@ __all__ = [
     "BASE_OPTIONS",
     "SOLVER_OPTIONS",
     "STAGED",
+    "INCREMENTAL_KERNELS",
     "INCREMENTAL_OPTIONS",
     "ROBUST_OPTIONS",
     "BackendConfig",
@@ -29,19 +30,19 @@ SOLVER_OPTIONS = ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable
 STAGED = "staged"
 """Local support, least squares, DCS hypotheses and a chi-square gate in turn (``backend.staged``)."""
 BASE_OPTIONS = SOLVER_OPTIONS + (STAGED,)
-INCREMENTAL_OPTIONS = ("none", "huber", "cauchy", "dcs")
+INCREMENTAL_KERNELS = ("none", "huber", "cauchy", "dcs")
+"""The kernels iSAM2 holds in its factors (``gtsam_adapter.optimize_incremental``)."""
+INCREMENTAL_OPTIONS = INCREMENTAL_KERNELS + (STAGED,)
 ROBUST_OPTIONS = BASE_OPTIONS + tuple(f"pcm+{name}" for name in BASE_OPTIONS)
 """What ``--robust`` accepts: a solver option, or ``pcm+NAME`` for PCM rejection, then ``NAME``."""
 
 BATCH_DEFAULT = STAGED
-INCREMENTAL_DEFAULT = "cauchy"
-"""iSAM2's default kernel (GNC has no incremental form). Measured with seed 0 (``python
-scripts/bench_robust.py --out DIR --graphs city10000 --levels 0 --isam-kernels cauchy dcs``; intel
-with ``--levels 1000``): on gtsam's City10000 without outliers Cauchy reaches ATE 0.041 m (recall
-0.9996) where DCS switches 93 % of the correct loops off (ATE 23.1 m: each loop's first residual,
-after the drift since the last loop, is far above Phi = 1); on intel + 1000 random wrong loops
-Cauchy gives 0.855 m and DCS 0.006 m (precision 1.0 both). Cauchy degrades, DCS can fail
-outright, so Cauchy is the default."""
+INCREMENTAL_DEFAULT = STAGED
+"""iSAM2's default: the staged option in time order (``backend.staged.solve_staged_incremental``).
+Before it, Cauchy was the incremental default (measured with seed 0, ``python
+scripts/bench_robust.py --out DIR --graphs city10000 --levels 0 --isam-kernels cauchy dcs``: on
+City10000 Cauchy reaches ATE 0.041 m where DCS with Phi = 1 switches 93 % of the correct loops
+off); see docs/benchmarks/robust.md for the staged option's figures."""
 
 
 def split_robust(name: str) -> tuple[str, str]:

@@ -26,7 +26,7 @@ from scipy.stats import chi2
 from loopgraph.backend.pcm import loop_discrepancies, odometry_distances, pair_distances
 from loopgraph.backend.pose_graph import PoseGraph
 
-__all__ = ["neighbour_pairs", "local_support"]
+__all__ = ["neighbour_pairs", "support_times", "local_support"]
 
 
 def neighbour_pairs(i: np.ndarray, j: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
@@ -56,8 +56,12 @@ def neighbour_pairs(i: np.ndarray, j: np.ndarray, window: int) -> tuple[np.ndarr
     return a[near], b[near]
 
 
-def local_support(graph: PoseGraph, window: int = 20, probability: float = 0.99) -> np.ndarray:
-    """Which loops local evidence supports (see the module docstring).
+def support_times(graph: PoseGraph, window: int = 20, probability: float = 0.99) -> np.ndarray:
+    """When each loop becomes supported in time order (see the module docstring).
+
+    A short loop is judged when it arrives (its larger end); a long one when the first agreeing
+    neighbour has arrived too. Only what is known by then is used: the odometry chain up to
+    that node and the two loops.
 
     Parameters
     ----------
@@ -70,8 +74,8 @@ def local_support(graph: PoseGraph, window: int = 20, probability: float = 0.99)
 
     Returns
     -------
-    ndarray, shape (L,), bool
-        In ``graph.loops`` order.
+    ndarray, shape (L,), int
+        In ``graph.loops`` order: the node after which the loop is supported, -1 if never.
 
     Raises
     ------
@@ -81,11 +85,23 @@ def local_support(graph: PoseGraph, window: int = 20, probability: float = 0.99)
     if window < 1 or not 0.0 < probability < 1.0:
         raise ValueError(f"need window >= 1 and probability in (0, 1), got {window} and {probability}")
     loops = loop_discrepancies(graph)
-    if len(loops.i) == 0:
-        return np.zeros(0, dtype=bool)
+    n_loops = len(loops.i)
+    if n_loops == 0:
+        return np.zeros(0, dtype=int)
     gate = chi2.ppf(probability, graph.dim)
     a, b = neighbour_pairs(loops.i, loops.j, window)
     agree = pair_distances(loops, a, b) <= gate
-    partners = np.bincount(a[agree], minlength=len(loops.i)) + np.bincount(b[agree], minlength=len(loops.i))
+    a, b = a[agree], b[agree]
+    never = len(graph)
+    times = np.full(n_loops, never)
+    both = np.maximum(loops.j[a], loops.j[b])
+    np.minimum.at(times, a, both)
+    np.minimum.at(times, b, both)
     short = loops.j - loops.i <= window
-    return np.where(short, odometry_distances(loops) <= gate, partners > 0)
+    times[short] = np.where(odometry_distances(loops)[short] <= gate, loops.j[short], never)
+    return np.where(times < never, times, -1)
+
+
+def local_support(graph: PoseGraph, window: int = 20, probability: float = 0.99) -> np.ndarray:
+    """Which loops local evidence supports: ``support_times(...) >= 0``, shape (L,) bool."""
+    return support_times(graph, window, probability) >= 0

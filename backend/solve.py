@@ -14,9 +14,9 @@ import numpy as np
 from loopgraph.backend.config import STAGED, BackendConfig
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.backend.rejection import make_rejection
-from loopgraph.backend.staged import solve_staged
+from loopgraph.backend.staged import solve_staged, solve_staged_incremental
 
-__all__ = ["solve", "solve_robust"]
+__all__ = ["solve", "solve_incremental", "solve_robust"]
 
 
 def solve(
@@ -38,7 +38,7 @@ def solve(
     OptimizationResult
         ``robust`` is ``config.label`` (``"pcm+gnc"``); ``seconds`` includes the rejection stage.
     """
-    from loopgraph.backend.gtsam_adapter import optimize, optimize_incremental
+    from loopgraph.backend.gtsam_adapter import optimize
 
     config = config if config is not None else BackendConfig()
     start = time.perf_counter()
@@ -46,15 +46,7 @@ def solve(
         keep = make_rejection(config.rejection, config.pcm_probability).reject(graph)
     rejection_seconds = time.perf_counter() - start
     if config.incremental:
-        result, _ = optimize_incremental(
-            graph,
-            config.robust,
-            relinearize_threshold=config.relinearize_threshold,
-            relinearize_skip=config.relinearize_skip,
-            final_updates=config.final_updates,
-            inlier_probability=config.inlier_probability,
-            dcs_phi=config.dcs_phi,
-        )
+        result, _ = solve_incremental(graph, config)
     elif config.robust == STAGED:
         result = solve_staged(
             graph,
@@ -75,6 +67,24 @@ def solve(
             keep=keep,
         )
     return dataclasses.replace(result, robust=config.label, seconds=result.seconds + rejection_seconds)
+
+
+def solve_incremental(graph: PoseGraph, config: BackendConfig) -> tuple[OptimizationResult, np.ndarray]:
+    """``config``'s incremental solve (``config.incremental``; no rejection stage), node by node.
+
+    Returns the result and each node's update time [s], shape (N,).
+    """
+    from loopgraph.backend.gtsam_adapter import optimize_incremental
+
+    isam = dict(
+        relinearize_threshold=config.relinearize_threshold,
+        relinearize_skip=config.relinearize_skip,
+        final_updates=config.final_updates,
+        inlier_probability=config.inlier_probability,
+    )
+    if config.robust == STAGED:
+        return solve_staged_incremental(graph, **isam)
+    return optimize_incremental(graph, config.robust, dcs_phi=config.dcs_phi, **isam)
 
 
 def solve_robust(

@@ -10,9 +10,10 @@ loops from the graph's own initial guess, the same solve as the outlier-free ref
 1. **Local support** (``backend.local_support``): loops that a neighbouring loop or the
    odometry between their ends agrees with. No solve, and it removes most random and local wrong
    loops (but not wrong loops planted in consistent groups).
-2. **Least squares on the supported loops.** When every supported loop fits the solution
-   (squared Mahalanobis residual within ``chi2.ppf(p, d)``), none contradicts the others: the
-   loops that fit (supported or not) are kept. On an outlier-free graph this is the whole cost,
+2. **Least squares on the supported loops.** When the supported loops fit the solution
+   (squared Mahalanobis residual within ``chi2.ppf(p, d)``) as correct loops would (no more
+   misfits than chance gives at probability ``p``: ``_as_expected``), none contradicts the
+   others: the loops that fit (supported or not) are kept. On an outlier-free graph this is the whole cost,
    one least-squares solve plus a short warm-started one.
 3. Otherwise two robust hypotheses, each from the initial guess: DCS with ``Phi =
    chi2.ppf(p, d)`` on the supported loops (its Phi is the gate of a d-dof residual: a correct
@@ -38,10 +39,19 @@ import time
 import numpy as np
 from scipy.stats import chi2
 
-from loopgraph.backend.local_support import local_support
+from loopgraph.backend.config import STAGED
+from loopgraph.backend.local_support import local_support, support_times
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 
-__all__ = ["FIRST_ITERATIONS", "NEAR", "SETTLE_ROUNDS", "SUPPORT_WINDOW", "PAPER_PHI", "solve_staged"]
+__all__ = [
+    "FIRST_ITERATIONS",
+    "NEAR",
+    "SETTLE_ROUNDS",
+    "SUPPORT_WINDOW",
+    "PAPER_PHI",
+    "solve_staged",
+    "solve_staged_incremental",
+]
 
 SETTLE_ROUNDS = 4
 """Largest number of least-squares solves in one settle (step 4)."""
@@ -67,6 +77,19 @@ def _fits(result: OptimizationResult, gate: float) -> np.ndarray:
     return result.loop_residuals**2 <= gate
 
 
+def _next_keep(result: OptimizationResult, allowed: np.ndarray, tried: np.ndarray,
+               gate: float) -> np.ndarray | None:  # fmt: skip
+    """The settle's rule: the loops that fit ``result``, plus those that nearly fit and were not
+    tried yet (marked in ``tried``); None when that is what ``result`` already holds."""
+    r2 = result.loop_residuals**2
+    fits = (r2 <= gate) & allowed
+    near = (r2 <= NEAR * gate) & allowed & ~tried & ~fits
+    if np.array_equal(fits, result.loop_accepted) and not near.any():
+        return None
+    tried |= near
+    return fits | near
+
+
 def _settle(graph: PoseGraph, result: OptimizationResult, allowed: np.ndarray, gate: float,
             solve) -> tuple[OptimizationResult, int]:  # fmt: skip
     """Step 4: from a least-squares solve, re-solve (warm) on the loops that fit until stable.
@@ -78,13 +101,10 @@ def _settle(graph: PoseGraph, result: OptimizationResult, allowed: np.ndarray, g
     """
     iterations, tried = 0, result.loop_accepted.copy()
     for _ in range(SETTLE_ROUNDS):
-        r2 = result.loop_residuals**2
-        fits = (r2 <= gate) & allowed
-        near = (r2 <= NEAR * gate) & allowed & ~tried & ~fits
-        if np.array_equal(fits, result.loop_accepted) and not near.any():
+        keep = _next_keep(result, allowed, tried, gate)
+        if keep is None:
             break
-        tried |= near
-        result = solve(graph.with_poses(result.poses), "none", keep=fits | near)
+        result = solve(graph.with_poses(result.poses), "none", keep=keep)
         iterations += result.iterations
     return result, iterations
 
@@ -134,7 +154,7 @@ def solve_staged(
     first = optimize(graph, "none", max_iterations=min(max_iterations, FIRST_ITERATIONS),
                      relative_error_tol=relative_error_tol, keep=supported)  # fmt: skip
     iterations = first.iterations
-    if np.all(_fits(first, gate)[supported]):  # no supported loop contradicts the others
+    if _as_expected(int(np.sum(~_fits(first, gate)[supported])), int(supported.sum()), inlier_probability):
         if first.iterations >= FIRST_ITERATIONS:  # not converged yet (sphere2500 takes ~40)
             first = solve(graph.with_poses(first.poses), "none", keep=supported)
             iterations += first.iterations
@@ -153,6 +173,17 @@ def solve_staged(
     return _finished(best, iterations, tick)
 
 
+def _as_expected(misfits: int, n: int, probability: float) -> bool:
+    """Whether ``misfits`` of ``n`` correct loops could miss a ``probability`` gate by chance.
+
+    A correct loop misses with probability ``q = 1 - probability``, so on a graph whose stated
+    noise is right about ``q n`` of them do (City10000: about 107 of 10688 at p = 0.99); the
+    bound is three standard deviations of that binomial above its mean, plus one.
+    """
+    q = 1.0 - probability
+    return misfits <= q * n + 3.0 * np.sqrt(n * q * probability) + 1.0
+
+
 def _better(a: OptimizationResult, b: OptimizationResult) -> bool:
     """More loops kept wins; at a tie, the lower error."""
     count_a, count_b = int(a.loop_accepted.sum()), int(b.loop_accepted.sum())
@@ -161,4 +192,73 @@ def _better(a: OptimizationResult, b: OptimizationResult) -> bool:
 
 def _finished(result: OptimizationResult, iterations: int, tick: float) -> OptimizationResult:
     seconds = time.perf_counter() - tick
-    return dataclasses.replace(result, iterations=iterations, seconds=seconds, robust="staged")
+    return dataclasses.replace(result, iterations=iterations, seconds=seconds, robust=STAGED)
+
+
+def solve_staged_incremental(
+    graph: PoseGraph,
+    *,
+    inlier_probability: float = 0.99,
+    relinearize_threshold: float = 0.01,
+    relinearize_skip: int = 1,
+    final_updates: int = 5,
+) -> tuple[OptimizationResult, np.ndarray]:
+    """The staged option in time order with iSAM2.
+
+    Each loop joins once local support confirms it (``support_times``: when it arrives, or when
+    an agreeing neighbour does), under DCS with ``Phi = chi2.ppf(p, d)`` (the first hypothesis
+    of the batch solve); unsupported loops wait. These are the online estimates. After the last
+    node the run's loops are decided once more with everything known: ``solve_staged`` on the
+    whole graph (from its initial guess) chooses them, iSAM2 then holds exactly those as plain
+    Gaussian factors (the others removed), and the settle rule re-checks them at the iSAM2
+    estimate (at most ``SETTLE_ROUNDS`` rounds). Why the end decision: in time order a wrong
+    loop that arrives before any correct one it contradicts cannot be refuted yet (measured:
+    ring + 1000 random wrong loops, 434 nodes and 26 correct loops, the online estimate ends
+    at ATE 16.9 m with no correct loop kept, where the batch decision holds at 1.43 m).
+
+    Parameters
+    ----------
+    graph : PoseGraph
+        With an odometry constraint ``k -> k+1`` for every node.
+    inlier_probability : float
+        Chi-square probability of the gate and of local support.
+    relinearize_threshold, relinearize_skip, final_updates
+        As for ``gtsam_adapter.optimize_incremental``.
+
+    Returns
+    -------
+    result : OptimizationResult
+        The settled iSAM2 estimate; ``loop_accepted`` the kept loops; ``robust`` ``"staged"``.
+    step_seconds : ndarray, shape (N,)
+        Wall time of each node's update [s].
+    """
+    from loopgraph.backend.gtsam_adapter import optimize_incremental
+
+    gate = float(chi2.ppf(inlier_probability, graph.dim))
+    allowed = np.ones(len(graph.loops), dtype=bool)
+    tried = np.zeros(len(graph.loops), dtype=bool)
+    rounds = [0]
+
+    def revise(result: OptimizationResult) -> np.ndarray | None:
+        rounds[0] += 1
+        if rounds[0] > SETTLE_ROUNDS:
+            return None
+        if rounds[0] == 1:  # the whole run's decision; the kernel factors become Gaussian ones
+            decided = solve_staged(graph, inlier_probability=inlier_probability).loop_accepted
+            tried[:] = decided
+            return decided
+        return _next_keep(result, allowed, tried, gate)
+
+    entry = support_times(graph, SUPPORT_WINDOW, inlier_probability)
+    result, steps = optimize_incremental(
+        graph,
+        "dcs",
+        relinearize_threshold=relinearize_threshold,
+        relinearize_skip=relinearize_skip,
+        final_updates=final_updates,
+        inlier_probability=inlier_probability,
+        dcs_phi=gate,
+        loop_entry=entry,
+        revise=revise,
+    )
+    return dataclasses.replace(result, robust=STAGED), steps

@@ -120,12 +120,12 @@ Modules
 
 from loopgraph.backend.gtsam_adapter.batch import SOLVER_OPTIONS, optimize
 from loopgraph.backend.gtsam_adapter.factors import ANCHOR_SIGMA, MIN_BELIEF, SWITCH_PRIOR_SIGMA, kernel_width
-from loopgraph.backend.gtsam_adapter.incremental import INCREMENTAL_OPTIONS, optimize_incremental
+from loopgraph.backend.gtsam_adapter.incremental import INCREMENTAL_KERNELS, optimize_incremental
 from loopgraph.backend.gtsam_adapter.solvers import GNC_COST_TOL
 
 __all__ = [
     "SOLVER_OPTIONS",
-    "INCREMENTAL_OPTIONS",
+    "INCREMENTAL_KERNELS",
     "ANCHOR_SIGMA",
     "MIN_BELIEF",
     "GNC_COST_TOL",

@@ -19,10 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from loopgraph.backend.config import BackendConfig
 from loopgraph.backend.graph_datasets import BenchmarkGraph
 from loopgraph.backend.gtsam_adapter import optimize, optimize_incremental
 from loopgraph.backend.pcm import pcm_inliers
-from loopgraph.backend.solve import solve_robust
+from loopgraph.backend.solve import solve_incremental, solve_robust
 from loopgraph.eval.benchmarking.wrong_loops import add_outliers
 from loopgraph.eval.metrics import ate_rmse
 from loopgraph.frontend.atomic import atomic_write, atomic_write_text
@@ -206,7 +207,7 @@ def run_grid(
 def _isam_cell(bench, truth, level, seed, kernel, kind) -> dict:
     """One graph solved node by node with iSAM2 and one kernel: ATE, P / R and step times."""
     graph, is_outlier = add_outliers(bench.graph, level, kind, seed)
-    result, steps = optimize_incremental(graph, kernel)
+    result, steps = solve_incremental(graph, BackendConfig(robust=kernel, incremental=True))
     return {
         **_scores(bench, truth, level, seed, kind, result, is_outlier),
         "kernel": kernel,

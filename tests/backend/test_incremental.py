@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from loopgraph.backend.gtsam_adapter import INCREMENTAL_OPTIONS, optimize, optimize_incremental
+from loopgraph.backend.gtsam_adapter import INCREMENTAL_KERNELS, optimize, optimize_incremental
 from tests.backend.test_robust import scenario
 
 # Stated tolerance: after the final updates iSAM2's positions are within 1 mm of batch LM and
@@ -40,6 +40,6 @@ def test_incremental_kernel_matches_batch_kernel() -> None:
 
 def test_incremental_refuses_batch_only_options() -> None:
     graph = scenario(planted=()).graph
-    assert "switchable" not in INCREMENTAL_OPTIONS and "gnc" not in INCREMENTAL_OPTIONS
+    assert "switchable" not in INCREMENTAL_KERNELS and "gnc" not in INCREMENTAL_KERNELS
     with pytest.raises(ValueError, match="incremental robust option"):
         optimize_incremental(graph, "gnc")
