@@ -28,8 +28,14 @@ def random_graph(seed: int, dim: int, n: int = 12) -> PoseGraph:
     d = 3 if dim == 2 else 6
     pairs = [(k, k + 1) for k in range(n - 1)] + [p for p in [(0, 7), (9, 2), (3, 11)] if max(p) < n]
     constraints = [
-        Constraint(i, j, relative(poses[i], poses[j]), random_information(rng, d),
-                   "odometry" if abs(i - j) == 1 else "loop", "g2o")
+        Constraint(
+            i,
+            j,
+            relative(poses[i], poses[j]),
+            random_information(rng, d),
+            "odometry" if abs(i - j) == 1 else "loop",
+            "g2o",
+        )
         for i, j in pairs
     ]
     constraints.append(Constraint(n // 2, n // 2, poses[n // 2], random_information(rng, d), "prior", "gps"))
@@ -151,7 +157,9 @@ def test_ids_are_mapped_in_sorted_order_and_kinds_follow(tmp_path) -> None:
     graph = read_g2o(path)
     np.testing.assert_array_equal(graph.poses[:, 0, 2], [0.0, 1.0, 2.0])
     assert [(c.i, c.j, c.kind) for c in graph.constraints] == [
-        (0, 1, "odometry"), (2, 1, "odometry"), (0, 2, "loop")
+        (0, 1, "odometry"),
+        (2, 1, "odometry"),
+        (0, 2, "loop"),
     ]
 
 
@@ -190,3 +198,44 @@ def test_unreadable_or_empty_file(tmp_path) -> None:
     (tmp_path / "empty.g2o").write_text("# nothing\nFIX 0\n", encoding="utf-8")
     with pytest.raises(DataError, match="no VERTEX"):
         read_g2o(tmp_path / "empty.g2o")
+
+
+def _edges_only(graph: PoseGraph, path) -> None:
+    write_g2o(graph, path)
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(line for line in lines if not line.startswith("VERTEX")) + "\n")
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_edges_only_file_starts_at_its_odometry_chain(tmp_path, capsys, dim) -> None:
+    graph = random_graph(4, dim)
+    graph = graph.with_constraints(c for c in graph.constraints if c.kind != "prior")
+    _edges_only(graph, tmp_path / "edges.g2o")
+    back = read_g2o(tmp_path / "edges.g2o")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no vertex lines" in err[0] and "edges.g2o" in err[0]
+    assert [(c.i, c.j, c.kind) for c in back.constraints] == [(c.i, c.j, c.kind) for c in graph.constraints]
+    chain = [np.eye(dim + 1)]
+    for c in back.constraints[: len(graph) - 1]:  # the odometry k -> k+1, composed by hand
+        chain.append(chain[-1] @ c.T_i_j)
+    np.testing.assert_allclose(back.poses, np.stack(chain), atol=1e-9)
+    # the graph's own poses obey its odometry exactly, so the relative poses come back
+    want = relative(graph.poses[0], graph.poses[5])
+    np.testing.assert_allclose(relative(back.poses[0], back.poses[5]), want, atol=1e-9)
+
+
+def test_edges_only_file_bridges_a_gap_in_the_chain_by_a_loop(tmp_path) -> None:
+    graph = random_graph(5, 2)
+    kept = [c for c in graph.constraints if c.kind != "prior" and (c.i, c.j) != (6, 7)]
+    _edges_only(graph.with_constraints(kept), tmp_path / "gap.g2o")
+    back = read_g2o(tmp_path / "gap.g2o")  # node 7 is reached from 0 through the loop (0, 7)
+    want = relative(graph.poses[0], graph.poses[7])
+    np.testing.assert_allclose(relative(back.poses[0], back.poses[7]), want, atol=1e-9)
+
+
+def test_edges_only_file_with_an_unreachable_vertex(tmp_path) -> None:
+    path = tmp_path / "split.g2o"
+    path.write_text(f"EDGE_SE2 0 1 1 0 0 {EDGE_INFO}\nEDGE_SE2 2 3 1 0 0 {EDGE_INFO}\n", encoding="utf-8")
+    with pytest.raises(DataError, match="cannot place every node") as info:
+        read_g2o(path)
+    assert str(info.value).startswith(f"{path}: ")

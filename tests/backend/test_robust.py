@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from loopgraph.backend.config import BASE_OPTIONS, ROBUST_OPTIONS
+from loopgraph.backend.config import BASE_OPTIONS, ROBUST_OPTIONS, SOLVER_OPTIONS
 from loopgraph.backend.gtsam_adapter import SWITCH_PRIOR_SIGMA
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
 from loopgraph.backend.solve import solve_robust
@@ -80,13 +80,14 @@ def clean_ate() -> float:
 
 
 def test_option_names() -> None:
-    assert BASE_OPTIONS == ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
+    assert SOLVER_OPTIONS == ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
+    assert BASE_OPTIONS == SOLVER_OPTIONS + ("staged",)
     assert ROBUST_OPTIONS == BASE_OPTIONS + tuple("pcm+" + b for b in BASE_OPTIONS)
     with pytest.raises(ValueError, match="unknown robust option"):
         solve_robust(scenario(planted=()).graph, "pcm+pcm+gnc")
 
 
-ROBUST_WINNERS = ("dcs", "switchable", "gnc", "gnc-gm") + tuple("pcm+" + b for b in BASE_OPTIONS)
+ROBUST_WINNERS = ("staged", "dcs", "switchable", "gnc", "gnc-gm") + tuple("pcm+" + b for b in BASE_OPTIONS)
 
 
 @pytest.mark.parametrize("robust", ROBUST_WINNERS)
@@ -141,7 +142,7 @@ def test_pcm_drops_are_reported_with_residuals(planted) -> None:
 
 def test_3d_graph_with_planted_loops() -> None:
     s = scenario(dim=3)
-    for robust in ("switchable", "pcm+gnc", "dcs"):
+    for robust in ("staged", "switchable", "pcm+gnc", "dcs"):
         result = solve_robust(s.graph, robust)
         np.testing.assert_array_equal(result.loop_accepted, ~s.is_outlier, err_msg=robust)
 

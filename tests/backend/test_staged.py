@@ -8,7 +8,7 @@ import pytest
 from loopgraph.backend.config import BATCH_DEFAULT, STAGED, BackendConfig
 from loopgraph.backend.local_support import local_support, neighbour_pairs
 from loopgraph.backend.pose_graph import Constraint, PoseGraph
-from loopgraph.backend.solve import solve, solve_robust
+from loopgraph.backend.solve import solve, solve_incremental, solve_robust
 from loopgraph.frontend.geometry import relative, se2, se2_exp
 from tests.backend.square_world import square_truth
 
@@ -36,7 +36,8 @@ def drifting_world(seed: int, n_wrong: int) -> tuple[np.ndarray, PoseGraph, np.n
     odometry = [truth[0]]
     for step in steps:
         odometry.append(odometry[-1] @ step)
-    constraints = [Constraint(k, k + 1, steps[k], np.diag(ODOM_SIGMA**-2.0), "odometry") for k in range(N - 1)]
+    odometry_information = np.diag(ODOM_SIGMA**-2.0)
+    constraints = [Constraint(k, k + 1, steps[k], odometry_information, "odometry") for k in range(N - 1)]
     constraints += [
         Constraint(i, j, Z, np.diag(LOOP_SIGMA**-2.0), "loop")
         for (i, j), Z in zip(pairs + wrong, measured, strict=True)
@@ -99,7 +100,15 @@ def test_neighbour_pairs_are_every_close_pair_once() -> None:
     i = rng.integers(0, 100, 300)
     j = i + rng.integers(2, 100, 300)
     a, b = neighbour_pairs(i, j, 5)
-    expected = {
-        (x, y) for x in range(300) for y in range(x + 1, 300) if abs(i[x] - i[y]) <= 5 and abs(j[x] - j[y]) <= 5
-    }
+    close = (np.abs(i[:, None] - i[None, :]) <= 5) & (np.abs(j[:, None] - j[None, :]) <= 5)
+    expected = {(int(x), int(y)) for x, y in zip(*np.nonzero(np.triu(close, 1)), strict=True)}
     assert len(a) == len(expected) and {(min(p), max(p)) for p in zip(a, b, strict=True)} == expected
+
+
+def test_incremental_staged_reaches_the_batch_result() -> None:
+    truth, graph, is_wrong = drifting_world(0, 40)
+    batch = solve_robust(graph, STAGED)
+    result, steps = solve_incremental(graph, BackendConfig(incremental=True))
+    assert result.robust == STAGED and steps.shape == (len(graph),) and np.all(steps > 0)
+    np.testing.assert_array_equal(result.loop_accepted, batch.loop_accepted)
+    assert np.abs(result.poses[:, :2, 2] - batch.poses[:, :2, 2]).max() < 1e-3

@@ -68,12 +68,12 @@ def test_incremental_mode(tmp_path) -> None:
     assert json.loads((out / "metrics.json").read_text())["loops_accepted"] == len(s.graph.loops)
 
 
-def test_incremental_default_kernel_rejects_planted_loops(tmp_path) -> None:
+def test_incremental_default_rejects_planted_loops(tmp_path) -> None:
     s = scenario()
     write_g2o(s.graph, tmp_path / "g.g2o")
     out = tmp_path / "out"
     assert main(["optimize", str(tmp_path / "g.g2o"), "--incremental", "--out", str(out)]) == 0
-    assert json.loads((out / "metrics.json").read_text())["robust"] == "cauchy"
+    assert json.loads((out / "metrics.json").read_text())["robust"] == "staged"
     rows = _loops_csv(out / "loops.csv")
     np.testing.assert_array_equal([r["accepted"] == "1" for r in rows], ~s.is_outlier)
 

@@ -96,8 +96,8 @@ def test_seed_record_and_dataset_seed_must_agree() -> None:
 
 
 def test_backend_defaults_follow_the_solver_mode() -> None:
-    assert BackendConfig().robust == "gnc"
-    assert BackendConfig(incremental=True).robust == "cauchy"
+    assert BackendConfig().robust == "staged"
+    assert BackendConfig(incremental=True).robust == "staged"
     with pytest.raises(ValueError, match="no incremental form"):
         BackendConfig(incremental=True, robust="gnc")
     with pytest.raises(ValueError, match="unknown robust option"):
