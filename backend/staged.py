@@ -21,8 +21,11 @@ loops from the graph's own initial guess, the same solve as the outlier-free ref
    switches it off), and DCS with the paper's ``Phi = 1`` on every loop (what holds when the
    initial guess is already good and supported wrong loops are many), both on the supported
    loops only (random wrong loops left in would fill in every linear solve). Each hypothesis keeps the
-   loops that fit its solution and is settled (step 4); the one that keeps more loops wins (a
-   wrong hypothesis fits fewer: the loops it bent the trajectory for contradict the others).
+   loops that fit its solution and is settled (step 4); the one with the lower truncated
+   least-squares cost wins (``_tls_cost``: every dropped loop costs the gate, so dropping
+   correct loops costs, and so does the strain of wrong loops bent into fitting; the number of
+   loops kept alone was measured to choose wrongly on Manhattan, where 2 wrong loops of a group
+   fit beside all but one correct loop).
 4. **Settle**: least squares on the kept loops from the initial guess, then the loops that fit
    this solution are kept and the solve is repeated (warm) until the kept set no longer
    changes (at most ``SETTLE_ROUNDS`` rounds).
@@ -44,7 +47,6 @@ from loopgraph.backend.local_support import local_support, support_times
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 
 __all__ = [
-    "FIRST_ITERATIONS",
     "NEAR",
     "SETTLE_ROUNDS",
     "SUPPORT_WINDOW",
@@ -64,10 +66,6 @@ had r^2 13.4 and 17.9 (gate 11.3), the wrong ones 64 and more (local), 118 (rand
 
 SUPPORT_WINDOW = 20
 """Local support's window [nodes] (``local_support``)."""
-
-FIRST_ITERATIONS = 30
-"""Iteration limit of step 2's solve before it is judged: a solve that wrong loops pull around
-need not be followed to the end; one whose supported loops all fit is then finished warm."""
 
 PAPER_PHI = 1.0
 """DCS Phi of Agarwal et al. (2013), the second hypothesis of step 3."""
@@ -96,16 +94,21 @@ def _settle(graph: PoseGraph, result: OptimizationResult, allowed: np.ndarray, g
 
     Each round keeps the loops that fit the last solution, and tries once each loop that nearly
     fits (``r^2 <= NEAR * gate``): a correct loop can be what pulls the estimate the last way to
-    where it fits. Returns the last solve (its kept set is the loops that fit it, unless the
-    rounds ran out) and the iterations of the solves it added.
+    where it fits. A trial that makes a loop which fitted before miss the gate is undone (a wrong
+    loop bent the trajectory to fit). Returns the last solve (its kept set is the loops that fit
+    it, unless the rounds ran out) and the iterations of the solves it added.
     """
     iterations, tried = 0, result.loop_accepted.copy()
     for _ in range(SETTLE_ROUNDS):
+        before = _fits(result, gate) & allowed
         keep = _next_keep(result, allowed, tried, gate)
         if keep is None:
             break
-        result = solve(graph.with_poses(result.poses), "none", keep=keep)
-        iterations += result.iterations
+        trial = solve(graph.with_poses(result.poses), "none", keep=keep)
+        iterations += trial.iterations
+        if np.any(keep & ~before) and np.any(before & ~_fits(trial, gate)):
+            continue  # undone: the near loops stay tried, the last solution stands
+        result = trial
     return result, iterations
 
 
@@ -151,43 +154,42 @@ def solve_staged(
         supported = local_support(graph, SUPPORT_WINDOW, inlier_probability) & allowed
     except ValueError:  # no complete odometry chain: nothing to judge locally against
         supported = allowed.copy()
-    first = optimize(graph, "none", max_iterations=min(max_iterations, FIRST_ITERATIONS),
-                     relative_error_tol=relative_error_tol, keep=supported)  # fmt: skip
+    first = solve(graph, "dcs", dcs_phi=gate, keep=supported)
     iterations = first.iterations
-    if _as_expected(int(np.sum(~_fits(first, gate)[supported])), int(supported.sum()), inlier_probability):
-        if first.iterations >= FIRST_ITERATIONS:  # not converged yet (sphere2500 takes ~40)
-            first = solve(graph.with_poses(first.poses), "none", keep=supported)
-            iterations += first.iterations
-        result, more = _settle(graph, first, allowed, gate, solve)
-        return _finished(result, iterations + more, tick)
+    if _as_expected(
+        first.loop_residuals[supported] ** 2, gate, inlier_probability
+    ):  # nothing contradicts the loops
+        start = solve(graph.with_poses(first.poses), "none", keep=_fits(first, gate) & allowed)
+        result, more = _settle(graph, start, allowed, gate, solve)
+        return _finished(result, iterations + start.iterations + more, tick)
     best = None
-    for hypothesis in (
-        solve(graph, "dcs", dcs_phi=gate, keep=supported),
-        solve(graph, "dcs", dcs_phi=PAPER_PHI, keep=supported),
-    ):
+    for hypothesis in (first, solve(graph, "dcs", dcs_phi=PAPER_PHI, keep=supported)):
         start = solve(graph, "none", keep=_fits(hypothesis, gate) & allowed)  # from the initial guess
         result, more = _settle(graph, start, allowed, gate, solve)
-        iterations += hypothesis.iterations + start.iterations + more
-        if best is None or _better(result, best):
-            best = result
-    return _finished(best, iterations, tick)
+        iterations += (hypothesis.iterations if hypothesis is not first else 0) + start.iterations + more
+        cost = _tls_cost(result, allowed, gate)
+        if best is None or cost < best[0]:
+            best = (cost, result)
+    return _finished(best[1], iterations, tick)
 
 
-def _as_expected(misfits: int, n: int, probability: float) -> bool:
-    """Whether ``misfits`` of ``n`` correct loops could miss a ``probability`` gate by chance.
+def _as_expected(r2: np.ndarray, gate: float, probability: float = 0.99) -> bool:
+    """Whether the misfits among loops with squared residuals ``r2`` could be correct loops' chance.
 
-    A correct loop misses with probability ``q = 1 - probability``, so on a graph whose stated
-    noise is right about ``q n`` of them do (City10000: about 107 of 10688 at p = 0.99); the
-    bound is three standard deviations of that binomial above its mean, plus one.
+    A correct loop misses the gate with probability ``q = 1 - probability``: about ``q n`` of
+    ``n`` do on a graph whose stated noise is right (City10000: about 107 of 10688 at p =
+    0.99); the bound is three binomial standard deviations above that mean, plus one.
     """
-    q = 1.0 - probability
-    return misfits <= q * n + 3.0 * np.sqrt(n * q * probability) + 1.0
+    n, q = len(r2), 1.0 - probability
+    return int(np.sum(r2 > gate)) <= q * n + 3.0 * np.sqrt(n * q * probability) + 1.0
 
 
-def _better(a: OptimizationResult, b: OptimizationResult) -> bool:
-    """More loops kept wins; at a tie, the lower error."""
-    count_a, count_b = int(a.loop_accepted.sum()), int(b.loop_accepted.sum())
-    return count_a > count_b or (count_a == count_b and a.final_error < b.final_error)
+def _tls_cost(result: OptimizationResult, allowed: np.ndarray, gate: float) -> float:
+    """Truncated least-squares cost of a solution: odometry and priors as they are, each allowed
+    loop ``0.5 min(r^2, gate)`` (a dropped loop costs the gate), the other loops nothing."""
+    r2 = result.loop_residuals**2
+    loops = 0.5 * np.sum(np.where(allowed, np.minimum(r2, gate), 0.0))
+    return float(result.final_error - 0.5 * np.sum(r2) + loops)
 
 
 def _finished(result: OptimizationResult, iterations: int, tick: float) -> OptimizationResult:
@@ -236,7 +238,7 @@ def solve_staged_incremental(
 
     gate = float(chi2.ppf(inlier_probability, graph.dim))
     allowed = np.ones(len(graph.loops), dtype=bool)
-    tried = np.zeros(len(graph.loops), dtype=bool)
+    tried = np.ones(len(graph.loops), dtype=bool)  # the batch decision already tried the near loops
     rounds = [0]
 
     def revise(result: OptimizationResult) -> np.ndarray | None:
@@ -244,9 +246,7 @@ def solve_staged_incremental(
         if rounds[0] > SETTLE_ROUNDS:
             return None
         if rounds[0] == 1:  # the whole run's decision; the kernel factors become Gaussian ones
-            decided = solve_staged(graph, inlier_probability=inlier_probability).loop_accepted
-            tried[:] = decided
-            return decided
+            return solve_staged(graph, inlier_probability=inlier_probability).loop_accepted
         return _next_keep(result, allowed, tried, gate)
 
     entry = support_times(graph, SUPPORT_WINDOW, inlier_probability)

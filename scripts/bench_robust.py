@@ -44,7 +44,7 @@ from loopgraph.eval.benchmarking.robust_cells import (
     run_grid,
     run_isam_kernels,
 )
-from loopgraph.eval.benchmarking.robust_report import report
+from loopgraph.eval.benchmarking.robust_report import report, worst_case_table
 from loopgraph.eval.benchmarking.wrong_loops import OUTLIER_KINDS
 from loopgraph.frontend.atomic import atomic_write_text
 from loopgraph.frontend.datasets.data_root import data_root
@@ -99,10 +99,16 @@ def main(argv: list[str] | None = None) -> int:
         "--cell-timeout", type=float, default=900.0, help="seconds a cell may run before it is timed out"
     )
     parser.add_argument("--report", action="store_true", help="only rewrite the summary and plot")
+    parser.add_argument(
+        "--worst", default=None, choices=ROBUST_OPTIONS, help="print an option's mean, worst table"
+    )
     args = parser.parse_args(argv)
     args.data_root = data_root(args.data_root)
     cells = args.out / "cells"
     cells.mkdir(parents=True, exist_ok=True)
+    if args.worst:
+        print(worst_case_table(cells, args.worst), end="")
+        return 0
     if args.report:
         report(args.out, plot=True)
         return 0

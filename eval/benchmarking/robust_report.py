@@ -18,7 +18,7 @@ from loopgraph.eval.benchmarking.robust_cells import read_json, write_json
 from loopgraph.eval.benchmarking.wrong_loops import OUTLIER_KINDS
 from loopgraph.frontend.atomic import atomic_write_text
 
-__all__ = ["summary", "markdown", "report"]
+__all__ = ["summary", "markdown", "report", "worst_case_table"]
 
 
 def summary(cells: Path) -> tuple[list[dict], dict]:
@@ -176,6 +176,44 @@ def markdown(table: list[dict], clean: dict, isam: dict | None, isam_kernels: li
     if isam:
         lines += ["## iSAM2 on city10000", "", "| quantity | value |", "|---|---|"]
         lines += [f"| {k} | {v} |" for k, v in isam.items()]
+    return "\n".join(lines) + "\n"
+
+
+def worst_case_table(cells: Path, option: str) -> str:
+    """One option's cells per graph, kind and level: mean and worst over the seeds, as markdown.
+
+    Worst: the largest ATE ratio (ATE [m] against the clean solve without truth), the smallest
+    precision and recall, the longest time; timed-out cells are counted apart.
+    """
+    every = [json.loads(p.read_text()) for p in sorted(cells.glob(f"cell_*_{option}.json"))]
+    every = [r for r in every if r["option"] == option]
+    clean = {p.name[: -len("_clean.json")]: json.loads(p.read_text()) for p in cells.glob("*_clean.json")}
+    groups: dict[tuple, list[dict]] = {}
+    for r in every:
+        groups.setdefault((r["graph"], _kind_order(r["kind"]), r["kind"], r["outliers"]), []).append(r)
+    lines = [
+        "| graph | kind | wrong loops | seeds | ATE ratio mean (worst) | P mean (min) | R mean (min) "
+        "| time [s] mean (max) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for (graph, _, kind, level), rs in sorted(groups.items()):
+        done = [r for r in rs if not r.get("timed_out")]
+        late = len(rs) - len(done)
+        head = f"| {graph} | {kind} | {level} | {len(done)}{f' (+{late} timed out)' if late else ''} |"
+        if not done:
+            lines.append(f"{head} | | | |")
+            continue
+        ate = np.array([r["ate"] for r in done])
+        if clean.get(graph, {}).get("has_truth"):
+            ratio = ate / clean[graph]["ate"]
+            accuracy = f"{ratio.mean():.3f} ({ratio.max():.3f})"
+        else:
+            accuracy = f"{ate.mean():.4f} m ({ate.max():.4f} m)"
+        p, rc, t = (np.array([r[k] for r in done]) for k in ("precision", "recall", "seconds"))
+        lines.append(
+            f"{head} {accuracy} | {p.mean():.4f} ({p.min():.4f}) | {rc.mean():.4f} ({rc.min():.4f}) | "
+            f"{t.mean():.1f} ({t.max():.1f}) |"
+        )
     return "\n".join(lines) + "\n"
 
 
