@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from loopgraph.backend.gtsam_adapter import optimize
+from loopgraph.backend.pose_graph import PoseGraph
 from loopgraph.backend.solve import solve_robust
 from loopgraph.eval.benchmarking.robust_cells import precision_recall
 from loopgraph.eval.benchmarking.wrong_loops import add_outliers
@@ -40,6 +41,10 @@ def _cpu(fn):
     tick = time.process_time()
     result = fn()
     return result, time.process_time() - tick
+
+
+def _fresh(graph: PoseGraph) -> PoseGraph:
+    return graph.with_constraints(list(graph.constraints))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -64,8 +69,11 @@ def main(argv: list[str] | None = None) -> int:
             graph, is_outlier = add_outliers(bench.graph, args.outliers, "random", seed)
             plain, staged, accepted = [], [], None
             for _ in range(args.repeats):
-                plain.append(_cpu(lambda g=graph: optimize(g, "none"))[1])
-                result, seconds = _cpu(lambda g=graph: solve_robust(g, "staged"))
+                # a fresh constraints tuple for each call: no solve reuses the factors another built
+                fresh = _fresh(graph)
+                plain.append(_cpu(lambda g=fresh: optimize(g, "none"))[1])
+                fresh = _fresh(graph)
+                result, seconds = _cpu(lambda g=fresh: solve_robust(g, "staged"))
                 staged.append(seconds)
                 accepted = result.loop_accepted
             precision, recall = precision_recall(accepted, is_outlier)

@@ -144,12 +144,46 @@ def _dcs(phi: float, belief: float):
     return gtsam.noiseModel.mEstimator.DCS.Create(phi * max(belief, MIN_BELIEF))
 
 
+@dataclass(frozen=True)
+class _Gaussian:
+    """The checked constraints of a graph (anchor excluded) and their plain Gaussian factors."""
+
+    constraints: tuple[Constraint, ...]
+    noises: tuple
+    factors: tuple
+
+
+_last_gaussian: list[_Gaussian] = []
+"""The latest ``_gaussian_factors`` answer: a solve sequence on one graph (``backend.staged``
+solves it up to ten times, from other initial poses and with other loops) builds its factors
+once. Measured on manhattan: building costs 3.4x a least-squares solve."""
+
+
+def _gaussian_factors(graph: PoseGraph) -> _Gaussian:
+    """Check every constraint and make its Gaussian factor; reused while ``graph.constraints``
+    is the same tuple object (``PoseGraph.with_poses`` keeps it)."""
+    if _last_gaussian and _last_gaussian[0].constraints is graph.constraints:
+        return _last_gaussian[0]
+    _check_anchored(graph, {c.i for c in graph.constraints if c.kind == "prior"} or {0})
+    noises, factors = [], []
+    for c in graph.constraints:
+        _check_information(c)
+        noises.append(gtsam.noiseModel.Gaussian.Information(c.information))
+        factors.append(_factor(c, noises[-1]))
+    _last_gaussian[:] = [_Gaussian(graph.constraints, tuple(noises), tuple(factors))]
+    return _last_gaussian[0]
+
+
 def build(
     graph: PoseGraph, base: str, width: float, phi: float = 1.0, keep: np.ndarray | None = None
 ) -> Problem:
     """Factor graphs and initial values for a base option; loops with ``keep[l]`` false are left out."""
-    constraints = list(graph.constraints) + _anchor(graph)
-    _check_anchored(graph, {c.i for c in constraints if c.kind == "prior"})
+    gaussian_parts = _gaussian_factors(graph)
+    anchor = tuple(_anchor(graph))  # at this graph's initial pose of node 0
+    anchor_noises = tuple(gtsam.noiseModel.Gaussian.Information(c.information) for c in anchor)
+    noises = gaussian_parts.noises + anchor_noises
+    factors = gaussian_parts.factors + tuple(map(_factor, anchor, anchor_noises))
+    constraints = gaussian_parts.constraints + anchor
     solve, reference = gtsam.NonlinearFactorGraph(), gtsam.NonlinearFactorGraph()
     initial = gtsam.Values()
     for n, T in enumerate(graph.poses):
@@ -157,16 +191,15 @@ def build(
     keep = np.ones(len(graph.loops), dtype=bool) if keep is None else keep
     loop_index, kept, solve_loop_index, inlier_index, loop_scale, switch_keys = [], [], [], [], [], []
     for k, c in enumerate(constraints):
-        _check_information(c)
-        gaussian = gtsam.noiseModel.Gaussian.Information(c.information)
-        reference.add(_factor(c, gaussian))
+        gaussian = noises[k]
+        reference.add(factors[k])
         if c.kind != "loop":
             inlier_index.append(solve.size())
-            solve.add(_factor(c, gaussian))
+            solve.add(factors[k])
             continue
         position = len(loop_index)
         loop_index.append(k)
-        noise, scale = _loop_noise(c, base, width, phi)
+        scale = max(c.belief, MIN_BELIEF) if base in ("none", "huber", "cauchy") else 1.0
         loop_scale.append(scale)
         if not keep[position]:
             continue
@@ -179,8 +212,10 @@ def build(
             solve.add(_switchable(c, gaussian, key))
             prior = gtsam.noiseModel.Isotropic.Sigma(1, SWITCH_PRIOR_SIGMA)
             solve.add(gtsam.PriorFactorVector(key, np.array([c.belief]), prior))
+        elif base == "none" and scale == 1.0:
+            solve.add(factors[k])  # the plain Gaussian factor itself
         else:
-            solve.add(_factor(c, noise))
+            solve.add(_factor(c, _loop_noise(c, base, width, phi)[0]))
     lists = (loop_index, kept, solve_loop_index, inlier_index, loop_scale, switch_keys)
     return Problem(solve, reference, initial, *map(tuple, lists))
 
