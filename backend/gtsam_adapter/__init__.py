@@ -8,6 +8,9 @@ node 0 at its initial pose.
 
 Robust options (``SOLVER_OPTIONS``)
 -----------------------------------
+The default ``"staged"`` option is not here: it is ``backend.staged``, a sequence of the solves
+below (DCS, then least squares) on loops it chooses.
+
 ``"none"``
     Batch Levenberg--Marquardt, every loop kept (weight 1, accepted).
 ``"huber"``, ``"cauchy"``
@@ -103,13 +106,17 @@ Incremental
 update per node (Gauss--Newton steps, ``relinearizeThreshold`` 0.01 and ``relinearizeSkip`` 1
 by default, as gtsam's City10000 example), then runs ``final_updates`` extra updates without new
 factors so the last relinearisations settle. Kernels ("none", "huber", "cauchy", "dcs") live in
-the factors; switchable and GNC need the batch solver.
+the factors; switchable and GNC need the batch solver. A loop may join later than its larger
+end (``loop_entry``, -1: not during the pass), and after the pass a ``revise`` callback may swap
+the loop factors for plain Gaussian ones of the loops it names (iSAM2 factor removal), as
+``backend.staged.solve_staged_incremental`` does.
 
 Modules
 -------
 ``factors``
     ``PoseGraph`` constraints as gtsam factors, noise models and kernels: ``build`` returns the
-    ``Problem`` (solve graph, reference graph, initial values) that the solvers work on.
+    ``Problem`` (solve graph, reference graph, initial values) that the solvers work on; the
+    Gaussian factors of the latest graph are kept for the next build on the same constraints.
 ``solvers``
     Levenberg--Marquardt (gtsam's, or ``_python_lm`` for switchable graphs) and GNC.
 ``batch``
