@@ -4,31 +4,36 @@ Why stages. What decides whether a robust solver keeps the correct loops is the 
 judges them at (``docs/benchmarks/robust.md``): at a dead-reckoned initial guess a correct loop
 can be as far off as a wrong one, so DCS and switches drop it, while GNC starts from the least-
 squares solve of *every* loop, which 1000 random wrong loops pull far from the truth. Here each
-stage hands the next a better estimate, and the answer is the least-squares solve of the kept
-loops from the graph's own initial guess, the same solve as the outlier-free reference:
+stage hands the next fewer wrong loops or a better estimate:
 
 1. **Local support** (``backend.local_support``): loops that a neighbouring loop or the
-   odometry between their ends agrees with. No solve, and it removes most random and local wrong
-   loops (but not wrong loops planted in consistent groups).
-2. **Least squares on the supported loops.** When the supported loops fit the solution
-   (squared Mahalanobis residual within ``chi2.ppf(p, d)``) as correct loops would (no more
-   misfits than chance gives at probability ``p``: ``_as_expected``), none contradicts the
-   others: the loops that fit (supported or not) are kept. On an outlier-free graph this is the whole cost,
-   one least-squares solve plus a short warm-started one.
-3. Otherwise two robust hypotheses, each from the initial guess: DCS with ``Phi =
-   chi2.ppf(p, d)`` on the supported loops (its Phi is the gate of a d-dof residual: a correct
-   loop at a drifted estimate keeps a weight that still pulls, where the paper's Phi = 1
-   switches it off), and DCS with the paper's ``Phi = 1`` on every loop (what holds when the
-   initial guess is already good and supported wrong loops are many), both on the supported
-   loops only (random wrong loops left in would fill in every linear solve). Each hypothesis keeps the
-   loops that fit its solution and is settled (step 4); the one with the lower truncated
-   least-squares cost wins (``_tls_cost``: every dropped loop costs the gate, so dropping
-   correct loops costs, and so does the strain of wrong loops bent into fitting; the number of
-   loops kept alone was measured to choose wrongly on Manhattan, where 2 wrong loops of a group
-   fit beside all but one correct loop).
-4. **Settle**: least squares on the kept loops from the initial guess, then the loops that fit
-   this solution are kept and the solve is repeated (warm) until the kept set no longer
-   changes (at most ``SETTLE_ROUNDS`` rounds).
+   odometry between their ends agrees with. No solve; it removes most random and local wrong
+   loops (not wrong loops planted in consistent groups) and keeps 98-100 % of the correct ones.
+2. **DCS at the chi-square Phi on the supported loops**, from the initial guess: ``Phi =
+   chi2.ppf(p, d)``, the gate of a d-dof residual, where the paper's Phi = 1 switches off a
+   correct loop that the drift of a dead-reckoned guess put a few sigma off (measured, clean
+   ring: Phi = 1 keeps no loop, Phi = 11.3 all). When the supported loops fit its solution as
+   correct loops would (no more misses of the gate ``chi2.ppf(p, d)`` than chance gives:
+   ``_as_expected``), the loops that fit (supported or not) are settled (step 4) from there.
+   On an outlier-free graph this is the whole cost: one DCS solve and a short warm least-
+   squares solve.
+3. Otherwise a second hypothesis, DCS with the paper's ``Phi = 1`` on the supported loops (what
+   holds when the initial guess is already good and supported wrong loops are many, as on
+   Manhattan). Each hypothesis keeps the loops that fit its solution, solves least squares on
+   them from the initial guess and is settled; the one with the lower truncated least-squares
+   cost wins (``_tls_cost``: a dropped loop costs the gate, so dropping correct loops costs,
+   and so does the strain of wrong loops bent into fitting; the number of loops kept alone
+   chose wrongly on Manhattan, where 2 wrong loops of a group fit beside all but one correct
+   loop).
+4. **Settle**: least squares on the kept loops, then the loops that fit this solution are kept
+   and the solve is repeated (warm) until the kept set no longer changes (at most
+   ``SETTLE_ROUNDS`` solves). Loops that nearly fit are tried once (``NEAR``): without its 37
+   unsupported loops the clean Manhattan solve lands at 1.6x the ATE, and 2 of them miss the
+   gate there; a trial that makes a fitting loop miss is undone.
+
+The answer is a least-squares solve of the kept loops, the same kind of solve as the
+outlier-free reference: warm from the DCS solution after step 2, from the initial guess in
+step 3.
 
 Deviation from the papers: DCS (Agarwal et al. 2013) uses Phi = 1 and keeps the DCS solution;
 here DCS only proposes which loops fit, and the answer is a plain least-squares solve of those.
@@ -68,7 +73,7 @@ SUPPORT_WINDOW = 20
 """Local support's window [nodes] (``local_support``)."""
 
 PAPER_PHI = 1.0
-"""DCS Phi of Agarwal et al. (2013), the second hypothesis of step 3."""
+"""DCS Phi of Agarwal et al. (2013), the second hypothesis (step 3)."""
 
 
 def _fits(result: OptimizationResult, gate: float) -> np.ndarray:
