@@ -33,12 +33,14 @@ __all__ = ["read_candidates", "vertex_ids"]
 
 
 def vertex_ids(path: Path) -> np.ndarray:
-    """Sorted vertex ids of a g2o file, shape (N,): node k of ``read_g2o`` is vertex ``ids[k]``."""
-    ids = [
-        int(line.split()[1])
-        for line in path.read_text(encoding="utf-8").splitlines()
-        if line.startswith("VERTEX_")
-    ]
+    """Sorted vertex ids of a g2o file, shape (N,): node k of ``read_g2o`` is vertex ``ids[k]``.
+
+    A file without vertex lines numbers its nodes by the ids its edges name (as ``read_g2o``).
+    """
+    lines = path.read_text(encoding="utf-8").splitlines()
+    ids = [int(line.split()[1]) for line in lines if line.startswith("VERTEX_")]
+    if not ids:
+        ids = list({int(v) for line in lines if line.startswith("EDGE_") for v in line.split()[1:3]})
     return np.array(sorted(ids), dtype=int)
 
 

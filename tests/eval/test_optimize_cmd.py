@@ -109,3 +109,15 @@ def test_optimize_reads_a_toro_graph(tmp_path) -> None:
     rows = _loops_csv(out / "loops.csv")
     assert [(int(r["match"]), int(r["query"])) for r in rows] == [(c.i, c.j) for c in graph.loops]
     assert len(read_g2o(out / "optimized.g2o")) == len(graph)
+
+
+def test_edges_only_file_is_optimised_from_its_odometry_chain(tmp_path, capsys) -> None:
+    s = scenario()
+    write_g2o(s.graph, tmp_path / "g.g2o")
+    lines = (tmp_path / "g.g2o").read_text().splitlines()
+    (tmp_path / "edges.g2o").write_text("\n".join(x for x in lines if x.startswith("EDGE")) + "\n")
+    out = tmp_path / "out"
+    assert main(["optimize", str(tmp_path / "edges.g2o"), "--out", str(out)]) == 0
+    assert "no vertex lines" in capsys.readouterr().err
+    rows = _loops_csv(out / "loops.csv")
+    np.testing.assert_array_equal([r["accepted"] == "1" for r in rows], ~s.is_outlier)
