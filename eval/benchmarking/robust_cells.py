@@ -214,6 +214,7 @@ def _isam_cell(bench, truth, level, seed, kernel, kind) -> dict:
         "step_median_ms": float(np.median(steps) * 1e3),
         "step_max_ms": float(np.max(steps) * 1e3),
         "seconds": float(steps.sum()),
+        "total_seconds": result.seconds,  # with the final updates (and staged's end-of-run decision)
     }
 
 
