@@ -230,18 +230,8 @@ def run_pipeline(
         "total": end - start,
     }
     run = PipelineResult(
-        stamps_arr,
-        odometry_arr,
-        result.poses,
-        ground_truth,
-        detections,
-        hypotheses,
-        graph,
-        result,
-        topology,
-        timing,
-        proposed,
-        filtered,
+        stamps_arr, odometry_arr, result.poses, ground_truth, detections, hypotheses, graph, result,
+        topology, timing, proposed, filtered,
     )
     outputs = dict(finish(run)) if finish is not None else {}
     _notify(observers, "on_finished", outputs)

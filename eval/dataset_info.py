@@ -109,11 +109,8 @@ def describe(path: str | Path) -> dict[str, Any]:
     if kind == "euroc":
         return _describe_euroc(Path(path))
     if kind is None:
-        raise DataError(
-            path,
-            "not a dataset of a known kind (folder, image folder, Lip6, CARMEN log, "
-            ".mat loop matrix, g2o graph, TUM, KITTI or EuRoC trajectory)",
-        )
+        raise DataError(path, "not a dataset of a known kind (folder, image folder, Lip6, CARMEN log, "
+                              ".mat loop matrix, g2o graph, TUM, KITTI or EuRoC trajectory)")
     return describe_frontend(path)
 
 
@@ -163,10 +160,8 @@ def _vertigo_truth(path: Path) -> dict[str, Any]:
     from loopgraph.backend.graph_datasets import read_xytheta
 
     candidates = (
-        (
-            path.with_name(f"{path.stem}_nodes_groundTruth.dat"),
-            path.with_name(f"{path.stem}_edges_groundTruth.dat"),
-        ),
+        (path.with_name(f"{path.stem}_nodes_groundTruth.dat"),
+         path.with_name(f"{path.stem}_edges_groundTruth.dat")),
         (path.with_name("groundtruth_poses.txt"), path.with_name("groundtruth_edges.txt")),
     )
     for nodes, edges in candidates:

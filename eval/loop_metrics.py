@@ -25,7 +25,6 @@ Inputs are ``LoopDetection`` objects (their scored candidates), a CSV of ``query
 score`` rows (``loops.csv`` of a run qualifies), or the per-frame output file of iBoW-LCD
 (Garcia-Fidalgo & Ortiz 2018), parsed and turned into candidates by ``eval.ibow_lcd``.
 """
-
 from __future__ import annotations
 
 import csv

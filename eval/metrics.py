@@ -157,10 +157,7 @@ def _pairs_by_path(positions: np.ndarray, delta: float, tol: float, all_pairs: b
 
 
 def rpe_pairs(
-    traj: Trajectory,
-    delta: float = 1,
-    delta_unit: str = "frames",
-    all_pairs: bool = False,
+    traj: Trajectory, delta: float = 1, delta_unit: str = "frames", all_pairs: bool = False,
     rel_delta_tol: float = 0.1,
 ) -> np.ndarray:
     """Index pairs ``(i, j)`` the relative pose error compares, as evo's ``id_pairs_from_delta``.
@@ -215,16 +212,9 @@ def _rotation_angles(R: np.ndarray) -> np.ndarray:
 
 
 def rpe_errors(
-    est: Trajectory,
-    ref: Trajectory,
-    relation: str = "translation",
-    delta: float = 1,
-    delta_unit: str = "frames",
-    all_pairs: bool = False,
-    align: str = "none",
-    n_to_align: int | None = None,
-    pairs_from_reference: bool = False,
-    rel_delta_tol: float = 0.1,
+    est: Trajectory, ref: Trajectory, relation: str = "translation", delta: float = 1,
+    delta_unit: str = "frames", all_pairs: bool = False, align: str = "none",
+    n_to_align: int | None = None, pairs_from_reference: bool = False, rel_delta_tol: float = 0.1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Relative pose error of each compared pair (evo's ``metrics.RPE``).
 

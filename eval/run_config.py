@@ -105,7 +105,7 @@ def _filter_options(name: str, options: Any) -> Any:
     if name == "none":
         if options:
             keys = ", ".join(f"filter.{k}" for k in sorted(options))
-            raise ConfigError(f'unknown key(s) {keys}; filter "none" takes no options')
+            raise ConfigError(f"unknown key(s) {keys}; filter \"none\" takes no options")
         return None
     if isinstance(options, DsFilterConfig):
         return options

@@ -35,8 +35,7 @@ def format_description(description: dict[str, Any]) -> str:
             text = ", ".join(str(v) for v in value)
         elif isinstance(value, dict):
             text = "; ".join(
-                f"{name}: " + ", ".join(f"{k} {v}" for k, v in entry.items())
-                if isinstance(entry, dict)
+                f"{name}: " + ", ".join(f"{k} {v}" for k, v in entry.items()) if isinstance(entry, dict)
                 else f"{name}: {entry}"
                 for name, entry in value.items()
             )
