@@ -174,6 +174,18 @@ def _gaussian_factors(graph: PoseGraph) -> _Gaussian:
     return _last_gaussian[0]
 
 
+def _initial_values(poses: np.ndarray) -> gtsam.Values:
+    """``Values`` holding node k at ``poses[k]`` (SE(2) parameters in one vectorised call)."""
+    initial = gtsam.Values()
+    if poses.shape[1] == 3:
+        for n, (x, y, theta) in enumerate(se2_params(poses).tolist()):
+            initial.insert(n, gtsam.Pose2(x, y, theta))
+        return initial
+    for n, T in enumerate(poses):
+        initial.insert(n, to_gtsam(T))
+    return initial
+
+
 def build(
     graph: PoseGraph, base: str, width: float, phi: float = 1.0, keep: np.ndarray | None = None
 ) -> Problem:
@@ -185,9 +197,7 @@ def build(
     factors = gaussian_parts.factors + tuple(map(_factor, anchor, anchor_noises))
     constraints = gaussian_parts.constraints + anchor
     solve, reference = gtsam.NonlinearFactorGraph(), gtsam.NonlinearFactorGraph()
-    initial = gtsam.Values()
-    for n, T in enumerate(graph.poses):
-        initial.insert(n, to_gtsam(T))
+    initial = _initial_values(graph.poses)
     keep = np.ones(len(graph.loops), dtype=bool) if keep is None else keep
     loop_index, kept, solve_loop_index, inlier_index, loop_scale, switch_keys = [], [], [], [], [], []
     for k, c in enumerate(constraints):
