@@ -28,7 +28,7 @@ __all__ = [
 SOLVER_OPTIONS = ("none", "huber", "cauchy", "gnc", "gnc-gm", "dcs", "switchable")
 """The options ``backend.gtsam_adapter`` solves in one go."""
 STAGED = "staged"
-"""Local support, DCS at the chi-square Phi, a chi-square gate and least squares in turn (``backend.staged``)."""
+"""Local support, DCS at the chi-square Phi, a chi-square gate, least squares (``backend.staged``)."""
 BASE_OPTIONS = SOLVER_OPTIONS + (STAGED,)
 INCREMENTAL_KERNELS = ("none", "huber", "cauchy", "dcs")
 """The kernels iSAM2 holds in its factors (``gtsam_adapter.optimize_incremental``)."""
