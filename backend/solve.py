@@ -11,11 +11,12 @@ import time
 
 import numpy as np
 
-from loopgraph.backend.config import BackendConfig
+from loopgraph.backend.config import STAGED, BackendConfig
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.backend.rejection import make_rejection
+from loopgraph.backend.staged import solve_staged, solve_staged_incremental
 
-__all__ = ["solve", "solve_robust"]
+__all__ = ["solve", "solve_incremental", "solve_robust"]
 
 
 def solve(
@@ -45,21 +46,21 @@ def solve(
         from loopgraph.backend.mcl import localize
 
         return localize(graph, config)
-    from loopgraph.backend.gtsam_adapter import optimize, optimize_incremental
+    from loopgraph.backend.gtsam_adapter import optimize
 
     start = time.perf_counter()
     if keep is None and config.rejection != "none":
         keep = make_rejection(config.rejection, config.pcm_probability).reject(graph)
     rejection_seconds = time.perf_counter() - start
     if config.incremental:
-        result, _ = optimize_incremental(
+        result, _ = solve_incremental(graph, config)
+    elif config.robust == STAGED:
+        result = solve_staged(
             graph,
-            config.robust,
-            relinearize_threshold=config.relinearize_threshold,
-            relinearize_skip=config.relinearize_skip,
-            final_updates=config.final_updates,
+            keep=keep,
             inlier_probability=config.inlier_probability,
-            dcs_phi=config.dcs_phi,
+            max_iterations=config.max_iterations,
+            relative_error_tol=config.relative_error_tol,
         )
     else:
         result = optimize(
@@ -75,8 +76,26 @@ def solve(
     return dataclasses.replace(result, robust=config.label, seconds=result.seconds + rejection_seconds)
 
 
+def solve_incremental(graph: PoseGraph, config: BackendConfig) -> tuple[OptimizationResult, np.ndarray]:
+    """``config``'s incremental solve (``config.incremental``; no rejection stage), node by node.
+
+    Returns the result and each node's update time [s], shape (N,).
+    """
+    from loopgraph.backend.gtsam_adapter import optimize_incremental
+
+    isam = dict(
+        relinearize_threshold=config.relinearize_threshold,
+        relinearize_skip=config.relinearize_skip,
+        final_updates=config.final_updates,
+        inlier_probability=config.inlier_probability,
+    )
+    if config.robust == STAGED:
+        return solve_staged_incremental(graph, **isam)
+    return optimize_incremental(graph, config.robust, dcs_phi=config.dcs_phi, **isam)
+
+
 def solve_robust(
-    graph: PoseGraph, robust: str = "gnc", *, keep: np.ndarray | None = None, **options
+    graph: PoseGraph, robust: str = STAGED, *, keep: np.ndarray | None = None, **options
 ) -> OptimizationResult:
     """``solve`` with ``BackendConfig(robust=robust, **options)``: a ``--robust`` spelling in one call.
 

@@ -6,8 +6,11 @@ plus ``Values`` at ``PoseGraph.poses``; the solution comes back as numpy ``(N, 3
 ``(N, 4, 4)``. A graph without a prior is anchored by a tight prior (sigma ``ANCHOR_SIGMA``) on
 node 0 at its initial pose.
 
-Robust options (``BASE_OPTIONS``)
----------------------------------
+Robust options (``SINGLE_SOLVE_OPTIONS``)
+-----------------------------------
+The default ``"staged"`` option is not here: it is ``backend.staged``, a sequence of the solves
+below (DCS, then least squares) on loops it chooses.
+
 ``"none"``
     Batch Levenberg--Marquardt, every loop kept (weight 1, accepted).
 ``"huber"``, ``"cauchy"``
@@ -103,13 +106,17 @@ Incremental
 update per node (Gauss--Newton steps, ``relinearizeThreshold`` 0.01 and ``relinearizeSkip`` 1
 by default, as gtsam's City10000 example), then runs ``final_updates`` extra updates without new
 factors so the last relinearisations settle. Kernels ("none", "huber", "cauchy", "dcs") live in
-the factors; switchable and GNC need the batch solver.
+the factors; switchable and GNC need the batch solver. A loop may join later than its larger
+end (``loop_entry``, -1: not during the pass), and after the pass a ``revise`` callback may swap
+the loop factors for plain Gaussian ones of the loops it names (iSAM2 factor removal), as
+``backend.staged.solve_staged_incremental`` does.
 
 Modules
 -------
 ``factors``
     ``PoseGraph`` constraints as gtsam factors, noise models and kernels: ``build`` returns the
-    ``Problem`` (solve graph, reference graph, initial values) that the solvers work on.
+    ``Problem`` (solve graph, reference graph, initial values) that the solvers work on; the
+    Gaussian factors of the latest graph are kept for the next build on the same constraints.
 ``solvers``
     Levenberg--Marquardt (gtsam's, or ``_python_lm`` for switchable graphs) and GNC.
 ``batch``
@@ -118,15 +125,15 @@ Modules
     ``optimize_incremental`` (iSAM2).
 """
 
-from loopgraph.backend.gtsam_adapter.batch import BASE_OPTIONS, optimize
+from loopgraph.backend.gtsam_adapter.batch import SINGLE_SOLVE_OPTIONS, optimize
 from loopgraph.backend.gtsam_adapter.example_data import example_data_file
 from loopgraph.backend.gtsam_adapter.factors import ANCHOR_SIGMA, MIN_BELIEF, SWITCH_PRIOR_SIGMA, kernel_width
-from loopgraph.backend.gtsam_adapter.incremental import INCREMENTAL_OPTIONS, optimize_incremental
+from loopgraph.backend.gtsam_adapter.incremental import INCREMENTAL_KERNELS, optimize_incremental
 from loopgraph.backend.gtsam_adapter.solvers import GNC_COST_TOL
 
 __all__ = [
-    "BASE_OPTIONS",
-    "INCREMENTAL_OPTIONS",
+    "SINGLE_SOLVE_OPTIONS",
+    "INCREMENTAL_KERNELS",
     "ANCHOR_SIGMA",
     "MIN_BELIEF",
     "GNC_COST_TOL",

@@ -68,12 +68,12 @@ def test_incremental_mode(tmp_path) -> None:
     assert json.loads((out / "metrics.json").read_text())["loops_accepted"] == len(s.graph.loops)
 
 
-def test_incremental_default_kernel_rejects_planted_loops(tmp_path) -> None:
+def test_incremental_default_rejects_planted_loops(tmp_path) -> None:
     s = scenario()
     write_g2o(s.graph, tmp_path / "g.g2o")
     out = tmp_path / "out"
     assert main(["optimize", str(tmp_path / "g.g2o"), "--incremental", "--out", str(out)]) == 0
-    assert json.loads((out / "metrics.json").read_text())["robust"] == "cauchy"
+    assert json.loads((out / "metrics.json").read_text())["robust"] == "staged"
     rows = _loops_csv(out / "loops.csv")
     np.testing.assert_array_equal([r["accepted"] == "1" for r in rows], ~s.is_outlier)
 
@@ -109,3 +109,15 @@ def test_optimize_reads_a_toro_graph(tmp_path) -> None:
     rows = _loops_csv(out / "loops.csv")
     assert [(int(r["match"]), int(r["query"])) for r in rows] == [(c.i, c.j) for c in graph.loops]
     assert len(read_g2o(out / "optimized.g2o")) == len(graph)
+
+
+def test_edges_only_file_is_optimised_from_its_odometry_chain(tmp_path, capsys) -> None:
+    s = scenario()
+    write_g2o(s.graph, tmp_path / "g.g2o")
+    lines = (tmp_path / "g.g2o").read_text().splitlines()
+    (tmp_path / "edges.g2o").write_text("\n".join(x for x in lines if x.startswith("EDGE")) + "\n")
+    out = tmp_path / "out"
+    assert main(["optimize", str(tmp_path / "edges.g2o"), "--out", str(out)]) == 0
+    assert "no vertex lines" in capsys.readouterr().err
+    rows = _loops_csv(out / "loops.csv")
+    np.testing.assert_array_equal([r["accepted"] == "1" for r in rows], ~s.is_outlier)

@@ -1,0 +1,269 @@
+"""The ``"staged"`` robust option: choose the loops first, then solve plain least squares on them.
+
+Why stages. What decides whether a robust solver keeps the correct loops is the estimate it
+judges them at (``docs/benchmarks/robust.md``): at a dead-reckoned initial guess a correct loop
+can be as far off as a wrong one, so DCS and switches drop it, while GNC starts from the least-
+squares solve of *every* loop, which 1000 random wrong loops pull far from the truth. Here each
+stage hands the next fewer wrong loops or a better estimate:
+
+1. **Local support** (``backend.local_support``): loops that a neighbouring loop or the
+   odometry between their ends agrees with. No solve; it removes most random and local wrong
+   loops (not wrong loops planted in consistent groups) and keeps 98-100 % of the correct ones.
+2. **DCS at the chi-square Phi on the supported loops**, from the initial guess: ``Phi =
+   chi2.ppf(p, d)``, the gate of a d-dof residual, where the paper's Phi = 1 switches off a
+   correct loop that the drift of a dead-reckoned guess put a few sigma off (measured, clean
+   ring: Phi = 1 keeps no loop, Phi = 11.3 all). When the supported loops fit its solution as
+   correct loops would (no more misses of the gate ``chi2.ppf(p, d)`` than chance gives:
+   ``_as_expected``), the loops that fit (supported or not) are settled (step 4) from there.
+   On an outlier-free graph this is the whole cost: one DCS solve and a short warm least-
+   squares solve.
+3. Otherwise a second hypothesis, DCS with the paper's ``Phi = 1`` on the supported loops (what
+   holds when the initial guess is already good and supported wrong loops are many, as on
+   Manhattan). Each hypothesis keeps the loops that fit its solution, solves least squares on
+   them from the initial guess and is settled; the one with the lower truncated least-squares
+   cost wins (``_tls_cost``: a dropped loop costs the gate, so dropping correct loops costs,
+   and so does the strain of wrong loops bent into fitting; the number of loops kept alone
+   chose wrongly on Manhattan, where 2 wrong loops of a group fit beside all but one correct
+   loop).
+4. **Settle**: least squares on the kept loops, then the loops that fit this solution are kept
+   and the solve is repeated (warm) until the kept set no longer changes (at most
+   ``SETTLE_ROUNDS`` solves). Loops that nearly fit are tried once (``NEAR``): without its 37
+   unsupported loops the clean Manhattan solve lands at 1.6x the ATE, and 2 of them miss the
+   gate there; a trial that makes a fitting loop miss is undone.
+
+The answer is a least-squares solve of the kept loops, the same kind of solve as the
+outlier-free reference: warm from the DCS solution after step 2, from the initial guess in
+step 3.
+
+Deviation from the papers: DCS (Agarwal et al. 2013) uses Phi = 1 and keeps the DCS solution;
+here DCS only proposes which loops fit, and the answer is a plain least-squares solve of those.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from scipy.stats import chi2
+
+from loopgraph.backend.config import STAGED
+from loopgraph.backend.local_support import local_support, support_times
+from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
+
+__all__ = [
+    "NEAR",
+    "SETTLE_ROUNDS",
+    "SUPPORT_WINDOW",
+    "PAPER_PHI",
+    "solve_staged",
+    "solve_staged_incremental",
+]
+
+SETTLE_ROUNDS = 4
+"""Largest number of least-squares solves in one settle (step 4)."""
+
+NEAR = 4.0
+"""A loop whose squared residual is within this many gates (twice the gate's Mahalanobis radius)
+is tried once in the settle. Measured on manhattan (seed 0, 1000 wrong loops of each kind) at
+the least-squares solve of the supported correct loops: the two correct loops that did not fit
+had r^2 13.4 and 17.9 (gate 11.3), the wrong ones 64 and more (local), 118 (random)."""
+
+SUPPORT_WINDOW = 20
+"""Local support's window [nodes] (``local_support``)."""
+
+PAPER_PHI = 1.0
+"""DCS Phi of Agarwal et al. (2013), the second hypothesis (step 3)."""
+
+
+def _fits(result: OptimizationResult, gate: float) -> np.ndarray:
+    return result.loop_residuals**2 <= gate
+
+
+def _next_keep(result: OptimizationResult, allowed: np.ndarray, tried: np.ndarray,
+               gate: float) -> np.ndarray | None:  # fmt: skip
+    """The settle's rule: the loops that fit ``result``, plus those that nearly fit and were not
+    tried yet (marked in ``tried``); None when that is what ``result`` already holds."""
+    r2 = result.loop_residuals**2
+    fits = (r2 <= gate) & allowed
+    near = (r2 <= NEAR * gate) & allowed & ~tried & ~fits
+    if np.array_equal(fits, result.loop_accepted) and not near.any():
+        return None
+    tried |= near
+    return fits | near
+
+
+def _settle(graph: PoseGraph, result: OptimizationResult, allowed: np.ndarray, gate: float,
+            solve) -> tuple[OptimizationResult, int]:  # fmt: skip
+    """Step 4: from a least-squares solve, re-solve (warm) on the loops that fit until stable.
+
+    Each round keeps the loops that fit the last solution, and tries once each loop that nearly
+    fits (``r^2 <= NEAR * gate``): a correct loop can be what pulls the estimate the last way to
+    where it fits. A trial that makes a loop which fitted before miss the gate is undone (a wrong
+    loop bent the trajectory to fit). Returns the last solve (its kept set is the loops that fit
+    it, unless the rounds ran out) and the iterations of the solves it added.
+    """
+    iterations, tried = 0, result.loop_accepted.copy()
+    for _ in range(SETTLE_ROUNDS):
+        before = _fits(result, gate) & allowed
+        keep = _next_keep(result, allowed, tried, gate)
+        if keep is None:
+            break
+        trial = solve(graph.with_poses(result.poses), "none", keep=keep)
+        iterations += trial.iterations
+        if np.any(keep & ~before) and np.any(before & ~_fits(trial, gate)):
+            continue  # undone: the near loops stay tried, the last solution stands
+        result = trial
+    return result, iterations
+
+
+def solve_staged(
+    graph: PoseGraph,
+    *,
+    keep: np.ndarray | None = None,
+    inlier_probability: float = 0.99,
+    max_iterations: int = 100,
+    relative_error_tol: float = 1e-6,
+) -> OptimizationResult:
+    """Solve a pose graph with the staged robust option (see the module docstring).
+
+    Parameters
+    ----------
+    graph : PoseGraph
+        As for ``gtsam_adapter.optimize``. Without an odometry constraint ``k -> k+1`` for every
+        node, local support is skipped (every loop counts as supported).
+    keep : ndarray, shape (L,), bool, optional
+        Loops an outlier-rejection stage kept; the others are never kept. Default: every loop.
+    inlier_probability : float
+        Chi-square probability ``p`` of the gate and of local support.
+    max_iterations, relative_error_tol
+        Of each Levenberg--Marquardt solve.
+
+    Returns
+    -------
+    OptimizationResult
+        The final least-squares solve: ``loop_accepted`` the kept loops (weight 1, others 0);
+        ``iterations`` and ``seconds`` summed over every stage; ``robust`` is ``"staged"``.
+    """
+    from loopgraph.backend.gtsam_adapter import optimize
+
+    def solve(g: PoseGraph, robust: str, **options) -> OptimizationResult:
+        return optimize(g, robust, max_iterations=max_iterations, relative_error_tol=relative_error_tol,
+                        inlier_probability=inlier_probability, **options)  # fmt: skip
+
+    tick = time.perf_counter()
+    n_loops = len(graph.loops)
+    allowed = np.ones(n_loops, dtype=bool) if keep is None else np.asarray(keep, dtype=bool).reshape(n_loops)
+    gate = float(chi2.ppf(inlier_probability, graph.dim))
+    try:
+        supported = local_support(graph, SUPPORT_WINDOW, inlier_probability) & allowed
+    except ValueError:  # no complete odometry chain: nothing to judge locally against
+        supported = allowed.copy()
+    first = solve(graph, "dcs", dcs_phi=gate, keep=supported)
+    iterations = first.iterations
+    if _as_expected(
+        first.loop_residuals[supported] ** 2, gate, inlier_probability
+    ):  # nothing contradicts the loops
+        start = solve(graph.with_poses(first.poses), "none", keep=_fits(first, gate) & allowed)
+        result, more = _settle(graph, start, allowed, gate, solve)
+        return _finished(result, iterations + start.iterations + more, tick)
+    best = None
+    for hypothesis in (first, solve(graph, "dcs", dcs_phi=PAPER_PHI, keep=supported)):
+        start = solve(graph, "none", keep=_fits(hypothesis, gate) & allowed)  # from the initial guess
+        result, more = _settle(graph, start, allowed, gate, solve)
+        iterations += (hypothesis.iterations if hypothesis is not first else 0) + start.iterations + more
+        cost = _tls_cost(result, allowed, gate)
+        if best is None or cost < best[0]:
+            best = (cost, result)
+    return _finished(best[1], iterations, tick)
+
+
+def _as_expected(r2: np.ndarray, gate: float, probability: float = 0.99) -> bool:
+    """Whether the misfits among loops with squared residuals ``r2`` could be correct loops' chance.
+
+    A correct loop misses the gate with probability ``q = 1 - probability``: about ``q n`` of
+    ``n`` do on a graph whose stated noise is right (City10000: about 107 of 10688 at p =
+    0.99); the bound is three binomial standard deviations above that mean, plus one.
+    """
+    n, q = len(r2), 1.0 - probability
+    return int(np.sum(r2 > gate)) <= q * n + 3.0 * np.sqrt(n * q * probability) + 1.0
+
+
+def _tls_cost(result: OptimizationResult, allowed: np.ndarray, gate: float) -> float:
+    """Truncated least-squares cost of a solution: odometry and priors as they are, each allowed
+    loop ``0.5 min(r^2, gate)`` (a dropped loop costs the gate), the other loops nothing."""
+    r2 = result.loop_residuals**2
+    loops = 0.5 * np.sum(np.where(allowed, np.minimum(r2, gate), 0.0))
+    return float(result.final_error - 0.5 * np.sum(r2) + loops)
+
+
+def _finished(result: OptimizationResult, iterations: int, tick: float) -> OptimizationResult:
+    seconds = time.perf_counter() - tick
+    return dataclasses.replace(result, iterations=iterations, seconds=seconds, robust=STAGED)
+
+
+def solve_staged_incremental(
+    graph: PoseGraph,
+    *,
+    inlier_probability: float = 0.99,
+    relinearize_threshold: float = 0.01,
+    relinearize_skip: int = 1,
+    final_updates: int = 5,
+) -> tuple[OptimizationResult, np.ndarray]:
+    """The staged option in time order with iSAM2.
+
+    Each loop joins once local support confirms it (``support_times``: when it arrives, or when
+    an agreeing neighbour does), under DCS with ``Phi = chi2.ppf(p, d)`` (the first hypothesis
+    of the batch solve); unsupported loops wait. These are the online estimates. After the last
+    node the run's loops are decided once more with everything known: ``solve_staged`` on the
+    whole graph (from its initial guess) chooses them, iSAM2 then holds exactly those as plain
+    Gaussian factors (the others removed), and the settle rule re-checks them at the iSAM2
+    estimate (at most ``SETTLE_ROUNDS`` rounds). Why the end decision: in time order a wrong
+    loop that arrives before any correct one it contradicts cannot be refuted yet (measured:
+    ring + 1000 random wrong loops, 434 nodes and 26 correct loops, the online estimate ends
+    at ATE 16.9 m with no correct loop kept, where the batch decision holds at 1.43 m).
+
+    Parameters
+    ----------
+    graph : PoseGraph
+        With an odometry constraint ``k -> k+1`` for every node.
+    inlier_probability : float
+        Chi-square probability of the gate and of local support.
+    relinearize_threshold, relinearize_skip, final_updates
+        As for ``gtsam_adapter.optimize_incremental``.
+
+    Returns
+    -------
+    result : OptimizationResult
+        The settled iSAM2 estimate; ``loop_accepted`` the kept loops; ``robust`` ``"staged"``.
+    step_seconds : ndarray, shape (N,)
+        Wall time of each node's update [s].
+    """
+    from loopgraph.backend.gtsam_adapter import optimize_incremental
+
+    gate = float(chi2.ppf(inlier_probability, graph.dim))
+    allowed = np.ones(len(graph.loops), dtype=bool)
+    tried = np.ones(len(graph.loops), dtype=bool)  # the batch decision already tried the near loops
+    rounds = [0]
+
+    def revise(result: OptimizationResult) -> np.ndarray | None:
+        rounds[0] += 1
+        if rounds[0] > SETTLE_ROUNDS:
+            return None
+        if rounds[0] == 1:  # the whole run's decision; the kernel factors become Gaussian ones
+            return solve_staged(graph, inlier_probability=inlier_probability).loop_accepted
+        return _next_keep(result, allowed, tried, gate)
+
+    entry = support_times(graph, SUPPORT_WINDOW, inlier_probability)
+    result, steps = optimize_incremental(
+        graph,
+        "dcs",
+        relinearize_threshold=relinearize_threshold,
+        relinearize_skip=relinearize_skip,
+        final_updates=final_updates,
+        inlier_probability=inlier_probability,
+        dcs_phi=gate,
+        loop_entry=entry,
+        revise=revise,
+    )
+    return dataclasses.replace(result, robust=STAGED), steps
