@@ -41,8 +41,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--time-limit must be a positive number of seconds, got {args.time_limit}")
     spec = read_spec(args.spec)
     cells = expand_cells(spec)
-    todo = len(pending_cells(cells, args.out / "cells", args.retry_failed))
-    print(f"{len(cells)} cells, {len(cells) - todo} done before, {todo} to run", file=sys.stderr)
+    pending = len(pending_cells(cells, args.out / "cells", args.retry_failed))
+    print(f"{len(cells)} cells, {len(cells) - pending} done before, {pending} to run", file=sys.stderr)
     result = run_sweep(
         spec,
         args.out,
@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         serial=args.serial,
         retry_failed=args.retry_failed,
         time_limit=args.time_limit,
-        on_record=None if args.no_progress or not todo else CellProgress(todo),
+        on_record=None if args.no_progress or not pending else CellProgress(pending),
     )
     statuses = [r["status"] for r in result.records]
     print(f"outputs: {args.out.resolve()}  (results.csv, report.md)")

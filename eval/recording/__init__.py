@@ -17,8 +17,8 @@ after the frames (solve, topology, end) are logged at the last frame.
 """
 
 from loopgraph.eval.recording.blueprint import default_blueprint
+from loopgraph.eval.recording.images import encode_image, thumbnail
 from loopgraph.eval.recording.log import (
-    encode_image,
     log_detection,
     log_detections,
     log_image,
@@ -34,7 +34,6 @@ from loopgraph.eval.recording.log import (
     log_topology,
     log_trajectory,
     log_world,
-    thumbnail,
 )
 from loopgraph.eval.recording.read import (
     read_recording_instances,

@@ -8,12 +8,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import cv2
 import numpy as np
 import rerun as rr
 
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.eval.metrics import position_errors
+from loopgraph.eval.recording.images import encode_image, thumbnail
 from loopgraph.eval.recording_layout import (
     ACCEPTED_COLOUR,
     ACCEPTED_COUNT,
@@ -58,8 +58,6 @@ from loopgraph.eval.recording_layout import (
 )
 from loopgraph.frontend.types import LoopDetection, Trajectory
 
-_JPEG_QUALITY = 85
-_THUMBNAIL_WIDTH = 256  # loop views: half a demo panorama, so hundreds of loops stay a few MB
 _WORLD_Y_UP = rr.Transform3D(scale=[1.0, -1.0, 1.0])
 
 
@@ -85,41 +83,6 @@ def _log(stream: rr.RecordingStream, entity_path: str, *archetypes: Any, static:
 def _segments(positions: np.ndarray, pairs: list[tuple[int, int]]) -> list[np.ndarray]:
     """One (2, 2) line strip per node pair, from the positions (N, 2)."""
     return [positions[[i, j]] for i, j in pairs]
-
-
-def encode_image(image: np.ndarray, quality: int = _JPEG_QUALITY) -> bytes:
-    """JPEG bytes of a grey (H, W) or RGB (H, W, 3) uint8 image."""
-    bgr = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
-    ok, buffer = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
-    if not ok:
-        raise ValueError(f"cannot JPEG-encode an image of shape {image.shape}")
-    return buffer.tobytes()
-
-
-def _shrunk(image: np.ndarray, max_width: int) -> np.ndarray:
-    """``image`` resized to at most ``max_width`` pixels wide, aspect kept (narrower: unchanged)."""
-    if image.shape[1] <= max_width:
-        return image
-    height = max(1, round(image.shape[0] * max_width / image.shape[1]))
-    return cv2.resize(image, (max_width, height), interpolation=cv2.INTER_AREA)
-
-
-def thumbnail(image: np.ndarray | bytes, max_width: int = _THUMBNAIL_WIDTH) -> bytes:
-    """JPEG bytes of an image (array or JPEG bytes) at most ``max_width`` pixels wide.
-
-    Narrower JPEG bytes are returned as they are (not re-encoded).
-    """
-    if isinstance(image, bytes):
-        decoded = cv2.imdecode(np.frombuffer(image, np.uint8), cv2.IMREAD_UNCHANGED)
-        if decoded is None:
-            raise ValueError("not a JPEG image")
-        if decoded.shape[1] <= max_width:
-            return image
-        # cv2 decodes to BGR: shrink and encode without a colour round trip.
-        small = _shrunk(decoded, max_width)
-        ok, buffer = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, _JPEG_QUALITY])
-        return buffer.tobytes()
-    return encode_image(_shrunk(image, max_width))
 
 
 def _jpeg(contents: bytes) -> rr.EncodedImage:

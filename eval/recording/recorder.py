@@ -17,9 +17,9 @@ import rerun as rr
 
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.eval.recording.blueprint import default_blueprint
+from loopgraph.eval.recording.images import encode_image, thumbnail
 from loopgraph.eval.recording.log import (
     check_result,
-    encode_image,
     log_detections,
     log_images,
     log_loop_images,
@@ -33,7 +33,6 @@ from loopgraph.eval.recording.log import (
     log_trajectory,
     log_world,
     set_time,
-    thumbnail,
     xy_of,
 )
 from loopgraph.eval.recording_layout import (
