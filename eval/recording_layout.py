@@ -33,8 +33,13 @@ mirror transform so that the 2-D view, which draws y downwards, shows the map wi
 ``plots/error/odometry``    per-frame position error [m] of the odometry and of the optimised
 ``plots/error/optimized``   trajectory against the ground truth, after the rigid SE(2) alignment
                             ``metrics.json`` uses (Scalars, every frame, at the solve), if known
-``plots/diagnostics/<key>`` every finite numeric ``LoopDetection.diagnostics`` entry (Scalars), per
-                            detection: Dempster-Shafer masses, posteriors, best distances ...
+``plots/diagnostics/scores/<key>``
+                            every finite numeric ``LoopDetection.diagnostics`` entry (Scalars), per
+``plots/diagnostics/magnitudes/<key>``
+                            detection: a series first seen within [0, 1] (Dempster-Shafer masses,
+                            posteriors, scores) under ``scores``, any other (feature and word
+                            counts, seconds, indices) under ``magnitudes``, so that neither scale
+                            flattens the other (``diagnostic_kind``)
 ``plots/posterior/<name>``  every ``LoopDetection.distributions`` vector (BarChart), per detection:
                             e.g. laser-bayes' posteriors over submaps and topological nodes
 ``match/query``             for each loop the solve kept, at its query frame: the query image
@@ -86,6 +91,8 @@ __all__ = [
     "MATCH_SCAN_QUERY",
     "MATCH_SCAN_MATCHED",
     "DIAGNOSTICS",
+    "DIAGNOSTIC_MAGNITUDES",
+    "DIAGNOSTIC_SCORES",
     "POSTERIORS",
     "SIMILARITY",
     "SIMILARITY_MAX_SIDE",
@@ -140,6 +147,8 @@ MATCH_SCANS = "match/scans"
 MATCH_SCAN_QUERY = "match/scans/query"
 MATCH_SCAN_MATCHED = "match/scans/matched"
 DIAGNOSTICS = "plots/diagnostics"
+DIAGNOSTIC_SCORES = "plots/diagnostics/scores"
+DIAGNOSTIC_MAGNITUDES = "plots/diagnostics/magnitudes"
 POSTERIORS = "plots/posterior"
 SIMILARITY = "analysis/similarity"
 SIMILARITY_MAX_SIDE = 2048
@@ -169,6 +178,22 @@ MATCHED_SCAN_COLOUR = (240, 160, 40)
 GRAPH_SCALE = 40.0
 # Configuration fields that are a method's acceptance threshold on the candidate score, by method.
 THRESHOLD_KEYS = ("min_score", "min_posterior")
+
+
+def diagnostic_kind(values) -> str:
+    """The plot a diagnostics series goes to: its entity path below ``DIAGNOSTICS``.
+
+    ``DIAGNOSTIC_SCORES`` when every value lies in [0, 1] (masses, posteriors, scores), else
+    ``DIAGNOSTIC_MAGNITUDES`` (counts, seconds, indices). The recorder decides once per key, on
+    the first batch it sees, so that a series never moves between plots mid-run.
+
+    Parameters
+    ----------
+    values : array_like of float, shape (K,)
+        The series' first values (finite).
+    """
+    v = np.asarray(values, dtype=np.float64)
+    return DIAGNOSTIC_SCORES if v.size and bool(np.all((v >= 0.0) & (v <= 1.0))) else DIAGNOSTIC_MAGNITUDES
 
 
 def threshold_of(method_config) -> float | None:

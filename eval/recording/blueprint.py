@@ -8,7 +8,8 @@ import rerun.blueprint.archetypes as rrba
 from loopgraph.eval.recording_layout import (
     CANDIDATES,
     COUNTS,
-    DIAGNOSTICS,
+    DIAGNOSTIC_MAGNITUDES,
+    DIAGNOSTIC_SCORES,
     ERRORS,
     MATCH_MATCHED,
     MATCH_QUERY,
@@ -63,7 +64,8 @@ def default_blueprint() -> rrb.Blueprint:
                 rrb.TimeSeriesView(origin=SCORES, name="loop scores"),
                 rrb.TimeSeriesView(origin=COUNTS, name="accepted loops"),
                 rrb.Tabs(
-                    rrb.TimeSeriesView(origin=DIAGNOSTICS, name="diagnostics"),
+                    rrb.TimeSeriesView(origin=DIAGNOSTIC_SCORES, name="diagnostics: scores"),
+                    rrb.TimeSeriesView(origin=DIAGNOSTIC_MAGNITUDES, name="diagnostics: counts, times"),
                     rrb.BarChartView(origin=POSTERIORS, name="posterior"),
                 ),
             ),

@@ -19,7 +19,6 @@ from loopgraph.eval.recording_layout import (
     ACCEPTED_COUNT,
     CANDIDATE_COLOUR,
     CANDIDATES,
-    DIAGNOSTICS,
     ERROR_ODOMETRY,
     ERROR_OPTIMIZED,
     GRAPH_SCALE,
@@ -53,6 +52,7 @@ from loopgraph.eval.recording_layout import (
     TOPOLOGY_PLACES,
     TRAVERSAL_COLOUR,
     WORLD,
+    diagnostic_kind,
     place_label,
     similarity_image,
 )
@@ -195,6 +195,7 @@ def log_detections(
     accepted_totals: Any,
     positions: Mapping[int, np.ndarray] | None = None,
     stamps: Any = None,
+    diagnostic_kinds: dict[str, str] | None = None,
 ) -> None:
     """Log answers of the loop-closure method, each at its query frame (one call per entity).
 
@@ -209,6 +210,9 @@ def log_detections(
         Odometry x, y [m] by frame index: the accepted candidates are drawn between them.
     stamps : array_like of float, shape (D,), optional
         Stamps [s] of the query frames, for the time timeline.
+    diagnostic_kinds : dict of str to str, optional
+        The plot each diagnostics key went to in earlier calls (``diagnostic_kind``); keys new to
+        it are added, so a caller logging in batches keeps every series in one plot.
     """
     if not detections:
         return
@@ -232,8 +236,10 @@ def log_detections(
                 rows, values = series.setdefault(key, ([], []))
                 rows.append(k)
                 values.append(float(value))
+    kinds = {} if diagnostic_kinds is None else diagnostic_kinds
     for key, (rows, values) in series.items():
-        _send(stream, f"{DIAGNOSTICS}/{key}", at(rows), rr.Scalars.columns(scalars=np.asarray(values)))
+        kind = kinds.setdefault(key, diagnostic_kind(values))
+        _send(stream, f"{kind}/{key}", at(rows), rr.Scalars.columns(scalars=np.asarray(values)))
     for k, d in enumerate(detections):
         if d.distributions:  # a bar chart is one tensor per row: rerun has no column form for it
             set_time(stream, int(frames[k]), None if stamps is None else float(stamps[k]))

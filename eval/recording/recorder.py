@@ -123,6 +123,7 @@ class RerunRecorder:
         self._detected: tuple[int, int] | None = None  # first and last query frame
         self._accepted_total = 0
         self._similarity: dict[tuple[int, int], float] = {}
+        self._diagnostic_kinds: dict[str, str] = {}  # the plot of each diagnostics key, fixed at first sight
         # Buffered until the next _flush: frame indices, (frame, JPEG) pairs, (detection, total).
         self._pending_steps: list[int] = []
         self._pending_images: list[tuple[int, bytes]] = []
@@ -239,7 +240,9 @@ class RerunRecorder:
             detections = [d for d, _ in self._pending_detections]
             totals = [total for _, total in self._pending_detections]
             stamps = self._stamps_of([d.query for d in detections])
-            log_detections(self._stream, detections, totals, self._odometry_xy, stamps)
+            log_detections(
+                self._stream, detections, totals, self._odometry_xy, stamps, self._diagnostic_kinds
+            )
         self._pending_steps, self._pending_images, self._pending_detections = [], [], []
 
     def on_optimized(self, graph: PoseGraph, result: OptimizationResult) -> None:

@@ -276,6 +276,26 @@ def test_distributions_are_recorded_as_bar_charts_per_detection(tmp_path):
     assert recording.read_recording_instances(path, entity, "BarChart:values") == [1, 1]
 
 
+def test_a_diagnostics_series_keeps_the_plot_it_was_first_given(tmp_path):
+    """Scores and counts get a plot each; a score that later leaves [0, 1] does not move."""
+    path = tmp_path / "diagnostics.rrd"
+    stream = rr.RecordingStream("diagnostics")
+    stream.save(path, default_blueprint=recording.default_blueprint())
+    kinds: dict[str, str] = {}
+    first = [LoopDetection(k, diagnostics={"mass": 0.1 * k, "words": 300.0 + k}) for k in range(3)]
+    later = [LoopDetection(k, diagnostics={"mass": 1.5}) for k in range(3, 5)]
+    recording.log_detections(stream, first, [0, 0, 0], diagnostic_kinds=kinds)
+    recording.log_detections(stream, later, [0, 0], diagnostic_kinds=kinds)
+    stream.flush()
+    stream.disconnect()
+    counts = recording.read_recording_summary(path)["counts"]
+    assert counts[f"{recording_layout.DIAGNOSTIC_SCORES}/mass"] == 5
+    assert counts[f"{recording_layout.DIAGNOSTIC_MAGNITUDES}/words"] == 3
+    assert f"{recording_layout.DIAGNOSTIC_MAGNITUDES}/mass" not in counts
+    origins = {str(v.origin) for v in _views(recording.default_blueprint())}
+    assert {recording_layout.DIAGNOSTIC_SCORES, recording_layout.DIAGNOSTIC_MAGNITUDES} <= origins
+
+
 def test_a_distribution_must_be_a_vector():
     with pytest.raises(ValueError, match="1-D"):
         LoopDetection(0, distributions={"nodes": np.eye(2)})

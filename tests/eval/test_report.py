@@ -97,7 +97,12 @@ def test_recording_holds_similarity_diagnostics_and_scored_labels(tmp_path):
             )
             acc = (hyp,) if f.index == 7 else ()
             rec.on_detection(
-                LoopDetection(f.index, cands, acc, {"belief_mass": 0.25 * f.index, "flag": True})
+                LoopDetection(
+                    f.index,
+                    cands,
+                    acc,
+                    {"belief_mass": 0.25 * f.index - 1.0, "flag": True, "words": 100.0 * f.index},
+                )
             )
     graph = build_pose_graph(odo, np.array([0.1, 0.1, 0.01]), [hyp], np.array([f.stamp for f in frames]))
     rec.on_optimized(
@@ -105,19 +110,21 @@ def test_recording_holds_similarity_diagnostics_and_scored_labels(tmp_path):
     )
     rec.on_finished({})
     summary = recording.read_recording_summary(path)
-    assert summary["counts"][f"{recording_layout.DIAGNOSTICS}/belief_mass"] == 2
-    assert f"{recording_layout.DIAGNOSTICS}/flag" not in summary["entities"]
+    # masses in [0, 1] and counts in the hundreds get a plot each
+    assert summary["counts"][f"{recording_layout.DIAGNOSTIC_SCORES}/belief_mass"] == 2
+    assert summary["counts"][f"{recording_layout.DIAGNOSTIC_MAGNITUDES}/words"] == 2
+    assert not any(name.endswith("/flag") for name in summary["entities"])
     values, labels, image = [], [], None
     for chunk in RrdReader(path).stream():
         batch = chunk.to_record_batch()
         name = chunk.entity_path.lstrip("/")
-        if name == f"{recording_layout.DIAGNOSTICS}/belief_mass":
+        if name == f"{recording_layout.DIAGNOSTIC_SCORES}/belief_mass":
             values += [v[0] for v in batch.column("Scalars:scalars").to_pylist()]
         if name == recording_layout.LOOPS_ACCEPTED and "LineStrips2D:labels" in batch.schema.names:
             labels += batch.column("LineStrips2D:labels").to_pylist()[0]
         if name == recording_layout.SIMILARITY and "Image:buffer" in batch.schema.names:
             image = np.array(batch.column("Image:buffer").to_pylist()[0][0], dtype=np.uint8).reshape(n, n)
-    assert sorted(values) == [1.5, 1.75]
+    assert sorted(values) == [0.5, 0.75]
     assert labels == ["1-7 w=0.90 s=0.80"]
     expected = np.zeros((n, n), np.uint8)
     expected[7, 1], expected[7, 2], expected[6, 0] = 204, 102, 51
