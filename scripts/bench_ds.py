@@ -14,13 +14,15 @@ Experiments (default synthetic world, seed 0, 692 frames; BLAS on one thread):
 4. ``loopgraph process synthetic --method ds-cluster``: ATE ratio and loop precision, with the
    odometry evidence (default) and images only.
 5. With ``--lip6``: ``loopgraph.detect`` of ``ds-cluster`` on Lip6 Outdoor (R@100P, AUC, time).
+6. With ``--seeds``: ``ds_filter`` on ``fs``'s default hypotheses of each seed, cycle tolerance
+   0.5 / 0.75 m x group selection off / on (correct kept, wrong reaching the back end).
 
 Writes ``DIR/bench_ds.json``, ``DIR/ds_cluster_hypotheses.csv`` and ``DIR/bench_ds.md``.
 
 Usage::
 
     python scripts/bench_ds.py --out results/bench_ds [--short-frames 300] \
-        [--lip6 /work/shared/data/lip6_outdoor]
+        [--lip6 /work/shared/data/lip6_outdoor] [--seeds 0 1 2 3 4 5 --skip table shortlist fs process]
 """
 
 from __future__ import annotations
@@ -170,6 +172,29 @@ def filter_sweep(sequence) -> list[dict]:
     return rows
 
 
+def seed_table(seeds: list[int], tolerances=(0.5, 0.75)) -> list[dict]:
+    """``ds_filter`` on ``fs``'s default hypotheses of each seed: cycle tolerance x group selection."""
+    from loopgraph.frontend.datasets.synthetic import odometry_poses
+    from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, ds_filter
+
+    rows = []
+    for seed in seeds:
+        config = SyntheticConfig(seed=seed)
+        sequence = generate(config)
+        hypotheses = run_frontend(sequence, make_method("fs")).hypotheses
+        truth = np.array([sequence.loop_truth[h.query, h.match] for h in hypotheses], dtype=bool)
+        odometry = odometry_poses(config)
+        for tolerance in tolerances:
+            for groups in (False, True):
+                filter_config = DsFilterConfig(cycle_tolerance=tolerance, group_selection=groups)
+                passed = ds_filter(hypotheses, filter_config, odometry).passed
+                rows.append({"seed": seed, "cycle_tolerance": tolerance, "group_selection": groups,
+                             "correct_kept": int((passed & truth).sum()), "correct": int(truth.sum()),
+                             "wrong_kept": int((passed & ~truth).sum())})  # fmt: skip
+        print("seed", seed, rows[-2 * len(tolerances) :], flush=True)
+    return rows
+
+
 def lip6(path: str) -> dict:
     tick = time.perf_counter()
     result = loopgraph.detect(path, method="ds-cluster", tolerance=10, min_gap=40)
@@ -178,25 +203,36 @@ def lip6(path: str) -> dict:
 
 
 def _markdown(report: dict) -> str:
+    """The report's sections that ran (``--skip`` leaves the others out)."""
     lines = ["# bench_ds", ""]
-    for key in ("ds_cluster", "ds_cluster_images_only"):
-        lines.append(f"{key}: {json.dumps(report[key])}")
-    lines.append(f"shortlist: {json.dumps(report['shortlist'])}")
-    lines += [
-        "",
-        "| min_score | filter | correct proposed | wrong proposed | correct to back end | "
-        "wrong to back end | back-end FP | ATE [m] | ATE ratio |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    cells = ("min_score", "filter", "correct_proposed", "wrong_proposed", "correct_reaching_backend",
-             "wrong_reaching_backend", "loop_false_positives")  # fmt: skip
-    for r in report["fs"]:
-        row = [str(r[c]) for c in cells] + [f"{r['ate_rmse_optimized']:.3f}", f"{r['ate_ratio']:.3f}"]
-        lines.append("| " + " | ".join(row) + " |")
-    lines.append("")
-    lines.append(f"process ds-cluster: {json.dumps(report['process_ds_cluster'])}")
+    for key in ("ds_cluster", "ds_cluster_images_only", "shortlist"):
+        if key in report:
+            lines.append(f"{key}: {json.dumps(report[key])}")
+    if "fs" in report:
+        lines += [
+            "",
+            "| min_score | filter | correct proposed | wrong proposed | correct to back end | "
+            "wrong to back end | back-end FP | ATE [m] | ATE ratio |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        cells = ("min_score", "filter", "correct_proposed", "wrong_proposed", "correct_reaching_backend",
+                 "wrong_reaching_backend", "loop_false_positives")  # fmt: skip
+        for r in report["fs"]:
+            row = [str(r[c]) for c in cells] + [f"{r['ate_rmse_optimized']:.3f}", f"{r['ate_ratio']:.3f}"]
+            lines.append("| " + " | ".join(row) + " |")
+        lines.append("")
+    if "process_ds_cluster" in report:
+        lines.append(f"process ds-cluster: {json.dumps(report['process_ds_cluster'])}")
     if "lip6" in report:
         lines.append(f"lip6 ds-cluster detect: {json.dumps(report['lip6'])}")
+    if report.get("seeds"):
+        lines += ["", "| seed | cycle_tolerance | group selection | correct kept | wrong to back end |",
+                  "|---|---|---|---|---|"]  # fmt: skip
+        for r in report["seeds"]:
+            share = 100 * r["correct_kept"] / max(r["correct"], 1)
+            kept = f"{r['correct_kept']}/{r['correct']} ({share:.1f} %)"
+            groups = "on" if r["group_selection"] else "off"
+            lines.append(f"| {r['seed']} | {r['cycle_tolerance']} | {groups} | {kept} | {r['wrong_kept']} |")
     return "\n".join(lines) + "\n"
 
 
@@ -207,6 +243,7 @@ def main() -> None:
     parser.add_argument("--min-scores", type=float, nargs="+", default=[0.985, 0.95])
     parser.add_argument("--lip6", default=None, help="Lip6 Outdoor folder (optional, slow)")
     parser.add_argument("--skip", nargs="*", default=[], choices=["table", "shortlist", "fs", "process"])
+    parser.add_argument("--seeds", type=int, nargs="*", default=[], help="seeds of the DS filter's table")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     sequence = generate(SyntheticConfig())
@@ -238,9 +275,10 @@ def main() -> None:
     if args.lip6:
         report["lip6"] = lip6(args.lip6)
         print("lip6", report["lip6"], flush=True)
+    if args.seeds:
+        report["seeds"] = seed_table(args.seeds)
     (args.out / "bench_ds.json").write_text(json.dumps(report, indent=2) + "\n")
-    if all(k in report for k in ("ds_cluster", "shortlist", "fs", "process_ds_cluster")):
-        (args.out / "bench_ds.md").write_text(_markdown(report))
+    (args.out / "bench_ds.md").write_text(_markdown(report))
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ from typing import ClassVar
 import numpy as np
 
 from loopgraph.frontend.evidence.calibration import VARIANTS, Calibration, calibration_for
-from loopgraph.frontend.evidence.ds_filter import DsFilterConfig
+from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, consistent_subset
 from loopgraph.frontend.evidence.fusion import FusedHypothesis, fuse_sources, source_hypotheses
 from loopgraph.frontend.evidence.neighbours import RULES
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
@@ -80,6 +80,9 @@ class FusionConfig:
         The cycle test of neighbours [m] (``DsFilterConfig``); None: every neighbour agrees.
     calibration : str
         A calibration TOML (``scripts/calibrate_methods.py`` writes one); empty: the shipped table.
+    group_selection : bool
+        Of two mutually inconsistent groups of decided hypotheses keep the larger
+        (``DsFilterConfig.group_selection``).
     """
 
     methods: tuple[str, ...] = ("appearance", "fs")
@@ -91,6 +94,7 @@ class FusionConfig:
     odometry_min_sigma: float = 1.0
     cycle_tolerance: float | None = 0.75
     calibration: str = ""
+    group_selection: bool = True
 
     def __post_init__(self) -> None:
         from loopgraph.frontend.methods import REGISTRY
@@ -124,6 +128,7 @@ class FusionConfig:
         return DsFilterConfig(
             d_th=self.d_th, threshold=self.threshold, rule=self.rule, odometry_drift=self.odometry_drift,
             odometry_min_sigma=self.odometry_min_sigma, cycle_tolerance=self.cycle_tolerance,
+            group_selection=self.group_selection,
         )  # fmt: skip
 
 
@@ -241,6 +246,8 @@ class FusionMethod:
             for f in self.fused
             if f.hypothesis.score >= c.threshold and f.hypothesis.T_match_query is not None
         ]
+        survives = consistent_subset(kept, odometry, c.evidence_config())
+        kept = [h for h, ok in zip(kept, survives, strict=True) if ok]
         self.timing["fusion"].append(time.perf_counter() - tick)
         return sorted(kept, key=lambda h: (h.query, h.match))
 
