@@ -125,6 +125,7 @@ class AppearanceMapMethod:
     """Loop closure by the incremental topological map; see the module docstring."""
 
     name: ClassVar[str] = "appearance-map"
+    cameras: ClassVar[tuple[str, ...]] = ("equirectangular",)  # global descriptors of a 360-degree view
     Config: ClassVar[type] = AppearanceMapConfig
 
     def __init__(self, config: AppearanceMapConfig | None = None) -> None:

@@ -17,6 +17,10 @@ class LoopClosureMethod(Protocol):
     ``observe`` answers a query frame against the frames inserted so far, then inserts it;
     ``finish`` returns the final decisions (batch methods decide there); ``reset`` forgets
     everything. ``config`` is the method's frozen config dataclass.
+
+    A method whose model holds for some camera models only says so in a class attribute
+    ``cameras`` (a tuple of ``frontend.types.CAMERA_MODELS``; absent: any frame). It still runs on
+    other frames (with a warning); ``fusion`` gives it no say there (``member_models_frame``).
     """
 
     name: ClassVar[str]

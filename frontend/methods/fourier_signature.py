@@ -110,6 +110,7 @@ class FourierSignatureMethod:
     """Nearest-neighbour loop closure on Fourier Signatures; see the module docstring."""
 
     name: ClassVar[str] = "fs"
+    cameras: ClassVar[tuple[str, ...]] = ("equirectangular",)  # every row periodic
     Config: ClassVar[type] = FourierSignatureConfig
 
     def __init__(self, config: FourierSignatureConfig | None = None) -> None:

@@ -18,7 +18,11 @@ odometry decides. In a member list, ``appearance`` stands for its proposer ``sph
 ``laser-bayes``.
 
 Every member's candidates younger than the largest of the members' exclusion windows are dropped
-(``exclusion_window``), so that all members answer about the same pairs.
+(``exclusion_window``), so that all members answer about the same pairs. A member whose model
+does not hold for a frame's camera (its class's ``cameras``: ``fs`` and the Payá descriptors
+need 360-degree panoramas) is not run on that frame and gives no evidence there, with one warning
+per member: its calibration was fitted where its model holds (on Lip6 Outdoor's pinhole frames
+``appearance+fs`` fell from ``appearance``'s 96.5 % R@100P to 82.1 % with ``fs`` voting).
 
 Odometry is used when every frame carries a planar one (``(3, 3)``); otherwise (Lip6 Outdoor:
 images only) the evidence is the images' alone. Members run with their default configuration.
@@ -33,6 +37,7 @@ are ``finish``'s: they need the neighbours that come later.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import time
 from dataclasses import dataclass
 from typing import ClassVar
@@ -45,7 +50,12 @@ from loopgraph.frontend.evidence.fusion import FusedHypothesis, fuse_sources, so
 from loopgraph.frontend.evidence.neighbours import RULES
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
-__all__ = ["FusionConfig", "AppearanceConfig", "FusionMethod", "AppearanceMethod", "member_name"]
+__all__ = [
+    "FusionConfig", "AppearanceConfig", "FusionMethod", "AppearanceMethod", "member_models_frame",
+    "member_name",
+]  # fmt: skip
+
+_log = logging.getLogger(__name__)
 
 ALIASES = {"appearance": "sphere-tsidf"}  # a member name standing for the method that proposes for it
 NOT_MEMBERS = ("fusion",)  # no fusion inside a fusion
@@ -146,6 +156,12 @@ def _planar_odometry(poses: list) -> np.ndarray | None:
     return np.asarray(poses, dtype=np.float64)
 
 
+def member_models_frame(member, frame: Frame) -> bool:
+    """Whether ``member``'s model holds for ``frame``'s camera (its class's ``cameras``; any if absent)."""
+    cameras = getattr(type(member), "cameras", None)
+    return cameras is None or frame.camera is None or frame.camera in cameras
+
+
 def _outside_window(detection: LoopDetection, window: int) -> LoopDetection:
     """``detection`` without the candidates (and decisions) younger than ``window`` frames."""
     limit = detection.query - window
@@ -187,6 +203,7 @@ class FusionMethod:
         self.fused: list[FusedHypothesis] = []
         self.timing: dict[str, list[float]] = {m: [] for m in self.members}
         self.timing["fusion"] = []
+        self._silenced: set[str] = set()  # members warned about a camera they do not model
 
     def _rescored(self, name: str, detection: LoopDetection, variant: str) -> list[LoopHypothesis]:
         """The member's candidates with their calibrated belief as score."""
@@ -212,7 +229,16 @@ class FusionMethod:
         variant = "odometry" if _planar_odometry([frame.odometry]) is not None else "images"
         for name, member in self.members.items():
             tick = time.perf_counter()
-            detection = _outside_window(member.observe(frame), self._window)
+            if member_models_frame(member, frame):
+                detection = _outside_window(member.observe(frame), self._window)
+            else:
+                detection = LoopDetection(frame.index)
+                if name not in self._silenced:
+                    self._silenced.add(name)
+                    _log.warning(
+                        "fusion: member %s does not model %s frames (from frame %d): no evidence from it",
+                        name, frame.camera, frame.index,
+                    )  # fmt: skip
             self.timing[name].append(time.perf_counter() - tick)
             self._detections[name].append(detection)
             candidates.extend(self._rescored(name, detection, variant))

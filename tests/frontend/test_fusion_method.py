@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -127,3 +128,39 @@ def test_command_line_takes_the_plus_spelling(tmp_path: Path, capsys) -> None:
     assert exit_.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "argument --method: unknown method 'nope'" in err[-1] and not out.exists()
+
+
+class _PanoramaOnly(_Scripted):
+    """A scripted member whose model needs 360-degree panoramas, counting the frames it saw."""
+
+    cameras = ("equirectangular",)
+
+    def __init__(self, name: str, hypotheses: list[LoopHypothesis]) -> None:
+        super().__init__(name, hypotheses)
+        self.seen = 0
+
+    def observe(self, frame: Frame) -> LoopDetection:
+        self.seen += 1
+        return super().observe(frame)
+
+
+def test_a_member_is_not_asked_about_frames_its_model_does_not_hold_for(tmp_path: Path, caplog) -> None:
+    calibration = _calibration(tmp_path / "sure.toml", belief=0.98, ignorance=0.1)
+    revisit = [_loop(100 + k, k, "fs") for k in range(8)]  # neighbours of each other (d_H 2)
+    sequence = _circle()
+
+    def run(camera: str):
+        image = np.zeros((2, 4), np.uint8)
+        frames = [dataclasses.replace(f, image=image, camera=camera) for f in sequence.frames]
+        method = FusionMethod(FusionConfig(methods=("fs",), calibration=str(calibration), d_th=4.0))
+        method.members = {"fs": _PanoramaOnly("fs", revisit)}
+        method.reset()
+        return method, run_pipeline(Sequence("circle", frames, (*sequence.sensors, "image")), method)
+
+    panoramas, on_panoramas = run("equirectangular")
+    assert panoramas.members["fs"].seen == len(sequence.frames) and len(on_panoramas.hypotheses) == 8
+    with caplog.at_level("WARNING"):
+        pinhole, on_pinhole = run("pinhole")
+    assert pinhole.members["fs"].seen == 0 and on_pinhole.hypotheses == []
+    warnings = [r.getMessage() for r in caplog.records if "does not model" in r.getMessage()]
+    assert warnings == ["fusion: member fs does not model pinhole frames (from frame 0): no evidence from it"]
