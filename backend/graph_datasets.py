@@ -4,7 +4,10 @@
 
 Vertigo graphs (under ``<data root>/posegraphs``) are g2o files; their ground truth is
 ``*_nodes_groundTruth.dat`` (``x y theta`` per line, line k = vertex k; Manhattan) or
-``groundtruth_poses.txt`` (``id x y theta``; ring, ringCity). Intel has none. The gtsam wheel's
+``groundtruth_poses.txt`` (``id x y theta``; ring, ringCity). Intel has none. An edge-only graph
+(``EDGE_ONLY_GRAPHS``) is a Vertigo graph read as if its file had no vertex lines: the initial
+guess composed along the edges (``pose_graph.spanning_tree_poses``), as ``read_g2o`` builds it
+for such a file; its truth is the Vertigo graph's. The gtsam wheel's
 graphs (found by the caller, e.g. with ``gtsam.findExampleDataFile``, and passed as paths):
 
 - ``sphere2500.txt``: ``EDGE3 i j x y z roll pitch yaw`` + 21 upper-triangle information
@@ -27,14 +30,16 @@ import numpy as np
 
 from loopgraph.backend.g2o import information_from_upper, read_g2o
 from loopgraph.backend.pcm import odometry_chain
-from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.backend.pose_graph import Constraint, PoseGraph, spanning_tree_poses
 from loopgraph.frontend.errors import DataError
 from loopgraph.frontend.geometry import se2, se3
 from loopgraph.frontend.textfile import parse_index, parse_numbers, read_lines
 
 __all__ = [
     "VERTIGO_GRAPHS",
+    "EDGE_ONLY_GRAPHS",
     "WHEEL_GRAPHS",
+    "BENCHMARK_GRAPHS",
     "CITY_SIGMAS",
     "BenchmarkGraph",
     "read_xytheta",
@@ -46,6 +51,7 @@ __all__ = [
     "read_pose_graph",
     "load_vertigo",
     "load_wheel",
+    "load_benchmark_graph",
 ]
 
 VERTIGO_GRAPHS = {
@@ -54,10 +60,14 @@ VERTIGO_GRAPHS = {
     "ringCity": ("ringCity/ringCity.g2o", "ringCity/groundtruth_poses.txt"),
     "intel": ("intel/intel.g2o", None),
 }
+EDGE_ONLY_GRAPHS = {"manhattan-edges": "manhattan"}
+"""Name -> the Vertigo graph read without its vertices (initial guess composed along the edges)."""
 WHEEL_GRAPHS = {
     "sphere2500": ("sphere2500.txt", "sphere2500_groundtruth.txt"),
     "city10000": ("T1_city10000_04.txt", "ISAM2_GT_city10000.txt"),
 }
+BENCHMARK_GRAPHS = (*VERTIGO_GRAPHS, *WHEEL_GRAPHS, *EDGE_ONLY_GRAPHS)
+"""Every graph ``load_benchmark_graph`` knows by name."""
 CITY_SIGMAS = np.array([1.0 / 30.0, 1.0 / 30.0, 1.0 / 100.0])
 """Per-edge standard deviations of city10000 [m, m, rad] (gtsam's example)."""
 
@@ -246,7 +256,11 @@ def read_pose_graph(path: str | Path, file_format: str | None = None) -> PoseGra
 
 
 def load_vertigo(name: str, root: str | Path) -> BenchmarkGraph:
-    """One of ``VERTIGO_GRAPHS`` from the folder holding the Vertigo graphs."""
+    """One of ``VERTIGO_GRAPHS`` or ``EDGE_ONLY_GRAPHS`` from the folder holding the Vertigo graphs."""
+    if name in EDGE_ONLY_GRAPHS:
+        base = load_vertigo(EDGE_ONLY_GRAPHS[name], root)
+        poses = spanning_tree_poses(len(base.graph), base.graph.constraints, np.eye(base.graph.poses.shape[1]))
+        return BenchmarkGraph(name, base.graph.with_poses(poses), base.truth)
     graph_file, truth_file = VERTIGO_GRAPHS[name]
     graph = read_g2o(Path(root) / graph_file)
     truth = None if truth_file is None else read_xytheta(Path(root) / truth_file)
@@ -272,3 +286,12 @@ def load_wheel(
     if len(truth) != len(graph):
         raise DataError(Path(truth_path), f"{len(truth)} true poses for {len(graph)} nodes")
     return BenchmarkGraph(name, graph, truth)
+
+
+def load_benchmark_graph(name: str, posegraphs: str | Path) -> BenchmarkGraph:
+    """One of ``BENCHMARK_GRAPHS``: Vertigo and edge-only graphs from ``posegraphs``, the gtsam wheel's."""
+    if name in WHEEL_GRAPHS:
+        return load_wheel(name)
+    if name not in VERTIGO_GRAPHS and name not in EDGE_ONLY_GRAPHS:
+        raise ValueError(f"unknown benchmark graph {name!r}; choose one of {', '.join(BENCHMARK_GRAPHS)}")
+    return load_vertigo(name, posegraphs)

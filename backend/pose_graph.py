@@ -165,6 +165,9 @@ class OptimizationResult:
         Wall time of the solve [s].
     robust : str
         Name of the robust option used.
+    step_seconds : ndarray, shape (N,), or None
+        Incremental (iSAM2) solves: wall time of the update that added each node [s]; None for
+        a batch solve.
     """
 
     poses: np.ndarray
@@ -176,6 +179,7 @@ class OptimizationResult:
     final_error: float
     seconds: float
     robust: str = "none"
+    step_seconds: np.ndarray | None = None
 
 
 def _diagonal_information(sigmas: np.ndarray) -> np.ndarray:

@@ -53,7 +53,8 @@ def solve(
         keep = make_rejection(config.rejection, config.pcm_probability).reject(graph)
     rejection_seconds = time.perf_counter() - start
     if config.incremental:
-        result, _ = solve_incremental(graph, config)
+        result, steps = solve_incremental(graph, config)
+        result = dataclasses.replace(result, step_seconds=steps)
     elif config.robust == STAGED:
         result = solve_staged(
             graph,

@@ -386,7 +386,8 @@ def optimize(
 
 
 def _optimize_metrics(graph: PoseGraph, result: OptimizationResult) -> dict[str, Any]:
-    return {
+    """``metrics.json`` of ``optimize``; an incremental solve adds its per-node update times."""
+    metrics = {
         "robust": result.robust,
         "nodes": len(graph),
         "dim": 2 if graph.dim == 3 else 3,
@@ -397,6 +398,14 @@ def _optimize_metrics(graph: PoseGraph, result: OptimizationResult) -> dict[str,
         "initial_error": result.initial_error,
         "final_error": result.final_error,
     }
+    if result.step_seconds is not None and len(result.step_seconds):
+        steps = result.step_seconds
+        metrics.update(
+            step_median_ms=float(np.median(steps) * 1e3),
+            step_max_ms=float(np.max(steps) * 1e3),
+            steps_seconds=float(steps.sum()),  # the node updates alone (``seconds`` adds the end)
+        )
+    return metrics
 
 
 def _write_optimize_outputs(out: Path, graph: PoseGraph, result: OptimizationResult, ids: np.ndarray,

@@ -121,19 +121,16 @@ def _run_job(spec: SweepSpec, dataset: DatasetEntry, method: str | None, setting
 
 
 def _graph_source(source: str, spec_path: Path) -> dict[str, str]:
-    from loopgraph.backend.graph_datasets import VERTIGO_GRAPHS, WHEEL_GRAPHS
+    from loopgraph.backend.graph_datasets import BENCHMARK_GRAPHS, WHEEL_GRAPHS
     from loopgraph.frontend.datasets.data_root import data_root
 
-    if source in VERTIGO_GRAPHS:
-        return {"name": source, "root": str(data_root() / "posegraphs")}
     if source in WHEEL_GRAPHS:
         return {"name": source, "wheel": source}
+    if source in BENCHMARK_GRAPHS:  # Vertigo's, read with or without their vertices
+        return {"name": source, "root": str(data_root() / "posegraphs")}
     path = Path(resolve_source(source, spec_path))
     if not path.is_file():
-        raise ValueError(
-            f"graph {source!r} is neither a benchmark graph"
-            f" ({', '.join([*VERTIGO_GRAPHS, *WHEEL_GRAPHS])}) nor a file"
-        )
+        raise ValueError(f"graph {source!r} is neither a benchmark graph ({', '.join(BENCHMARK_GRAPHS)}) nor a file")
     return {"name": path.stem, "path": str(path)}
 
 
