@@ -259,7 +259,9 @@ def load_vertigo(name: str, root: str | Path) -> BenchmarkGraph:
     """One of ``VERTIGO_GRAPHS`` or ``EDGE_ONLY_GRAPHS`` from the folder holding the Vertigo graphs."""
     if name in EDGE_ONLY_GRAPHS:
         base = load_vertigo(EDGE_ONLY_GRAPHS[name], root)
-        poses = spanning_tree_poses(len(base.graph), base.graph.constraints, np.eye(base.graph.poses.shape[1]))
+        poses = spanning_tree_poses(
+            len(base.graph), base.graph.constraints, np.eye(base.graph.poses.shape[1])
+        )
         return BenchmarkGraph(name, base.graph.with_poses(poses), base.truth)
     graph_file, truth_file = VERTIGO_GRAPHS[name]
     graph = read_g2o(Path(root) / graph_file)

@@ -6,6 +6,7 @@ The typed run configuration that these tables become is ``eval.run_config``.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -60,7 +61,14 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise DataError(path, f"not valid TOML: {exc}") from None
 
 
+def _key(key: str) -> str:
+    """A TOML key: bare when it can be, else quoted (a dotted run-configuration key stays one key)."""
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else _scalar(key)
+
+
 def _scalar(value: Any) -> str:
+    if isinstance(value, Mapping):  # an inline table (in a list: a sweep's dataset entries)
+        return "{ " + ", ".join(f"{_key(k)} = {_scalar(v)}" for k, v in value.items() if v is not None) + " }"
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -87,14 +95,17 @@ def _table(lines: list[str], name: str | None, table: Mapping[str, Any]) -> None
         if isinstance(value, Mapping):
             continue
         # TOML has no null: None is written as a comment, and reads back as the default.
-        lines.append(f"{key} = {_scalar(value)}" if value is not None else f"# {key} = (none)")
+        lines.append(f"{_key(key)} = {_scalar(value)}" if value is not None else f"# {key} = (none)")
     for key, value in table.items():
         if isinstance(value, Mapping):
-            _table(lines, key if name is None else f"{name}.{key}", value)
+            _table(lines, _key(key) if name is None else f"{name}.{_key(key)}", value)
 
 
 def dumps_toml(data: Mapping[str, Any], header: str = "") -> str:
     """TOML text of nested mappings of scalars and lists; ``header`` lines become comments.
+
+    Keys that are not bare (``"outliers.count"``) are quoted; mappings inside lists are written
+    as inline tables.
 
     ``None`` values are written as comments, since TOML has no null; reading the file back
     then leaves those options at their defaults, which is what None means here.

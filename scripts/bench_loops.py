@@ -1,7 +1,12 @@
 """Loop-detection benchmark: methods x datasets through ``loopgraph.detect``, and the iBoW-LCD row.
 
-Every cell is one ``loopgraph.detect`` run scored by the one convention of
-``eval/loop_metrics.py`` (every query with a true loop counts, no answer = score 0):
+A thin command line over the sweep (``loopgraph.eval.sweep``): ``--methods`` and ``--datasets``
+choose values of the axes of ``scripts/sweeps/loops.toml``; the spec so made is written to
+``OUT/bench_loops.toml`` (``loopgraph sweep OUT/bench_loops.toml --out OUT`` runs the same
+cells) and run on a local Dask cluster (``--workers``), an existing one (``--scheduler``) or in
+this process (``--serial``). Every cell is one ``detect`` cell, kept in ``OUT/cells``
+(resumable), scored by the one convention of ``eval/loop_metrics.py`` (every query with a true
+loop counts, no answer = score 0):
 
 - Lip6 Outdoor with the Angeli and the Tsintotas ground truth: ±10 frames, matches more than 40
   frames back (the protocol iBoW-LCD's reference figure uses);
@@ -15,8 +20,10 @@ images only) gets "n/a"; a method run outside its assumptions (``fs`` on Lip6's 
 assumes 360° panoramas) is marked. iBoW-LCD's published per-frame output is scored by the same
 function (its time is its own reported processing time, on its authors' machine).
 
-Cells are cached under ``--out`` (one JSON each), so an interrupted run resumes; ``--methods``
-adds rows by name. Writes ``--doc`` (default ``docs/benchmarks/loops.md``). Usage::
+Writes ``--doc`` (default ``docs/benchmarks/loops.md``) through ``eval.sweep.benchmark_reports``,
+besides the sweep's ``OUT/results.csv`` and ``OUT/report.md``. Cells cached by the script before
+it ran on the sweep (``OUT/cells/<method>__<dataset>.json``) are not read: they are run again.
+Usage::
 
     python scripts/bench_loops.py --out /tmp/bench_loops [--methods fs laser-bayes] [--doc FILE]
 """
@@ -25,86 +32,84 @@ from __future__ import annotations
 
 import os
 
-# One BLAS thread, as the figures say (must precede the numpy import).
+# One BLAS thread, as the figures say (must precede the numpy import; the workers get it too).
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import logging  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from loopgraph.eval.api import detect  # noqa: E402
-from loopgraph.eval.benchmarking.loop_report import (  # noqa: E402
-    DATASETS,
-    FIGURES,
-    IBOW_TRUTH,
-    NEEDS,
-    cell_status,
-    cell_text,
-    ibow_row,
-    markdown,
-)
+from loopgraph.eval.config_io import read_toml  # noqa: E402
+from loopgraph.eval.sweep.spec import with_changes, write_spec  # noqa: E402
 from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
-from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
-from loopgraph.frontend.methods import method_class  # noqa: E402
+from loopgraph.frontend.errors import DataError  # noqa: E402
+
+__all__ = ["SPEC", "main", "loop_tables"]
+
+SPEC = Path(__file__).resolve().parent / "sweeps" / "loops.toml"
+"""The benchmark's grid; the flags' defaults are its values."""
 
 
-def _source(name: str, data: Path) -> str:
-    source = DATASETS[name][0]
-    return source if source == "synthetic" else str(data / source)
+def _name(entry: str | dict) -> str:
+    return entry if isinstance(entry, str) else entry.get("name", entry["source"])
 
 
-def run_cell(method: str, dataset: str, data: Path, cells: Path) -> dict:
-    """One (method, dataset) cell, from the cache when it is there."""
-    path = cells / f"{method}__{dataset}.json"
-    if path.is_file():
-        return json.loads(path.read_text())
-    source, options, tolerance, min_gap = DATASETS[dataset]
-    is_lip6 = source != "synthetic"
-    if method in NEEDS and is_lip6:
-        row = {"method": method, "dataset": dataset, "status": f"n/a (needs {NEEDS[method]})"}
-    else:
-        result = detect(
-            _source(dataset, data),
-            method=method,
-            dataset_options=options,
-            tolerance=tolerance,
-            min_gap=min_gap,
-        )
-        m = result.metrics
-        row = {"method": method, "dataset": dataset, "status": cell_status(method, dataset)}
-        row.update({k: m[k] for k in FIGURES})
-    atomic_write_text(path, json.dumps(row, indent=2) + "\n")
-    return row
+def loop_tables(base: dict, *, methods: list[str] | None = None, datasets: list[str] | None = None) -> dict:
+    """``base`` (``loops.toml``'s tables) with the chosen methods and datasets (by name; None: all).
+
+    Raises
+    ------
+    ValueError
+        A dataset name ``base`` does not have.
+    """
+    entries = base["sweep"]["datasets"]
+    if datasets is not None:
+        known = {_name(e): e for e in entries}
+        unknown = [d for d in datasets if d not in known]
+        if unknown:
+            raise ValueError(f"unknown dataset(s) {', '.join(unknown)}; choose from {', '.join(known)}")
+        entries = [known[d] for d in datasets]
+    return with_changes(base, {("sweep", "methods"): methods, ("sweep", "datasets"): entries})
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run (or resume) the benchmark and write its page; see the module docstring."""
+    from loopgraph.eval.commands.sweep import add_run_arguments, run_spec
+    from loopgraph.eval.sweep.benchmark_reports import loops_page
+    from loopgraph.frontend.methods import method_class
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, required=True, help="cache folder (one JSON per cell)")
-    parser.add_argument("--methods", nargs="+", default=["fs", "laser-bayes"], help="registered method names")
-    parser.add_argument("--datasets", nargs="+", default=list(DATASETS), choices=list(DATASETS))
+    parser.add_argument(
+        "--out", type=Path, required=True, help="sweep folder (cells done there are not rerun)"
+    )
+    parser.add_argument(
+        "--methods", nargs="+", default=None, help="registered method names (default: the spec's)"
+    )
+    parser.add_argument(
+        "--datasets", nargs="+", default=None, help="dataset names of the spec (default: all)"
+    )
     parser.add_argument("--data", type=Path, default=None, help="data root (default $LOOPGRAPH_DATA)")
     parser.add_argument("--doc", type=Path, default=Path("docs/benchmarks/loops.md"), help="markdown page")
+    parser.add_argument("--spec", type=Path, default=SPEC, help="the grid the flags choose from")
+    add_run_arguments(parser)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    data = data_root(args.data)
-    for method in args.methods:
-        method_class(method)  # unknown names fail before any work
-    cells = args.out / "cells"
-    cells.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for method in args.methods:
-        for dataset in args.datasets:
-            row = run_cell(method, dataset, data, cells)
-            rows.append(row)
-            print(f"{method:14s} {dataset:16s} {cell_text(row)}", flush=True)
-    rows += [ibow_row(d, data) for d in args.datasets if d in IBOW_TRUTH]
-    command = "python scripts/bench_loops.py --out DIR --methods " + " ".join(args.methods)
-    atomic_write_text(args.out / "bench_loops.json", json.dumps(rows, indent=2) + "\n")
+    if args.data is not None:
+        os.environ["LOOPGRAPH_DATA"] = str(args.data.resolve())
+    try:
+        for method in args.methods or ():
+            method_class(method)  # unknown names fail before any work
+        tables = loop_tables(read_toml(args.spec), methods=args.methods, datasets=args.datasets)
+        header = f"written by scripts/bench_loops.py {' '.join(argv if argv is not None else sys.argv[1:])}"
+        result = run_spec(write_spec(tables, args.out / "bench_loops.toml", header), args.out, args)
+    except (DataError, ValueError) as exc:
+        print(f"bench_loops: error: {exc}", file=sys.stderr)
+        return 2
+    command = "python scripts/bench_loops.py --out DIR --methods " + " ".join(tables["sweep"]["methods"])
     args.doc.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.doc, markdown(rows, command))
+    atomic_write_text(args.doc, loops_page(result.records, command))
     print(f"wrote {args.doc}")
     return 0
 

@@ -1,21 +1,28 @@
 """Outlier benchmark of the robust back end: graphs x added wrong loops x robust options x seeds.
 
-A thin command line over ``loopgraph.eval.benchmarking`` (``robust_cells``, ``robust_report``).
-Every cell (graph, outliers, seed, option) is solved once and cached as JSON under
-``OUT/cells/``, so a long run can be stopped and resumed or split across processes (give each a
-different ``--graphs``); PCM's decision is cached per (graph, outliers, seed) and shared by the
-``pcm+`` options (its time is added to theirs). After each cell the summary
-``bench_robust.md`` / ``.json`` is rewritten from all cached cells; ``bench_robust.png`` at the
-end (or with ``--report``).
+A thin command line over the sweep (``loopgraph.eval.sweep``): the flags choose values of the
+axes of ``scripts/sweeps/robust.toml``, the spec so made is written to ``OUT/bench_robust.toml``
+(``loopgraph sweep OUT/bench_robust.toml --out OUT`` runs the same cells) and run on a local Dask
+cluster (``--workers``), an existing one (``--scheduler``) or in this process (``--serial``).
+Every cell is one ``optimize`` cell of the sweep, kept in ``OUT/cells`` (resumable: a cell done
+with the same configuration and code is not run again); cells of earlier runs into the same
+``OUT`` stay on the page, so runs of different graphs, kinds or options make one page. The page
+is ``OUT/robust/bench_robust.md`` / ``.json`` / ``.png`` (``eval.benchmarking.robust_report``,
+through ``eval.sweep.benchmark_reports``); ``OUT/results.csv`` and ``OUT/report.md`` are those
+of the last spec run.
 
 Metrics: ATE (rigid Umeyama alignment of positions, RMSE [m]) against the ground truth, or
 against the outlier-free least-squares solve where a graph has none (intel); the ratio to the
 outlier-free least-squares ATE; precision and recall of loop acceptance (a correct loop is one
 of the graph's own loops, a wrong one a planted outlier; precision is 1 when nothing is
-accepted); solve time [s]. ``--isam`` adds iSAM2 on city10000: per-step time and the final
-error against the batch solve. ``--isam-kernels K ...`` solves the chosen graphs, levels and seeds
-incrementally (iSAM2) with each kernel K instead of the batch grid, cached as
-``OUT/cells/isam_<graph>_<kind>_<level>_<seed>_<K>.json``.
+accepted); solve time [s], PCM included (each ``pcm+`` cell runs PCM itself).
+
+iSAM2: ``--isam-kernels K ...`` solves the chosen graphs, levels and seeds incrementally with each
+option K instead of the batch grid (the spec's ``[backend] incremental = true``): per-node update
+times, and each beside its batch cell when one is on the page. ``--isam`` adds city10000 solved
+with the incremental default, batch and iSAM2 side by side (``"backend.incremental" = [false,
+true]``). Cells cached by the script before it ran on the sweep (``OUT/cells/cell_*.json``) are
+not read: they are run again.
 
 Usage::
 
@@ -24,112 +31,123 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
+import os
 
-import numpy as np
+# One BLAS thread, as the figures say (must precede the numpy import; the workers get it too).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
 
-from loopgraph.backend.config import INCREMENTAL_OPTIONS, ROBUST_OPTIONS
-from loopgraph.backend.g2o import read_g2o
-from loopgraph.backend.graph_datasets import (
-    VERTIGO_GRAPHS,
-    WHEEL_GRAPHS,
-    BenchmarkGraph,
-    load_vertigo,
-    load_wheel,
-)
-from loopgraph.eval.benchmarking.robust_cells import (
-    clean_reference,
-    isam_city10000,
-    run_grid,
-    run_isam_kernels,
-)
-from loopgraph.eval.benchmarking.robust_report import report, worst_case_table
-from loopgraph.eval.benchmarking.wrong_loops import OUTLIER_KINDS
-from loopgraph.frontend.atomic import atomic_write_text
-from loopgraph.frontend.datasets.data_root import data_root
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-__all__ = ["main"]
+from loopgraph.backend.config import INCREMENTAL_DEFAULT, INCREMENTAL_OPTIONS, ROBUST_OPTIONS  # noqa: E402
+from loopgraph.backend.graph_datasets import BENCHMARK_GRAPHS  # noqa: E402
+from loopgraph.eval.benchmarking.wrong_loops import OUTLIER_KINDS  # noqa: E402
+from loopgraph.eval.config_io import read_toml  # noqa: E402
+from loopgraph.eval.sweep.spec import with_changes, write_spec  # noqa: E402
+from loopgraph.frontend.errors import DataError  # noqa: E402
 
-EDGE_ONLY = {"manhattan-edges": "manhattan"}
-"""Graphs read from a copy of a Vertigo graph without its vertex lines (written under
-``OUT/edge_only/`` at run time), so the initial guess is composed along the edges."""
-GRAPHS = tuple(VERTIGO_GRAPHS) + tuple(WHEEL_GRAPHS) + tuple(EDGE_ONLY)
-LEVELS = (0, 10, 100, 500, 1000)
-SEEDS = (0, 1, 2)
+__all__ = ["GRAPHS", "SPEC", "main", "robust_tables"]
+
+SPEC = Path(__file__).resolve().parent / "sweeps" / "robust.toml"
+"""The benchmark's grid; the flags' defaults are its values."""
+GRAPHS = BENCHMARK_GRAPHS
 
 
-def _edge_only(name: str, data_root: Path, out: Path) -> BenchmarkGraph:
-    """``EDGE_ONLY[name]`` read back from a copy without its ``VERTEX_*`` lines, with its truth."""
-    base = load_vertigo(EDGE_ONLY[name], data_root / "posegraphs")
-    source = data_root / "posegraphs" / VERTIGO_GRAPHS[EDGE_ONLY[name]][0]
-    edges = [line for line in source.read_text().splitlines() if not line.startswith("VERTEX")]
-    path = out / "edge_only" / f"{name}.g2o"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, "\n".join(edges) + "\n")
-    return BenchmarkGraph(name, read_g2o(path), base.truth)
+def robust_tables(
+    base: dict,
+    *,
+    graphs: list[str] | None = None,
+    levels: list[int] | None = None,
+    seeds: list[int] | None = None,
+    options: list[str] | None = None,
+    kind: str | None = None,
+    time_limit: float | None = None,
+    incremental: bool = False,
+) -> dict:
+    """``base`` (``robust.toml``'s tables) with the chosen values of its axes (None: as in ``base``).
+
+    ``incremental``: the options are solved with iSAM2 (``[backend] incremental = true``).
+    """
+    return with_changes(
+        base,
+        {
+            ("sweep", "datasets"): graphs,
+            ("sweep", "methods"): options,
+            ("sweep", "seeds"): seeds,
+            ("sweep", "grid", "outliers.count"): levels,
+            ("sweep", "time_limit"): time_limit,
+            ("outliers", "kind"): kind,
+            ("backend", "incremental"): True if incremental else None,
+        },
+    )
 
 
-def _load(name: str, data_root: Path, out: Path) -> BenchmarkGraph:
-    if name in EDGE_ONLY:
-        return _edge_only(name, data_root, out)
-    if name in VERTIGO_GRAPHS:
-        return load_vertigo(name, data_root / "posegraphs")
-    import gtsam  # only to find the wheel's data folder
-
-    files = WHEEL_GRAPHS[name]
-    return load_wheel(name, gtsam.findExampleDataFile(files[0]), gtsam.findExampleDataFile(files[1]))
+def isam_tables(base: dict, time_limit: float | None = None) -> dict:
+    """``--isam``: city10000 without wrong loops, the incremental default batch and iSAM2."""
+    tables = robust_tables(base, graphs=["city10000"], levels=[0], seeds=[0], time_limit=time_limit)
+    changes = {
+        ("sweep", "methods"): [INCREMENTAL_DEFAULT],
+        ("sweep", "grid", "backend.incremental"): [False, True],
+    }
+    return with_changes(tables, changes)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run (or resume) the benchmark; see the module docstring."""
+    from loopgraph.eval.commands.sweep import add_run_arguments, run_spec
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("bench_out"))
     parser.add_argument("--data-root", type=Path, default=None, help="data root (default $LOOPGRAPH_DATA)")
-    parser.add_argument("--graphs", nargs="+", default=list(GRAPHS), choices=GRAPHS)
-    parser.add_argument("--levels", nargs="+", type=int, default=list(LEVELS))
-    parser.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS))
-    parser.add_argument("--options", nargs="+", default=list(ROBUST_OPTIONS), choices=ROBUST_OPTIONS)
-    parser.add_argument("--kind", default="random", choices=OUTLIER_KINDS)
-    parser.add_argument("--isam", action="store_true", help="also time iSAM2 on city10000")
+    parser.add_argument("--graphs", nargs="+", default=None, choices=GRAPHS, help="default: the spec's")
+    parser.add_argument("--levels", nargs="+", type=int, default=None, help="wrong loops added")
+    parser.add_argument("--seeds", nargs="+", type=int, default=None)
+    parser.add_argument("--options", nargs="+", default=None, choices=ROBUST_OPTIONS)
+    parser.add_argument("--kind", default=None, choices=OUTLIER_KINDS, help="outliers (default random)")
+    parser.add_argument("--isam", action="store_true", help="also city10000 with iSAM2 beside batch")
     parser.add_argument(
-        "--isam-kernels", nargs="+", default=None, choices=INCREMENTAL_OPTIONS, help="iSAM2 with each kernel"
+        "--isam-kernels", nargs="+", default=None, choices=INCREMENTAL_OPTIONS, help="iSAM2 with each option"
     )
-    parser.add_argument(
-        "--cell-timeout", type=float, default=900.0, help="seconds a cell may run before it is timed out"
-    )
-    parser.add_argument("--report", action="store_true", help="only rewrite the summary and plot")
+    parser.add_argument("--cell-timeout", type=float, default=None, help="seconds per cell (default 900)")
+    parser.add_argument("--report", action="store_true", help="only rewrite the page and plots")
     parser.add_argument(
         "--worst", default=None, choices=ROBUST_OPTIONS, help="print an option's mean, worst table"
     )
+    parser.add_argument("--spec", type=Path, default=SPEC, help="the grid the flags choose from")
+    add_run_arguments(parser)
     args = parser.parse_args(argv)
-    args.data_root = data_root(args.data_root)
-    cells = args.out / "cells"
-    cells.mkdir(parents=True, exist_ok=True)
+    from loopgraph.eval.benchmarking.robust_report import report, worst_case_table
+
+    page = args.out / "robust"
     if args.worst:
-        print(worst_case_table(cells, args.worst), end="")
+        print(worst_case_table(page / "cells", args.worst), end="")
         return 0
     if args.report:
-        report(args.out, plot=True)
+        report(page, plot=True)
         return 0
-    if args.isam and not (args.out / "isam_city10000.json").exists():
-        isam_city10000(_load("city10000", args.data_root, args.out), args.out / "isam_city10000.json")
-        report(args.out, plot=False)
-    for name in args.graphs:
-        bench = _load(name, args.data_root, args.out)
-        clean = clean_reference(bench, cells)
-        truth = bench.truth if bench.truth is not None else np.load(cells / f"{name}_clean.npy")
-        print(
-            f"{name}: {len(bench.graph)} nodes, {len(bench.graph.loops)} loops, clean ATE {clean['ate']:.4f}",
-            flush=True,
-        )
+    if args.data_root is not None:
+        os.environ["LOOPGRAPH_DATA"] = str(args.data_root.resolve())
+    try:
+        base = read_toml(args.spec)
+        choices = dict(graphs=args.graphs, levels=args.levels, seeds=args.seeds, kind=args.kind,
+                       time_limit=args.cell_timeout)  # fmt: skip
         if args.isam_kernels:
-            run_isam_kernels(bench, truth, cells, args.levels, args.seeds, args.isam_kernels, args.kind)
-            report(args.out, plot=False)
-            continue
-        run_grid(bench, truth, cells, args.levels, args.seeds, args.options, args.kind, args.cell_timeout,
-                 after_cell=lambda: report(args.out, plot=False))  # fmt: skip
-    report(args.out, plot=True)
+            tables = robust_tables(base, options=args.isam_kernels, incremental=True, **choices)
+        else:
+            tables = robust_tables(base, options=args.options, **choices)
+        header = f"written by scripts/bench_robust.py {' '.join(argv if argv is not None else sys.argv[1:])}"
+        run_spec(write_spec(tables, args.out / "bench_robust.toml", header), args.out, args)
+        if args.isam:
+            spec = write_spec(
+                isam_tables(base, args.cell_timeout), args.out / "bench_robust_isam.toml", header
+            )
+            run_spec(spec, args.out, args)
+    except (DataError, ValueError) as exc:
+        print(f"bench_robust: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {page / 'bench_robust.md'}")
     return 0
 
 

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from loopgraph.backend.graph_datasets import BENCHMARK_GRAPHS, load_benchmark_graph
 from loopgraph.backend.gtsam_adapter import optimize
 from loopgraph.backend.pose_graph import PoseGraph
 from loopgraph.backend.solve import solve_robust
@@ -49,12 +50,10 @@ def _fresh(graph: PoseGraph) -> PoseGraph:
 
 def main(argv: list[str] | None = None) -> int:
     """Measure and write the tables; see the module docstring."""
-    import bench_robust  # the benchmark's graph loader (same folder)
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("bench_speed"))
     parser.add_argument("--data-root", type=Path, default=None)
-    parser.add_argument("--graphs", nargs="+", default=list(bench_robust.GRAPHS), choices=bench_robust.GRAPHS)
+    parser.add_argument("--graphs", nargs="+", default=list(BENCHMARK_GRAPHS), choices=BENCHMARK_GRAPHS)
     parser.add_argument("--outliers", type=int, default=0, help="random wrong loops added (0: outlier-free)")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--repeats", type=int, default=1)
@@ -64,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     path = args.out / "bench_staged_speed.json"
     rows = json.loads(path.read_text()) if path.exists() else []
     for name in args.graphs:
-        bench = bench_robust._load(name, root, args.out)
+        bench = load_benchmark_graph(name, root / "posegraphs")
         for seed in args.seeds if args.outliers else [0]:
             graph, is_outlier = add_outliers(bench.graph, args.outliers, "random", seed)
             plain, staged, accepted = [], [], None

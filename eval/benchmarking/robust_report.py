@@ -1,9 +1,13 @@
-"""The robust benchmark's report: the cached cells (``robust_cells``) summarised.
+"""The robust benchmark's report: its cells summarised.
 
-``summary`` averages the cells over seeds per (kind, graph, option, outliers) and counts the
-timed-out ones apart; ``markdown`` writes the tables; ``report`` rewrites ``bench_robust.md`` /
-``.json`` and, on request, one plot per outlier kind (``bench_robust.png`` for random outliers,
-``bench_robust_<kind>.png`` for the others).
+The cells are JSON files in one folder, as ``eval.sweep.benchmark_reports.robust_row`` writes
+them from a sweep's records: ``cell_*.json`` (batch solves), ``isam_*.json`` (incremental ones)
+and each graph's outlier-free reference (``robust_cells.clean_reference``). ``summary`` averages
+the batch cells over seeds per (kind, graph, option, outliers) and counts the timed-out ones
+apart; ``markdown`` writes the tables; ``report`` rewrites ``bench_robust.md`` / ``.json`` with
+the iSAM2 sections (every incremental cell, and each beside its batch twin) and, on request, one
+plot per outlier kind (``bench_robust.png`` for random outliers, ``bench_robust_<kind>.png`` for
+the others).
 """
 
 from __future__ import annotations
@@ -110,9 +114,14 @@ def _full_row(r: dict) -> str:
     )
 
 
-def _isam_kernel_lines(cells: Path) -> list[str]:
-    """The table of the iSAM2 cells, one row each (none when there are none)."""
+def _isam_rows(cells: Path) -> list[dict]:
     rows = [json.loads(p.read_text()) for p in sorted(cells.glob("isam_*.json"))]
+    rows.sort(key=lambda r: (r["graph"], _kind_order(r["kind"]), r["outliers"], r["seed"], r["kernel"]))
+    return rows
+
+
+def _isam_kernel_lines(rows: list[dict]) -> list[str]:
+    """The table of the iSAM2 cells, one row each (none when there are none)."""
     if not rows:
         return []
     lines = [
@@ -122,18 +131,72 @@ def _isam_kernel_lines(cells: Path) -> list[str]:
         "| total [s] |",
         "|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|",
     ]
-    rows.sort(key=lambda r: (r["graph"], _kind_order(r["kind"]), r["outliers"], r["seed"], r["kernel"]))
-    lines += [
-        f"| {r['graph']} | {r['kind']} | {r['outliers']} | {r['seed']} | {r['kernel']} | {r['ate']:.4f} | "
-        f"{r['precision']:.4f} | {r['recall']:.4f} | {r['step_median_ms']:.2f} | {r['step_max_ms']:.0f} | "
-        f"{r['seconds']:.1f} |"
-        for r in rows
-    ]
+    for r in rows:
+        head = f"| {r['graph']} | {r['kind']} | {r['outliers']} | {r['seed']} | {r['kernel']} |"
+        if r.get("timed_out"):
+            lines.append(f"{head} timed out (> {r['limit']:.0f} s) | | | | | |")
+            continue
+        lines.append(
+            f"{head} {r['ate']:.4f} | {r['precision']:.4f} | {r['recall']:.4f} | {r['step_median_ms']:.2f} | "
+            f"{r['step_max_ms']:.0f} | {r['seconds']:.1f} |"
+        )
     return lines + [""]
 
 
-def markdown(table: list[dict], clean: dict, isam: dict | None, isam_kernels: list[str] = ()) -> str:
-    """The report: clean solves, per-kind overviews and full tables, iSAM2 sections."""
+def _against_batch_lines(rows: list[dict], cells: Path) -> list[str]:
+    """Each finished iSAM2 cell beside the batch cell of the same graph, outliers, seed and option.
+
+    Difference: of the ATE, relative to the batch ATE (in metres where the graph has no truth, its
+    ATE being measured against the clean solve); final error: relative difference of the graph
+    error at the two solutions; position gap: the largest distance between the two solves'
+    positions [m] (known when both ran in one sweep).
+    """
+    clean = {p.name[: -len("_clean.json")]: json.loads(p.read_text()) for p in cells.glob("*_clean.json")}
+    lines = []
+    for r in rows:
+        batch = read_json(
+            cells / f"cell_{r['graph']}_{r['kind']}_{r['outliers']}_{r['seed']}_{r['kernel']}.json"
+        )
+        if r.get("timed_out") or batch is None or batch.get("timed_out"):
+            continue
+        if clean.get(r["graph"], {}).get("has_truth"):
+            difference = f"{100 * abs(r['ate'] - batch['ate']) / batch['ate']:.3g} %"
+        else:
+            difference = f"{abs(r['ate'] - batch['ate']):.4f} m"
+        final = ""
+        if "final_error" in r and "final_error" in batch:
+            final = f"{abs(r['final_error'] - batch['final_error']) / batch['final_error']:.2e}"
+        gap = f"{r['position_gap_max_m']:.4f}" if "position_gap_max_m" in r else ""
+        where = f"| {r['graph']} | {r['kind']} | {r['outliers']} | {r['seed']} | {r['kernel']} |"
+        scores = f"{batch['ate']:.4f} | {r['ate']:.4f} | {difference} | {final} | {gap} |"
+        steps = f"{r['step_median_ms']:.2f} | {r['step_max_ms']:.0f}"
+        times = f"{steps} | {r['seconds']:.1f} | {r['total_seconds']:.1f}"
+        lines.append(
+            f"{where} {scores} {r['precision']:.4f} | {r['recall']:.4f} | {times} | {batch['seconds']:.2f} |"
+        )
+    if not lines:
+        return []
+    return [
+        "## iSAM2 against batch",
+        "",
+        "Each iSAM2 cell beside the batch solve of the same graph, wrong loops, seed and option. "
+        "Difference: of the ATE (relative; in metres without truth); final error: relative "
+        "difference of the graph error; gap: largest distance between the two solutions' "
+        "positions [m]; steps: the node updates' total time, with the end: with the final "
+        "updates and decisions; batch: the batch solve's time.",
+        "",
+        "| graph | kind | outliers | seed | option | batch ATE [m] | iSAM2 ATE [m] | difference "
+        "| final error | gap [m] | P | R | step median [ms] | step max [ms] | steps [s] | with the end [s] "
+        "| batch [s] |",
+        "|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        *lines,
+        "",
+    ]
+
+
+def markdown(table: list[dict], clean: dict, isam_lines: list[str] = ()) -> str:
+    """The report: clean solves, per-kind overviews and full tables, then ``isam_lines`` (the iSAM2
+    sections)."""
     lines = [
         "# Robust back-end benchmark",
         "",
@@ -172,10 +235,7 @@ def markdown(table: list[dict], clean: dict, isam: dict | None, isam_kernels: li
         ]
         lines += [_full_row(r) for r in table if r["kind"] == kind]
         lines.append("")
-    lines += isam_kernels
-    if isam:
-        lines += ["## iSAM2 on city10000", "", "| quantity | value |", "|---|---|"]
-        lines += [f"| {k} | {v} |" for k, v in isam.items()]
+    lines += isam_lines
     return "\n".join(lines) + "\n"
 
 
@@ -263,10 +323,10 @@ def _plot(table: list[dict], path: Path) -> None:
 def report(out: Path, plot: bool) -> None:
     """Rewrite ``bench_robust.md`` / ``.json`` in ``out`` from ``out/cells`` (and the PNGs with ``plot``)."""
     table, clean = summary(out / "cells")
-    isam = read_json(out / "isam_city10000.json")
-    kernels = _isam_kernel_lines(out / "cells")
-    atomic_write_text(out / "bench_robust.md", markdown(table, clean, isam, kernels))
-    write_json(out / "bench_robust.json", {"table": table, "clean": clean, "isam_city10000": isam})
+    isam = _isam_rows(out / "cells")
+    lines = _isam_kernel_lines(isam) + _against_batch_lines(isam, out / "cells")
+    atomic_write_text(out / "bench_robust.md", markdown(table, clean, lines))
+    write_json(out / "bench_robust.json", {"table": table, "clean": clean, "isam": isam})
     for kind in OUTLIER_KINDS if plot else ():
         rows = [r for r in table if r["kind"] == kind]
         if rows:  # bench_robust.png for random outliers, bench_robust_<kind>.png for the others

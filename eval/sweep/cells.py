@@ -130,7 +130,9 @@ def _graph_source(source: str, spec_path: Path) -> dict[str, str]:
         return {"name": source, "root": str(data_root() / "posegraphs")}
     path = Path(resolve_source(source, spec_path))
     if not path.is_file():
-        raise ValueError(f"graph {source!r} is neither a benchmark graph ({', '.join(BENCHMARK_GRAPHS)}) nor a file")
+        raise ValueError(
+            f"graph {source!r} is neither a benchmark graph ({', '.join(BENCHMARK_GRAPHS)}) nor a file"
+        )
     return {"name": path.stem, "path": str(path)}
 
 

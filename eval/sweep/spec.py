@@ -3,20 +3,33 @@
 ``read_spec`` turns the TOML file (format: ``eval.sweep``'s docstring) into a ``SweepSpec``;
 anything wrong is a ``DataError`` whose one line names the file and the key. The values of the
 axes are checked against the run configuration later, cell by cell (``eval.sweep.cells``).
+``with_changes`` and ``write_spec`` let a script derive a spec from another (the benchmark
+scripts map their flags onto ``scripts/sweeps/*.toml`` so): the file written is the spec run.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from loopgraph.eval.config_io import read_toml
+from loopgraph.eval.config_io import dumps_toml, read_toml
+from loopgraph.frontend.atomic import atomic_write_text
 from loopgraph.frontend.errors import DataError
 
-__all__ = ["JOB_KINDS", "SWEEP_KEYS", "DatasetEntry", "SweepSpec", "read_spec", "spec_from_mapping"]
+__all__ = [
+    "JOB_KINDS",
+    "SWEEP_KEYS",
+    "DatasetEntry",
+    "SweepSpec",
+    "read_spec",
+    "spec_from_mapping",
+    "with_changes",
+    "write_spec",
+]
 
 JOB_KINDS = ("process", "detect", "optimize")
 SWEEP_KEYS = ("kind", "datasets", "methods", "seeds", "grid", "time_limit", "report")
@@ -199,3 +212,31 @@ def spec_from_mapping(data: Mapping[str, Any], path: Path) -> SweepSpec:
         time_limit=None if limit is None else float(limit),
         report=report,
     )
+
+
+def with_changes(tables: Mapping[str, Any], changes: Mapping[tuple[str, ...], Any]) -> dict[str, Any]:
+    """A copy of a spec's tables with values set: ``("sweep", "grid", "outliers.count") -> [0, 10]``.
+
+    Each key is the path of tables down to the value (missing tables are made); a value of None
+    leaves that key as it is.
+    """
+    result = copy.deepcopy(dict(tables))
+    for path, value in changes.items():
+        if value is None:
+            continue
+        table = result
+        for name in path[:-1]:
+            table = table.setdefault(name, {})
+        table[path[-1]] = copy.deepcopy(value)
+    return result
+
+
+def write_spec(tables: Mapping[str, Any], path: str | Path, header: str = "") -> SweepSpec:
+    """Write ``tables`` as a spec file (atomically) and read it back: the spec that file holds.
+
+    ``header`` lines become comments at the top.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, dumps_toml(tables, header=header))
+    return read_spec(path)

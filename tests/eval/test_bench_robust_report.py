@@ -35,7 +35,7 @@ def test_summary_separates_kinds_and_counts_timeouts(tmp_path) -> None:
     assert random["precision"] == pytest.approx(0.75) and random["precision_min"] == 0.5
     assert random["seconds"] == pytest.approx(3.0)
     assert local["seeds"] == 1 and local["ate_ratio"] == pytest.approx(4.0) and local["timed_out"] == 0
-    text = markdown(table, clean, None)
+    text = markdown(table, clean)
     assert "## random outliers: overview" in text and "## local outliers: every cell" in text
     assert "| dcs | 1.500 · 0.750 · 1.000 (1 t/o > 60 s) |" in text
     assert "| dcs | 4.000 · 0.250 · 1.000 |" in text
@@ -48,4 +48,4 @@ def test_a_cell_that_never_finished_is_listed(tmp_path) -> None:
     table, clean = summary(cells)
     row = {"kind": "random", "graph": "ring", "option": "dcs", "outliers": 100}
     assert table == [{**row, "seeds": 0, "timed_out": 1, "limit": 60.0}]
-    assert "| dcs | timed out (> 60 s) |" in markdown(table, clean, None)
+    assert "| dcs | timed out (> 60 s) |" in markdown(table, clean)
