@@ -49,13 +49,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run_spec(spec, out: Path, args: argparse.Namespace, time_limit: float | None = None):
     """Run or resume ``spec`` into ``out`` the way ``args`` says (``add_run_arguments``'s flags),
     with a progress bar and a summary line; the ``SweepResult``."""
-    from loopgraph.eval.sweep import expand_cells, run_sweep
-    from loopgraph.eval.sweep.runner import CellProgress, pending_cells
+    from loopgraph.eval.sweep import run_sweep
+    from loopgraph.eval.sweep.runner import CellProgress
 
     check_run_arguments(args)
-    cells = expand_cells(spec)
-    pending = len(pending_cells(cells, out / "cells", args.retry_failed))
-    print(f"{len(cells)} cells, {len(cells) - pending} done before, {pending} to run", file=sys.stderr)
+    progress: list[CellProgress] = []
+
+    def started(total: int, pending: int) -> None:
+        print(f"{total} cells, {total - pending} done before, {pending} to run", file=sys.stderr)
+        if pending and not args.no_progress:
+            progress.append(CellProgress(pending))
+
     result = run_sweep(
         spec,
         out,
@@ -64,7 +68,8 @@ def run_spec(spec, out: Path, args: argparse.Namespace, time_limit: float | None
         serial=args.serial,
         retry_failed=args.retry_failed,
         time_limit=time_limit,
-        on_record=None if args.no_progress or not pending else CellProgress(pending),
+        on_start=started,
+        on_record=lambda record: progress[0](record) if progress else None,
     )
     statuses = [r["status"] for r in result.records]
     print(f"outputs: {out.resolve()}  (results.csv, report.md)")

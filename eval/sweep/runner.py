@@ -5,11 +5,18 @@ effective configuration and code version), runs the others as one Dask task each
 the report (``eval.sweep.report``) from every cell's record.
 
 - No ``scheduler``: a ``LocalCluster`` of ``workers`` processes (default: the machine's cores),
-  one thread each, one BLAS thread each (``local_cluster``).
+  one thread each, one BLAS thread each (``local_cluster``). It starts, and its workers import
+  the cell code (``eval.sweep.preload``), while this process expands the spec.
 - ``scheduler="tcp://HOST:8786"``: an existing cluster (``dask scheduler``, ``dask worker
   ADDR``); its workers must have this loopgraph installed (their code version is checked
   against this process's) and see ``OUT`` and the datasets at the same paths.
 - ``serial``: every cell in this process, in order (for debugging; same cell code).
+
+Order: the cells are submitted longest expected first, so that no long cell is left to run
+alone at the end (``submission_order``). What a cell is expected to take comes from earlier
+records of cells with the same axes (``history``: by default the sweep folder itself, where the
+records of a run with other code or settings stay; or any other sweep folder); cells without
+one go first, in the spec's order.
 
 A worker that dies mid-cell loses nothing: the scheduler gives its task to another worker,
 whose attempt writes the cell's folder from scratch (the dead one left only a hidden staged
@@ -19,8 +26,11 @@ failed without a folder, so the next run tries it again.
 
 from __future__ import annotations
 
+import contextlib
+import json
 import logging
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,9 +42,20 @@ from loopgraph.eval.sweep.execute import cell_record, one_line, read_record, run
 from loopgraph.eval.sweep.spec import SweepSpec
 from loopgraph.frontend.atomic import remove_tree
 
-__all__ = ["BLAS_ENV", "SweepResult", "CellProgress", "local_cluster", "run_sweep", "pending_cells"]
+__all__ = [
+    "BLAS_ENV",
+    "SweepResult",
+    "CellProgress",
+    "local_cluster",
+    "run_sweep",
+    "pending_cells",
+    "expected_seconds",
+    "submission_order",
+]
 
 BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+PRELOAD = "loopgraph.eval.sweep.preload"
+"""The module each local worker imports as it starts: the cell code."""
 
 
 @dataclass(frozen=True)
@@ -130,7 +151,8 @@ def local_cluster(workers: int | None = None):
     from distributed import LocalCluster
 
     _quiet_dask_logs()
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": BLAS_ENV}):
+    settings = {"distributed.nanny.pre-spawn-environ": BLAS_ENV, "distributed.worker.preload": [PRELOAD]}
+    with dask.config.set(settings):
         return LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
@@ -141,11 +163,64 @@ def local_cluster(workers: int | None = None):
         )
 
 
-def _run_on_dask(cells, folder, time_limit, retry_failed, scheduler, workers, on_record) -> dict[str, dict]:
+def _axes_key(kind: str, axes: dict[str, Any]) -> str:
+    return json.dumps([kind, axes], sort_keys=True, default=str)
+
+
+def expected_seconds(cells: list[Cell], history: Path) -> dict[str, float]:
+    """What each cell is expected to take [s], by id, from the records in ``history/cells``.
+
+    A record counts for a cell when it has the cell's kind and axes (another code version or
+    shared setting may have run it): its ``cell_seconds``, or its time limit when it timed out;
+    the longest such. Cells without one are left out.
+    """
+    wanted = {_axes_key(c.kind, c.axes) for c in cells}
+    known: dict[str, float] = {}
+    for folder in (history / "cells").iterdir() if (history / "cells").is_dir() else ():
+        record = read_record(folder) if not folder.name.startswith(".") else None
+        if record is None or _axes_key(record["kind"], record["axes"]) not in wanted:
+            continue
+        seconds = record.get("time_limit") if record["status"] == "timed out" else record.get("cell_seconds")
+        if seconds is not None:
+            key = _axes_key(record["kind"], record["axes"])
+            known[key] = max(known.get(key, 0.0), float(seconds))
+    return {c.id: known[k] for c in cells if (k := _axes_key(c.kind, c.axes)) in known}
+
+
+def submission_order(cells: list[Cell], expected: dict[str, float]) -> list[Cell]:
+    """Cells without an expected time first (spec order), then the others longest first."""
+    unknown = [c for c in cells if c.id not in expected]
+    known = sorted((c for c in cells if c.id in expected), key=lambda c: -expected[c.id])
+    return unknown + known
+
+
+def _start_in_background(start: Callable[[], Any]) -> Callable[[], Any]:
+    """Run ``start()`` in a thread now; the returned callable waits for its result (or raises its error)."""
+    outcome: dict[str, Any] = {}
+
+    def target():
+        try:
+            outcome["value"] = start()
+        except BaseException as exc:  # handed to the caller
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+
+    def wait():
+        thread.join()
+        if "error" in outcome:
+            raise outcome["error"]
+        return outcome["value"]
+
+    return wait
+
+
+def _run_on_dask(cells, folder, time_limit, retry_failed, scheduler, cluster, on_record) -> dict[str, dict]:
+    """Run ``cells`` (in submission order) on ``cluster`` or the scheduler at ``scheduler``."""
     from distributed import Client, as_completed
 
     _quiet_dask_logs()
-    cluster = local_cluster(workers) if scheduler is None else None
     client = Client(cluster if cluster is not None else scheduler)
     try:
         versions = set(client.run(code_version).values())
@@ -156,9 +231,16 @@ def _run_on_dask(cells, folder, time_limit, retry_failed, scheduler, workers, on
             )
         futures = {
             client.submit(
-                run_cell, cell, str(folder), time_limit, retry_failed, key=f"cell-{cell.id}", pure=False
+                run_cell,
+                cell,
+                str(folder),
+                time_limit,
+                retry_failed,
+                key=f"cell-{cell.id}",
+                pure=False,
+                priority=len(cells) - rank,  # Dask runs higher priorities first
             ): cell
-            for cell in cells
+            for rank, cell in enumerate(cells)
         }
         records = {}
         for future in as_completed(futures):
@@ -172,8 +254,6 @@ def _run_on_dask(cells, folder, time_limit, retry_failed, scheduler, workers, on
         return records
     finally:
         client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def run_sweep(
@@ -186,7 +266,9 @@ def run_sweep(
     retry_failed: bool = False,
     time_limit: float | None = None,
     on_record: Callable[[dict[str, Any]], None] | None = None,
+    on_start: Callable[[int, int], None] | None = None,
     report: bool = True,
+    history: str | Path | None = None,
 ) -> SweepResult:
     """Run (or resume) a sweep into ``out``; see the module docstring.
 
@@ -207,27 +289,40 @@ def run_sweep(
         Seconds per cell [s]; default the spec's ``time_limit``.
     on_record : callable, optional
         Called with each record as its cell finishes (a progress bar).
+    on_start : callable, optional
+        Called with the number of cells and of those to run, before any runs.
     report : bool
         Write ``results.csv``, ``report.md`` and the plots at the end.
+    history : path, optional
+        Sweep folder whose records say how long the cells take (``expected_seconds``); default
+        ``out``.
     """
     start = time.perf_counter()
     out = Path(out)
-    cells = expand_cells(spec)
-    folder = out / "cells"
-    folder.mkdir(parents=True, exist_ok=True)
-    _remove_staged(folder)
-    pending = pending_cells(cells, folder, retry_failed)
-    limit = time_limit if time_limit is not None else spec.time_limit
-    notify = on_record or (lambda record: None)
-    if not pending:
+    # the local cluster starts (its workers importing the cell code) while the spec is expanded
+    cluster = _start_in_background(lambda: local_cluster(workers)) if not serial and not scheduler else None
+    try:
+        cells = expand_cells(spec)
+        folder = out / "cells"
+        folder.mkdir(parents=True, exist_ok=True)
+        _remove_staged(folder)
+        pending = pending_cells(cells, folder, retry_failed)
+        (on_start or (lambda total, todo: None))(len(cells), len(pending))
+        limit = time_limit if time_limit is not None else spec.time_limit
+        notify = on_record or (lambda record: None)
         fresh: dict[str, dict] = {}
-    elif serial:
-        fresh = {}
-        for cell in pending:
-            fresh[cell.id] = run_cell(cell, folder, limit, retry_failed)
-            notify(fresh[cell.id])
-    else:
-        fresh = _run_on_dask(pending, folder, limit, retry_failed, scheduler, workers, notify)
+        if pending and serial:
+            for cell in pending:
+                fresh[cell.id] = run_cell(cell, folder, limit, retry_failed)
+                notify(fresh[cell.id])
+        elif pending:
+            order = submission_order(pending, expected_seconds(pending, Path(history or out)))
+            local = cluster() if cluster is not None else None
+            fresh = _run_on_dask(order, folder, limit, retry_failed, scheduler, local, notify)
+    finally:
+        if cluster is not None:
+            with contextlib.suppress(Exception):  # a cluster that failed to start raised above if needed
+                cluster().close()
     records = [fresh.get(c.id) or read_record(folder / c.name) for c in cells]
     result = SweepResult(cells, records, len(pending), time.perf_counter() - start)
     if report:

@@ -321,3 +321,33 @@ def test_detect_cells_give_the_loop_benchmark_table(tmp_path):
     page = (tmp_path / "out" / "loops.md").read_text()
     expected = f"{100 * m['recall_at_100_precision']:.1f} % · {m['pr_auc']:.3f} · "
     assert "| method | synthetic-0 |" in page and f"| fs | {expected}" in page
+
+
+def test_cells_go_longest_expected_first_from_earlier_records(serial_sweep, tmp_path):
+    """Earlier records of the same axes (another code version) give the order; unknown cells lead."""
+    import shutil
+
+    from loopgraph.eval.sweep.runner import expected_seconds, submission_order
+
+    spec, out, serial = serial_sweep
+    history = tmp_path / "history"
+    shutil.copytree(out, history)
+    cells = expand_cells(spec, code="0+other")  # the same axes under other code: other ids
+    assert not {c.id for c in cells} & {c.id for c in serial.cells}
+    by_axes = {json.dumps(r["axes"], sort_keys=True): r["cell_seconds"] for r in serial.records}
+    expected = expected_seconds(cells, history)
+    assert expected == {c.id: by_axes[json.dumps(c.axes, sort_keys=True)] for c in cells}
+    # a timed-out record counts as its limit; cells without a record go first, in spec order
+    slow = read_record_of(history, serial.cells[3])
+    slow.update(status="timed out", time_limit=1e6, cell_seconds=None)
+    (history / "cells" / serial.cells[3].name / "result.json").write_text(json.dumps(slow))
+    (history / "cells" / serial.cells[0].name / "result.json").unlink()
+    expected = expected_seconds(cells, history)
+    assert cells[0].id not in expected and expected[cells[3].id] == 1e6
+    rest = sorted(cells[1:3], key=lambda c: -expected[c.id])
+    assert submission_order(cells, expected) == [cells[0], cells[3], *rest]
+    assert expected_seconds(cells, tmp_path / "nothing") == {}
+
+
+def read_record_of(sweep: Path, cell) -> dict:
+    return json.loads((sweep / "cells" / cell.name / "result.json").read_text())
