@@ -7,7 +7,14 @@ Runs, side by side in one process (the machine's load is noted before and after)
    warmed beforehand (``dask, warm``: the speed-up of the cells themselves), through
    ``run_sweep(workers=2)`` as the command runs it (``dask, cold``: cluster start-up and the
    workers' first imports included) and serially again (how much the machine's load drifted);
-2. ``--trivial`` cells that cost almost nothing (``optimize`` of a 20-node pose graph): the time per
+2. the same 12 cells as the command runs them, each in a fresh process (``loopgraph sweep
+   --serial`` against ``--workers 2``: Python's start, the imports, the expansion and, for the
+   workers, the cluster's start included);
+3. 12 cells of unequal sizes (``process``, ``dataset.frames`` 40 to 260 in the spec's order, the
+   longest last) on the warm cluster in the spec's order and longest first (the expected times
+   from the serial run's records, ``run_sweep(history=...)``), beside serial: the tail a long
+   cell left to the end leaves;
+4. ``--trivial`` cells that cost almost nothing (``optimize`` of a 20-node pose graph): the time per
    cell that is not the cell's own work, serial and on the warm cluster. On the cluster that is
    ``(wall x workers - sum of cell times) / cells``: scheduling, transfer, the record's folder.
 
@@ -29,6 +36,7 @@ import argparse  # noqa: E402
 import logging  # noqa: E402
 import platform  # noqa: E402
 import shutil  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -77,6 +85,20 @@ def _cpu_seconds() -> float:
     return times.user + times.system
 
 
+def _command(spec: Path, out: Path, *how: str) -> float:
+    """Wall time [s] of ``loopgraph sweep SPEC --out OUT HOW...`` in a fresh process."""
+    shutil.rmtree(out, ignore_errors=True)
+    command = [sys.executable, "-m", "loopgraph.eval.cli", "sweep", str(spec), "--out", str(out), *how]
+    start = time.perf_counter()
+    subprocess.run([*command, "--no-progress"], check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - start
+
+
+def _tail(records: list[dict], wall: float) -> float:
+    """Core-seconds the workers sat idle [s]: ``wall x workers - sum of cell times``."""
+    return wall * WORKERS - sum(r["cell_seconds"] for r in records)
+
+
 def _timed(spec, out: Path, client=None, **how) -> tuple[float, float, list[dict]]:
     """Wall time [s], CPU time [s] of the processes that ran the cells, and the records."""
     shutil.rmtree(out, ignore_errors=True)
@@ -111,7 +133,12 @@ def main(argv: list[str] | None = None) -> int:
         '[sweep]\nkind = "optimize"\ndatasets = ["chain.g2o"]\nmethods = ["none"]\n[sweep.grid]\n'
         f'"backend.max_iterations" = {list(range(1, args.trivial + 1))}\n'
     )
-    cpu, trivial = read_spec(cpu_spec), read_spec(trivial_spec)
+    unequal_spec = args.out / "unequal.toml"
+    unequal_spec.write_text(
+        '[sweep]\nkind = "process"\nmethods = ["fs"]\nseeds = [0]\n[sweep.grid]\n'
+        f'"dataset.frames" = {list(range(40, 261, 20))}\n'
+    )
+    cpu, trivial, unequal = read_spec(cpu_spec), read_spec(trivial_spec), read_spec(unequal_spec)
     load_before = _load()
     _warm()
 
@@ -128,12 +155,22 @@ def main(argv: list[str] | None = None) -> int:
         warm_wall, warm_cpu, warm_records = _timed(cpu, args.out / "warm", client, scheduler=address)
         cold_wall, _, _ = _timed(cpu, args.out / "cold", workers=WORKERS)
         again_wall, again_cpu, _ = _timed(cpu, args.out / "serial_again", serial=True)
+        u_serial_wall, _, u_serial = _timed(unequal, args.out / "u_serial", serial=True)
+        nothing = args.out / "no_history"
+        u_spec_wall, _, u_spec = _timed(
+            unequal, args.out / "u_spec", client, scheduler=address, history=nothing
+        )
+        u_long_wall, _, u_long = _timed(
+            unequal, args.out / "u_long", client, scheduler=address, history=args.out / "u_serial"
+        )
         t_serial_wall, _, t_serial = _timed(trivial, args.out / "t_serial", serial=True)
         t_warm_wall, _, t_warm = _timed(trivial, args.out / "t_warm", client, scheduler=address)
         t_child_wall, _, _ = _timed(trivial, args.out / "t_child", serial=True, time_limit=600.0)
     finally:
         client.close()
         cluster.close()
+    command_serial = _command(cpu_spec, args.out / "c_serial", "--serial")
+    command_dask = _command(cpu_spec, args.out / "c_dask", "--workers", str(WORKERS))
     load_after = _load()
     cells = len(serial_records)
     busy_serial = sum(r["cell_seconds"] for r in serial_records)
@@ -162,6 +199,10 @@ def main(argv: list[str] | None = None) -> int:
         f"| serial again (the load may have changed) | {again_wall:.1f} | {serial_wall / again_wall:.2f} | | "
         f"{again_cpu:.1f} | {again_cpu / again_wall:.2f} |",
         "",
+        f"| `loopgraph sweep --serial` (a fresh process) | {command_serial:.1f} | 1.00 | | | |",
+        f"| `loopgraph sweep --workers 2` (a fresh process) | {command_dask:.1f} | "
+        f"{command_serial / command_dask:.2f} | | | |",
+        "",
         "CPU: the CPU time of the processes that ran the cells (serial: this process; warm cluster: "
         "the two workers), so `cores used` is how many cores the cells got on average. "
         f"Starting the warm 2-worker `LocalCluster` and importing the cell code on it took "
@@ -177,6 +218,16 @@ def main(argv: list[str] | None = None) -> int:
         "own core the wall time is the CPU time per cell x cells / workers: "
         f"{warm_cpu / cells * cells / WORKERS:.1f} s against {serial_cpu:.1f} s serial, a speed-up of "
         f"{serial_cpu / (warm_cpu / WORKERS):.2f} (derived from the CPU times, not measured).",
+        "",
+        f"## {len(u_serial)} cells of unequal sizes (`process`, 40 to 260 frames, the longest last)",
+        "",
+        "| run | wall [s] | speed-up vs serial | idle core-seconds (wall x 2 - sum of cell times) [s] |",
+        "|---|---:|---:|---:|",
+        f"| serial | {u_serial_wall:.1f} | 1.00 | |",
+        f"| 2 workers, warm, the spec's order | {u_spec_wall:.1f} | {u_serial_wall / u_spec_wall:.2f} | "
+        f"{_tail(u_spec, u_spec_wall):.1f} |",
+        f"| 2 workers, warm, longest first (times of the serial run) | {u_long_wall:.1f} | "
+        f"{u_serial_wall / u_long_wall:.2f} | {_tail(u_long, u_long_wall):.1f} |",
         "",
         f"## Overhead per cell ({len(t_serial)} trivial cells: `optimize` of a 20-node graph)",
         "",
@@ -200,7 +251,13 @@ def main(argv: list[str] | None = None) -> int:
         "`process` cell took 0.63 CPU-s in a worker against 0.41 CPU-s in a plain process (the same "
         "in a plain child process started with that variable), so the sweep's local cluster "
         "(`eval.sweep.runner.local_cluster`) starts its workers with the BLAS settings only. "
-        "Workers started with `dask worker` get Dask's default.",
+        "Workers started with `dask worker` get Dask's default unless started with "
+        "`DASK_CONFIG=scripts/sweeps/dask` (README), whose configuration drops the variable "
+        "(checked: such a worker's environment has no `MALLOC_TRIM_THRESHOLD_`).",
+        "- The local cluster starts in a background thread while the driver expands the spec, and "
+        "its workers import the cell code as they start (`eval.sweep.preload`), so a worker's "
+        "first cell does not pay those imports. The cells are submitted longest expected first "
+        "(Dask priorities; expected times from earlier records of the same axes).",
         "- A cell with a time limit runs in a child process of the worker (`python -m "
         "loopgraph.eval.sweep.execute`), killed at the limit; the last row above is what the "
         "child's start and imports cost per cell. The CPU-bound runs have no limit.",

@@ -22,10 +22,30 @@ seeds. A dataset given as a table sets its own keys besides its source, e.g.
 "detect.tolerance" = 10}``; ``{data}`` is the data root (``$LOOPGRAPH_DATA``), a relative path
 starts at the spec's folder. ``"backend.robust"`` (and a method of an ``optimize`` sweep) is read
 as ``--robust`` is: the spelling names the rejection and solver pair (``"pcm+gnc"``). An
-``optimize`` dataset is a benchmark graph name (``manhattan``, ``ring``, ``ringCity``, ``intel``
-under ``{data}/posegraphs``) or a pose-graph file; ``[outliers]`` ``kind`` (``random``,
-``local``, ``grouped``) and ``count`` say what wrong loops ``eval.benchmarking.wrong_loops``
-adds (sweepable as ``"outliers.count"``).
+``optimize`` dataset is a benchmark graph name (``backend.graph_datasets.BENCHMARK_GRAPHS``:
+``manhattan``, ``ring``, ``ringCity``, ``intel`` under ``{data}/posegraphs``, ``manhattan-edges``
+(Manhattan without its vertices), the gtsam wheel's ``sphere2500`` and ``city10000``) or a
+pose-graph file; ``[outliers]`` ``kind`` (``random``, ``local``, ``grouped``) and ``count`` say
+what wrong loops ``eval.benchmarking.wrong_loops`` adds (sweepable as ``"outliers.count"``).
+
+iSAM2: an ``optimize`` cell with ``backend.incremental = true`` solves node by node (its methods
+then ``backend.config.INCREMENTAL_OPTIONS``); its figures add ``step_median_ms``,
+``step_max_ms`` and ``steps_seconds`` (the per-node updates). ``"backend.incremental" = [false,
+true]`` in ``[sweep.grid]`` gives every solve its batch twin; ``report = "robust"`` then lists
+each iSAM2 cell beside its twin (ATE, final error and position differences)::
+
+    [sweep]
+    kind = "optimize"
+    datasets = ["city10000"]
+    methods = ["staged"]
+    seeds = [0]
+    report = "robust"
+    [sweep.grid]
+    "outliers.count" = [0, 1000]
+    "backend.incremental" = [false, true]
+
+On Dask the cells run longest expected first (``runner.submission_order``: expected times from earlier
+records of the same axes in the sweep folder).
 
 Every cell's configuration is checked before anything runs: a bad key or value is one line
 naming the spec file, the cell and the key. Pieces: ``spec`` (the file), ``cells`` (expansion
