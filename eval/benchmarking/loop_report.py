@@ -1,7 +1,7 @@
 """The loop benchmark's table: methods x datasets of ``loopgraph.detect`` cells, and iBoW-LCD's row.
 
-Shared by ``scripts/bench_loops.py`` (its own cell cache) and the sweep spec
-``scripts/sweeps/loops.toml`` (``loopgraph sweep``'s ``report = "loops"``). A row is one cell:
+Written from a sweep's ``detect`` records (``eval.sweep.benchmark_reports``): the sweep spec
+``scripts/sweeps/loops.toml`` (``report = "loops"``) and ``scripts/bench_loops.py``, which runs it. A row is one cell:
 ``method``, ``dataset`` (a name of ``DATASETS``), ``status`` (``"ok"``, ``"outside assumptions
 (pinhole frames)"``, ``"n/a (...)"`` or another word) and, when it ran, the figures of
 ``loopgraph detect``'s ``metrics.json`` named in ``FIGURES``.
