@@ -1,10 +1,10 @@
 """The loop benchmark's table: methods x datasets of ``loopgraph.detect`` cells, and iBoW-LCD's row.
 
 Written from a sweep's ``detect`` records (``eval.sweep.benchmark_reports``): the sweep spec
-``scripts/sweeps/loops.toml`` (``report = "loops"``) and ``scripts/bench_loops.py``, which runs it. A row is one cell:
-``method``, ``dataset`` (a name of ``DATASETS``), ``status`` (``"ok"``, ``"outside assumptions
-(pinhole frames)"``, ``"n/a (...)"`` or another word) and, when it ran, the figures of
-``loopgraph detect``'s ``metrics.json`` named in ``FIGURES``.
+``scripts/sweeps/loops.toml`` (``report = "loops"``) and ``scripts/bench_loops.py``, which runs
+it. A row is one cell: ``method``, ``dataset`` (a name of ``DATASETS``), ``status`` (``"ok"``,
+``"outside assumptions (pinhole frames)"``, ``"n/a (...)"`` or another word) and, when it ran,
+the figures of ``loopgraph detect``'s ``metrics.json`` named in ``FIGURES``.
 """
 
 from __future__ import annotations
