@@ -125,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         print(worst_case_table(page / "cells", args.worst), end="")
         return 0
     if args.report:
+        (page / "cells").mkdir(parents=True, exist_ok=True)
         report(page, plot=True)
         return 0
     if args.data_root is not None:

@@ -198,7 +198,6 @@ def main(argv: list[str] | None = None) -> int:
         f"{serial_wall / cold_wall:.2f} | | | |",
         f"| serial again (the load may have changed) | {again_wall:.1f} | {serial_wall / again_wall:.2f} | | "
         f"{again_cpu:.1f} | {again_cpu / again_wall:.2f} |",
-        "",
         f"| `loopgraph sweep --serial` (a fresh process) | {command_serial:.1f} | 1.00 | | | |",
         f"| `loopgraph sweep --workers 2` (a fresh process) | {command_dask:.1f} | "
         f"{command_serial / command_dask:.2f} | | | |",

@@ -30,9 +30,9 @@ import contextlib
 import json
 import logging
 import sys
-import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -194,28 +194,6 @@ def submission_order(cells: list[Cell], expected: dict[str, float]) -> list[Cell
     return unknown + known
 
 
-def _start_in_background(start: Callable[[], Any]) -> Callable[[], Any]:
-    """Run ``start()`` in a thread now; the returned callable waits for its result (or raises its error)."""
-    outcome: dict[str, Any] = {}
-
-    def target():
-        try:
-            outcome["value"] = start()
-        except BaseException as exc:  # handed to the caller
-            outcome["error"] = exc
-
-    thread = threading.Thread(target=target, daemon=True)
-    thread.start()
-
-    def wait():
-        thread.join()
-        if "error" in outcome:
-            raise outcome["error"]
-        return outcome["value"]
-
-    return wait
-
-
 def _run_on_dask(cells, folder, time_limit, retry_failed, scheduler, cluster, on_record) -> dict[str, dict]:
     """Run ``cells`` (in submission order) on ``cluster`` or the scheduler at ``scheduler``."""
     from distributed import Client, as_completed
@@ -300,7 +278,11 @@ def run_sweep(
     start = time.perf_counter()
     out = Path(out)
     # the local cluster starts (its workers importing the cell code) while the spec is expanded
-    cluster = _start_in_background(lambda: local_cluster(workers)) if not serial and not scheduler else None
+    cluster = None
+    if not serial and not scheduler:
+        starter = ThreadPoolExecutor(1, thread_name_prefix="local-cluster")
+        cluster = starter.submit(local_cluster, workers)
+        starter.shutdown(wait=False)  # the start goes on; ``cluster.result()`` waits for it
     try:
         cells = expand_cells(spec)
         folder = out / "cells"
@@ -317,12 +299,12 @@ def run_sweep(
                 notify(fresh[cell.id])
         elif pending:
             order = submission_order(pending, expected_seconds(pending, Path(history or out)))
-            local = cluster() if cluster is not None else None
+            local = cluster.result() if cluster is not None else None
             fresh = _run_on_dask(order, folder, limit, retry_failed, scheduler, local, notify)
     finally:
         if cluster is not None:
             with contextlib.suppress(Exception):  # a cluster that failed to start raised above if needed
-                cluster().close()
+                cluster.result().close()
     records = [fresh.get(c.id) or read_record(folder / c.name) for c in cells]
     result = SweepResult(cells, records, len(pending), time.perf_counter() - start)
     if report:
