@@ -15,7 +15,7 @@ from loopgraph.eval.commands import add_method_argument
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add this command's parser."""
-    from loopgraph.backend.config import ROBUST_OPTIONS
+    from loopgraph.backend.config import BATCH_DEFAULT, ROBUST_OPTIONS
 
     proc = subparsers.add_parser("process", help="detect loops, optimise, build the topological map")
     proc.add_argument(
@@ -31,7 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         choices=ROBUST_OPTIONS,
         metavar="ROBUST",
-        help=f"robust back-end option: {', '.join(ROBUST_OPTIONS)} (default gnc)",
+        help=f"robust back-end option: {', '.join(ROBUST_OPTIONS)} (default {BATCH_DEFAULT})",
     )
     proc.add_argument("--out", required=True, type=Path, help="output folder (must be empty or new)")
     proc.add_argument("--overwrite", action="store_true", help="replace an existing output folder")

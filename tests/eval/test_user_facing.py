@@ -107,6 +107,10 @@ def test_version_and_help_list_the_choices(capsys) -> None:
 
     text = text.replace("- ", "-")  # argparse wraps lines at hyphens
     assert ", ".join(sorted(REGISTRY)) in text and "pcm+switchable" in text
+    from loopgraph.backend.config import BackendConfig
+
+    # the default the help states is the one a run gets
+    assert f"(default {BackendConfig().robust})" in text
 
 
 def test_evaluate_tells_kitti_files_by_themselves(shared_data: Path, capsys) -> None:
