@@ -45,7 +45,12 @@ DATA = data_root()
 LOGS = ("intel", "aces", "csail", "freiburg-079")
 # the configuration that reproduces the verification before the speed-up (same loops, verified)
 # the recall-related parameters as they were before issue 20
-TODAY_RECALL = {"accept_partners": False, "track_window": 0, "odometry_sigma_xy_quadratic": 3e-4}
+TODAY_RECALL = {
+    "accept_partners": False,
+    "track_window": 0,
+    "odometry_sigma_xy_quadratic": 3e-4,
+    "odometry_bias_correction": False,
+}
 TODAY = {**TODAY_RECALL, "icp_prefilter": False, "icp_screen": (), "icp_coarse_points": 0}
 # the exact speed-ups alone: odometry prefilter and batched starts, no screening
 EXACT = {**TODAY_RECALL, "icp_screen": (), "icp_coarse_points": 0}

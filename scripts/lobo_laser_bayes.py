@@ -1,8 +1,9 @@
 """Leave-one-building-out choice of the ``laser-bayes`` parameters changed for recall (issue 20).
 
 Every configuration of a small grid runs through the whole pipeline (method -> pose graph ->
-GNC; ``experiment_laser_bayes.run_case``) on the four shared CARMEN logs (``reference+noise``,
-seed 0) and on the synthetic world (seeds 0, 1, 2). For each log held out, the configuration is
+the default back end; ``experiment_laser_bayes.run_case``) on the four shared CARMEN logs
+(``reference+noise``, seed 0) and on the synthetic world (seeds 0, 1, 2); ACES seeds 3 and 4
+(``EXTRA``) are reported beside them, outside the rule. For each log held out, the configuration is
 chosen on the other three logs and the synthetic world, and reported on the held-out log:
 
 1. feasible: no accepted loop with a wrong pose (> 0.5 m or 0.1 rad off the reference) on the
@@ -16,7 +17,7 @@ Rows are cached in ``--out/cache.json`` (atomic writes) and reused: the command 
 
 Usage::
 
-    PYTHONPATH=. python scripts/lobo_laser_bayes.py --out results/lobo_laser_bayes
+    PYTHONPATH=. python scripts/lobo_laser_bayes.py --out results/lobo_laser_bayes [--configs NAME ...]
 """
 
 from __future__ import annotations
@@ -39,28 +40,50 @@ from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
 
 LOGS = ("aces", "csail", "intel", "freiburg-079")
 SYNTHETIC_SEEDS = (0, 1, 2)
+# other noise seeds, reported beside the grid but not used by the selection rule: ACES drifts most
+# with seeds 3 and 4 (the seeds that failed the linear gate)
+EXTRA = (("aces", 3), ("aces", 4))
 # the parameters changed for recall and for the synthetic world's twin places; the first entry is
 # the behaviour before issue 20 (with the faster verification)
+_QUADRATIC = {"odometry_sigma_xy_quadratic": 3e-4, "odometry_bias_correction": False}
+_LINEAR = {"odometry_sigma_xy_quadratic": 0.0, "odometry_bias_correction": False}
+_BIAS = {"odometry_sigma_xy_quadratic": 0.0, "odometry_bias_correction": True}
+_TRACK = {"accept_partners": True, "track_window": 10}
+_NO_TRACK = {"accept_partners": False, "track_window": 0}
 GRID = {
-    "today": {"accept_partners": False, "track_window": 0, "odometry_sigma_xy_quadratic": 3e-4},
-    "track10": {"accept_partners": True, "track_window": 10, "odometry_sigma_xy_quadratic": 3e-4},
-    "linear gate": {"accept_partners": False, "track_window": 0, "odometry_sigma_xy_quadratic": 0.0},
-    "track10, linear gate": {"accept_partners": True, "track_window": 10, "odometry_sigma_xy_quadratic": 0.0},
+    "today": {**_NO_TRACK, **_QUADRATIC},
+    "track10": {**_TRACK, **_QUADRATIC},
+    "linear gate": {**_NO_TRACK, **_LINEAR},
+    "track10, linear gate": {**_TRACK, **_LINEAR},
+    "bias gate": {**_NO_TRACK, **_BIAS},
+    "track10, bias gate": {**_TRACK, **_BIAS},
 }
 
 
-def cases() -> list[tuple[str, dict]]:
-    """(grid name, case) for every run: the synthetic world and the small logs first, Freiburg last."""
+def cases(names: list[str] | None = None) -> list[tuple[str, dict]]:
+    """(grid name, case) for every run: the synthetic world and the small logs first, Freiburg last.
+
+    ``names`` limits the runs to those grid entries (all when None).
+    """
 
     def case(log: str, seed: int, method: dict) -> dict:
         odometry = "synthetic" if log == "synthetic" else "reference+noise"
         return {"group": "lobo", "log": log, "odometry": odometry, "seed": seed, "method": method}
 
+    grid = {n: m for n, m in GRID.items() if names is None or n in names}
     out = []
-    for name, method in GRID.items():
+    for name, method in grid.items():
         out += [(name, case("synthetic", s, method)) for s in SYNTHETIC_SEEDS]
         out += [(name, case(log, 0, method)) for log in LOGS[:-1]]
-    return out + [(name, case(LOGS[-1], 0, method)) for name, method in GRID.items()]
+    out += [(name, case(log, seed, method)) for name, method in grid.items() for log, seed in EXTRA]
+    return out + [(name, case(LOGS[-1], 0, method)) for name, method in grid.items()]
+
+
+def key_of(case: dict) -> str:
+    """The cache key of a case: the log name for seed 0 of a CARMEN log, else ``log/seed``."""
+    return (
+        case["log"] if case["log"] != "synthetic" and case["seed"] == 0 else f"{case['log']}/{case['seed']}"
+    )
 
 
 def choose(rows: dict, tuning: tuple[str, ...]) -> str:
@@ -88,7 +111,8 @@ def _cell(r: dict) -> str:
 
 def report(rows: dict) -> str:
     """Markdown: every grid entry on every case, then the leave-one-building-out choices."""
-    complete = {n: r for n, r in rows.items() if len(r) == len(LOGS) + len(SYNTHETIC_SEEDS)}
+    needed = [*LOGS, *(f"synthetic/{s}" for s in SYNTHETIC_SEEDS)]
+    complete = {n: r for n, r in rows.items() if n in GRID and all(k in r for k in needed)}
     lines = [
         "Cells: ATE ratio / recall (3 m truth) / wrong-pose loops / precision (3 m truth) / CPU ms per scan.",
         "",
@@ -96,20 +120,22 @@ def report(rows: dict) -> str:
         + " | ".join(LOGS)
         + " | "
         + " | ".join(f"synthetic {s}" for s in SYNTHETIC_SEEDS)
+        + " | "
+        + " | ".join(f"{log} seed {seed}" for log, seed in EXTRA)
         + " |",
-        "|---|" + "---|" * (len(LOGS) + len(SYNTHETIC_SEEDS)),
+        "|---|" + "---|" * (len(LOGS) + len(SYNTHETIC_SEEDS) + len(EXTRA)),
     ]
     for name in GRID:
         if name not in rows:
             continue
         cells = [_cell(rows[name][k]) if k in rows[name] else "-" for k in LOGS]
-        cells += [
-            _cell(rows[name][f"synthetic/{s}"]) if f"synthetic/{s}" in rows[name] else "-"
-            for s in SYNTHETIC_SEEDS
-        ]
+        extra = [f"synthetic/{s}" for s in SYNTHETIC_SEEDS] + [f"{log}/{seed}" for log, seed in EXTRA]
+        cells += [_cell(rows[name][k]) if k in rows[name] else "-" for k in extra]
         lines.append(f"| {name} (`{json.dumps(GRID[name])}`) | " + " | ".join(cells) + " |")
-    if len(complete) == len(GRID):
+    if len(complete) >= 2:
         lines += [
+            "",
+            f"Leave-one-building-out among the complete entries: {', '.join(complete)}.",
             "",
             "| held out | chosen on the other three + synthetic | held-out ATE ratio | recall | wrong pose "
             "| precision (3 m) |",
@@ -131,12 +157,16 @@ def main(argv: list[str] | None = None) -> int:
     """Run (or reuse) every case and write ``report.md`` into ``--out``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--configs", nargs="*", default=None, help="only these grid entries")
     args = parser.parse_args(argv)
+    unknown = set(args.configs or ()) - set(GRID)
+    if unknown:
+        parser.error(f"unknown grid entries {sorted(unknown)}; choose from {sorted(GRID)}")
     args.out.mkdir(parents=True, exist_ok=True)
     cache = args.out / "cache.json"
     rows: dict = json.loads(cache.read_text()) if cache.exists() else {}
-    for name, case in cases():
-        key = case["log"] if case["log"] != "synthetic" else f"synthetic/{case['seed']}"
+    for name, case in cases(args.configs):
+        key = key_of(case)
         if key in rows.get(name, {}):
             continue
         rows.setdefault(name, {})[key] = run_case(case)

@@ -95,6 +95,11 @@ class LaserBayesConfig:
         grows with the path displaces the position by its integral, which grows with its square.
     odometry_sigma_theta : float
         Odometry heading uncertainty per metre driven between match and query [rad/m].
+    odometry_bias_correction : bool
+        Before the translation test, correct the odometry for the constant heading bias that
+        explains the match's heading difference (``verification.heading_bias_lever``): the
+        position error a drifting heading causes is then allowed in its own direction and size
+        only, not in every direction as the quadratic sigma allows it.
     odometry_sigma_floor : tuple
         Smallest gate sigmas (translation [m], heading [rad]), for short separations.
     information_scale : float
@@ -151,8 +156,9 @@ class LaserBayesConfig:
     icp_inlier_distance: float = 0.1
     odometry_gate: float = 0.99
     odometry_sigma_xy: float = 0.02
-    odometry_sigma_xy_quadratic: float = 0.0003
+    odometry_sigma_xy_quadratic: float = 0.0
     odometry_sigma_theta: float = 0.004
+    odometry_bias_correction: bool = True
     odometry_sigma_floor: tuple = (0.5, 0.1)
     information_scale: float = 1e-4
     icp_max_condition: float = 50.0

@@ -21,7 +21,12 @@ __all__ = [
     "odometry_chi2",
     "odometry_sigmas",
     "cycle_chi2",
+    "heading_bias_moments",
+    "heading_bias_levers",
 ]
+
+# rotation by +90 deg: d(R(e) v)/de at e = 0
+_J = np.array([[0.0, -1.0], [1.0, 0.0]])
 
 
 def translation_condition(information: np.ndarray) -> float:
@@ -68,15 +73,76 @@ def odometry_chi2(
     path: float,
     T_match_query: np.ndarray,
     config: LaserBayesConfig,
+    levers: np.ndarray | None = None,
 ) -> float:
     """Squared Mahalanobis distance of ``T_match_query`` from the odometry's relative pose.
 
     The odometry's relative pose between the two scans, ``path`` [m] driven apart, has sigmas
-    ``odometry_sigma_xy * path + odometry_sigma_xy_quadratic * path**2`` and
-    ``odometry_sigma_theta * path``, each at least ``odometry_sigma_floor``.
+    ``odometry_sigmas(path, config)``. With ``levers`` (``heading_bias_levers``; used when
+    ``config.odometry_bias_correction``) the odometry's translation is first corrected for the
+    constant heading bias ``b`` that explains the heading difference between the odometry and
+    ``T_match_query``, ``b = (theta_odometry - theta_match) / path``: the drifting heading
+    displaced the position by ``b levers[0] + b^2 / 2 levers[1]``. The heading term is
+    unchanged, so a large ``b`` still costs its heading chi-square.
     """
     s_xy, s_th = odometry_sigmas(path, config)
-    return planar_chi2(relative(relative(T_odom_match, T_odom_query), T_match_query), s_xy, s_th)
+    T_odo = relative(T_odom_match, T_odom_query)
+    if levers is not None and config.odometry_bias_correction and path > 0:
+        T = np.asarray(T_match_query, dtype=np.float64)
+        bias = wrap_angle(np.arctan2(T_odo[1, 0], T_odo[0, 0]) - np.arctan2(T[1, 0], T[0, 0])) / path
+        T_odo = T_odo.copy()
+        T_odo[:2, 2] -= bias * levers[0] + 0.5 * bias**2 * levers[1]
+    return planar_chi2(relative(T_odo, T_match_query), s_xy, s_th)
+
+
+def heading_bias_moments(moments: np.ndarray, path: float, step: np.ndarray, length: float) -> np.ndarray:
+    """The path moments of the odometry after one more step, shape (2, 2) [m^2, m^3].
+
+    Parameters
+    ----------
+    moments : ndarray, shape (2, 2)
+        ``(sum_j s_j d_j, sum_j s_j^2 d_j)`` over the steps so far (zeros before the first):
+        each step ``d_j`` (world odometry frame) weighted by the path ``s_j`` at its midpoint.
+    path : float
+        Path driven before the new step [m].
+    step : ndarray, shape (2,)
+        The new step in the world odometry frame [m].
+    length : float
+        Its length [m].
+    """
+    mid = path + 0.5 * length
+    return np.asarray(moments) + np.stack([mid * step, mid**2 * step])
+
+
+def heading_bias_levers(
+    T_odom_match: np.ndarray,
+    T_odom_query: np.ndarray,
+    path_match: float,
+    moments_match: np.ndarray,
+    moments_query: np.ndarray,
+) -> np.ndarray:
+    """Odometry translation error per heading bias between two scans, shape (2, 2) [m^2, m^3].
+
+    A heading error that grows by ``b`` [rad/m] along the path, ``e(s) = b (s - s_match)``,
+    rotates every later step by ``e_j = e(s_j)``: the true step is ``R(-e_j) d_j`` for the
+    odometry's step ``d_j``. The odometry's position of the query in the match's frame is then
+    off by ``R_match^T sum_j (I - R(-e_j)) d_j = b levers[0] + b^2 / 2 levers[1]`` to second
+    order, with ``levers[0] = R_match^T J sum_j (s_j - s_match) d_j`` (``J`` the rotation by
+    90 deg) and ``levers[1] = R_match^T sum_j (s_j - s_match)^2 d_j``, the sums over the steps
+    between the two scans, and its heading by ``b * path``. The
+    sums come from the moments of ``heading_bias_moments`` at the two scans. A systematic
+    heading bias (unequal wheel diameters, Borenstein & Feng's UMBmark; a gyro bias) makes the
+    position error of odometry grow with the square of the path; this is that error in its
+    own direction and size, where a quadratic sigma allows it in every direction.
+    """
+    T_m, T_q = np.asarray(T_odom_match, dtype=np.float64), np.asarray(T_odom_query, dtype=np.float64)
+    dm = np.asarray(moments_query, dtype=np.float64) - np.asarray(moments_match, dtype=np.float64)
+    dp = T_q[:2, 2] - T_m[:2, 2]
+    s = float(path_match)
+    first = dm[0] - s * dp
+    second = dm[1] - 2 * s * dm[0] + s**2 * dp
+    R = T_m[:2, :2]
+    return np.stack([R.T @ (_J @ first), R.T @ second])
 
 
 def odometry_sigmas(path: float, config: LaserBayesConfig) -> tuple[float, float]:

@@ -163,6 +163,8 @@ from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
 from loopgraph.frontend.laser.verification import (
     cycle_chi2,
+    heading_bias_levers,
+    heading_bias_moments,
     icp_fit_accepted,
     odometry_chi2,
     odometry_sigmas,
@@ -220,6 +222,8 @@ class LaserBayesMethod:
         self._previous_position: np.ndarray | None = None
         self._odometry: list[np.ndarray | None] = []
         self._path: list[float] = []
+        # per scan: the path moments of the odometry's steps so far (heading_bias_moments)
+        self._moments: list[np.ndarray] = []
         self._accepted: list[LoopHypothesis] = []
         # verified matches of the last queries: (query slot, match slot, T_match_query, hypothesis)
         self._verified: list[tuple[int, int, np.ndarray, LoopHypothesis]] = []
@@ -255,14 +259,13 @@ class LaserBayesMethod:
         """Segment, store and project one scan; returns (shift reported, distance driven [m])."""
         c = self.config
         heading, position = _heading_and_position(frame.odometry)
-        travel = (
-            0.0
-            if self._previous_position is None
-            else float(np.linalg.norm(position - self._previous_position))
-        )
+        moved = np.zeros(2) if self._previous_position is None else position - self._previous_position
+        travel = float(np.linalg.norm(moved))
         self._previous_position = position
         self._odometry.append(None if frame.odometry is None else _planar(frame.odometry))
         self._path.append((self._path[-1] if self._path else 0.0) + travel)
+        moments = self._moments[-1] if self._moments else np.zeros((2, 2))
+        self._moments.append(heading_bias_moments(moments, self._path[-1] - travel, moved, travel))
         step = self._segmenter.update(haar_approximation(ranges, c.wavelet_levels), heading, travel)
         if self._scatter is None:
             self._scatter = ScanScatter(len(ranges))
@@ -331,7 +334,18 @@ class LaserBayesMethod:
         if odo_q is None or odo_m is None:
             return float("nan")
         path = abs(self._path[slot_query] - self._path[slot_match])
-        return odometry_chi2(odo_q, odo_m, path, T_match_query, self.config)
+        levers = self._levers(slot_query, slot_match)
+        return odometry_chi2(odo_q, odo_m, path, T_match_query, self.config, levers)
+
+    def _levers(self, slot_query: int, slot_match: int) -> np.ndarray:
+        """``verification.heading_bias_levers`` from the match to the (later) query, (2, 2)."""
+        return heading_bias_levers(
+            self._odometry[slot_match],
+            self._odometry[slot_query],
+            self._path[slot_match],
+            self._moments[slot_match],
+            self._moments[slot_query],
+        )
 
     def cycle_chi2(self, first: tuple[int, int, np.ndarray], second: tuple[int, int, np.ndarray]) -> float:
         """``verification.cycle_chi2`` of two matches ``(query slot, match slot, T_match_query)``."""
@@ -345,18 +359,26 @@ class LaserBayesMethod:
     def _odometry_excludes(self, slot_query: int, slot_match: int, gate: float) -> bool:
         """Whether no alignment ICP may accept can pass the odometry gate (skip ICP, exact).
 
-        An accepted alignment moves at most ``icp_max_translation``, so its translation error
-        against the odometry's relative pose is at least ``|t_odometry| - icp_max_translation``
-        and its chi-square at least that over the gate's translation sigma, squared.
+        An accepted alignment moves at most ``icp_max_translation``, and a heading that passes
+        the gate corrects the odometry's translation by at most ``|b| |levers[0]| + b^2 / 2
+        |levers[1]|`` with ``|b| <= sqrt(gate) s_theta / path`` (``odometry_bias_correction``),
+        so its translation error against the odometry's relative pose is at least
+        ``|t_odometry| - icp_max_translation`` minus that, and its chi-square at least that
+        over the gate's translation sigma, squared.
         """
         c = self.config
         odo_q, odo_m = self._odometry[slot_query], self._odometry[slot_match]
         if not np.isfinite(gate) or odo_q is None or odo_m is None:
             return False
         path = abs(self._path[slot_query] - self._path[slot_match])
-        s_xy, _ = odometry_sigmas(path, c)
+        s_xy, s_th = odometry_sigmas(path, c)
+        slack = c.icp_max_translation
+        if c.odometry_bias_correction and path > 0:
+            bias = min(np.pi, np.sqrt(gate) * s_th) / path
+            lengths = np.linalg.norm(self._levers(slot_query, slot_match), axis=1)
+            slack += bias * lengths[0] + 0.5 * bias**2 * lengths[1]
         distance = float(np.linalg.norm(relative(odo_m, odo_q)[:2, 2]))
-        return max(0.0, distance - c.icp_max_translation) ** 2 / s_xy**2 > gate
+        return max(0.0, distance - slack) ** 2 / s_xy**2 > gate
 
     def _partners(self, match: tuple[int, int, np.ndarray]) -> list:
         """Verified matches of the last ``consistency_window`` queries that ``match`` agrees with."""
