@@ -23,6 +23,7 @@ __all__ = [
     "cycle_chi2",
     "heading_bias_moments",
     "heading_bias_levers",
+    "odometry_excludes",
 ]
 
 # rotation by +90 deg: d(R(e) v)/de at e = 0
@@ -93,6 +94,43 @@ def odometry_chi2(
         T_odo = T_odo.copy()
         T_odo[:2, 2] -= bias * levers[0] + 0.5 * bias**2 * levers[1]
     return planar_chi2(relative(T_odo, T_match_query), s_xy, s_th)
+
+
+def odometry_excludes(
+    T_odom_query: np.ndarray,
+    T_odom_match: np.ndarray,
+    path: float,
+    config: LaserBayesConfig,
+    gate: float,
+    levers: np.ndarray | None = None,
+) -> bool:
+    """Whether no alignment ICP may accept can pass the odometry gate (then ICP is skipped).
+
+    An accepted alignment moves at most ``icp_max_translation``, so its translation error
+    against the odometry's relative pose ``t`` is at least ``|t| - icp_max_translation``. With
+    the bias correction (``levers`` and ``config.odometry_bias_correction``) the odometry's
+    translation depends on the alignment's heading through the bias ``b``, whose heading term
+    is ``(b path)^2 / s_theta^2``: the bound is the smallest chi-square over a grid of ``b`` in
+    ``|b| <= sqrt(gate) s_theta / path``, each cell taken at its most favourable point (the
+    corrected translation moves at most ``h / 2 (|levers[0]| + |b|max |levers[1]|)`` within a
+    cell of width ``h``), so the test is exact: it never excludes a pose the gate would pass.
+    """
+    c = config
+    if not np.isfinite(gate):
+        return False
+    s_xy, s_th = odometry_sigmas(path, c)
+    t = relative(T_odom_match, T_odom_query)[:2, 2]
+    if levers is None or not c.odometry_bias_correction or path <= 0:
+        return max(0.0, float(np.linalg.norm(t)) - c.icp_max_translation) ** 2 / s_xy**2 > gate
+    b_max = min(np.pi, np.sqrt(gate) * s_th) / path
+    b = np.linspace(-b_max, b_max, 65)
+    h = b[1] - b[0]
+    corrected = t - b[:, None] * levers[0] - 0.5 * (b**2)[:, None] * levers[1]
+    lengths = np.linalg.norm(levers, axis=1)
+    slack = c.icp_max_translation + 0.5 * h * (lengths[0] + b_max * lengths[1])
+    distance = np.maximum(0.0, np.linalg.norm(corrected, axis=1) - slack)
+    heading = (np.maximum(0.0, np.abs(b) - 0.5 * h) * path) ** 2 / s_th**2
+    return bool(np.min(distance**2 / s_xy**2 + heading) > gate)
 
 
 def heading_bias_moments(moments: np.ndarray, path: float, step: np.ndarray, length: float) -> np.ndarray:

@@ -167,7 +167,7 @@ from loopgraph.frontend.laser.verification import (
     heading_bias_moments,
     icp_fit_accepted,
     odometry_chi2,
-    odometry_sigmas,
+    odometry_excludes,
 )
 from loopgraph.frontend.laser.wavelet import haar_approximation
 from loopgraph.frontend.scan_matching import (
@@ -357,28 +357,13 @@ class LaserBayesMethod:
         return float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
 
     def _odometry_excludes(self, slot_query: int, slot_match: int, gate: float) -> bool:
-        """Whether no alignment ICP may accept can pass the odometry gate (skip ICP, exact).
-
-        An accepted alignment moves at most ``icp_max_translation``, and a heading that passes
-        the gate corrects the odometry's translation by at most ``|b| |levers[0]| + b^2 / 2
-        |levers[1]|`` with ``|b| <= sqrt(gate) s_theta / path`` (``odometry_bias_correction``),
-        so its translation error against the odometry's relative pose is at least
-        ``|t_odometry| - icp_max_translation`` minus that, and its chi-square at least that
-        over the gate's translation sigma, squared.
-        """
-        c = self.config
+        """``verification.odometry_excludes`` between two stored scans (False without odometry)."""
         odo_q, odo_m = self._odometry[slot_query], self._odometry[slot_match]
-        if not np.isfinite(gate) or odo_q is None or odo_m is None:
+        if odo_q is None or odo_m is None:
             return False
         path = abs(self._path[slot_query] - self._path[slot_match])
-        s_xy, s_th = odometry_sigmas(path, c)
-        slack = c.icp_max_translation
-        if c.odometry_bias_correction and path > 0:
-            bias = min(np.pi, np.sqrt(gate) * s_th) / path
-            lengths = np.linalg.norm(self._levers(slot_query, slot_match), axis=1)
-            slack += bias * lengths[0] + 0.5 * bias**2 * lengths[1]
-        distance = float(np.linalg.norm(relative(odo_m, odo_q)[:2, 2]))
-        return max(0.0, distance - slack) ** 2 / s_xy**2 > gate
+        levers = self._levers(slot_query, slot_match)
+        return odometry_excludes(odo_q, odo_m, path, self.config, gate, levers)
 
     def _partners(self, match: tuple[int, int, np.ndarray]) -> list:
         """Verified matches of the last ``consistency_window`` queries that ``match`` agrees with."""

@@ -8,6 +8,7 @@ from loopgraph.frontend.laser.verification import (
     heading_bias_levers,
     heading_bias_moments,
     odometry_chi2,
+    odometry_excludes,
 )
 
 GATE = 11.345  # chi2.ppf(0.99, 3)
@@ -81,3 +82,29 @@ def test_without_bias_the_correction_changes_nothing():
     assert _chi2(truth, odo, path, moments, m, q, shifted, correct=True) != _chi2(
         truth, odo, path, moments, m, q, shifted, correct=False
     )
+
+
+def test_prefilter_never_excludes_a_pose_the_gate_passes():
+    from scipy.stats import chi2
+
+    truth, odo, path, moments = _drive(bias=0.003, seed=1)
+    config = LaserBayesConfig()
+    gate = float(chi2.ppf(config.odometry_gate, 3))
+    rng = np.random.default_rng(2)
+    excluded = 0
+    for m, q in rng.integers(0, len(odo), size=(100, 2)):
+        m, q = min(m, q), max(m, q)
+        levers = heading_bias_levers(odo[m], odo[q], path[m], moments[m], moments[q])
+        L = path[q] - path[m]
+        if not odometry_excludes(odo[q], odo[m], L, config, gate, levers):
+            continue
+        excluded += 1
+        # the poses ICP may accept closest to passing: for each heading (bias b), the odometry's
+        # bias-corrected translation pulled into the disc of radius icp_max_translation
+        T_odo = relative(odo[m], odo[q])
+        b = np.linspace(-np.pi / L, np.pi / L, 1001)
+        t = T_odo[:2, 2] - b[:, None] * levers[0] - 0.5 * (b**2)[:, None] * levers[1]
+        t *= np.minimum(1.0, config.icp_max_translation / np.linalg.norm(t, axis=1))[:, None]
+        poses = se2(t[:, 0], t[:, 1], np.arctan2(T_odo[1, 0], T_odo[0, 0]) - b * L)
+        assert min(odometry_chi2(odo[q], odo[m], L, T, config, levers) for T in poses) > gate
+    assert excluded > 20  # the check was exercised
