@@ -57,8 +57,9 @@ Deviations from the paper, and why:
 - Odometry-consistency gate (not in the paper, which checks loops by hand against GPS): an ICP-
   verified match is kept only when ``T_match_query`` agrees with the odometry's relative pose
   between the two scans, chi-square (3 DoF) at ``odometry_gate`` (default 0.99; 0 turns it off)
-  with sigmas growing with the path ``L`` driven between them: ``max(0.5 m, 0.02 L + 0.0003
-  L^2)`` in translation, ``max(0.1 rad, 0.004 L)`` in heading. Why: in self-similar places (the synthetic
+  with sigmas growing with the path ``L`` driven between them: ``max(0.5 m, 0.02 L)`` in
+  translation, ``max(0.1 rad, 0.004 L)`` in heading, after correcting the odometry for the
+  heading bias the match's heading implies (below). Why: in self-similar places (the synthetic
   world's twin rooms and corridors are exact copies; long corridors slide along their axis) ICP
   converges to a plausible but wrong pose with a perfect fit, which no appearance or fitness test
   can tell apart. Seed 0, synthetic world: without the gate 465 of the 511 ICP-verified matches
@@ -66,19 +67,30 @@ Deviations from the paper, and why:
   m); with it 90 are proposed, 76 accepted of which 1 has a wrong pose, ATE 0.24 m (Intel, ACES:
   ratio unchanged, 0.25 and 0.41). The sigmas were chosen from the residuals of the correct
   matches on the synthetic world, Intel and ACES (seed 0), which drift by up to 0.041 m and 0.0033
-  rad per metre driven (the simulated heading bias is 0.0025-0.003 rad/m): the gate assumes
-  odometry of that quality. The quadratic term was added when other noise seeds drifted more:
-  a heading error that grows along the path displaces the position by its integral. On ACES
-  the odometry's error between scans 255 and 7 (175 m apart along the path) is 5.2 m / 0.33 rad
-  with seed 0 but 15.2 m / 0.64 rad with seed 3 and 13.1 m / 0.54 rad with seed 4; the linear
-  gate (3.5 m at 175 m) rejected every correct match of that revisit (chi-square 15-23), the
-  back end was left with 9-10 loops and one wrong one, ATE ratio 1.39 / 0.74. With the
-  quadratic term (12.7 m at 175 m): 26-27 loops, none false, ratio 0.10 / 0.07. The price is
-  paid on the synthetic world, whose twin places are exact copies a few metres to tens of
-  metres apart: nothing but the odometry tells them apart, and the wider gate lets their
-  perfect ICP fits through (seed 0: ATE 2.77 -> 10.7 m with the default, 0.26 m with
-  ``odometry_sigma_xy_quadratic = 0``; 6.95 m with 1e-4). The default favours real drift;
-  odometry known to be better than that should be given a tighter gate.
+  rad per metre driven (the simulated heading bias is 0.0025-0.003 rad/m).
+- Heading-bias correction of that gate (``odometry_bias_correction``, issue 20): other noise
+  seeds drift more, because a heading error that grows along the path displaces the position by
+  its integral. On ACES the odometry's error between scans 255 and 7 (175 m apart along the
+  path) is 5.2 m / 0.33 rad with seed 0 but 15.2 m / 0.64 rad with seed 3 and 13.1 m / 0.54 rad
+  with seed 4; the linear gate alone (3.5 m sigma at 175 m) rejected every correct match of that
+  revisit, ATE ratio 1.39 / 0.74. A quadratic sigma (``odometry_sigma_xy_quadratic``, 3e-4:
+  12.7 m at 175 m) kept them, but it allows the displacement in every direction, and the
+  synthetic world's twin places, exact copies 17 m and 28 m apart, passed it: with partners and
+  tracking the map ended 3.9 / 3.6 / 5.9 times worse than the odometry (seeds 0-2, GNC back
+  end). Here the displacement is predicted instead: a constant bias ``b`` [rad/m], the one that
+  explains the heading difference between the odometry and the match, ``b = dtheta / L``,
+  rotates every step of the odometry by ``b (s - s_match)``, and the position it displaces is
+  computed from the odometry's own path to second order in ``b``
+  (``verification.heading_bias_levers``, from running path moments: O(1) per check). The
+  correction removes only what a drifting heading can cause, in its direction and size; a copy
+  of the place shifted sideways is not explained by it. On the true relative poses (the
+  reference, every pair within 3 m, ``scripts/measure_laser_gates.py``) the corrected residual
+  is at most 0.041 m per metre driven on ACES seeds 0-4, Intel and CSAIL seeds 0 and 3, and the
+  synthetic world seeds 0-2, against up to 0.096 m/m uncorrected; the linear gate without the
+  correction rejects 40-51 % of ACES seeds 3-4's true pairs, with it none are rejected. The
+  model is the systematic error of wheel odometry (unequal wheel diameters, Borenstein & Feng's
+  UMBmark) and of the simulated odometry (``odometry_noise``: a heading bias per metre); a
+  heading error that grows with the rotation instead (a wheelbase error) is not modelled.
 - ICP verification, measured on the reference+noise logs (seed 0) against the reference poses:
   of the revisiting scans whose nearest earlier scan (within 3 m, heading within 45 deg) is
   known, ICP from the identity aligned 34 of 66 correctly on ACES and 7 of 28 on CSAIL; started
