@@ -33,7 +33,11 @@ LAMBDAS = (5, 20, 40, 80, 150)
 
 
 def run_case(case: dict) -> dict:
-    """One pipeline run; returns the case with its metrics."""
+    """One pipeline run; returns the case with its metrics.
+
+    ``case`` holds ``log``, ``odometry``, ``seed``, optionally ``method`` (laser-bayes overrides)
+    and ``backend`` (``BackendConfig`` fields; the default back end when absent).
+    """
     logging.disable(logging.WARNING)
     from loopgraph.backend.pipeline import BackendConfig, run_pipeline
     from loopgraph.eval.outputs import run_metrics
@@ -46,7 +50,7 @@ def run_case(case: dict) -> dict:
         options = {"odometry": case["odometry"], "seed": case["seed"]}
         sequence, _ = load_sequence(DATA / "carmen" / f"{case['log']}-corrected.log.gz", options)
     method = make_method("laser-bayes", case.get("method", {}))
-    run = run_pipeline(sequence, method, BackendConfig())
+    run = run_pipeline(sequence, method, BackendConfig(**case.get("backend", {})))
     metrics = run_metrics(sequence, run)
     observe = np.asarray(method.timing["observe"])
     rebuild = np.asarray(method.timing["pca_rebuild"])

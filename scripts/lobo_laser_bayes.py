@@ -13,7 +13,8 @@ chosen on the other three logs and the synthetic world, and reported on the held
    smallest mean ATE ratio; when none is feasible, the fewest wrong-pose loops first.
 
 The default configuration is the one the same rule picks with all four logs as tuning set.
-Rows are cached in ``--out/cache.json`` (atomic writes) and reused: the command resumes.
+Rows are cached in ``--out/cache.json`` (atomic writes) and reused: the command resumes (use one
+``--out`` per ``--robust``).
 
 Usage::
 
@@ -60,15 +61,24 @@ GRID = {
 }
 
 
-def cases(names: list[str] | None = None) -> list[tuple[str, dict]]:
+def cases(names: list[str] | None = None, robust: str | None = None) -> list[tuple[str, dict]]:
     """(grid name, case) for every run: the synthetic world and the small logs first, Freiburg last.
 
-    ``names`` limits the runs to those grid entries (all when None).
+    ``names`` limits the runs to those grid entries (all when None); ``robust`` is the back end's
+    robust option (its default when None).
     """
+    backend = {} if robust is None else {"robust": robust}
 
     def case(log: str, seed: int, method: dict) -> dict:
         odometry = "synthetic" if log == "synthetic" else "reference+noise"
-        return {"group": "lobo", "log": log, "odometry": odometry, "seed": seed, "method": method}
+        return {
+            "group": "lobo",
+            "log": log,
+            "odometry": odometry,
+            "seed": seed,
+            "method": method,
+            "backend": backend,
+        }
 
     grid = {n: m for n, m in GRID.items() if names is None or n in names}
     out = []
@@ -158,6 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--configs", nargs="*", default=None, help="only these grid entries")
+    parser.add_argument("--robust", default=None, help="the back end's robust option (default: its default)")
     args = parser.parse_args(argv)
     unknown = set(args.configs or ()) - set(GRID)
     if unknown:
@@ -165,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     cache = args.out / "cache.json"
     rows: dict = json.loads(cache.read_text()) if cache.exists() else {}
-    for name, case in cases(args.configs):
+    for name, case in cases(args.configs, args.robust):
         key = key_of(case)
         if key in rows.get(name, {}):
             continue
