@@ -155,6 +155,19 @@ def icp_2d(
     )[0]
 
 
+_DAMPING = 1e-9 * np.eye(3)  # keeps a degenerate normal-equation matrix invertible
+
+
+def _se2_stack(xi: np.ndarray) -> np.ndarray:
+    """``se2(x, y, theta)`` of the rows of ``xi``, shape (K, 3) -> (K, 3, 3), without broadcasting."""
+    c, s = np.cos(xi[:, 2]), np.sin(xi[:, 2])
+    T = np.zeros((len(xi), 3, 3))
+    T[:, 0, 0], T[:, 0, 1], T[:, 0, 2] = c, -s, xi[:, 0]
+    T[:, 1, 0], T[:, 1, 1], T[:, 1, 2] = s, c, xi[:, 1]
+    T[:, 2, 2] = 1.0
+    return T
+
+
 def _sorted_median(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
     """Median of the first ``counts[k]`` entries of each row of a row-sorted array, shape (K,)."""
     rows = np.arange(len(counts))
@@ -226,6 +239,10 @@ def icp_2d_batch(
         return [IcpResult(T[k], np.zeros((3, 3)), 0.0, float("inf"), False, 0) for k in range(K)]
     tree = target_tree if target_tree is not None else cKDTree(target)
     normals, valid = target_normals if target_normals is not None else line_normals(target, tree)
+    # one extra row for the tree's "no neighbour" index len(target): not valid, zero normal
+    valid_or_none = np.append(valid, False)
+    normals_or_none = np.concatenate([normals, np.zeros((1, 2))])
+    target_or_none = np.concatenate([target, np.zeros((1, 2))])
     half = max(1, max_iterations // 2)
     decay = (final_gate / initial_gate) ** (1.0 / half)
     active = np.ones(K, dtype=bool)
@@ -247,17 +264,15 @@ def icp_2d_batch(
         moved = points @ np.swapaxes(R, 1, 2) + t[:, None, :]  # (k, P, 2)
         dist, idx = tree.query(moved.reshape(-1, 2), distance_upper_bound=gate)
         dist, idx = dist.reshape(len(run), P), idx.reshape(len(run), P)
-        ok = np.isfinite(dist)
-        ok[ok] &= valid[idx[ok]]
+        ok = valid_or_none[idx]  # a neighbour within the gate, on a line-like stretch
         counts = ok.sum(axis=1)
         # the coarse points must hold as large a share of matches as the full scan would
         short = counts < (min_matches if points is source else -(-min_matches * P // len(source)))
         if short.any():
             failed[run[short]] = True
             active[run[short]] = False
-        idx = np.where(ok, idx, 0)
-        n = normals[idx]  # (k, P, 2)
-        r = np.where(ok, (n * (moved - target[idx])).sum(axis=2), 0.0)
+        n = normals_or_none[idx]  # (k, P, 2); rows that are not ok get zero weight below
+        r = np.where(ok, (n * (moved - target_or_none[idx])).sum(axis=2), 0.0)
         if iteration in screens:
             # counted as _finish counts inliers: point-to-line where the target is line-like,
             # point-to-point elsewhere
@@ -270,8 +285,9 @@ def icp_2d_batch(
             short |= weak
         if short.all():
             continue
-        keep = ~short
-        run, ok, n, r, moved, counts = run[keep], ok[keep], n[keep], r[keep], moved[keep], counts[keep]
+        if short.any():
+            keep = ~short
+            run, ok, n, r, moved, counts = run[keep], ok[keep], n[keep], r[keep], moved[keep], counts[keep]
         # left perturbation exp(delta) T: d q / d theta = J q
         J = np.concatenate([n, (n[..., 0] * -moved[..., 1] + n[..., 1] * moved[..., 0])[..., None]], axis=2)
         absr = np.where(ok, np.abs(r), np.inf)
@@ -279,9 +295,9 @@ def icp_2d_batch(
         scale = np.maximum(_sorted_median(absr, counts) * 1.4826, 0.01)
         w = np.where(ok, 1.0 / np.maximum(1.0, np.abs(r) / (1.345 * scale[:, None])), 0.0)
         Jt = np.swapaxes(J, 1, 2)
-        H = Jt @ (J * w[..., None]) + 1e-9 * np.eye(3)
+        H = Jt @ (J * w[..., None]) + _DAMPING
         delta = -np.linalg.solve(H, Jt @ (w * r)[..., None])[..., 0]
-        T[run] = se2(delta[:, 0], delta[:, 1], delta[:, 2]) @ T[run]
+        T[run] = _se2_stack(delta) @ T[run]
         done = (np.linalg.norm(delta, axis=1) < tolerance) & (gate <= final_gate)
         converged[run[done]] = True
         active[run[done]] = False
