@@ -40,6 +40,7 @@ def run_case(case: dict) -> dict:
     """
     logging.disable(logging.WARNING)
     from loopgraph.backend.pipeline import BackendConfig, run_pipeline
+    from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
     from loopgraph.eval.outputs import run_metrics
     from loopgraph.frontend.datasets import load_sequence
     from loopgraph.frontend.methods import make_method
@@ -54,6 +55,12 @@ def run_case(case: dict) -> dict:
     metrics = run_metrics(sequence, run)
     observe = np.asarray(method.timing["observe"])
     rebuild = np.asarray(method.timing["pca_rebuild"])
+    # the front end's own loops scored by their pose, before the back end decides
+    proposed = [h for h in run.hypotheses if h.T_match_query is not None]
+    pairs = np.asarray([(h.query, h.match) for h in proposed], dtype=int).reshape(-1, 2)
+    poses = np.asarray([h.T_match_query for h in proposed]).reshape(-1, 3, 3)
+    reference = np.asarray([f.ground_truth for f in sequence.frames])
+    frontend_wrong = int(wrong_pose(loop_pose_errors(pairs, poses, reference)).sum())
     return {
         **case,
         **{
@@ -71,6 +78,7 @@ def run_case(case: dict) -> dict:
             )
         },
         "wrong_pose_loops": metrics["loop_wrong_pose"],
+        "frontend_wrong_pose_loops": frontend_wrong,
         "ms_per_scan": 1000 * float(observe.mean()),
         "cpu_ms_per_scan": 1000 * float(np.mean(method.timing["observe_cpu"])),
         "ms_pca_rebuild": 1000 * float(rebuild.mean()),

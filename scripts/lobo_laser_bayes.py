@@ -113,8 +113,14 @@ def choose(rows: dict, tuning: tuple[str, ...]) -> str:
 
 def _cell(r: dict) -> str:
     prec = "n/a" if r["loop_precision"] is None else f"{r['loop_precision']:.2f}"
+    # the front end's proposals and their wrong poses, where measured
+    front = (
+        f" ({r['frontend_wrong_pose_loops']} of {r['loops_proposed']})"
+        if "frontend_wrong_pose_loops" in r
+        else ""
+    )
     return (
-        f"{r['ate_ratio']:.3f} / {r['loop_recall'] or 0:.3f} / {r['wrong_pose_loops']} / {prec} / "
+        f"{r['ate_ratio']:.3f} / {r['loop_recall'] or 0:.3f} / {r['wrong_pose_loops']}{front} / {prec} / "
         f"{r['cpu_ms_per_scan']:.0f}"
     )
 
@@ -124,7 +130,9 @@ def report(rows: dict) -> str:
     needed = [*LOGS, *(f"synthetic/{s}" for s in SYNTHETIC_SEEDS)]
     complete = {n: r for n, r in rows.items() if n in GRID and all(k in r for k in needed)}
     lines = [
-        "Cells: ATE ratio / recall (3 m truth) / wrong-pose loops / precision (3 m truth) / CPU ms per scan.",
+        "Cells: ATE ratio / recall (3 m truth) / wrong-pose loops kept by the back end (where measured, "
+        "in brackets: wrong-pose loops of those the front end proposed) / precision (3 m truth) / "
+        "CPU ms per scan.",
         "",
         "| configuration | "
         + " | ".join(LOGS)
