@@ -64,8 +64,8 @@ GRID = {
 def cases(names: list[str] | None = None, robust: str | None = None) -> list[tuple[str, dict]]:
     """(grid name, case) for every run: the synthetic world and the small logs first, Freiburg last.
 
-    ``names`` limits the runs to those grid entries (all when None); ``robust`` is the back end's
-    robust option (its default when None).
+    ``names`` limits the runs to those grid entries, run in that order (all when None);
+    ``robust`` is the back end's robust option (its default when None).
     """
     backend = {} if robust is None else {"robust": robust}
 
@@ -80,7 +80,7 @@ def cases(names: list[str] | None = None, robust: str | None = None) -> list[tup
             "backend": backend,
         }
 
-    grid = {n: m for n, m in GRID.items() if names is None or n in names}
+    grid = dict(GRID) if names is None else {n: GRID[n] for n in names}  # in the order asked
     out = []
     for name, method in grid.items():
         out += [(name, case("synthetic", s, method)) for s in SYNTHETIC_SEEDS]
