@@ -93,6 +93,8 @@ class LaserBayesConfig:
     odometry_sigma_xy_quadratic : float
         Odometry translation uncertainty per square metre driven [m/m^2]: a heading error that
         grows with the path displaces the position by its integral, which grows with its square.
+        0 by default: ``odometry_bias_correction`` predicts that displacement instead of allowing
+        it in every direction (3e-4 before it; see the method's deviations).
     odometry_sigma_theta : float
         Odometry heading uncertainty per metre driven between match and query [rad/m].
     odometry_bias_correction : bool
