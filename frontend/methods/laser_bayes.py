@@ -85,9 +85,10 @@ Deviations from the paper, and why:
   correction removes only what a drifting heading can cause, in its direction and size; a copy
   of the place shifted sideways is not explained by it. On the true relative poses (the
   reference, every pair within 3 m, ``scripts/measure_laser_gates.py``) the corrected residual
-  is at most 0.041 m per metre driven on ACES seeds 0-4, Intel and CSAIL seeds 0 and 3, and the
-  synthetic world seeds 0-2, against up to 0.096 m/m uncorrected; the linear gate without the
-  correction rejects 40-51 % of ACES seeds 3-4's true pairs, with it none are rejected. The
+  is at most 0.035 m per metre driven on ACES seeds 0-4, Intel and CSAIL seeds 0 and 3,
+  Freiburg 079 and the synthetic world seeds 0-2, against up to 0.097 m/m uncorrected; the
+  linear gate without the correction rejects 40-51 % of ACES seeds 3-4's true pairs, with it
+  none are rejected (``docs/benchmarks/laser_bayes.md``). The
   model is the systematic error of wheel odometry (unequal wheel diameters, Borenstein & Feng's
   UMBmark) and of the simulated odometry (``odometry_noise``: a heading bias per metre); a
   heading error that grows with the rotation instead (a wheelbase error) is not modelled.
