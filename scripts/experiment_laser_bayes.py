@@ -33,9 +33,14 @@ LAMBDAS = (5, 20, 40, 80, 150)
 
 
 def run_case(case: dict) -> dict:
-    """One pipeline run; returns the case with its metrics."""
+    """One pipeline run; returns the case with its metrics.
+
+    ``case`` holds ``log``, ``odometry``, ``seed``, optionally ``method`` (laser-bayes overrides)
+    and ``backend`` (``BackendConfig`` fields; the default back end when absent).
+    """
     logging.disable(logging.WARNING)
     from loopgraph.backend.pipeline import BackendConfig, run_pipeline
+    from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
     from loopgraph.eval.outputs import run_metrics
     from loopgraph.frontend.datasets import load_sequence
     from loopgraph.frontend.methods import make_method
@@ -46,10 +51,16 @@ def run_case(case: dict) -> dict:
         options = {"odometry": case["odometry"], "seed": case["seed"]}
         sequence, _ = load_sequence(DATA / "carmen" / f"{case['log']}-corrected.log.gz", options)
     method = make_method("laser-bayes", case.get("method", {}))
-    run = run_pipeline(sequence, method, BackendConfig())
+    run = run_pipeline(sequence, method, BackendConfig(**case.get("backend", {})))
     metrics = run_metrics(sequence, run)
     observe = np.asarray(method.timing["observe"])
     rebuild = np.asarray(method.timing["pca_rebuild"])
+    # the front end's own loops scored by their pose, before the back end decides
+    proposed = [h for h in run.hypotheses if h.T_match_query is not None]
+    pairs = np.asarray([(h.query, h.match) for h in proposed], dtype=int).reshape(-1, 2)
+    poses = np.asarray([h.T_match_query for h in proposed]).reshape(-1, 3, 3)
+    reference = np.asarray([f.ground_truth for f in sequence.frames])
+    frontend_wrong = int(wrong_pose(loop_pose_errors(pairs, poses, reference)).sum())
     return {
         **case,
         **{
@@ -67,6 +78,7 @@ def run_case(case: dict) -> dict:
             )
         },
         "wrong_pose_loops": metrics["loop_wrong_pose"],
+        "frontend_wrong_pose_loops": frontend_wrong,
         "ms_per_scan": 1000 * float(observe.mean()),
         "cpu_ms_per_scan": 1000 * float(np.mean(method.timing["observe_cpu"])),
         "ms_pca_rebuild": 1000 * float(rebuild.mean()),

@@ -57,8 +57,9 @@ Deviations from the paper, and why:
 - Odometry-consistency gate (not in the paper, which checks loops by hand against GPS): an ICP-
   verified match is kept only when ``T_match_query`` agrees with the odometry's relative pose
   between the two scans, chi-square (3 DoF) at ``odometry_gate`` (default 0.99; 0 turns it off)
-  with sigmas growing with the path ``L`` driven between them: ``max(0.5 m, 0.02 L + 0.0003
-  L^2)`` in translation, ``max(0.1 rad, 0.004 L)`` in heading. Why: in self-similar places (the synthetic
+  with sigmas growing with the path ``L`` driven between them: ``max(0.5 m, 0.02 L)`` in
+  translation, ``max(0.1 rad, 0.004 L)`` in heading, after correcting the odometry for the
+  heading bias the match's heading implies (below). Why: in self-similar places (the synthetic
   world's twin rooms and corridors are exact copies; long corridors slide along their axis) ICP
   converges to a plausible but wrong pose with a perfect fit, which no appearance or fitness test
   can tell apart. Seed 0, synthetic world: without the gate 465 of the 511 ICP-verified matches
@@ -66,19 +67,31 @@ Deviations from the paper, and why:
   m); with it 90 are proposed, 76 accepted of which 1 has a wrong pose, ATE 0.24 m (Intel, ACES:
   ratio unchanged, 0.25 and 0.41). The sigmas were chosen from the residuals of the correct
   matches on the synthetic world, Intel and ACES (seed 0), which drift by up to 0.041 m and 0.0033
-  rad per metre driven (the simulated heading bias is 0.0025-0.003 rad/m): the gate assumes
-  odometry of that quality. The quadratic term was added when other noise seeds drifted more:
-  a heading error that grows along the path displaces the position by its integral. On ACES
-  the odometry's error between scans 255 and 7 (175 m apart along the path) is 5.2 m / 0.33 rad
-  with seed 0 but 15.2 m / 0.64 rad with seed 3 and 13.1 m / 0.54 rad with seed 4; the linear
-  gate (3.5 m at 175 m) rejected every correct match of that revisit (chi-square 15-23), the
-  back end was left with 9-10 loops and one wrong one, ATE ratio 1.39 / 0.74. With the
-  quadratic term (12.7 m at 175 m): 26-27 loops, none false, ratio 0.10 / 0.07. The price is
-  paid on the synthetic world, whose twin places are exact copies a few metres to tens of
-  metres apart: nothing but the odometry tells them apart, and the wider gate lets their
-  perfect ICP fits through (seed 0: ATE 2.77 -> 10.7 m with the default, 0.26 m with
-  ``odometry_sigma_xy_quadratic = 0``; 6.95 m with 1e-4). The default favours real drift;
-  odometry known to be better than that should be given a tighter gate.
+  rad per metre driven (the simulated heading bias is 0.0025-0.003 rad/m).
+- Heading-bias correction of that gate (``odometry_bias_correction``, issue 20): other noise
+  seeds drift more, because a heading error that grows along the path displaces the position by
+  its integral. On ACES the odometry's error between scans 255 and 7 (175 m apart along the
+  path) is 5.2 m / 0.33 rad with seed 0 but 15.2 m / 0.64 rad with seed 3 and 13.1 m / 0.54 rad
+  with seed 4; the linear gate alone (3.5 m sigma at 175 m) rejected every correct match of that
+  revisit, ATE ratio 1.39 / 0.74. A quadratic sigma (``odometry_sigma_xy_quadratic``, 3e-4:
+  12.7 m at 175 m) kept them, but it allows the displacement in every direction, and the
+  synthetic world's twin places, exact copies 17 m and 28 m apart, passed it: with partners and
+  tracking the map ended 3.9 / 3.6 / 5.9 times worse than the odometry (seeds 0-2, GNC back
+  end). Here the displacement is predicted instead: a constant bias ``b`` [rad/m], the one that
+  explains the heading difference between the odometry and the match, ``b = dtheta / L``,
+  rotates every step of the odometry by ``b (s - s_match)``, and the position it displaces is
+  computed from the odometry's own path to second order in ``b``
+  (``verification.heading_bias_levers``, from running path moments: O(1) per check). The
+  correction removes only what a drifting heading can cause, in its direction and size; a copy
+  of the place shifted sideways is not explained by it. On the true relative poses (the
+  reference, every pair within 3 m, ``scripts/measure_laser_gates.py``) the corrected residual
+  is at most 0.035 m per metre driven on ACES seeds 0-4, Intel and CSAIL seeds 0 and 3,
+  Freiburg 079 and the synthetic world seeds 0-2, against up to 0.097 m/m uncorrected; the
+  linear gate without the correction rejects 40-51 % of ACES seeds 3-4's true pairs, with it
+  none are rejected (``docs/benchmarks/laser_bayes.md``). The
+  model is the systematic error of wheel odometry (unequal wheel diameters, Borenstein & Feng's
+  UMBmark) and of the simulated odometry (``odometry_noise``: a heading bias per metre); a
+  heading error that grows with the rotation instead (a wheelbase error) is not modelled.
 - ICP verification, measured on the reference+noise logs (seed 0) against the reference poses:
   of the revisiting scans whose nearest earlier scan (within 3 m, heading within 45 deg) is
   known, ICP from the identity aligned 34 of 66 correctly on ACES and 7 of 28 on CSAIL; started
@@ -163,9 +176,11 @@ from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
 from loopgraph.frontend.laser.verification import (
     cycle_chi2,
+    heading_bias_levers,
+    heading_bias_moments,
     icp_fit_accepted,
     odometry_chi2,
-    odometry_sigmas,
+    odometry_excludes,
 )
 from loopgraph.frontend.laser.wavelet import haar_approximation
 from loopgraph.frontend.scan_matching import (
@@ -220,6 +235,8 @@ class LaserBayesMethod:
         self._previous_position: np.ndarray | None = None
         self._odometry: list[np.ndarray | None] = []
         self._path: list[float] = []
+        # per scan: the path moments of the odometry's steps so far (heading_bias_moments)
+        self._moments: list[np.ndarray] = []
         self._accepted: list[LoopHypothesis] = []
         # verified matches of the last queries: (query slot, match slot, T_match_query, hypothesis)
         self._verified: list[tuple[int, int, np.ndarray, LoopHypothesis]] = []
@@ -255,14 +272,13 @@ class LaserBayesMethod:
         """Segment, store and project one scan; returns (shift reported, distance driven [m])."""
         c = self.config
         heading, position = _heading_and_position(frame.odometry)
-        travel = (
-            0.0
-            if self._previous_position is None
-            else float(np.linalg.norm(position - self._previous_position))
-        )
+        moved = np.zeros(2) if self._previous_position is None else position - self._previous_position
+        travel = float(np.linalg.norm(moved))
         self._previous_position = position
         self._odometry.append(None if frame.odometry is None else _planar(frame.odometry))
         self._path.append((self._path[-1] if self._path else 0.0) + travel)
+        moments = self._moments[-1] if self._moments else np.zeros((2, 2))
+        self._moments.append(heading_bias_moments(moments, self._path[-1] - travel, moved, travel))
         step = self._segmenter.update(haar_approximation(ranges, c.wavelet_levels), heading, travel)
         if self._scatter is None:
             self._scatter = ScanScatter(len(ranges))
@@ -331,7 +347,18 @@ class LaserBayesMethod:
         if odo_q is None or odo_m is None:
             return float("nan")
         path = abs(self._path[slot_query] - self._path[slot_match])
-        return odometry_chi2(odo_q, odo_m, path, T_match_query, self.config)
+        levers = self._levers(slot_query, slot_match)
+        return odometry_chi2(odo_q, odo_m, path, T_match_query, self.config, levers)
+
+    def _levers(self, slot_query: int, slot_match: int) -> np.ndarray:
+        """``verification.heading_bias_levers`` from the match to the (later) query, (2, 2)."""
+        return heading_bias_levers(
+            self._odometry[slot_match],
+            self._odometry[slot_query],
+            self._path[slot_match],
+            self._moments[slot_match],
+            self._moments[slot_query],
+        )
 
     def cycle_chi2(self, first: tuple[int, int, np.ndarray], second: tuple[int, int, np.ndarray]) -> float:
         """``verification.cycle_chi2`` of two matches ``(query slot, match slot, T_match_query)``."""
@@ -343,20 +370,13 @@ class LaserBayesMethod:
         return float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
 
     def _odometry_excludes(self, slot_query: int, slot_match: int, gate: float) -> bool:
-        """Whether no alignment ICP may accept can pass the odometry gate (skip ICP, exact).
-
-        An accepted alignment moves at most ``icp_max_translation``, so its translation error
-        against the odometry's relative pose is at least ``|t_odometry| - icp_max_translation``
-        and its chi-square at least that over the gate's translation sigma, squared.
-        """
-        c = self.config
+        """``verification.odometry_excludes`` between two stored scans (False without odometry)."""
         odo_q, odo_m = self._odometry[slot_query], self._odometry[slot_match]
-        if not np.isfinite(gate) or odo_q is None or odo_m is None:
+        if odo_q is None or odo_m is None:
             return False
         path = abs(self._path[slot_query] - self._path[slot_match])
-        s_xy, _ = odometry_sigmas(path, c)
-        distance = float(np.linalg.norm(relative(odo_m, odo_q)[:2, 2]))
-        return max(0.0, distance - c.icp_max_translation) ** 2 / s_xy**2 > gate
+        levers = self._levers(slot_query, slot_match)
+        return odometry_excludes(odo_q, odo_m, path, self.config, gate, levers)
 
     def _partners(self, match: tuple[int, int, np.ndarray]) -> list:
         """Verified matches of the last ``consistency_window`` queries that ``match`` agrees with."""
