@@ -29,9 +29,9 @@ accepted when its score reaches ``min_posterior`` (and, with ``verify``, it has 
 inliers).
 
 Deviations from the paper and why are listed in ``docs/benchmarks/sphere_tsidf.md`` with their
-figures; in short: a geometric verification (the paper has none; a switch), the inverted-file
-nearest-word index instead of a kd-tree (same answers within the measured agreement, bounded
-cost), the no-loop likelihood ``mu / sigma + 1`` in place of Angeli's virtual image.
+figures; in short: a geometric verification (the paper has none; a switch), a hierarchical k-means
+tree as nearest-word index instead of a kd-tree (same answers within the measured agreement, cost
+growing with log W), the no-loop likelihood ``mu / sigma + 1`` in place of Angeli's virtual image.
 """
 
 from __future__ import annotations
@@ -48,6 +48,8 @@ from loopgraph.frontend.bow.density import ring_histograms
 from loopgraph.frontend.bow.inverted_index import InvertedIndex
 from loopgraph.frontend.bow.scoring import SCORINGS, place_scores
 from loopgraph.frontend.bow.verification import epipolar_inliers, relative_heading
+from loopgraph.frontend.bow.word_cells import CellIndex
+from loopgraph.frontend.bow.word_tree import WordTree
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.methods.bayes_filter import (
     bayes_update,
@@ -58,7 +60,9 @@ from loopgraph.frontend.methods.bayes_filter import (
 )
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
-__all__ = ["SphereTsidfConfig", "BovwTfidfConfig", "SphereTsidfMethod", "BovwTfidfMethod"]
+__all__ = ["SphereTsidfConfig", "BovwTfidfConfig", "SphereTsidfMethod", "BovwTfidfMethod", "word_index"]
+
+WORD_INDEXES = ("tree", "cells")
 
 
 @dataclass(frozen=True)
@@ -75,8 +79,13 @@ class SphereTsidfConfig:
         Horizontal field of view assumed for pinhole frames [deg] (Lip6 Outdoor ships none).
     word_radius : float
         Two unit-norm SIFT descriptors closer than this are one word (paper: 0.22).
+    codebook_index : str
+        Nearest-word index: ``"tree"`` (``bow.word_tree``, cost growing with log W) or ``"cells"``
+        (``bow.word_cells``, the inverted file, cost growing with W).
+    codebook_branching, codebook_leaf, codebook_beam : int
+        ``"tree"``: children of a split leaf, words per leaf before a split, leaves searched per query.
     codebook_cells, codebook_probes, codebook_train : int
-        Nearest-word index: coarse cells, cells searched per query, words before fitting the cells.
+        ``"cells"``: coarse cells, cells searched per query, words before fitting the cells.
     bins : int
         Rings of the density histograms over 0..180 deg (paper: 24, about 8 deg each).
     exclusion_window : int
@@ -115,6 +124,10 @@ class SphereTsidfConfig:
     features: int = 0
     fov_deg: float = 60.0
     word_radius: float = 0.22
+    codebook_index: str = "tree"
+    codebook_branching: int = 8
+    codebook_leaf: int = 256
+    codebook_beam: int = 4
     codebook_cells: int = 1024
     codebook_probes: int = 4
     codebook_train: int = 8192
@@ -142,6 +155,9 @@ class SphereTsidfConfig:
             (self.features >= 0, "features must be >= 0"),
             (0.0 < self.fov_deg < 180.0, "fov_deg must be in (0, 180)"),
             (self.word_radius > 0, "word_radius must be > 0"),
+            (self.codebook_index in WORD_INDEXES, f"codebook_index must be one of {WORD_INDEXES}"),
+            (2 <= self.codebook_branching <= self.codebook_leaf and self.codebook_beam >= 1,
+             "need 2 <= codebook_branching <= codebook_leaf and codebook_beam >= 1"),
             (1 <= self.codebook_probes <= self.codebook_cells <= self.codebook_train,
              "need 1 <= codebook_probes <= codebook_cells <= codebook_train"),
             (self.bins >= 1, "bins must be >= 1"),
@@ -169,6 +185,13 @@ class BovwTfidfConfig(SphereTsidfConfig):
     """Parameters of ``bovw-tfidf``: those of ``SphereTsidfConfig`` with the classical tf-idf."""
 
     scoring: str = "tfidf"
+
+
+def word_index(config: SphereTsidfConfig) -> WordTree | CellIndex:
+    """The empty nearest-word index of SIFT words the config asks for (seeded: deterministic)."""
+    if config.codebook_index == "tree":
+        return WordTree(128, config.codebook_branching, config.codebook_leaf, config.codebook_beam, seed=0)
+    return CellIndex(128, config.codebook_cells, config.codebook_probes, config.codebook_train, seed=0)
 
 
 def _ratio_matches(a: np.ndarray, b: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
@@ -207,9 +230,7 @@ class SphereTsidfMethod:
     def reset(self) -> None:
         """Forget every place, word and posterior."""
         c = self.config
-        self._codebook = IncrementalCodebook(
-            c.word_radius, 128, c.codebook_cells, c.codebook_probes, c.codebook_train, seed=0
-        )
+        self._codebook = IncrementalCodebook(c.word_radius, word_index(c))
         self._index = InvertedIndex(c.bins)
         self._frame_indices: list[int] = []
         self._posterior = np.ones(1)  # no place yet: "no loop" is certain

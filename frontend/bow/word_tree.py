@@ -1,0 +1,149 @@
+"""Nearest-word index by an incremental hierarchical k-means tree: query cost grows with log W.
+
+The words live in the tree's leaves, at most ``leaf_size`` each. A new word descends greedily
+(towards the child whose centre is most similar) to a leaf and is appended there; a leaf that
+outgrows ``leaf_size`` is split by seeded spherical k-means into ``branching`` child leaves and
+becomes an internal node whose children's centres are the k-means centres (centres never move
+afterwards, like the words). A batch of queries descends together by a beam search: each query
+keeps the ``beam`` most similar nodes of the frontier, internal nodes replaced by their children,
+until the beam holds leaves only; those ``beam`` leaves are then searched exactly. A query thus
+costs about ``beam * branching * depth`` centre products plus ``beam * leaf_size`` word products:
+the depth grows with log W, the rest is fixed. Insertion costs ``branching * depth`` products per
+word plus an occasional split of ``leaf_size`` words.
+
+This is the hierarchical k-means tree of Fukunaga & Narendra (1975) / Muja & Lowe's FLANN, made
+incremental (leaves split as they fill) and searched by a fixed-width beam (vectorised over a
+frame's descriptors) instead of a best-bin-first priority queue; the paper (seed 002) uses an
+unbalanced kd-tree, which does not prune in 128-D (``docs/benchmarks/sphere_tsidf.md``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from loopgraph.frontend.bow.buckets import Bucket, best_in_buckets
+from loopgraph.frontend.bow.kmeans import spherical_kmeans
+
+__all__ = ["WordTree"]
+
+
+class WordTree:
+    """Incremental hierarchical k-means tree over unit vectors; see the module docstring.
+
+    Parameters
+    ----------
+    dim : int
+        Vector length (128 for SIFT).
+    branching : int
+        Children of a split leaf (k of the k-means).
+    leaf_size : int
+        Words a leaf holds before it is split.
+    beam : int
+        Nodes a query keeps per level, hence leaves it searches.
+    seed : int
+        Seed of the k-means initialisations (the tree is deterministic given it and the input order).
+    """
+
+    def __init__(self, dim: int = 128, branching: int = 8, leaf_size: int = 256, beam: int = 16,
+                 leaves: int = 4, spill: int = 1, seed: int = 0) -> None:  # fmt: skip
+        if branching < 2 or leaf_size < branching or not 1 <= leaves <= beam:
+            raise ValueError("WordTree needs branching >= 2, leaf_size >= branching, 1 <= leaves <= beam")
+        self.dim, self.branching, self.leaf_size, self.beam, self.leaves = dim, branching, leaf_size, beam, leaves
+        self.spill = spill
+        self._rng = np.random.default_rng(seed)
+        self.centres = np.zeros((1, dim), dtype=np.float32)  # (nodes, dim); the root's is unused
+        self.children = np.full((1, branching), -1, dtype=np.int64)  # (nodes, branching); -1: a leaf
+        self.buckets: list[Bucket | None] = [Bucket(dim)]  # a leaf's words; None for internal nodes
+        self._limit = [leaf_size]  # per leaf: raised where k-means cannot separate the words
+        self._nodes = 1
+
+    @property
+    def depth(self) -> int:
+        """Levels below the root of the deepest leaf."""
+        depth, level = 0, np.array([0])
+        while True:
+            level = self.children[level].ravel()
+            level = level[level >= 0]
+            if not len(level):
+                return depth
+            depth += 1
+
+    def search(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Best stored word of each unit query (N, dim): ``(ids (N,) int64, similarity (N,) float32)``, -1 / -inf if none."""
+        beam, sims = self._descend(queries, self.beam)
+        if self.leaves < self.beam:
+            top = np.argpartition(-sims, self.leaves - 1, axis=1)[:, : self.leaves]
+            beam = np.take_along_axis(beam, top, axis=1)
+        rows, slots = np.nonzero(beam >= 0)
+        return best_in_buckets(queries, rows, beam[rows, slots], self.buckets)
+
+    def add(self, vectors: np.ndarray, ids: np.ndarray) -> None:
+        """Store unit ``vectors`` (K, dim) under ``ids`` (K,) in their leaves, splitting the overfull ones."""
+        leaves = self._descend(vectors, self.spill)[0]
+        rows, slots = np.nonzero(leaves >= 0)
+        leaf = leaves[rows, slots]
+        for node in np.unique(leaf).tolist():
+            self.buckets[node].extend(vectors[rows[leaf == node]], ids[rows[leaf == node]])
+        for node in np.unique(leaf).tolist():
+            self._split_if_full(node)
+
+    def _descend(self, queries: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+        """Beam search from the root: ``(nodes (N, width), similarity (N, width))``, leaves only, -1 / -inf padded."""
+        n, k = len(queries), self.branching
+        nodes = np.full((n, width), -1, dtype=np.int64)
+        sims = np.full((n, width), -np.inf, dtype=np.float32)
+        nodes[:, 0], sims[:, 0] = 0, 0.0
+        while True:
+            internal = nodes >= 0
+            internal[internal] = self.children[nodes[internal], 0] >= 0
+            if not internal.any():
+                return nodes, sims
+            # candidates per beam slot: a leaf (or padding) stays in column 0, an internal node
+            # gives way to its k children
+            cand = np.full((n, width, k), -1, dtype=np.int64)
+            cand_sims = np.full((n, width, k), -np.inf, dtype=np.float32)
+            cand[:, :, 0] = np.where(internal, -1, nodes)
+            cand_sims[:, :, 0] = np.where(internal, -np.inf, sims)
+            r, s = np.nonzero(internal)
+            child = self.children[nodes[r, s]]  # (P, k)
+            cand[r, s] = child
+            cand_sims[r, s] = np.einsum("pd,pkd->pk", queries[r], self.centres[child])
+            cand, cand_sims = cand.reshape(n, width * k), cand_sims.reshape(n, width * k)
+            if width == 1:
+                top = np.argmax(cand_sims, axis=1)[:, None]
+            else:
+                top = np.argpartition(-cand_sims, width - 1, axis=1)[:, :width]
+            nodes = np.take_along_axis(cand, top, axis=1)
+            sims = np.take_along_axis(cand_sims, top, axis=1)
+
+    def _split_if_full(self, node: int) -> None:
+        """Split leaf ``node`` into ``branching`` leaves while it holds more than its limit."""
+        bucket = self.buckets[node]
+        if bucket.count <= self._limit[node]:
+            return
+        vectors, ids = bucket.rows()
+        centres, label = spherical_kmeans(vectors, self.branching, self._rng)
+        if np.bincount(label, minlength=self.branching).max() == len(ids):
+            self._limit[node] *= 2  # (near-)identical words: no split separates them
+            return
+        first = self._grow(centres)
+        self.children[node] = first + np.arange(self.branching)
+        self.buckets[node] = None
+        for c in range(self.branching):
+            self.buckets[first + c].extend(vectors[label == c], ids[label == c])
+        for c in range(self.branching):
+            self._split_if_full(first + c)
+
+    def _grow(self, centres: np.ndarray) -> int:
+        """Append ``len(centres)`` empty leaves with these centres; the first one's node number."""
+        first, k = self._nodes, len(centres)
+        if first + k > len(self.centres):
+            capacity = max(2 * len(self.centres), first + k)
+            self.centres = np.concatenate([self.centres[:first], np.zeros((capacity - first, self.dim), np.float32)])
+            self.children = np.concatenate([self.children[:first], np.full((capacity - first, k), -1, np.int64)])
+        self.centres[first : first + k] = centres
+        self.children[first : first + k] = -1
+        self.buckets.extend(Bucket(self.dim) for _ in range(k))
+        self._limit.extend([self.leaf_size] * k)
+        self._nodes += k
+        return first
