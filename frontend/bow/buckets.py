@@ -14,7 +14,10 @@ __all__ = ["Bucket", "best_in_buckets"]
 
 
 class Bucket:
-    """Row-appendable float32 vectors (``vectors[:count]``, shape (count, dim)) and int64 ids, doubling capacity."""
+    """Row-appendable float32 vectors (``vectors[:count]``, shape (count, dim)) and int64 ids.
+
+    The capacity doubles when full, so appending is amortised O(1) per row.
+    """
 
     def __init__(self, dim: int) -> None:
         self.vectors = np.empty((16, dim), dtype=np.float32)

@@ -9,9 +9,10 @@ Outdoor (consecutive frames 0-1) the nearest neighbour of a feature lies within 
 features, its median is 0.60 and unrelated pairs lie at about 1.0 (``scripts/bench_codebook.py``):
 0.22 is a strict "same physical point" threshold; at the raw 512 scale it would mean identity.
 
-Nearest-word index: any object with ``search(unit queries) -> (ids, similarity)`` and ``add(unit
-vectors, ids)``: ``word_tree.WordTree`` (default of ``sphere-tsidf``: a hierarchical k-means tree,
-query cost growing with log W) or ``word_cells.CellIndex`` (an inverted file, cost growing with W).
+Nearest-word index: any object with ``search(unit queries) -> (ids, similarity, places)`` and
+``add(unit vectors, ids, places)`` (``places``: where ``search`` would store each query):
+``word_tree.WordTree`` (default of ``sphere-tsidf``: a hierarchical k-means tree, query cost
+growing with log W) or ``word_cells.CellIndex`` (an inverted file, cost growing with W).
 The paper uses an unbalanced kd-tree; exact kd-trees in 128-D take seconds per frame at 10^5 words
 (measured, ``docs/benchmarks/sphere_tsidf.md``). Both indexes are approximate: the measured
 agreement with the exact nearest word is in the benchmark doc (``scripts/bench_codebook.py``).
@@ -53,9 +54,13 @@ class IncrementalCodebook:
 
     def nearest(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest stored word of each unit query, ``(ids (N,) int64, distances (N,))``; -1 / inf if none."""
-        best, sim = self.index.search(np.asarray(queries, dtype=np.float32))
+        best, dist, _ = self._search(np.asarray(queries, dtype=np.float32))
+        return best, dist
+
+    def _search(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        best, sim, places = self.index.search(queries)
         dist = np.sqrt(np.maximum(2.0 - 2.0 * sim.astype(np.float64), 0.0))  # unit vectors
-        return best, np.where(best >= 0, dist, np.inf)
+        return best, np.where(best >= 0, dist, np.inf), places
 
     def quantise(self, descriptors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Word of each descriptor, adding the unmatched ones as new words.
@@ -72,9 +77,9 @@ class IncrementalCodebook:
             The descriptor started a new word (features of one frame never merge with each other).
         """
         q = unit_descriptors(np.asarray(descriptors).reshape(-1, self.dim))
-        words, dist = self.nearest(q)
+        words, dist, places = self._search(q)
         new = ~(dist <= self.radius)
         words[new] = self._size + np.arange(int(new.sum()))
-        self.index.add(q[new], words[new])
+        self.index.add(q[new], words[new], places[new])
         self._size += int(new.sum())
         return words, new

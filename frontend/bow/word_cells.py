@@ -42,25 +42,33 @@ class CellIndex:
         self.centres: np.ndarray | None = None  # (cells, dim) once fitted
         self.buckets: list[Bucket] = [Bucket(dim)]  # one bucket of all words until then
 
-    def search(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Best stored word of each unit query (N, dim): ``(ids (N,) int64, similarity (N,) float32)``, -1 / -inf if none."""
+    def search(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Best stored word of each unit query (N, dim) and where the query would be stored.
+
+        Returns ``ids (N,) int64`` (-1 where none), ``similarity (N,) float32`` (-inf where none)
+        and ``places (N, 1) int64``, the nearest cell (0 before the cells exist): ``add``'s ``places``.
+        """
         n = len(queries)
-        if self.centres is None:
-            return best_in_buckets(queries, np.arange(n), np.zeros(n, np.int64), self.buckets)
-        if not n:
-            return best_in_buckets(queries, np.zeros(0, np.int64), np.zeros(0, np.int64), self.buckets)
+        if self.centres is None or not n:
+            ids, sim = best_in_buckets(queries, np.arange(n), np.zeros(n, np.int64), self.buckets[:1])
+            return ids, sim, np.zeros((n, 1), np.int64)
         coarse = queries @ self.centres.T  # (N, cells)
         probe = np.argpartition(-coarse, self.probes - 1, axis=1)[:, : self.probes]
-        return best_in_buckets(queries, np.repeat(np.arange(n), self.probes), probe.ravel(), self.buckets)
+        ids, sim = best_in_buckets(queries, np.repeat(np.arange(n), self.probes), probe.ravel(), self.buckets)
+        return ids, sim, np.argmax(coarse, axis=1)[:, None]
 
-    def add(self, vectors: np.ndarray, ids: np.ndarray) -> None:
-        """Store unit ``vectors`` (K, dim) under ``ids`` (K,), each in the cell of its nearest centre."""
+    def add(self, vectors: np.ndarray, ids: np.ndarray, places: np.ndarray | None = None) -> None:
+        """Store unit ``vectors`` (K, dim) under ``ids`` (K,), each in the cell of its nearest centre.
+
+        ``places`` (K, 1): those cells, as ``search`` returned them for these vectors (by default
+        computed here); ignored before the cells exist.
+        """
         if self.centres is None:
             self.buckets[0].extend(vectors, ids)
             if self.buckets[0].count >= self.train_size:
                 self._fit_cells()
             return
-        cell = np.argmax(vectors @ self.centres.T, axis=1) if len(ids) else np.zeros(0, np.int64)
+        cell = np.argmax(vectors @ self.centres.T, axis=1) if places is None else places[:, 0]
         for c in np.unique(cell):
             self.buckets[c].extend(vectors[cell == c], ids[cell == c])
 

@@ -1,15 +1,20 @@
 """Nearest-word index by an incremental hierarchical k-means tree: query cost grows with log W.
 
-The words live in the tree's leaves, at most ``leaf_size`` each. A new word descends greedily
-(towards the child whose centre is most similar) to a leaf and is appended there; a leaf that
+The words live in the tree's leaves, at most ``leaf_size`` each. A new word descends by a beam
+search of width ``spill`` (below) and is appended to each of the ``spill`` leaves reached; a leaf that
 outgrows ``leaf_size`` is split by seeded spherical k-means into ``branching`` child leaves and
 becomes an internal node whose children's centres are the k-means centres (centres never move
 afterwards, like the words). A batch of queries descends together by a beam search: each query
 keeps the ``beam`` most similar nodes of the frontier, internal nodes replaced by their children,
 until the beam holds leaves only; those ``beam`` leaves are then searched exactly. A query thus
 costs about ``beam * branching * depth`` centre products plus ``beam * leaf_size`` word products:
-the depth grows with log W, the rest is fixed. Insertion costs ``branching * depth`` products per
-word plus an occasional split of ``leaf_size`` words.
+the depth grows with log W, the rest is fixed. Insertion costs ``spill * branching * depth``
+products per word plus an occasional split of ``leaf_size`` words.
+
+Why ``spill``: words within the radius 0.22 of a query often lie across a boundary of the
+partition at some level (Lip6, 140 k words, beam 4, one copy per word: 16 % of the words within
+0.22 are missed, the divergence from the query's path spread over all depths); two copies per
+word bring the miss rate to the figures in ``docs/benchmarks/sphere_tsidf.md``.
 
 This is the hierarchical k-means tree of Fukunaga & Narendra (1975) / Muja & Lowe's FLANN, made
 incremental (leaves split as they fill) and searched by a fixed-width beam (vectorised over a
@@ -40,16 +45,21 @@ class WordTree:
         Words a leaf holds before it is split.
     beam : int
         Nodes a query keeps per level, hence leaves it searches.
+    spill : int
+        Leaves a new word is stored in: its ``spill`` best by the same beam descent (a word near a
+        boundary of the partition is found from both sides; memory grows by this factor).
     seed : int
         Seed of the k-means initialisations (the tree is deterministic given it and the input order).
     """
 
-    def __init__(self, dim: int = 128, branching: int = 8, leaf_size: int = 256, beam: int = 16,
-                 leaves: int = 4, spill: int = 1, seed: int = 0) -> None:  # fmt: skip
-        if branching < 2 or leaf_size < branching or not 1 <= leaves <= beam:
-            raise ValueError("WordTree needs branching >= 2, leaf_size >= branching, 1 <= leaves <= beam")
-        self.dim, self.branching, self.leaf_size, self.beam, self.leaves = dim, branching, leaf_size, beam, leaves
-        self.spill = spill
+    def __init__(
+        self, dim: int = 128, branching: int = 8, leaf_size: int = 256, beam: int = 4, spill: int = 3,
+        seed: int = 0,
+    ) -> None:  # fmt: skip
+        if branching < 2 or leaf_size < branching or beam < 1 or spill < 1:
+            raise ValueError("WordTree needs branching >= 2, leaf_size >= branching, beam >= 1, spill >= 1")
+        self.dim, self.branching, self.leaf_size = dim, branching, leaf_size
+        self.beam, self.spill = beam, spill
         self._rng = np.random.default_rng(seed)
         self.centres = np.zeros((1, dim), dtype=np.float32)  # (nodes, dim); the root's is unused
         self.children = np.full((1, branching), -1, dtype=np.int64)  # (nodes, branching); -1: a leaf
@@ -68,27 +78,44 @@ class WordTree:
                 return depth
             depth += 1
 
-    def search(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Best stored word of each unit query (N, dim): ``(ids (N,) int64, similarity (N,) float32)``, -1 / -inf if none."""
-        beam, sims = self._descend(queries, self.beam)
-        if self.leaves < self.beam:
-            top = np.argpartition(-sims, self.leaves - 1, axis=1)[:, : self.leaves]
-            beam = np.take_along_axis(beam, top, axis=1)
-        rows, slots = np.nonzero(beam >= 0)
-        return best_in_buckets(queries, rows, beam[rows, slots], self.buckets)
+    def search(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Best stored word of each unit query (N, dim) and where the query would be stored.
 
-    def add(self, vectors: np.ndarray, ids: np.ndarray) -> None:
-        """Store unit ``vectors`` (K, dim) under ``ids`` (K,) in their leaves, splitting the overfull ones."""
-        leaves = self._descend(vectors, self.spill)[0]
+        Returns
+        -------
+        ids : ndarray, shape (N,), int64
+            -1 where none was found.
+        similarity : ndarray, shape (N,), float32
+            Dot product with the query, -inf where none.
+        places : ndarray, shape (N, min(spill, beam)), int64
+            The query's most similar leaves of the beam, -1 padded: ``add``'s ``places``.
+        """
+        beam, sims = self._descend(queries, self.beam)
+        rows, slots = np.nonzero(beam >= 0)
+        ids, best = best_in_buckets(queries, rows, beam[rows, slots], self.buckets)
+        width = min(self.spill, self.beam)
+        top = np.argsort(-sims, axis=1, kind="stable")[:, :width]
+        return ids, best, np.take_along_axis(beam, top, axis=1)
+
+    def add(self, vectors: np.ndarray, ids: np.ndarray, places: np.ndarray | None = None) -> None:
+        """Store unit ``vectors`` (K, dim) under ``ids`` (K,) in their leaves, splitting the overfull ones.
+
+        ``places`` (K, S): the leaves to store each vector in, as ``search`` returned them for these
+        vectors (saves a descent); by default the ``spill`` leaves of a beam descent.
+        """
+        leaves = self._descend(vectors, self.spill)[0] if places is None else places
         rows, slots = np.nonzero(leaves >= 0)
         leaf = leaves[rows, slots]
-        for node in np.unique(leaf).tolist():
-            self.buckets[node].extend(vectors[rows[leaf == node]], ids[rows[leaf == node]])
-        for node in np.unique(leaf).tolist():
-            self._split_if_full(node)
+        order = np.argsort(leaf, kind="stable")
+        leaf, grouped, grouped_ids = leaf[order], vectors[rows[order]], ids[rows[order]]
+        bounds = np.flatnonzero(np.r_[True, leaf[1:] != leaf[:-1], True]).tolist() if len(leaf) else [0]
+        for start, end in zip(bounds[:-1], bounds[1:], strict=True):
+            self.buckets[leaf[start]].extend(grouped[start:end], grouped_ids[start:end])
+        for start in bounds[:-1]:
+            self._split_if_full(int(leaf[start]))
 
     def _descend(self, queries: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
-        """Beam search from the root: ``(nodes (N, width), similarity (N, width))``, leaves only, -1 / -inf padded."""
+        """Beam search from the root: ``(leaves (N, width), similarity (N, width))``, -1 / -inf padded."""
         n, k = len(queries), self.branching
         nodes = np.full((n, width), -1, dtype=np.int64)
         sims = np.full((n, width), -np.inf, dtype=np.float32)
@@ -139,8 +166,9 @@ class WordTree:
         first, k = self._nodes, len(centres)
         if first + k > len(self.centres):
             capacity = max(2 * len(self.centres), first + k)
-            self.centres = np.concatenate([self.centres[:first], np.zeros((capacity - first, self.dim), np.float32)])
-            self.children = np.concatenate([self.children[:first], np.full((capacity - first, k), -1, np.int64)])
+            more = capacity - first
+            self.centres = np.concatenate([self.centres[:first], np.zeros((more, self.dim), np.float32)])
+            self.children = np.concatenate([self.children[:first], np.full((more, k), -1, np.int64)])
         self.centres[first : first + k] = centres
         self.children[first : first + k] = -1
         self.buckets.extend(Bucket(self.dim) for _ in range(k))

@@ -82,8 +82,9 @@ class SphereTsidfConfig:
     codebook_index : str
         Nearest-word index: ``"tree"`` (``bow.word_tree``, cost growing with log W) or ``"cells"``
         (``bow.word_cells``, the inverted file, cost growing with W).
-    codebook_branching, codebook_leaf, codebook_beam : int
-        ``"tree"``: children of a split leaf, words per leaf before a split, leaves searched per query.
+    codebook_branching, codebook_leaf, codebook_beam, codebook_spill : int
+        ``"tree"``: children of a split leaf, words per leaf before a split, leaves searched per
+        query, leaves each word is stored in.
     codebook_cells, codebook_probes, codebook_train : int
         ``"cells"``: coarse cells, cells searched per query, words before fitting the cells.
     bins : int
@@ -128,6 +129,7 @@ class SphereTsidfConfig:
     codebook_branching: int = 8
     codebook_leaf: int = 256
     codebook_beam: int = 4
+    codebook_spill: int = 3
     codebook_cells: int = 1024
     codebook_probes: int = 4
     codebook_train: int = 8192
@@ -156,8 +158,9 @@ class SphereTsidfConfig:
             (0.0 < self.fov_deg < 180.0, "fov_deg must be in (0, 180)"),
             (self.word_radius > 0, "word_radius must be > 0"),
             (self.codebook_index in WORD_INDEXES, f"codebook_index must be one of {WORD_INDEXES}"),
-            (2 <= self.codebook_branching <= self.codebook_leaf and self.codebook_beam >= 1,
-             "need 2 <= codebook_branching <= codebook_leaf and codebook_beam >= 1"),
+            (2 <= self.codebook_branching <= self.codebook_leaf
+             and min(self.codebook_beam, self.codebook_spill) >= 1,
+             "need 2 <= codebook_branching <= codebook_leaf, codebook_beam >= 1 and codebook_spill >= 1"),
             (1 <= self.codebook_probes <= self.codebook_cells <= self.codebook_train,
              "need 1 <= codebook_probes <= codebook_cells <= codebook_train"),
             (self.bins >= 1, "bins must be >= 1"),
@@ -190,7 +193,8 @@ class BovwTfidfConfig(SphereTsidfConfig):
 def word_index(config: SphereTsidfConfig) -> WordTree | CellIndex:
     """The empty nearest-word index of SIFT words the config asks for (seeded: deterministic)."""
     if config.codebook_index == "tree":
-        return WordTree(128, config.codebook_branching, config.codebook_leaf, config.codebook_beam, seed=0)
+        c = config
+        return WordTree(128, c.codebook_branching, c.codebook_leaf, c.codebook_beam, c.codebook_spill, seed=0)
     return CellIndex(128, config.codebook_cells, config.codebook_probes, config.codebook_train, seed=0)
 
 

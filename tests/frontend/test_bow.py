@@ -14,6 +14,8 @@ from loopgraph.frontend.bow.density import ring_histograms, tanimoto
 from loopgraph.frontend.bow.inverted_index import InvertedIndex
 from loopgraph.frontend.bow.scoring import idf_weights, place_scores
 from loopgraph.frontend.bow.verification import epipolar_inliers, relative_heading
+from loopgraph.frontend.bow.word_cells import CellIndex
+from loopgraph.frontend.bow.word_tree import WordTree
 
 
 def test_equirectangular_pixel_centres():
@@ -66,10 +68,13 @@ def _near(rng, base, distance):
     return np.cos(angle) * base + np.sin(angle) * noise
 
 
-def test_codebook_radius_and_new_words():
+@pytest.mark.parametrize(
+    "index", [WordTree(branching=4, leaf_size=16), CellIndex(cells=4, probes=2, train_size=64)]
+)
+def test_codebook_radius_and_new_words(index):
     rng = np.random.default_rng(0)
     base = unit_descriptors(rng.random((5, 128)))
-    book = IncrementalCodebook(radius=0.22, cells=4, probes=2, train_size=64)
+    book = IncrementalCodebook(0.22, index)
     words, new = book.quantise(512 * base)  # the OpenCV scale: compared at unit norm
     assert list(words) == [0, 1, 2, 3, 4] and new.all()
     words, new = book.quantise(np.vstack([_near(rng, base[:2], 0.21), _near(rng, base[2:3], 0.23)]))
@@ -77,17 +82,89 @@ def test_codebook_radius_and_new_words():
     assert len(book) == 6
 
 
-def test_codebook_cells_agree_with_exact_search():
-    rng = np.random.default_rng(1)
-    centres = unit_descriptors(rng.random((20, 128)) ** 4)  # clustered, like SIFT
-    words = unit_descriptors(np.repeat(centres, 50, axis=0) + 0.3 * rng.random((1000, 128)) ** 4)
-    book = IncrementalCodebook(radius=0.22, cells=16, probes=4, train_size=256)
-    book.quantise(words)
-    assert book._centres is not None  # the inverted file is in use
+def _clustered_words(rng, clusters=20, per=50):
+    """Unit vectors in ``clusters`` tight groups, like SIFT words, shape (clusters * per, 128)."""
+    centres = unit_descriptors(rng.random((clusters, 128)) ** 4)
+    return unit_descriptors(np.repeat(centres, per, axis=0) + 0.3 * rng.random((clusters * per, 128)) ** 4)
+
+
+def _exact_agreement(index, words, rng):
+    index.add(words, np.arange(len(words)))
     queries = unit_descriptors(_near(rng, words[::7], 0.1))
-    got, dist = book.nearest(queries)
+    got, sim, _ = index.search(queries)
     exact = np.argmax(queries @ words.T, axis=1)
-    assert np.mean(got == exact) >= 0.95 and np.all(dist[got == exact] < 0.11)
+    return np.mean(got == exact), sim[got == exact], queries[got == exact], words[got[got == exact]]
+
+
+def test_cells_agree_with_exact_search():
+    rng = np.random.default_rng(1)
+    index = CellIndex(cells=16, probes=4, train_size=256)
+    agree, sim, q, w = _exact_agreement(index, _clustered_words(rng), rng)
+    assert index.centres is not None  # the inverted file is in use
+    assert agree >= 0.95
+    np.testing.assert_allclose(sim, (q * w).sum(axis=1), rtol=1e-5)  # the reported similarity is the word's
+
+
+def test_tree_splits_full_leaves_and_keeps_every_word():
+    rng = np.random.default_rng(2)
+    tree = WordTree(branching=4, leaf_size=32, beam=2, spill=1, seed=0)
+    words = _clustered_words(rng)
+    for start in range(0, len(words), 100):  # frame-sized batches
+        tree.add(words[start : start + 100], np.arange(start, min(start + 100, len(words))))
+    leaves = [b for b in tree.buckets if b is not None]
+    stored = np.concatenate([b.rows()[1] for b in leaves])
+    assert sorted(stored.tolist()) == list(range(len(words)))  # spill 1: each word exactly once
+    assert all(b.count <= 32 for b in leaves) and tree.depth >= 2
+    internal = np.flatnonzero(tree.children[: tree._nodes, 0] >= 0)
+    assert all(tree.buckets[n] is None for n in internal)
+    np.testing.assert_allclose(np.linalg.norm(tree.centres[1 : tree._nodes], axis=1), 1.0, rtol=1e-5)
+
+
+def test_tree_spills_each_word_into_two_leaves():
+    rng = np.random.default_rng(3)
+    tree = WordTree(branching=4, leaf_size=32, beam=2, spill=2, seed=0)
+    words = _clustered_words(rng, clusters=10)
+    tree.add(words[:250], np.arange(250))
+    tree.add(words[250:], np.arange(250, 500))
+    stored = np.concatenate([b.rows()[1] for b in tree.buckets if b is not None])
+    copies = np.bincount(stored, minlength=500)
+    assert tree.depth >= 1
+    assert np.all(copies[:250] == 1)  # added while the root was the only leaf: one place to go
+    assert np.all(copies[250:] == 2)
+
+
+def test_tree_finds_exact_neighbours():
+    rng = np.random.default_rng(4)
+    tree = WordTree(branching=4, leaf_size=64, beam=4, spill=2, seed=0)
+    agree, sim, q, w = _exact_agreement(tree, _clustered_words(rng), rng)
+    assert tree.depth >= 2 and agree >= 0.95
+    np.testing.assert_allclose(sim, (q * w).sum(axis=1), rtol=1e-5)
+    one_leaf = WordTree(leaf_size=4096)  # a single leaf: exact search
+    assert _exact_agreement(one_leaf, _clustered_words(rng), rng)[0] == 1.0
+
+
+def test_tree_is_deterministic_given_its_seed():
+    words = _clustered_words(np.random.default_rng(5))
+    queries = unit_descriptors(_near(np.random.default_rng(6), words[::5], 0.2))
+
+    def answers(seed):
+        tree = WordTree(branching=4, leaf_size=32, beam=2, seed=seed)
+        tree.add(words, np.arange(len(words)))
+        return tree.search(queries)[0], tree.centres[: tree._nodes].copy()
+
+    (a, ca), (b, cb), (_, cc) = answers(0), answers(0), answers(1)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ca, cb)
+    assert ca.shape != cc.shape or not np.array_equal(ca, cc)  # the seed does drive the splits
+
+
+def test_tree_leaves_identical_words_unsplit():
+    tree = WordTree(branching=4, leaf_size=8, spill=1)
+    same = unit_descriptors(np.ones((40, 128)))
+    tree.add(same, np.arange(40))  # no split can separate them: the leaf's limit grows instead
+    assert tree.depth == 0 and tree.buckets[0].count == 40
+    with pytest.raises(ValueError, match="branching"):
+        WordTree(branching=1)
 
 
 def _index_with(places_words):
