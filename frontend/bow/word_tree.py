@@ -13,8 +13,16 @@ products per word plus an occasional split of ``leaf_size`` words.
 
 Why ``spill``: words within the radius 0.22 of a query often lie across a boundary of the
 partition at some level (Lip6, 140 k words, beam 4, one copy per word: 16 % of the words within
-0.22 are missed, the divergence from the query's path spread over all depths); two copies per
-word bring the miss rate to the figures in ``docs/benchmarks/sphere_tsidf.md``.
+0.22 are missed, the divergence from the query's path spread over all depths). Over all of Lip6
+(370 k words, beam 4, leaves of 256) the word within 0.22 is found for 92.5 % of the features
+that have one with 2 copies, 96.7 % with 3 (the default; the inverted file: 97.8 %; same scratch
+loop), at 3 x the memory of the vectors; ``scripts/bench_codebook.py`` gives 97.6 % for the tree
+and 97.5 % for the inverted file (``docs/benchmarks/sphere_tsidf.md``).
+
+Why not a larger beam instead: the search's cost is ``beam`` leaf scans per query, the insertion's
+``spill`` appends per new word, which are cheaper; and the cost per frame stays bounded by
+``features x beam`` leaf scans once the tree has more leaves than that (the leaf search is
+grouped by leaf, one matrix product per leaf and its queries).
 
 This is the hierarchical k-means tree of Fukunaga & Narendra (1975) / Muja & Lowe's FLANN, made
 incremental (leaves split as they fill) and searched by a fixed-width beam (vectorised over a
