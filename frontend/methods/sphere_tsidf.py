@@ -17,8 +17,19 @@ Both share one bag-of-words stack (``frontend.bow``) and Angeli et al.'s Bayes f
    sec. 3.3; the posterior (no-loop first) is exposed as ``distributions["posterior"]``;
 7. candidates: the integrated peaks, best first; each is checked by RANSAC of the epipolar
    constraint on the bearings of mutual ratio-test SIFT matches (``bow.verification``, when
-   ``verify``), and becomes a constraint with the relative heading from the matched bearings,
+   ``verify``), and becomes a constraint: with ``metric`` and planar odometry, the metric pose
+   of ``bow.relative_pose`` (below); otherwise the relative heading from the matched bearings,
    translation zero with the covariance of a place's radius (as ``fs``).
+
+Metric constraint (``metric``, not in the paper): the place's features matched in the places
+``baseline_frames`` before and after it (the same pass; their odometry baseline is metric and
+short) are triangulated once per place and cached; the query's verified matches to triangulated
+features locate it in the place's frame (RANSAC of a 2-point planar absolute pose on the sphere,
+Gauss-Newton, covariance of the fit scaled by ``pose_covariance_scale``). The zero-translation
+constraint is kept when the geometry is too weak: no planar odometry (Lip6 Outdoor), a baseline
+under ``min_baseline``, fewer than ``pose_min_inliers`` located matches, or a fit whose
+translation or heading is less certain than the place-radius constraint. Scores and decisions
+do not depend on it (``evidence["metric"]`` says which constraint a candidate carries).
 
 Score of a candidate: its integrated posterior mass ``m``, in [0, 1]; with ``verify``
 ``(1 - w + w m) min(1, inliers / inlier_scale)`` (``w = mass_weight``): the geometric evidence
@@ -46,9 +57,10 @@ from loopgraph.frontend.bow.bearings import image_bearings
 from loopgraph.frontend.bow.codebook import IncrementalCodebook, unit_descriptors
 from loopgraph.frontend.bow.density import ring_histograms
 from loopgraph.frontend.bow.inverted_index import InvertedIndex
+from loopgraph.frontend.bow.relative_pose import locate, place_points
 from loopgraph.frontend.bow.scoring import SCORINGS, place_scores
 from loopgraph.frontend.bow.verification import epipolar_inliers, relative_heading
-from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.geometry import relative, se2
 from loopgraph.frontend.methods.bayes_filter import (
     bayes_update,
     gaussian_kernel,
@@ -108,7 +120,25 @@ class SphereTsidfConfig:
     candidates : int
         Integrated peaks reported per query.
     translation_sigma, heading_sigma : float
-        Std of the loop constraint's translation [m] and heading [rad] (as ``fs``).
+        Std of the zero-translation loop constraint's translation [m] and heading [rad] (as ``fs``).
+    metric : bool
+        Give verified candidates a metric pose when the geometry allows (module docstring).
+    baseline_frames : int
+        Places before and after a place whose odometry baseline triangulates it [places].
+    min_baseline : float
+        Shortest odometry baseline used for triangulation [m].
+    min_parallax_deg : float
+        Least angle between the two rays of a triangulated point [deg].
+    pose_threshold_deg : float
+        Bearing error of a triangulated point (in both views) and of a located match [deg].
+    pose_min_inliers : int
+        Located matches needed for a metric pose.
+    pose_iterations : int
+        RANSAC samples of the pose.
+    pose_sigma_floor_deg : float
+        Least bearing error the pose covariance assumes [deg].
+    pose_covariance_scale : float
+        Factor on the fit's covariance (the points' own triangulation error is not in the fit).
     """
 
     scoring: str = "tsidf"
@@ -135,6 +165,15 @@ class SphereTsidfConfig:
     candidates: int = 5
     translation_sigma: float = 0.3
     heading_sigma: float = 0.05
+    metric: bool = True
+    baseline_frames: int = 2
+    min_baseline: float = 0.2
+    min_parallax_deg: float = 2.0
+    pose_threshold_deg: float = 1.0
+    pose_min_inliers: int = 8
+    pose_iterations: int = 100
+    pose_sigma_floor_deg: float = 0.1
+    pose_covariance_scale: float = 4.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -158,6 +197,14 @@ class SphereTsidfConfig:
             (self.candidates >= 1, "candidates must be >= 1"),
             (self.translation_sigma > 0 and self.heading_sigma > 0,
              "translation_sigma and heading_sigma must be > 0"),
+            (self.baseline_frames >= 1 and self.min_baseline >= 0,
+             "baseline_frames >= 1 and min_baseline >= 0"),
+            (self.min_parallax_deg >= 0 and self.pose_threshold_deg > 0,
+             "min_parallax_deg >= 0 and pose_threshold_deg > 0"),
+            (self.pose_min_inliers >= 3 and self.pose_iterations >= 1,
+             "pose_min_inliers >= 3 and pose_iterations >= 1"),
+            (self.pose_sigma_floor_deg > 0 and self.pose_covariance_scale > 0,
+             "pose_sigma_floor_deg and pose_covariance_scale must be > 0"),
         )
         for ok, message in checks:
             if not ok:
@@ -215,6 +262,8 @@ class SphereTsidfMethod:
         self._posterior = np.ones(1)  # no place yet: "no loop" is certain
         self._accepted: list[LoopHypothesis] = []
         self._descriptors: list[np.ndarray] = []  # per place, (N, 128) uint8
+        self._odometry: list[np.ndarray | None] = []  # per place, planar T_odom_body or None
+        self._points: dict[int, np.ndarray] = {}  # place -> its features' 3-D points (N, 3), NaN: none
 
     def _features(self, frame: Frame):
         """``(bearings (N, 3), descriptors (N, 128) float32)`` of the frame's SIFT keypoints."""
@@ -231,7 +280,9 @@ class SphereTsidfMethod:
         return self._posterior
 
     def _verify(self, unit: np.ndarray, bearings: np.ndarray, place: int, seed: int):
-        """``(inliers, matches, heading)`` of the query against a stored place.
+        """``(query rows, place rows, inliers, matches, heading)`` of the query against a stored place.
+
+        Rows: the verified matches (every match without ``verify``; none with fewer than 2 inliers).
 
         Matches: mutual nearest SIFT descriptors passing Lowe's ratio test (``verify_ratio``),
         not shared words: at the paper's word radius a true revisit shares a median of 11 words
@@ -239,14 +290,62 @@ class SphereTsidfMethod:
         """
         c = self.config
         qi, mi = _ratio_matches(unit, unit_descriptors(self._descriptors[place]), c.verify_ratio)
+        matches = inliers = len(qi)
         bq, bm = bearings[qi], self._index.place_bearings[place][mi]
-        inliers = len(qi)
         if c.verify:
             mask = epipolar_inliers(bq, bm, c.verify_threshold_deg, c.ransac_iterations, seed)
             inliers = int(mask.sum())
-            if inliers >= 2:
-                bq, bm = bq[mask], bm[mask]
-        return inliers, len(qi), relative_heading(bq, bm)
+            if inliers < 2:  # the heading of the fallback still comes from every match
+                return qi[:0], mi[:0], inliers, matches, relative_heading(bq, bm)
+            qi, mi, bq, bm = qi[mask], mi[mask], bq[mask], bm[mask]
+        return qi, mi, inliers, matches, relative_heading(bq, bm)
+
+    def _place_points(self, place: int) -> np.ndarray | None:
+        """The place's features triangulated against its neighbours (cached), None without odometry."""
+        if place in self._points:
+            return self._points[place]
+        c = self.config
+        odometry = self._odometry
+        if odometry[place] is None:
+            return None
+        bearings = self._index.place_bearings[place]
+        unit = unit_descriptors(self._descriptors[place])
+        views = []
+        for other in (place - c.baseline_frames, place + c.baseline_frames):
+            if not 0 <= other < len(odometry) or odometry[other] is None:
+                continue
+            T = relative(odometry[place], odometry[other])
+            if np.hypot(T[0, 2], T[1, 2]) < c.min_baseline:
+                continue
+            rows, cols = _ratio_matches(unit, unit_descriptors(self._descriptors[other]), c.verify_ratio)
+            views.append((rows, bearings[rows], self._index.place_bearings[other][cols], T))
+        points = place_points(len(bearings), views, c.min_parallax_deg, c.pose_threshold_deg)
+        if place + c.baseline_frames < len(odometry):  # both neighbours seen: final
+            self._points[place] = points
+        return points
+
+    def _constraint(
+        self, bearings: np.ndarray, qi: np.ndarray, mi: np.ndarray, place: int, heading: float, seed: int
+    ) -> tuple[np.ndarray, np.ndarray, dict]:
+        """``(T_match_query, information, evidence)`` of a candidate: metric pose or zero translation."""
+        c = self.config
+        fallback = se2(0.0, 0.0, heading), self._information(), {"metric": 0.0}
+        points = self._place_points(place) if c.metric and len(qi) >= c.pose_min_inliers else None
+        if points is None:
+            return fallback
+        known = np.isfinite(points[mi, 0])
+        if known.sum() < c.pose_min_inliers:
+            return fallback
+        pose = locate(points[mi[known]], bearings[qi[known]], c.pose_threshold_deg, c.pose_iterations, seed,
+                      c.pose_min_inliers, c.pose_sigma_floor_deg)  # fmt: skip
+        if pose is None:
+            return fallback
+        covariance = c.pose_covariance_scale * pose.covariance
+        sigma = np.sqrt(np.diag(covariance))
+        if max(sigma[0], sigma[1]) > c.translation_sigma or sigma[2] > c.heading_sigma:
+            return fallback
+        evidence = {"metric": 1.0, "located": float(pose.inliers.sum()), "pose_rms_deg": pose.rms_deg}
+        return pose.T_place_query, np.linalg.inv(covariance), evidence
 
     def observe(self, frame: Frame) -> LoopDetection:
         """Score ``frame`` against the places older than the exclusion window, then insert it."""
@@ -273,15 +372,16 @@ class SphereTsidfMethod:
             peaks, masses = local_integral(posterior[1:], floor)
             top = zip(peaks[: c.candidates].tolist(), masses[: c.candidates].tolist(), strict=True)
             for place, mass in top:
-                inliers, matches, heading = self._verify(unit, bearings, place, frame.index)
+                qi, mi, inliers, matches, heading = self._verify(unit, bearings, place, frame.index)
                 score = min(mass, 1.0)
                 if c.verify:
                     score = (1.0 - c.mass_weight + c.mass_weight * score) * min(1.0, inliers / c.inlier_scale)
                 evidence = {"mass": mass, "posterior": float(posterior[1 + place]), "matches": float(matches),
                             "inliers": float(inliers), "dtheta": heading, "scores": float(scores[place])}
+                T, information, more = self._constraint(bearings, qi, mi, place, heading, frame.index)
                 candidates.append(LoopHypothesis(
                     frame.index, self._frame_indices[place], float(np.clip(score, 0.0, 1.0)), self.name,
-                    evidence, se2(0.0, 0.0, heading), self._information(),
+                    {**evidence, **more}, T, information,
                 ))
             candidates.sort(key=lambda h: -h.score)
         accepted = []
@@ -293,6 +393,8 @@ class SphereTsidfMethod:
         index.add_place(words, histograms, bearings)
         self._descriptors.append(np.asarray(descriptors).astype(np.uint8))  # OpenCV SIFT: integers 0..255
         self._frame_indices.append(frame.index)
+        planar = frame.odometry is not None and np.shape(frame.odometry) == (3, 3)
+        self._odometry.append(np.asarray(frame.odometry, dtype=np.float64) if planar else None)
         diagnostics = {
             "no_loop": float(posterior[0]), "features": float(len(words)), "new_words": float(new.sum()),
             "words": float(len(self._codebook)), "best_score": candidates[0].score if candidates else 0.0,
