@@ -15,8 +15,9 @@ Poses are ``T_a_b``: frame ``b`` in frame ``a``, SE(2) matrices (``frontend.geom
 Linear solver: with ``R^T = [[c, s], [-s, c]]`` the point ``X`` (place frame) is
 ``X_q = (c X_x + s X_y + u_x, -s X_x + c X_y + u_y, X_z)`` in the query frame (``u = -R^T t``), and
 ``b x X_q = 0`` for its bearing ``b`` is linear in ``(c, s, u_x, u_y, 1)``: two independent rows per
-point, so two points fix the pose. The null vector is scaled to ``c^2 + s^2 = 1`` (the elevation
-terms carry the metric scale, the azimuth rows the heading), its sign by the points being in front.
+point, so two points fix the pose. It is solved on the circle ``c^2 + s^2 = 1`` (``_solve``), which
+stays exact when every point is at camera height (the constant column vanishes; the scale then
+comes from the points' horizontal layout alone).
 """
 
 from __future__ import annotations
@@ -150,13 +151,38 @@ def _rows(points: np.ndarray, bearings: np.ndarray) -> tuple[np.ndarray, np.ndar
     return rows.reshape(*rows.shape[:-3], -1, 5)
 
 
-def _from_null(w: np.ndarray, points: np.ndarray, bearings: np.ndarray) -> np.ndarray:
-    """``(x, y, theta)`` (..., 3) of null vectors (..., 5) scaled to ``c^2 + s^2 = 1``, points in front."""
-    w = w / np.maximum(np.linalg.norm(w[..., :2], axis=-1, keepdims=True), 1e-12)
-    pose = _params(w)
-    front = np.sum(np.sum(bearings * _in_query(points, pose), -1) > 0, -1)
-    behind = np.sum(np.sum(bearings * _in_query(points, _params(-w)), -1) > 0, -1)
-    return np.where((behind > front)[..., None], _params(-w), pose)
+def _solve(points: np.ndarray, bearings: np.ndarray) -> np.ndarray:
+    """Least-squares ``(x, y, theta)`` (..., 3) of the linear system of points (..., K, 3), bearings.
+
+    ``u`` is eliminated (it enters linearly), leaving ``w^T Q w + 2 q^T w`` to minimise on the
+    circle ``w = (cos theta, sin theta)``: a trigonometric polynomial of degree 2, so a 1 deg grid
+    brackets its global minimum and Newton steps polish it. Of ``theta`` and ``theta + pi`` (the
+    same residual when every point is at camera height) the one with more points in front wins.
+    """
+    rows = _rows(points, bearings)
+    A_w, A_u, a = rows[..., :2], rows[..., 2:4], rows[..., 4:]
+    normal_u = np.swapaxes(A_u, -1, -2) @ A_u
+    eliminate = A_u @ np.linalg.solve(normal_u, np.swapaxes(A_u, -1, -2))  # (..., R, R) projection on A_u
+    M, m = A_w - eliminate @ A_w, a - eliminate @ a
+    Q = np.swapaxes(M, -1, -2) @ M  # (..., 2, 2)
+    q = (np.swapaxes(M, -1, -2) @ m)[..., 0]  # (..., 2)
+    grid = np.radians(np.arange(360.0))
+    w = np.stack([np.cos(grid), np.sin(grid)], -1)  # (G, 2)
+    f = np.einsum("gi,...ij,gj->...g", w, Q, w) + 2.0 * np.einsum("...i,gi->...g", q, w)
+    theta = grid[np.argmin(f, axis=-1)]
+    for _ in range(6):  # f' = 2 w'.(Q w + q), f'' = 2 (w'.Q w' - w.(Q w + q)), w' = (-sin, cos)
+        w, dw = np.stack([np.cos(theta), np.sin(theta)], -1), np.stack([-np.sin(theta), np.cos(theta)], -1)
+        g = np.einsum("...ij,...j->...i", Q, w) + q
+        d1 = np.sum(dw * g, -1)
+        d2 = np.einsum("...i,...ij,...j->...", dw, Q, dw) - np.sum(w * g, -1)
+        theta = theta - np.where(d2 > 0, d1 / np.where(d2 > 0, d2, 1.0), 0.0)
+    poses = []
+    for t in (theta, theta + np.pi):
+        w = np.stack([np.cos(t), np.sin(t)], -1)
+        u = -np.linalg.solve(normal_u, np.swapaxes(A_u, -1, -2) @ (A_w @ w[..., None] + a))[..., 0]
+        poses.append(_params(np.concatenate([w, u], -1)))
+    front = [np.sum(np.sum(bearings * _in_query(points, pose), -1) > 0, -1) for pose in poses]
+    return np.where((front[1] > front[0])[..., None], poses[1], poses[0])
 
 
 def _params(w: np.ndarray) -> np.ndarray:
@@ -186,8 +212,7 @@ def linear_pose(points: np.ndarray, bearings: np.ndarray) -> np.ndarray:
     bearings = np.asarray(bearings, dtype=np.float64).reshape(-1, 3)
     if len(points) < 2:
         raise ValueError(f"linear_pose needs at least 2 points, got {len(points)}")
-    _, _, vh = np.linalg.svd(_rows(points, bearings))
-    return _from_null(vh[-1], points, bearings)
+    return _solve(points, bearings)
 
 
 def _residuals(points: np.ndarray, bearings: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -286,8 +311,7 @@ def locate(
         return None
     rng = np.random.default_rng(seed)
     sample = np.argsort(rng.random((iterations, k)), axis=1)[:, :2]
-    _, _, vh = np.linalg.svd(_rows(points[sample], bearings[sample]))
-    poses = _from_null(vh[:, -1], points[sample], bearings[sample])
+    poses = _solve(points[sample], bearings[sample])
     tol = np.radians(threshold_deg)
     inliers = _errors(points, bearings, poses) < tol  # (H, K)
     best = inliers[np.argmax(inliers.sum(axis=1))]
