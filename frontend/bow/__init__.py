@@ -8,7 +8,9 @@ Shared by the methods ``sphere-tsidf`` and ``bovw-tfidf`` (``frontend.methods.sp
 - ``density``: feature-density ring histograms on the sphere and their Tanimoto similarity;
 - ``inverted_index``: word -> places it was seen in, with each occurrence's histogram;
 - ``scoring``: tf-idf (Angeli et al. 2008, eq. 3 of seed 002) and ts-idf (eqs. 4-6) per place;
-- ``verification``: RANSAC of an epipolar constraint on matched bearings, relative heading.
+- ``verification``: RANSAC of an epipolar constraint on matched bearings, relative heading;
+- ``relative_pose``: a place triangulated against its odometry neighbours and the query's metric
+  planar pose in it (the loop constraint's translation).
 """
 
 __all__: list[str] = []
