@@ -8,7 +8,8 @@ Runs ``sphere-tsidf`` (defaults: metric constraints on) over the synthetic world
   the range the renderer's geometry gives along the same bearing from the place's true pose (the
   nearest of the walls, ray cast, and the floor / ceiling planes at the point's elevation);
 - **loop constraints** against the reference poses (``eval.loop_metrics.loop_pose_errors``), for
-  the accepted hypotheses and for every verified candidate, metric and zero-translation apart:
+  the accepted hypotheses and for every verified candidate, metric and zero-translation apart, the
+  true revisits only (true positions within the world's loop radius; twin places are counted):
   translation and heading errors and the normalised squared error ``e^T Omega e`` (a 3-dof
   chi-square if the information matrix is right: median 2.37, 99 % under 11.3).
 
@@ -36,8 +37,12 @@ def _true_ranges(world, pose: np.ndarray, bearings: np.ndarray) -> np.ndarray:
     return np.minimum(wall, np.where(np.isfinite(plane) & (plane > 0), plane, np.inf))
 
 
-def _loop_rows(hypotheses, truth: np.ndarray) -> dict:
-    """Error figures of hypotheses (with ``T_match_query`` and ``information``) against reference poses."""
+def _loop_rows(hypotheses, truth: np.ndarray, radius: float) -> dict:
+    """Error figures of hypotheses against reference poses: metric / zero translation, true / false.
+
+    A hypothesis is a true revisit when its two true positions are within ``radius`` [m] (the
+    world's loop truth); the false ones (twin places) are counted, not measured.
+    """
     from loopgraph.eval.loop_metrics import loop_pose_errors
     from loopgraph.frontend.geometry import relative, se2_log
 
@@ -49,13 +54,19 @@ def _loop_rows(hypotheses, truth: np.ndarray) -> dict:
             continue
         pairs = np.array([(h.query, h.match) for h in hs])
         T = np.stack([h.T_match_query for h in hs])
-        err = loop_pose_errors(pairs, T, truth)
         ref = relative(truth[pairs[:, 1]], truth[pairs[:, 0]])
-        e = se2_log(relative(ref, T))
-        nees = np.einsum("ki,kij,kj->k", e, np.stack([h.information for h in hs]), e)
-        sigma = np.sqrt(np.stack([np.diag(np.linalg.inv(h.information)) for h in hs]))
-        out[label] = {
-            "count": len(hs),
+        distance = np.hypot(ref[:, 0, 2], ref[:, 1, 2])
+        true = distance <= radius
+        out[label] = {"count": len(hs), "false revisits": int((~true).sum())}
+        if not true.any():
+            continue
+        err = loop_pose_errors(pairs[true], T[true], truth)
+        e = se2_log(relative(ref[true], T[true]))
+        information = np.stack([h.information for h, ok in zip(hs, true, strict=True) if ok])
+        nees = np.einsum("ki,kij,kj->k", e, information, e)
+        sigma = np.sqrt(np.stack([np.diag(np.linalg.inv(i)) for i in information]))
+        out[label] |= {
+            "distance_median": float(np.median(distance[true])),
             "translation_median": float(np.median(err[:, 0])),
             "translation_p90": float(np.percentile(err[:, 0], 90)),
             "translation_max": float(err[:, 0].max()),
@@ -63,9 +74,9 @@ def _loop_rows(hypotheses, truth: np.ndarray) -> dict:
             "heading_p90_deg": float(np.degrees(np.percentile(err[:, 1], 90))),
             "sigma_translation_median": float(np.median(sigma[:, 0])),
             "sigma_heading_median_deg": float(np.degrees(np.median(sigma[:, 2]))),
-            "nees_median": float(np.median(nees)), "nees_over_gate": float(np.mean(nees > 11.34)),
-            "distance_median": float(np.median(np.hypot(ref[:, 0, 2], ref[:, 1, 2]))),
-        }  # fmt: skip
+            "nees_median": float(np.median(nees)),
+            "nees_over_gate": float(np.mean(nees > 11.34)),
+        }
     return out
 
 
@@ -111,7 +122,8 @@ def main() -> None:
         "range_error_median": float(np.median(err)), "range_error_p90": float(np.percentile(err, 90)),
         "relative_range_error_median": float(np.median(rel)),
         "relative_range_error_p90": float(np.percentile(rel, 90)),
-        "accepted": _loop_rows(accepted, truth), "verified candidates": _loop_rows(verified, truth),
+        "accepted": _loop_rows(accepted, truth, config.loop_radius),
+        "verified candidates": _loop_rows(verified, truth, config.loop_radius),
     }  # fmt: skip
     print(json.dumps(figures, indent=1))
     if args.json:
