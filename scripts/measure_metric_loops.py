@@ -76,6 +76,7 @@ def _loop_rows(hypotheses, truth: np.ndarray, radius: float) -> dict:
             "sigma_heading_median_deg": float(np.degrees(np.median(sigma[:, 2]))),
             "nees_median": float(np.median(nees)),
             "nees_over_gate": float(np.mean(nees > 11.34)),
+            "nees_p99": float(np.percentile(nees, 99)),
         }
     return out
 

@@ -42,7 +42,8 @@ inliers).
 Deviations from the paper and why are listed in ``docs/benchmarks/sphere_tsidf.md`` with their
 figures; in short: a geometric verification (the paper has none; a switch), the inverted-file
 nearest-word index instead of a kd-tree (same answers within the measured agreement, bounded
-cost), the no-loop likelihood ``mu / sigma + 1`` in place of Angeli's virtual image.
+cost), the no-loop likelihood ``mu / sigma + 1`` in place of Angeli's virtual image, the metric
+loop pose (the paper's loops carry no metric constraint; a switch).
 """
 
 from __future__ import annotations
@@ -138,7 +139,10 @@ class SphereTsidfConfig:
     pose_sigma_floor_deg : float
         Least bearing error the pose covariance assumes [deg].
     pose_covariance_scale : float
-        Factor on the fit's covariance (the points' own triangulation error is not in the fit).
+        Factor on the fit's covariance: the points' own triangulation error is not in the fit.
+        5 puts the median normalised squared error of the true loops at the 3-dof chi-square's
+        median on the synthetic world's seed 10, not a scored seed (``scripts/measure_metric_loops.py``;
+        figures in ``docs/benchmarks/sphere_tsidf.md``, metric loop constraints).
     """
 
     scoring: str = "tsidf"
@@ -173,7 +177,7 @@ class SphereTsidfConfig:
     pose_min_inliers: int = 8
     pose_iterations: int = 100
     pose_sigma_floor_deg: float = 0.1
-    pose_covariance_scale: float = 4.0
+    pose_covariance_scale: float = 5.0
 
     def __post_init__(self) -> None:
         checks = (
