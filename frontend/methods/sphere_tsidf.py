@@ -25,7 +25,8 @@ Metric constraint (``metric``, not in the paper): the place's features matched i
 ``baseline_frames`` before and after it (the same pass; their odometry baseline is metric and
 short) are triangulated once per place and cached; the query's verified matches to triangulated
 features locate it in the place's frame (RANSAC of a 2-point planar absolute pose on the sphere,
-Gauss-Newton, covariance of the fit scaled by ``pose_covariance_scale``). The zero-translation
+Gauss-Newton, covariance of the fit scaled by ``pose_covariance_scale``, its standard deviations
+at least ``pose_min_translation_sigma`` and ``pose_min_heading_sigma``). The zero-translation
 constraint is kept when the geometry is too weak: no planar odometry (Lip6 Outdoor), a baseline
 under ``min_baseline``, fewer than ``pose_min_inliers`` located matches, or a fit whose
 translation or heading is less certain than the place-radius constraint. Scores and decisions
@@ -143,6 +144,11 @@ class SphereTsidfConfig:
         5 puts the median normalised squared error of the true loops at the 3-dof chi-square's
         median on the synthetic world's seed 10, not a scored seed (``scripts/measure_metric_loops.py``;
         figures in ``docs/benchmarks/sphere_tsidf.md``, metric loop constraints).
+    pose_min_translation_sigma, pose_min_heading_sigma : float
+        Floors of the metric constraint's standard deviations [m], [rad]: the staged back end
+        judges loops first at the dead-reckoned guess (DCS), where a loop of a few millimetres'
+        sigma is thousands of sigma off and drops out (a 250-frame run: 0 of 28 correct loops
+        kept with the fit's covariance alone, 28 with these floors).
     """
 
     scoring: str = "tsidf"
@@ -178,6 +184,8 @@ class SphereTsidfConfig:
     pose_iterations: int = 100
     pose_sigma_floor_deg: float = 0.1
     pose_covariance_scale: float = 5.0
+    pose_min_translation_sigma: float = 0.05
+    pose_min_heading_sigma: float = 0.01
 
     def __post_init__(self) -> None:
         checks = (
@@ -209,6 +217,8 @@ class SphereTsidfConfig:
              "pose_min_inliers >= 3 and pose_iterations >= 1"),
             (self.pose_sigma_floor_deg > 0 and self.pose_covariance_scale > 0,
              "pose_sigma_floor_deg and pose_covariance_scale must be > 0"),
+            (self.pose_min_translation_sigma >= 0 and self.pose_min_heading_sigma >= 0,
+             "pose_min_translation_sigma and pose_min_heading_sigma must be >= 0"),
         )
         for ok, message in checks:
             if not ok:
@@ -348,6 +358,8 @@ class SphereTsidfMethod:
         sigma = np.sqrt(np.diag(covariance))
         if max(sigma[0], sigma[1]) > c.translation_sigma or sigma[2] > c.heading_sigma:
             return fallback
+        floor = np.array([c.pose_min_translation_sigma] * 2 + [c.pose_min_heading_sigma]) ** 2
+        covariance = covariance + np.diag(np.maximum(floor - np.diag(covariance), 0.0))  # stays PD
         evidence = {"metric": 1.0, "located": float(pose.inliers.sum()), "pose_rms_deg": pose.rms_deg}
         return pose.T_place_query, np.linalg.inv(covariance), evidence
 

@@ -134,7 +134,8 @@ def test_sphere_tsidf_gives_a_metric_pose_with_odometry_and_zero_translation_wit
     if odometry:
         assert best.evidence["metric"] == 1.0
         assert np.hypot(*(measured - truth)[:2]) < 0.02 and abs(measured[2] - truth[2]) < 0.005
-        assert np.linalg.inv(best.information)[0, 0] < 0.05**2  # far tighter than the place radius
+        sigma = np.sqrt(np.diag(np.linalg.inv(best.information)))  # the fit is tighter than the floors
+        np.testing.assert_allclose(sigma, [0.05, 0.05, 0.01], rtol=0.05)
     else:
         assert best.evidence["metric"] == 0.0
         assert measured[:2] == pytest.approx([0.0, 0.0]) and measured[2] == pytest.approx(truth[2], abs=0.03)
