@@ -29,7 +29,8 @@ Gauss-Newton, covariance of the fit scaled by ``pose_covariance_scale``, its sta
 at least ``pose_min_translation_sigma`` and ``pose_min_heading_sigma``). The zero-translation
 constraint is kept when the geometry is too weak: no planar odometry (Lip6 Outdoor), a baseline
 under ``min_baseline``, fewer than ``pose_min_inliers`` located matches, or a fit whose
-translation or heading is less certain than the place-radius constraint. Scores and decisions
+translation or heading is less certain than the place-radius constraint, or a query located
+farther than ``max_metric_distance`` from the place. Scores and decisions
 do not depend on it (``evidence["metric"]`` says which constraint a candidate carries).
 
 Score of a candidate: its integrated posterior mass ``m``, in [0, 1]; with ``verify``
@@ -149,6 +150,11 @@ class SphereTsidfConfig:
         judges loops first at the dead-reckoned guess (DCS), where a loop of a few millimetres'
         sigma is thousands of sigma off and drops out (a 250-frame run: 0 of 28 correct loops
         kept with the fit's covariance alone, 28 with these floors).
+    max_metric_distance : float
+        A located query farther than this from the place keeps the zero-translation constraint
+        [m]: places 1.5 m apart are different places to the synthetic world's loop truth, and a
+        metric pose lets the back end accept such a boundary pair (seed 0: 1.57 m apart, pose
+        right within 0.06 m, scored false), which the zero-translation constraint rejects.
     """
 
     scoring: str = "tsidf"
@@ -186,6 +192,7 @@ class SphereTsidfConfig:
     pose_covariance_scale: float = 5.0
     pose_min_translation_sigma: float = 0.05
     pose_min_heading_sigma: float = 0.01
+    max_metric_distance: float = 1.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -357,6 +364,8 @@ class SphereTsidfMethod:
         covariance = c.pose_covariance_scale * pose.covariance
         sigma = np.sqrt(np.diag(covariance))
         if max(sigma[0], sigma[1]) > c.translation_sigma or sigma[2] > c.heading_sigma:
+            return fallback
+        if np.hypot(*pose.T_place_query[:2, 2]) > c.max_metric_distance:
             return fallback
         floor = np.array([c.pose_min_translation_sigma] * 2 + [c.pose_min_heading_sigma]) ** 2
         covariance = covariance + np.diag(np.maximum(floor - np.diag(covariance), 0.0))  # stays PD
