@@ -48,7 +48,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from loopgraph.backend.config import STAGED
-from loopgraph.backend.local_support import local_support, support_times
+from loopgraph.backend.local_support import LocalAgreement, local_agreement, support_times, supported_within
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 
 __all__ = [
@@ -93,17 +93,26 @@ def _next_keep(result: OptimizationResult, allowed: np.ndarray, tried: np.ndarra
     return fits | near
 
 
-def _settle(graph: PoseGraph, result: OptimizationResult, allowed: np.ndarray, gate: float,
-            solve) -> tuple[OptimizationResult, int]:  # fmt: skip
-    """Step 4: from a least-squares solve, re-solve (warm) on the loops that fit until stable.
+def _settle(graph: PoseGraph, poses: np.ndarray, keep: np.ndarray, allowed: np.ndarray, gate: float,
+            solve, fitted: np.ndarray | None = None) -> tuple[OptimizationResult, int]:  # fmt: skip
+    """Step 4: least squares on ``keep`` from ``poses``, then re-solve (warm) on the loops that
+    fit until stable.
 
     Each round keeps the loops that fit the last solution, and tries once each loop that nearly
     fits (``r^2 <= NEAR * gate``): a correct loop can be what pulls the estimate the last way to
     where it fits. A trial that makes a loop which fitted before miss the gate is undone (a wrong
-    loop bent the trajectory to fit). Returns the last solve (its kept set is the loops that fit
-    it, unless the rounds ran out) and the iterations of the solves it added.
+    loop bent the trajectory to fit). ``fitted``, when given, are the loops of ``keep`` that fit
+    where ``poses`` came from, the others near loops on trial in the first solve: undone, the
+    first solve is of ``fitted`` (this saves a solve when the proposal is close to least squares).
+    Returns the last solve (its kept set is the loops that fit it, unless the rounds ran out) and
+    the iterations of the solves.
     """
-    iterations, tried = 0, result.loop_accepted.copy()
+    start = graph.with_poses(poses)
+    result = solve(start, "none", keep=keep)
+    iterations, tried = result.iterations, keep.copy()
+    if fitted is not None and np.any(keep & ~fitted) and np.any(fitted & ~_fits(result, gate)):
+        result = solve(start, "none", keep=fitted)
+        iterations += result.iterations
     for _ in range(SETTLE_ROUNDS):
         before = _fits(result, gate) & allowed
         keep = _next_keep(result, allowed, tried, gate)
@@ -115,6 +124,26 @@ def _settle(graph: PoseGraph, result: OptimizationResult, allowed: np.ndarray, g
             continue  # undone: the near loops stay tried, the last solution stands
         result = trial
     return result, iterations
+
+
+def _confirmed(hypothesis: OptimizationResult, allowed: np.ndarray, supported: np.ndarray,
+               agreement: LocalAgreement | None, gate: float) -> np.ndarray:  # fmt: skip
+    """The loops a hypothesis (a DCS solve of the ``supported`` loops) confirms: those that fit
+    it, less the supported ones whose support does not fit it.
+
+    A supported loop shaped the solution it is judged at, and where few other loops constrain
+    its two ends it bends the trajectory until it fits (measured, ringCity + 1000 grouped wrong
+    loops, seed 2: one wrong loop of a group fits at r^2 0.01, its nine agreeing neighbours
+    miss at r^2 137 to 6129, and least squares with it costs only 2.3 more than without). Its
+    fit is evidence only with its local support: a short loop's is the odometry; a long one
+    needs an agreeing neighbour that fits as well (``supported_within``). A loop left out here
+    rejoins in the settle if it fits a solution it did not shape. The unsupported loops were not
+    in the DCS solve: their fit stands.
+    """
+    fits = _fits(hypothesis, gate) & allowed
+    if agreement is None:
+        return fits
+    return fits & (supported_within(agreement, fits) | ~supported)
 
 
 def solve_staged(
@@ -156,22 +185,24 @@ def solve_staged(
     allowed = np.ones(n_loops, dtype=bool) if keep is None else np.asarray(keep, dtype=bool).reshape(n_loops)
     gate = float(chi2.ppf(inlier_probability, graph.dim))
     try:
-        supported = local_support(graph, SUPPORT_WINDOW, inlier_probability) & allowed
+        agreement = local_agreement(graph, SUPPORT_WINDOW, inlier_probability)
+        supported = supported_within(agreement, np.ones(n_loops, dtype=bool)) & allowed
     except ValueError:  # no complete odometry chain: nothing to judge locally against
-        supported = allowed.copy()
+        agreement, supported = None, allowed.copy()
     first = solve(graph, "dcs", dcs_phi=gate, keep=supported)
     iterations = first.iterations
     if _as_expected(
         first.loop_residuals[supported] ** 2, gate, inlier_probability
-    ):  # nothing contradicts the loops
-        start = solve(graph.with_poses(first.poses), "none", keep=_fits(first, gate) & allowed)
-        result, more = _settle(graph, start, allowed, gate, solve)
-        return _finished(result, iterations + start.iterations + more, tick)
+    ):  # nothing contradicts the loops: settle warm from the DCS solution, its near loops on trial
+        confirmed = _confirmed(first, allowed, supported, agreement, gate)
+        near = (first.loop_residuals**2 <= NEAR * gate) & allowed & ~_fits(first, gate)
+        result, more = _settle(graph, first.poses, confirmed | near, allowed, gate, solve, fitted=confirmed)
+        return _finished(result, iterations + more, tick)
     best = None
     for hypothesis in (first, solve(graph, "dcs", dcs_phi=PAPER_PHI, keep=supported)):
-        start = solve(graph, "none", keep=_fits(hypothesis, gate) & allowed)  # from the initial guess
-        result, more = _settle(graph, start, allowed, gate, solve)
-        iterations += (hypothesis.iterations if hypothesis is not first else 0) + start.iterations + more
+        confirmed = _confirmed(hypothesis, allowed, supported, agreement, gate)
+        result, more = _settle(graph, graph.poses, confirmed, allowed, gate, solve)  # from the initial guess
+        iterations += (hypothesis.iterations if hypothesis is not first else 0) + more
         cost = _tls_cost(result, allowed, gate)
         if best is None or cost < best[0]:
             best = (cost, result)
