@@ -86,39 +86,39 @@ def odometry_chain(graph: PoseGraph) -> tuple[np.ndarray, np.ndarray]:
         When some step ``k -> k+1`` has no odometry constraint.
     """
     n, dim = len(graph), graph.dim
-    steps: list[np.ndarray | None] = [None] * (n - 1)
-    covs = np.zeros((max(n - 1, 0), dim, dim))
-    for c in graph.constraints:
-        if c.kind == "odometry" and abs(c.i - c.j) == 1:
-            k = min(c.i, c.j)
-            cov = np.linalg.inv(c.information)
-            if c.i < c.j:
-                steps[k], covs[k] = c.T_i_j, cov
-            else:  # j = i - 1: invert the step and carry its noise across
-                A = _adjoint(c.T_i_j[None])[0]
-                steps[k], covs[k] = inverse(c.T_i_j), A @ cov @ A.T
-    missing = [k for k, s in enumerate(steps) if s is None]
+    odometry = [c for c in graph.constraints if c.kind == "odometry" and abs(c.i - c.j) == 1]
+    k = np.array([min(c.i, c.j) for c in odometry], dtype=int)
+    missing = sorted(set(range(n - 1)) - set(k.tolist()))
     if missing:
         raise ValueError(
             f"PCM needs an odometry constraint k -> k+1 for every node; missing at k = {missing[:5]}"
         )
+    if n < 2:
+        return graph.poses[:1].copy(), np.zeros((0, dim, dim))
+    T = np.stack([c.T_i_j for c in odometry])
+    covs = np.linalg.inv(np.stack([c.information for c in odometry]))
+    backward = np.array([c.i > c.j for c in odometry])
+    if backward.any():  # j = i - 1: invert the step and carry its noise across
+        A = _adjoint(T[backward])
+        T[backward], covs[backward] = inverse(T[backward]), A @ covs[backward] @ np.transpose(A, (0, 2, 1))
+    last = len(k) - 1 - np.unique(k[::-1], return_index=True)[1]  # a repeated step: its last constraint
+    steps, step_cov = T[last], covs[last]
     poses = [graph.poses[0]]
     for step in steps:
         poses.append(poses[-1] @ step)
-    return np.stack(poses), covs
+    return np.stack(poses), step_cov.reshape(max(n - 1, 0), dim, dim)
 
 
 def _loop_arrays(graph: PoseGraph, poses: np.ndarray):
     """Per loop (i < j): start, end, world discrepancy ``D`` and world-frame loop covariance."""
     loops = graph.loops
-    i = np.array([min(c.i, c.j) for c in loops], dtype=int)
-    j = np.array([max(c.i, c.j) for c in loops], dtype=int)
-    Z = np.stack([c.T_i_j if c.i < c.j else inverse(c.T_i_j) for c in loops])
-    S = np.stack([np.linalg.inv(c.information) for c in loops])
-    flipped = np.array([c.i > c.j for c in loops])
+    ends = np.array([(c.i, c.j) for c in loops], dtype=int).reshape(-1, 2)
+    i, j, flipped = ends.min(1), ends.max(1), ends[:, 0] > ends[:, 1]
+    Z = np.stack([c.T_i_j for c in loops])
+    S = np.linalg.inv(np.stack([c.information for c in loops]))
     if flipped.any():
-        A = _adjoint(np.stack([c.T_i_j for c in loops]))[flipped]
-        S[flipped] = A @ S[flipped] @ np.transpose(A, (0, 2, 1))
+        A = _adjoint(Z[flipped])
+        Z[flipped], S[flipped] = inverse(Z[flipped]), A @ S[flipped] @ np.transpose(A, (0, 2, 1))
     D = poses[j] @ inverse(Z) @ inverse(poses[i])
     A_j = _adjoint(poses[j])
     return i, j, D, A_j @ S @ np.transpose(A_j, (0, 2, 1))
