@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 
 from loopgraph.backend.config import BATCH_DEFAULT, STAGED, BackendConfig
-from loopgraph.backend.local_support import local_support, neighbour_pairs
-from loopgraph.backend.pose_graph import Constraint, PoseGraph
+from loopgraph.backend.local_support import (
+    LocalAgreement,
+    local_support,
+    neighbour_pairs,
+    support_times,
+    supported_within,
+)
+from loopgraph.backend.pose_graph import Constraint, OptimizationResult, PoseGraph
 from loopgraph.backend.solve import solve, solve_incremental, solve_robust
+from loopgraph.backend.staged import _confirmed, _settle
 from loopgraph.frontend.geometry import relative, se2, se2_exp
 from tests.backend.square_world import square_truth
 
@@ -112,3 +119,78 @@ def test_incremental_staged_reaches_the_batch_result() -> None:
     assert result.robust == STAGED and steps.shape == (len(graph),) and np.all(steps > 0)
     np.testing.assert_array_equal(result.loop_accepted, batch.loop_accepted)
     assert np.abs(result.poses[:, :2, 2] - batch.poses[:, :2, 2]).max() < 1e-3
+
+
+def test_local_support_is_support_in_time_order_at_the_end() -> None:
+    _, graph, _ = drifting_world(1, 40)
+    np.testing.assert_array_equal(local_support(graph), support_times(graph) >= 0)
+
+
+def test_support_needs_an_agreeing_neighbour_among_the_members() -> None:
+    # loops 0-1-2 long, agreeing in a chain; 3 a short loop the odometry confirms, 4 one it refutes
+    agreement = LocalAgreement(
+        a=np.array([0, 1]),
+        b=np.array([1, 2]),
+        short=np.array([False, False, False, True, True]),
+        odometry_agrees=np.array([False, False, False, True, False]),
+        end=np.array([50, 51, 52, 9, 9]),
+    )
+    every = np.ones(5, dtype=bool)
+    np.testing.assert_array_equal(supported_within(agreement, every), [True, True, True, True, False])
+    without_1 = every.copy()
+    without_1[1] = False
+    np.testing.assert_array_equal(supported_within(agreement, without_1), [False, True, False, True, False])
+    np.testing.assert_array_equal(supported_within(agreement, ~every), [False, False, False, True, False])
+
+
+def _result(residuals, accepted) -> OptimizationResult:
+    residuals = np.asarray(residuals, dtype=float)
+    return OptimizationResult(np.stack([np.eye(3)] * 2), np.ones(len(residuals)), np.asarray(accepted),
+                              residuals, 1, 0.0, 0.0, 0.0, "dcs")  # fmt: skip
+
+
+def test_a_fit_counts_only_with_its_support_fitting_too() -> None:
+    # 0 and 1 agree and both fit; 2 fits but its only agreeing neighbour 3 misses; 4 was not
+    # supported (not in the DCS solve) and fits; 5 misses
+    agreement = LocalAgreement(np.array([0, 2]), np.array([1, 3]), np.zeros(6, bool), np.zeros(6, bool),
+                               np.arange(6) + 30)  # fmt: skip
+    supported = np.array([True, True, True, True, False, True])
+    hypothesis = _result([1.0, 2.0, 0.1, 9.0, 1.0, 5.0], [True, True, True, False, False, False])
+    allowed = np.ones(6, dtype=bool)
+    confirmed = _confirmed(hypothesis, allowed, supported, agreement, gate=11.3)
+    np.testing.assert_array_equal(confirmed, [True, True, False, False, True, False])
+    # without an odometry chain there is no local evidence: every fit counts
+    np.testing.assert_array_equal(_confirmed(hypothesis, allowed, allowed, None, 11.3), [1, 1, 1, 0, 1, 0])
+
+
+def test_settle_undoes_near_loops_on_trial_that_push_a_fit_out() -> None:
+    graph = PoseGraph(np.stack([np.eye(3)] * 2), ())
+    calls = []
+
+    def solve(_, robust, keep):  # loop 2 (near) bends the estimate so that loop 0 misses
+        calls.append(keep.copy())
+        r0 = 5.0 if keep[2] else 1.0
+        return _result([r0, 1.0, 4.0, 20.0], keep)
+
+    fitted = np.array([True, True, False, False])
+    keep = fitted | np.array([False, False, True, False])
+    result, _ = _settle(graph, graph.poses, keep, np.ones(4, bool), 11.3, solve, fitted=fitted)
+    assert [c.tolist() for c in calls] == [keep.tolist(), fitted.tolist()]  # loop 2 stays tried
+    np.testing.assert_array_equal(result.loop_accepted, fitted)
+
+
+def test_a_wrong_loop_that_bends_an_unconstrained_stretch_is_refused(shared_data) -> None:
+    # ringCity + 1000 grouped wrong loops, seed 2: one loop of a group fitted at r^2 0.01 while its
+    # nine agreeing neighbours missed; with it least squares ended at 1.39x the clean ATE
+    from loopgraph.backend.graph_datasets import load_vertigo
+    from loopgraph.eval.benchmarking.robust_cells import precision_recall
+    from loopgraph.eval.benchmarking.wrong_loops import add_outliers
+    from loopgraph.eval.metrics import ate_rmse
+
+    bench = load_vertigo("ringCity", shared_data / "posegraphs")
+    graph, is_wrong = add_outliers(bench.graph, 1000, "grouped", 2)
+    clean = ate_rmse(solve_robust(bench.graph, "none").poses, bench.truth)
+    result = solve_robust(graph, STAGED)
+    precision, recall = precision_recall(result.loop_accepted, is_wrong)
+    assert precision == 1.0 and recall == 1.0
+    assert ate_rmse(result.poses, bench.truth) == pytest.approx(clean, rel=1e-3)
