@@ -16,6 +16,10 @@ one. Measured on the benchmark graphs with 1000 random wrong loops (seed 0, wind
 7 % (manhattan) of the wrong ones; wrong loops planted in consistent groups support each other
 (up to 69 %), which is why support only chooses the loops of the first solve
 (``backend.staged``) and never decides alone.
+
+``local_agreement`` runs the tests once; ``supported_within`` then says which loops keep their
+support when only some loops may lend it (``backend.staged`` asks it of the loops that fit a
+solution: a loop whose agreeing neighbours all miss has lost its support).
 """
 
 from __future__ import annotations

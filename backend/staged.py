@@ -14,22 +14,29 @@ stage hands the next fewer wrong loops or a better estimate:
    correct loop that the drift of a dead-reckoned guess put a few sigma off (measured, clean
    ring: Phi = 1 keeps no loop, Phi = 11.3 all). When the supported loops fit its solution as
    correct loops would (no more misses of the gate ``chi2.ppf(p, d)`` than chance gives:
-   ``_as_expected``), the loops that fit (supported or not) are settled (step 4) from there.
-   On an outlier-free graph this is the whole cost: one DCS solve and a short warm least-
-   squares solve.
+   ``_as_expected``), the loops it confirms (step 2a) are settled (step 4) from there, with
+   the loops that nearly fit it on trial in the first solve. On an outlier-free graph this is
+   the whole cost: one DCS solve and one or two warm least-squares solves.
+
+   2a. **Confirmed loops** (``_confirmed``): the loops that fit a hypothesis, less the
+   supported ones whose local support does not fit it too. A supported loop shaped the
+   solution it is judged at; where few other loops hold its ends it bends the trajectory until
+   it fits (ringCity + 1000 grouped wrong loops, seed 2: one loop of a group at r^2 0.01, its
+   nine agreeing neighbours at 137 to 6129), so its fit is evidence only beside an agreeing
+   neighbour that fits as well (or, for a short loop, the odometry).
 3. Otherwise a second hypothesis, DCS with the paper's ``Phi = 1`` on the supported loops (what
    holds when the initial guess is already good and supported wrong loops are many, as on
-   Manhattan). Each hypothesis keeps the loops that fit its solution, solves least squares on
-   them from the initial guess and is settled; the one with the lower truncated least-squares
-   cost wins (``_tls_cost``: a dropped loop costs the gate, so dropping correct loops costs,
-   and so does the strain of wrong loops bent into fitting; the number of loops kept alone
-   chose wrongly on Manhattan, where 2 wrong loops of a group fit beside all but one correct
-   loop).
+   Manhattan). Each hypothesis's confirmed loops are solved by least squares from the initial
+   guess and settled; the one with the lower truncated least-squares cost wins (``_tls_cost``:
+   a dropped loop costs the gate, so dropping correct loops costs, and so does the strain of
+   wrong loops bent into fitting; the number of loops kept alone chose wrongly on Manhattan,
+   where 2 wrong loops of a group fit beside all but one correct loop).
 4. **Settle**: least squares on the kept loops, then the loops that fit this solution are kept
    and the solve is repeated (warm) until the kept set no longer changes (at most
    ``SETTLE_ROUNDS`` solves). Loops that nearly fit are tried once (``NEAR``): without its 37
    unsupported loops the clean Manhattan solve lands at 1.6x the ATE, and 2 of them miss the
-   gate there; a trial that makes a fitting loop miss is undone.
+   gate there; a trial that makes a fitting loop miss is undone. A loop left out in step 2a
+   rejoins here only if it fits (or nearly fits) a solution it did not shape.
 
 The answer is a least-squares solve of the kept loops, the same kind of solve as the
 outlier-free reference: warm from the DCS solution after step 2, from the initial guess in
@@ -128,17 +135,16 @@ def _settle(graph: PoseGraph, poses: np.ndarray, keep: np.ndarray, allowed: np.n
 
 def _confirmed(hypothesis: OptimizationResult, allowed: np.ndarray, supported: np.ndarray,
                agreement: LocalAgreement | None, gate: float) -> np.ndarray:  # fmt: skip
-    """The loops a hypothesis (a DCS solve of the ``supported`` loops) confirms: those that fit
-    it, less the supported ones whose support does not fit it.
+    """The loops a hypothesis (a DCS solve of the ``supported`` loops) confirms (step 2a of the
+    module docstring): those that fit it, less the supported ones without an agreeing neighbour
+    that fits too (``supported_within``; a short loop's support is the odometry). The
+    unsupported loops were not in the DCS solve, so their fit stands. Without local evidence
+    (``agreement`` None) every fit counts.
 
-    A supported loop shaped the solution it is judged at, and where few other loops constrain
-    its two ends it bends the trajectory until it fits (measured, ringCity + 1000 grouped wrong
-    loops, seed 2: one wrong loop of a group fits at r^2 0.01, its nine agreeing neighbours
-    miss at r^2 137 to 6129, and least squares with it costs only 2.3 more than without). Its
-    fit is evidence only with its local support: a short loop's is the odometry; a long one
-    needs an agreeing neighbour that fits as well (``supported_within``). A loop left out here
-    rejoins in the settle if it fits a solution it did not shape. The unsupported loops were not
-    in the DCS solve: their fit stands.
+    Why: measured on ringCity + 1000 grouped wrong loops (seed 2), least squares with the one
+    wrong loop that fitted costs only 2.3 more than without it (the gate's cost of dropping it
+    is 5.7), so no per-loop cost test refutes it; its nine neighbours of the same group, which
+    the solution refutes, are the only evidence against it.
     """
     fits = _fits(hypothesis, gate) & allowed
     if agreement is None:
