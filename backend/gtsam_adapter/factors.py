@@ -129,15 +129,23 @@ def _switchable(c: Constraint, noise, switch_key: int):
     return gtsam.CustomFactor(noise, [c.i, c.j, switch_key], error)
 
 
-def _loop_noise(c: Constraint, base: str, width: float, phi: float):
-    """Noise model of a loop factor for a kernel option, and its information scale."""
+def _loop_noise(c: Constraint, base: str, width: float, phi: float, gaussian):
+    """Noise model of a loop factor for a kernel option; ``gaussian`` is the loop's plain noise
+    model, reused when the information is not scaled (measured: the DCS factors of city10000
+    build in 0.12-0.16 s CPU so, in 0.24-0.28 s with a new noise model each)."""
     scale = max(c.belief, MIN_BELIEF) if base in ("none", "huber", "cauchy") else 1.0
-    noise = gtsam.noiseModel.Gaussian.Information(scale * c.information)
+    noise = gaussian if scale == 1.0 else gtsam.noiseModel.Gaussian.Information(scale * c.information)
     if base in ("huber", "cauchy"):
         noise = gtsam.noiseModel.Robust.Create(m_estimator(base, width), noise)
     elif base == "dcs":
         noise = gtsam.noiseModel.Robust.Create(_dcs(phi, c.belief), noise)
-    return noise, scale
+    return noise
+
+
+def _between_with_noise(factor, c: Constraint, noise):
+    """Between factor of loop ``c`` with another noise model, reusing ``factor``'s measurement."""
+    cls = gtsam.BetweenFactorPose2 if c.dim == 3 else gtsam.BetweenFactorPose3
+    return cls(c.i, c.j, factor.measured(), noise)
 
 
 def _dcs(phi: float, belief: float):
@@ -225,7 +233,7 @@ def build(
         elif base == "none" and scale == 1.0:
             solve.add(factors[k])  # the plain Gaussian factor itself
         else:
-            solve.add(_factor(c, _loop_noise(c, base, width, phi)[0]))
+            solve.add(_between_with_noise(factors[k], c, _loop_noise(c, base, width, phi, gaussian)))
     lists = (loop_index, kept, solve_loop_index, inlier_index, loop_scale, switch_keys)
     return Problem(solve, reference, initial, *map(tuple, lists))
 
