@@ -18,8 +18,9 @@ Runs, side by side in one process (the machine's load is noted before and after)
    cell that is not the cell's own work, serial and on the warm cluster. On the cluster that is
    ``(wall x workers - sum of cell times) / cells``: scheduling, transfer, the record's folder.
 
-Every run writes into a fresh folder under ``--out`` (reports off: execution only). Writes
-``--doc`` (default ``docs/benchmarks/sweep.md``). Usage::
+Every run writes into a fresh folder under ``--out`` (reports off: execution only). Writes the
+page to ``--doc`` (default ``OUT/bench_sweep.md``; ``docs/benchmarks/sweep.md`` keeps the runs
+worth keeping, edited by hand). Usage::
 
     python scripts/bench_sweep.py --out /tmp/bench_sweep [--frames 150] [--trivial 24]
 """
@@ -117,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="scratch folder for the sweeps")
     parser.add_argument("--frames", type=int, default=150, help="synthetic frames per cell")
     parser.add_argument("--trivial", type=int, default=24, help="number of trivial cells")
-    parser.add_argument("--doc", type=Path, default=Path("docs/benchmarks/sweep.md"), help="markdown page")
+    parser.add_argument("--doc", type=Path, default=None, help="markdown page (default OUT/bench_sweep.md)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     logging.getLogger("distributed").setLevel(logging.ERROR)
@@ -262,8 +263,9 @@ def main(argv: list[str] | None = None) -> int:
         "child's start and imports cost per cell. The CPU-bound runs have no limit.",
         "",
     ]
-    args.doc.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.doc, "\n".join(lines))
+    doc = args.doc or args.out / "bench_sweep.md"
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(doc, "\n".join(lines))
     print("\n".join(lines))
     return 0
 
