@@ -1,7 +1,7 @@
 """A rerun recording of a pipeline run: stateless ``log_*`` functions and the observer on top.
 
 This is the only package of loopgraph that imports rerun: ``blueprint`` (the layout), ``log``
-(the stateless functions), ``recorder`` (the observer) and ``read`` (reading a file back). Each
+(the stateless functions), ``loops`` (the same for the solve's loops), ``recorder`` (the observer) and ``read`` (reading a file back). Each
 ``log_*(stream, ...)`` function
 logs one kind of result to an explicit ``rerun.RecordingStream`` (never the global one), so a
 notebook can log a single result without running the pipeline::
@@ -23,9 +23,6 @@ from loopgraph.eval.recording.log import (
     log_detections,
     log_image,
     log_images,
-    log_loop_images,
-    log_loop_scans,
-    log_loops,
     log_odometry_step,
     log_odometry_steps,
     log_position_errors,
@@ -35,6 +32,7 @@ from loopgraph.eval.recording.log import (
     log_trajectory,
     log_world,
 )
+from loopgraph.eval.recording.loops import log_loop_images, log_loop_scans, log_loops
 from loopgraph.eval.recording.read import (
     read_recording_instances,
     read_recording_stores,

@@ -19,12 +19,8 @@ from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.eval.recording.blueprint import default_blueprint
 from loopgraph.eval.recording.images import encode_image, thumbnail
 from loopgraph.eval.recording.log import (
-    check_result,
     log_detections,
     log_images,
-    log_loop_images,
-    log_loop_scans,
-    log_loops,
     log_odometry_steps,
     log_position_errors,
     log_similarity,
@@ -35,6 +31,7 @@ from loopgraph.eval.recording.log import (
     set_time,
     xy_of,
 )
+from loopgraph.eval.recording.loops import check_result, log_loop_images, log_loop_scans, log_loops
 from loopgraph.eval.recording_layout import (
     GROUND_TRUTH,
     GROUND_TRUTH_COLOUR,
