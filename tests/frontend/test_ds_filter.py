@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 from loopgraph.frontend.evidence.ds_filter import MASS_KEYS, DsFilterConfig, beliefs, ds_filter
 from loopgraph.frontend.evidence.neighbours import collect_evidence, hypothesis_distances, neighbour_weight
 from loopgraph.frontend.types import LoopHypothesis
+from tests.frontend.retraced_line import identity_loop, retraced_line
 
 
 def _hyp(query, match, score):
@@ -98,22 +99,10 @@ def test_separate_sources_give_the_evidence_and_the_hypothesis_itself_is_skipped
     assert ev.support > alone.support
 
 
-def _retraced_line(spacing=0.3, frames=60):
-    """Odometry (2 frames, 3, 3): frames 0..59 drive along x, frames 60..119 drive the same line again."""
-    poses = np.tile(np.eye(3), (2 * frames, 1, 1))
-    poses[:, 0, 2] = np.tile(np.arange(frames) * spacing, 2)
-    return poses
-
-
-def _loop(query, match, score=0.99):
-    # Appearance loops claim "same place, same heading": the identity relative pose.
-    return LoopHypothesis(query, match, score, "test", T_match_query=np.eye(3))
-
-
 def test_cycle_gap_is_zero_for_true_loops_and_the_spacing_for_a_near_miss():
     from loopgraph.frontend.evidence.odometry import cycle_gaps
 
-    poses = _retraced_line()
+    poses = retraced_line()
     pairs = np.array([[80, 20], [85, 25], [85, 20]])  # two true revisits, then 85 claimed at frame 20
     relative = np.tile(np.eye(3), (3, 1, 1))
     np.testing.assert_allclose(cycle_gaps(poses, pairs, relative, 0, np.array([1])), [0.0], atol=1e-12)
@@ -125,9 +114,9 @@ def test_near_misses_beside_a_true_revisit_are_rejected_by_the_cycle_test():
     # A revisit (60 + i, i) for i = 10..29, and queries 85..90 all matched to frame 20 (1.5-3 m off,
     # beyond the truth's 1.5 m), as fs proposes beside true revisits: eq. 5 alone lets them borrow
     # the revisit's support.
-    poses = _retraced_line()
-    true = [_loop(60 + i, i) for i in range(10, 30)]
-    misses = [_loop(q, 20) for q in range(85, 91)]
+    poses = retraced_line()
+    true = [identity_loop(60 + i, i) for i in range(10, 30)]
+    misses = [identity_loop(q, 20) for q in range(85, 91)]
     hypotheses = true + misses
     paper = ds_filter(hypotheses, DsFilterConfig(cycle_tolerance=None), poses).passed
     ours = ds_filter(hypotheses, DsFilterConfig(), poses).passed

@@ -4,7 +4,7 @@ import numpy as np
 
 from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, ds_filter
 from loopgraph.frontend.evidence.groups import consistency_edges, select_groups, selected_groups
-from loopgraph.frontend.types import LoopHypothesis
+from tests.frontend.retraced_line import identity_loop, retraced_line
 
 
 def test_the_larger_of_two_opposed_groups_is_kept_and_an_unopposed_one_too():
@@ -33,25 +33,14 @@ def test_edges_need_the_test_to_hold_from_both_ends():
     assert kept.all() and (size == 1).all()
 
 
-def _retraced_line(spacing=0.3, frames=60):
-    """Odometry (2 frames, 3, 3): ``frames`` frames along x, then the same line driven again."""
-    poses = np.tile(np.eye(3), (2 * frames, 1, 1))
-    poses[:, 0, 2] = np.tile(np.arange(frames) * spacing, 2)
-    return poses
-
-
-def _loop(query, match, score=0.99):
-    return LoopHypothesis(query, match, score, "test", T_match_query=np.eye(3))
-
-
 def test_a_shifted_copy_of_a_revisit_is_dropped_and_the_revisit_kept():
     # The revisit (200 + i, i), i = 30..59, and, as the robot enters it, queries 200 + i for
     # i = 18..29 matched 17 frames (5.1 m) short: a copy that agrees with itself (its cycles close)
     # and with none of the true loops, as fs proposes when a corridor is entered again. 60 m
     # driven between the passes: the odometry source allows 9 m, so only the cycles tell.
-    poses = _retraced_line(frames=200)
-    true = [_loop(200 + i, i) for i in range(30, 60)]
-    shifted = [_loop(200 + i, i - 17, 0.995) for i in range(18, 30)]
+    poses = retraced_line(frames=200)
+    true = [identity_loop(200 + i, i) for i in range(30, 60)]
+    shifted = [identity_loop(200 + i, i - 17, 0.995) for i in range(18, 30)]
     hypotheses = true + shifted
     without = ds_filter(hypotheses, DsFilterConfig(group_selection=False), poses).passed
     ours = ds_filter(hypotheses, DsFilterConfig(), poses).passed
