@@ -1,10 +1,10 @@
 """A rerun recording of a pipeline run: stateless ``log_*`` functions and the observer on top.
 
 This is the only package of loopgraph that imports rerun: ``blueprint`` (the layout), ``log``
-(the stateless functions), ``loops`` (the same for the solve's loops), ``recorder`` (the observer) and ``read`` (reading a file back). Each
-``log_*(stream, ...)`` function
-logs one kind of result to an explicit ``rerun.RecordingStream`` (never the global one), so a
-notebook can log a single result without running the pipeline::
+(the stateless functions), ``loops`` (the same for the solve's loops), ``recorder`` (the
+observer) and ``read`` (reading a file back). Each ``log_*(stream, ...)`` function logs one
+kind of result to an explicit ``rerun.RecordingStream`` (never the global one), so a notebook
+can log a single result without running the pipeline::
 
     stream = rr.RecordingStream("loopgraph")
     stream.spawn(default_blueprint=default_blueprint())

@@ -289,7 +289,7 @@ def run_sweep(
         folder.mkdir(parents=True, exist_ok=True)
         _remove_staged(folder)
         pending = pending_cells(cells, folder, retry_failed)
-        (on_start or (lambda total, todo: None))(len(cells), len(pending))
+        (on_start or (lambda total, to_run: None))(len(cells), len(pending))
         limit = time_limit if time_limit is not None else spec.time_limit
         notify = on_record or (lambda record: None)
         fresh: dict[str, dict] = {}
