@@ -17,8 +17,10 @@ odometry decides. In a member list, ``appearance`` stands for its proposer ``sph
 (the DS stage is the fusion's own): ``appearance+laser-bayes`` fuses ``sphere-tsidf`` and
 ``laser-bayes``.
 
-Every member's candidates younger than the largest of the members' exclusion windows are dropped
-(``exclusion_window``), so that all members answer about the same pairs. A member whose model
+Every member's candidates younger than the largest exclusion window of the members that run on
+the frame are dropped, so that all members answer about the same pairs (a member that does not
+run does not widen it: on Lip6 ``fs``'s 50 frames would replace ``sphere-tsidf``'s 41, measured
+0.5 point of R@100P lost for nothing). A member whose model
 does not hold for a frame's camera (its class's ``cameras``: ``fs`` and the Payá descriptors
 need 360-degree panoramas) is not run on that frame and gives no evidence there, with one warning
 per member: its calibration was fitted where its model holds (on Lip6 Outdoor's pinhole frames
@@ -128,10 +130,18 @@ class FusionConfig:
 
     @property
     def exclusion_window(self) -> int:
-        """The largest exclusion window of the members [frames]; younger candidates are dropped."""
+        """The largest exclusion window of the members [frames]: no candidate is younger.
+
+        On a frame some members do not model, the window is the largest of those that run.
+        """
+        return max(self.member_windows.values())
+
+    @property
+    def member_windows(self) -> dict[str, int]:
+        """Each member's exclusion window [frames], by the method it runs (members run with defaults)."""
         from loopgraph.frontend.methods import method_class
 
-        return max(method_class(member_name(m)).Config().exclusion_window for m in self.methods)
+        return {member_name(m): method_class(member_name(m)).Config().exclusion_window for m in self.methods}
 
     def evidence_config(self) -> DsFilterConfig:
         """The DS filter parameters the fusion reads (its ``ignorance`` is each member's measured one)."""
@@ -187,7 +197,7 @@ class FusionMethod:
 
         self.config = config or self.Config()
         self.members = {member_name(m): make_method(member_name(m)) for m in self.config.methods}
-        self._window = self.config.exclusion_window
+        self._windows = self.config.member_windows
         self.calibrations: dict[str, dict[str, Calibration]] = {
             v: {m: calibration_for(m, v, self.config.calibration or None) for m in self.members}
             for v in VARIANTS
@@ -227,10 +237,12 @@ class FusionMethod:
         distributions: dict[str, np.ndarray] = {}
         single = len(self.members) == 1
         variant = "odometry" if _planar_odometry([frame.odometry]) is not None else "images"
+        running = {name for name, member in self.members.items() if member_models_frame(member, frame)}
+        window = max((self._windows[name] for name in running), default=0)
         for name, member in self.members.items():
             tick = time.perf_counter()
-            if member_models_frame(member, frame):
-                detection = _outside_window(member.observe(frame), self._window)
+            if name in running:
+                detection = _outside_window(member.observe(frame), window)
             else:
                 detection = LoopDetection(frame.index)
                 if name not in self._silenced:

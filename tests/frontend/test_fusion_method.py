@@ -81,10 +81,10 @@ def _loop(query: int, match: int, method: str) -> LoopHypothesis:
 
 
 def _calibration(path: Path, belief: float, ignorance: float) -> Path:
-    """A calibration file in which every score of fs and laser-bayes maps to ``belief``."""
+    """A calibration file in which every score of fs, laser-bayes and sphere-tsidf maps to ``belief``."""
     knots = {"scores": [0.0, 1.0], "beliefs": [belief, belief]}
     variant = {"ignorance": ignorance, "accepted": knots, "candidate": knots}
-    path.write_text(dumps_toml({m: {"odometry": variant, "images": variant} for m in ("fs", "laser-bayes")}))
+    path.write_text(dumps_toml({m: {"odometry": variant, "images": variant} for m in ("fs", "laser-bayes", "sphere-tsidf")}))
     return path
 
 
@@ -164,3 +164,29 @@ def test_a_member_is_not_asked_about_frames_its_model_does_not_hold_for(tmp_path
     assert pinhole.members["fs"].seen == 0 and on_pinhole.hypotheses == []
     warnings = [r.getMessage() for r in caplog.records if "does not model" in r.getMessage()]
     assert warnings == ["fusion: member fs does not model pinhole frames (from frame 0): no evidence from it"]
+
+
+def test_the_exclusion_window_is_that_of_the_members_that_run(tmp_path: Path) -> None:
+    calibration = _calibration(tmp_path / "sure.toml", belief=0.98, ignorance=0.1)
+    config = FusionConfig(methods=("appearance", "fs"), calibration=str(calibration), d_th=4.0)
+    windows = config.member_windows
+    age = windows["sphere-tsidf"] + 2  # older than sphere-tsidf's window, younger than fs's
+    assert age <= windows["fs"] and config.exclusion_window == windows["fs"]
+    sequence = _circle()
+
+    def candidates(camera: str) -> list[tuple[int, int]]:
+        method = FusionMethod(config)
+        method.members = {
+            "sphere-tsidf": _Scripted("sphere-tsidf", [_loop(100, 100 - age, "sphere-tsidf")]),
+            "fs": _PanoramaOnly("fs", []),
+        }
+        method.reset()
+        image = np.zeros((2, 4), np.uint8)
+        found = []
+        for f in sequence.frames:
+            detection = method.observe(dataclasses.replace(f, image=image, camera=camera))
+            found += [(h.query, h.match) for h in detection.candidates]
+        return found
+
+    assert candidates("equirectangular") == []  # fs runs: its wider window holds for both
+    assert candidates("pinhole") == [(100, 100 - age)]  # fs does not run: sphere-tsidf's own window
