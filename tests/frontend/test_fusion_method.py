@@ -84,7 +84,8 @@ def _calibration(path: Path, belief: float, ignorance: float) -> Path:
     """A calibration file in which every score of fs, laser-bayes and sphere-tsidf maps to ``belief``."""
     knots = {"scores": [0.0, 1.0], "beliefs": [belief, belief]}
     variant = {"ignorance": ignorance, "accepted": knots, "candidate": knots}
-    path.write_text(dumps_toml({m: {"odometry": variant, "images": variant} for m in ("fs", "laser-bayes", "sphere-tsidf")}))
+    members = ("fs", "laser-bayes", "sphere-tsidf")
+    path.write_text(dumps_toml({m: {"odometry": variant, "images": variant} for m in members}))
     return path
 
 
