@@ -224,8 +224,9 @@ def fuse_groups(
     masses: Mapping[str, Sequence[MassFunction]],
     name: str,
     odometry_masses: Sequence[MassFunction] | None = None,
+    source_rule: str = "dempster",
 ) -> list[FusedHypothesis]:
-    """Dempster's rule over each group's members, then the odometry source by Yager's rule.
+    """``source_rule`` (Dempster's) over each group's members, then the odometry source by Yager's rule.
 
     Parameters
     ----------
@@ -236,6 +237,9 @@ def fuse_groups(
         Method name the fused hypotheses carry.
     odometry_masses : sequence of MassFunction, optional
         One per group (for its ``representative``'s pair).
+    source_rule : {"dempster", "yager"}
+        Rule across sources. Yager's moves the conflict of sources that contradict each other to
+        ignorance instead of renormalising it away, so such a group cannot reach a high support.
 
     Returns
     -------
@@ -243,7 +247,7 @@ def fuse_groups(
     """
     out = []
     for g, members in enumerate(groups):
-        combined, conflicts = combine_all([masses[s][k] for s, k in members], "dempster")
+        combined, conflicts = combine_all([masses[s][k] for s, k in members], source_rule)
         cross = max(conflicts, default=0.0)
         odo_conflict = 0.0
         if odometry_masses is not None:
@@ -273,6 +277,7 @@ def fuse_sources(
     tolerance: int,
     name: str,
     odometry: np.ndarray | None = None,
+    source_rule: str = "dempster",
 ) -> list[FusedHypothesis]:
     """The whole fusion (see the module docstring): per-source evidence, groups, Dempster, odometry.
 
@@ -289,6 +294,8 @@ def fuse_sources(
         Method name of the fused hypotheses.
     odometry : ndarray, shape (N, 3, 3), optional
         Odometry poses per frame; None: images only (no cycle test, no odometry source).
+    source_rule : {"dempster", "yager"}
+        Rule across sources (``fuse_groups``).
 
     Returns
     -------
@@ -310,5 +317,5 @@ def fuse_sources(
         chosen = [representative(g, hypotheses) for g in groups]
         pairs_of = np.array([(h.query, h.match) for h in chosen], dtype=np.int64)
         odometry_masses = odometry_evidence(pairs_of, positions, config)
-    fused = fuse_groups(groups, hypotheses, beliefs, masses, name, odometry_masses)
+    fused = fuse_groups(groups, hypotheses, beliefs, masses, name, odometry_masses, source_rule)
     return sorted(fused, key=lambda f: -f.hypothesis.score)

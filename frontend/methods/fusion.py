@@ -86,6 +86,8 @@ class FusionConfig:
         Eq. 5's neighbour distance within a member [frames] (``DsFilterConfig.d_th``).
     rule : {"dempster", "yager"}
         Rule combining a member's neighbours.
+    source_rule : {"dempster", "yager"}
+        Rule combining the members' evidence for one group (``fuse_groups``).
     odometry_drift, odometry_min_sigma : float
         The odometry source (``DsFilterConfig``); ``odometry_drift = 0`` turns odometry off.
     cycle_tolerance : float or None
@@ -102,6 +104,7 @@ class FusionConfig:
     threshold: float = 0.9
     d_th: float = 20.0
     rule: str = "dempster"
+    source_rule: str = "dempster"
     odometry_drift: float = 0.15
     odometry_min_sigma: float = 1.0
     cycle_tolerance: float | None = 0.75
@@ -124,8 +127,9 @@ class FusionConfig:
             raise ValueError(f"tolerance must be an integer >= 0 [frames], got {self.tolerance!r}")
         if not 0.0 <= self.threshold <= 1.0:
             raise ValueError(f"threshold must be in [0, 1], got {self.threshold}")
-        if self.rule not in RULES:
-            raise ValueError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+        for key in ("rule", "source_rule"):
+            if getattr(self, key) not in RULES:
+                raise ValueError(f"{key} must be one of {', '.join(RULES)}, got {getattr(self, key)!r}")
         self.evidence_config()  # the DS parameters' own checks
 
     @property
@@ -276,15 +280,16 @@ class FusionMethod:
         c = self.config
         odometry = _planar_odometry(self._odometry)
         calibrations = self.calibrations["images" if odometry is None else "odometry"]
+        evidence = c.evidence_config()
         self.fused = fuse_sources(
-            hypotheses, accepted, calibrations, c.evidence_config(), c.tolerance, self.name, odometry
+            hypotheses, accepted, calibrations, evidence, c.tolerance, self.name, odometry, c.source_rule
         )
         kept = [
             f.hypothesis
             for f in self.fused
             if f.hypothesis.score >= c.threshold and f.hypothesis.T_match_query is not None
         ]
-        survives = consistent_subset(kept, odometry, c.evidence_config())
+        survives = consistent_subset(kept, odometry, evidence)
         kept = [h for h, ok in zip(kept, survives, strict=True) if ok]
         self.timing["fusion"].append(time.perf_counter() - tick)
         return sorted(kept, key=lambda h: (h.query, h.match))

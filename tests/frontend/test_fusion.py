@@ -144,3 +144,21 @@ def test_odometry_that_disagrees_leaves_doubt():
     assert ev["fusion_odometry_conflict"] == pytest.approx(0.855) and ev["fused_theta"] == pytest.approx(
         0.855
     )
+
+
+def test_sources_that_contradict_each_other_by_yager_leave_doubt():
+    config = DsFilterConfig(odometry_drift=0.0, cycle_tolerance=None)
+    hyps = {"a": [_hyp(100, 10)], "b": [_hyp(101, 10, method="b")]}
+    accepted = {"a": np.array([True]), "b": np.array([True])}
+    cals = {"a": _flat(0.95, 0.05), "b": _flat(0.05, 0.05)}  # a says H, b says notH, both sure
+    (dempster,) = fuse_sources(hyps, accepted, cals, config, tolerance=5, name="fusion")
+    (yager,) = fuse_sources(hyps, accepted, cals, config, tolerance=5, name="fusion", source_rule="yager")
+    a, b = binary_mass(0.95, 0.95), binary_mass(0.05, 0.95)
+    k = a[{"H"}] * b[{"notH"}] + a[{"notH"}] * b[{"H"}]
+    assert dempster.conflict == pytest.approx(k) and yager.conflict == pytest.approx(k)
+    # Dempster renormalises the conflict away: H and notH share it equally (about 0.49 each);
+    # Yager keeps it as ignorance, so the support stays what the two agree on (about 0.09)
+    h_agreed = a[{"H"}] * b[{"H"}] + a[{"H"}] * b.ignorance + a.ignorance * b[{"H"}]
+    assert dempster.hypothesis.score == pytest.approx(h_agreed / (1 - k)) and dempster.hypothesis.score > 0.45
+    assert yager.hypothesis.score == pytest.approx(h_agreed) and yager.hypothesis.score < 0.1
+    assert yager.hypothesis.evidence["fused_theta"] == pytest.approx(k + a.ignorance * b.ignorance)
