@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from loopgraph.frontend.evidence.dempster_shafer import NOT_H, H
-from loopgraph.frontend.evidence.groups import selected_groups
+from loopgraph.frontend.evidence.groups import consistency_edges, group_labels, offset_deviations, select_groups
 from loopgraph.frontend.evidence.neighbours import RULES, Evidence, collect_evidence
 from loopgraph.frontend.evidence.odometry import cycle_gaps, odometry_mass, path_lengths
 from loopgraph.frontend.types import LoopHypothesis
@@ -39,6 +39,7 @@ __all__ = [
     "DsFilterConfig",
     "DsFilterResult",
     "MASS_KEYS",
+    "belief_values",
     "beliefs",
     "consistent_subset",
     "cycle_agreement",
@@ -85,11 +86,25 @@ class DsFilterConfig:
         [0, 1] (not in the paper). 0 uses the score as it is; a method whose scores crowd just
         below 1 (``fs``'s cosine similarity: different places score 0.95-0.99) needs a floor so
         that its belief spans [0, 1].
+    belief : str
+        What the belief in ``H`` is read from: ``"score"`` (the hypothesis's score, as the
+        paper's eq. 6 similarity) or the name of an entry of its ``evidence`` in [0, 1] (not in
+        the paper), in either case rescaled by ``score_floor``. For a method whose score is not
+        a belief in the loop: ``laser-bayes``'s score is its node posterior, below 0.01 for 208
+        of the 232 ICP-verified loops of its default synthetic run (seed 0), so eq. 7 turned
+        almost every neighbour into evidence against and the filter kept 10 of 192 correct
+        loops; ``"icp_inlier_fraction"`` (the share of the query scan the alignment explains:
+        0.87-1.0 for the 1st-50th percentile of correct poses, 0.60-0.90 for wrong ones, seeds
+        0-2) kept 191 with no wrong pose.
     group_selection : bool
         After the threshold, keep only the larger of two mutually inconsistent groups of passed
         hypotheses (``frontend.evidence.groups``; needs the cycle test). On ``fs``'s default
         synthetic hypotheses it removed 12 of the 14 (seed 1) and 5 of the 10 (seed 2) wrong
         ones that passed, and no correct one.
+    offset_tolerance : float or None
+        With group selection: drop a kept hypothesis further than this [m] from its group's
+        consensus offset between the two passes (``frontend.evidence.groups.offset_deviations``;
+        not in the paper). None: no such test.
     """
 
     ignorance: float = 0.25
@@ -100,7 +115,9 @@ class DsFilterConfig:
     odometry_drift: float = 0.15
     odometry_min_sigma: float = 1.0
     cycle_tolerance: float | None = 0.75
+    belief: str = "score"
     group_selection: bool = True
+    offset_tolerance: float | None = 1.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.ignorance <= 1.0:
@@ -117,6 +134,10 @@ class DsFilterConfig:
             raise ValueError(f"cycle_tolerance must be >= 0 [m] or None, got {self.cycle_tolerance}")
         if not 0.0 <= self.score_floor < 1.0:
             raise ValueError(f"score_floor must be in [0, 1), got {self.score_floor}")
+        if self.offset_tolerance is not None and not self.offset_tolerance > 0:
+            raise ValueError(f"offset_tolerance must be > 0 [m] or None, got {self.offset_tolerance}")
+        if not isinstance(self.belief, str) or not self.belief:
+            raise ValueError(f'belief must be "score" or an evidence name, got {self.belief!r}')
 
 
 @dataclass(frozen=True)
@@ -151,6 +172,26 @@ def mass_columns(evidence: Evidence) -> dict[str, float]:
 def beliefs(scores: np.ndarray, floor: float) -> np.ndarray:
     """Scores rescaled to beliefs, ``clip((score - floor) / (1 - floor), 0, 1)``, shape of ``scores``."""
     return np.clip((np.asarray(scores, dtype=np.float64) - floor) / (1.0 - floor), 0.0, 1.0)
+
+
+def belief_values(hypotheses: list[LoopHypothesis], source: str = "score") -> np.ndarray:
+    """Each hypothesis's score, or its evidence entry ``source``, shape (K,).
+
+    Raises
+    ------
+    ValueError
+        A hypothesis has no such evidence entry.
+    """
+    if source == "score":
+        return np.array([h.score for h in hypotheses], dtype=np.float64)
+    missing = [h for h in hypotheses if source not in h.evidence]
+    if missing:
+        h = missing[0]
+        raise ValueError(
+            f"DS filter belief {source!r}: hypothesis ({h.query}, {h.match}) of method {h.method} has no such "
+            f"evidence (it has: {', '.join(sorted(h.evidence)) or 'none'})"
+        )
+    return np.array([h.evidence[source] for h in hypotheses], dtype=np.float64)
 
 
 def _unit(value: float) -> float:
@@ -217,7 +258,7 @@ def ds_filter(
     if not hypotheses:
         return DsFilterResult((), (), np.zeros(0, dtype=bool))
     pairs = np.array([(h.query, h.match) for h in hypotheses], dtype=np.int64)
-    belief = beliefs([h.score for h in hypotheses], config.score_floor)
+    belief = beliefs(belief_values(hypotheses, config.belief), config.score_floor)
     independent, consistent = None, None
     if odometry is not None and config.odometry_drift > 0:
         odometry = np.asarray(odometry, dtype=np.float64)
@@ -250,11 +291,24 @@ def consistent_subset(
 ) -> np.ndarray:
     """Which decided hypotheses survive group selection (``frontend.evidence.groups``), shape (K,).
 
-    All of them when ``config.group_selection`` is off or the cycle test cannot run (no odometry
-    poses (N, 3, 3), or a hypothesis without a 2-D relative pose).
+    Of two opposed groups the larger is kept; then, with ``config.offset_tolerance``, a member
+    further than that from its group's consensus offset (``groups.offset_deviations``) is
+    dropped. All of them when ``config.group_selection`` is off or the cycle test cannot run (no
+    odometry poses (N, 3, 3), or a hypothesis without a 2-D relative pose).
     """
+    everything = np.ones(len(hypotheses), dtype=bool)
     if not config.group_selection or odometry is None or not hypotheses:
-        return np.ones(len(hypotheses), dtype=bool)
-    consistent = cycle_agreement(hypotheses, np.asarray(odometry, dtype=np.float64), config)
+        return everything
+    poses = np.asarray(odometry, dtype=np.float64)
+    consistent = cycle_agreement(hypotheses, poses, config)
+    if consistent is None:
+        return everything
     pairs = np.array([(h.query, h.match) for h in hypotheses], dtype=np.int64)
-    return selected_groups(pairs, config.d_th, consistent)[0]
+    agree, oppose = consistency_edges(pairs, config.d_th, consistent)
+    kept = select_groups(len(pairs), agree, oppose)[0]
+    if config.offset_tolerance is not None:
+        relative = np.stack([np.asarray(h.T_match_query, dtype=np.float64) for h in hypotheses])
+        label = group_labels(len(pairs), agree)
+        # NaN (no voter: a group of one) compares False, so such a loop stays
+        kept &= ~(offset_deviations(pairs, relative, poses, label, config.d_th) > config.offset_tolerance)
+    return kept

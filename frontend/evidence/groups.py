@@ -18,6 +18,18 @@ paper; the front-end form of what pairwise consistency maximisation does in the 
 
 Without a cycle test (no relative poses or no odometry) nothing is opposed and every hypothesis
 is kept.
+
+**Offset consensus** (``offset_deviations``; not in the paper either). The cycle test compares a
+hypothesis with each neighbour under a drift allowance that grows with the path between them, so
+a near miss (a loop claiming "same place" for frames 1.6-2.4 m apart, inside a true revisit)
+passes it against neighbours a few metres along. But a group stands for one revisit, and all its
+loops should agree on one offset between the two passes: ``O_j = P_m_j T_j P_q_j^-1`` maps the
+second pass's odometry frame into the first's. Applied at a member's query frame, the group
+neighbours' offsets predict where that query lies in the first pass; their component-wise median
+is the group's consensus, robust to the member itself and to a few others being wrong, and the
+member's own loop ``P_m T`` puts it somewhere: the distance between the two is the member's
+deviation. Only group neighbours inside eq. 5's ``d_th`` vote, so the drift between voter and
+member is that of a few metres driven, not of the whole revisit.
 """
 
 from __future__ import annotations
@@ -30,7 +42,7 @@ from scipy.sparse.csgraph import connected_components
 
 from loopgraph.frontend.evidence.neighbours import hypothesis_distances
 
-__all__ = ["consistency_edges", "select_groups", "selected_groups"]
+__all__ = ["consistency_edges", "group_labels", "offset_deviations", "select_groups", "selected_groups"]
 
 
 def consistency_edges(
@@ -70,6 +82,52 @@ def consistency_edges(
     return as_array(agree), as_array(oppose)
 
 
+def group_labels(count: int, agree: np.ndarray) -> np.ndarray:
+    """Group of each of ``count`` hypotheses: the connected components of ``agree`` (E, 2), shape (K,)."""
+    agree = np.asarray(agree, dtype=np.int64).reshape(-1, 2)
+    graph = coo_matrix((np.ones(len(agree)), (agree[:, 0], agree[:, 1])), shape=(count, count))
+    return connected_components(graph, directed=False)[1]
+
+
+def offset_deviations(
+    pairs: np.ndarray, relative: np.ndarray, poses: np.ndarray, label: np.ndarray, d_th: float
+) -> np.ndarray:
+    """Distance of each loop from its group's consensus offset between the two passes, shape (K,) [m].
+
+    Parameters
+    ----------
+    pairs : ndarray, shape (K, 2), int
+        ``(query, match)`` frames.
+    relative : ndarray, shape (K, 3, 3)
+        Each loop's ``T_match_query``.
+    poses : ndarray, shape (N, 3, 3)
+        Odometry poses ``T_odom_body`` per frame.
+    label : ndarray, shape (K,), int
+        Group of each loop (``group_labels``).
+    d_th : float
+        Only group members within this ``d_H`` [frames] vote.
+
+    Returns
+    -------
+    ndarray, shape (K,)
+        ``|P_m T - median_j(P_m_j T_j P_q_j^-1 P_q)|`` over the voting members ``j``; NaN for a
+        loop without one.
+    """
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    relative = np.asarray(relative, dtype=np.float64).reshape(-1, 3, 3)
+    label = np.asarray(label)
+    offsets = poses[pairs[:, 1]] @ relative @ np.linalg.inv(poses[pairs[:, 0]])
+    claimed = (poses[pairs[:, 1]] @ relative)[:, :2, 2]
+    out = np.full(len(pairs), np.nan)
+    for k in range(len(pairs)):
+        voters = np.flatnonzero((label == label[k]) & (hypothesis_distances(pairs, k) <= d_th))
+        voters = voters[voters != k]
+        if voters.size:
+            predicted = (offsets[voters] @ poses[pairs[k, 0]])[:, :2, 2]
+            out[k] = float(np.linalg.norm(claimed[k] - np.median(predicted, axis=0)))
+    return out
+
+
 def select_groups(count: int, agree: np.ndarray, oppose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Keep the larger of every two opposed groups, greedily from the largest group down.
 
@@ -86,11 +144,9 @@ def select_groups(count: int, agree: np.ndarray, oppose: np.ndarray) -> tuple[np
     group_size : ndarray, shape (K,), int
         Size of each hypothesis's group.
     """
-    agree = np.asarray(agree, dtype=np.int64).reshape(-1, 2)
     oppose = np.asarray(oppose, dtype=np.int64).reshape(-1, 2)
-    graph = coo_matrix((np.ones(len(agree)), (agree[:, 0], agree[:, 1])), shape=(count, count))
-    n_groups, label = connected_components(graph, directed=False)
-    size = np.bincount(label, minlength=n_groups)
+    label = group_labels(count, agree)
+    size = np.bincount(label)
     rivals: dict[int, set[int]] = {}
     for a, b in label[oppose]:
         if a != b:
