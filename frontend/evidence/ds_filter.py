@@ -17,8 +17,17 @@ normalised away by agreeing neighbours. When the hypotheses carry relative poses
 decides which neighbours agree (not in the paper): a neighbour whose loop cannot hold together
 with the hypothesis's (``frontend.evidence.odometry.cycle_gaps`` above ``cycle_tolerance`` plus
 the drift allowance) is evidence against it, not for it. Last, of two groups of passed
-hypotheses that cannot both hold, only the larger is kept (``frontend.evidence.groups``; not in
-the paper).
+hypotheses that cannot both hold, only the larger is kept, and a member further than
+``offset_tolerance`` from its group's consensus offset between the two passes is dropped
+(``frontend.evidence.groups``; neither in the paper).
+
+Deviations from the paper (seed 000) beyond those: the paper's belief is the prototypes' visual
+similarity (eq. 6); here it is the method's score, or with ``belief`` an entry of the
+hypothesis's evidence, for methods whose score is not a belief in the loop (``laser-bayes``:
+the ICP inlier fraction instead of its node posterior). The paper decides once, on all
+hypotheses, and has no evidence against a hypothesis other than a neighbour's low similarity
+("only positive evidence can be collected"); the cycle test, group selection and the offset
+consensus are evidence against from geometry, which the paper's images cannot give.
 """
 
 from __future__ import annotations
@@ -30,7 +39,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from loopgraph.frontend.evidence.dempster_shafer import NOT_H, H
-from loopgraph.frontend.evidence.groups import consistency_edges, group_labels, offset_deviations, select_groups
+from loopgraph.frontend.evidence.groups import (
+    consistency_edges,
+    group_labels,
+    offset_deviations,
+    select_groups,
+)
 from loopgraph.frontend.evidence.neighbours import RULES, Evidence, collect_evidence
 from loopgraph.frontend.evidence.odometry import cycle_gaps, odometry_mass, path_lengths
 from loopgraph.frontend.types import LoopHypothesis
@@ -188,8 +202,8 @@ def belief_values(hypotheses: list[LoopHypothesis], source: str = "score") -> np
     if missing:
         h = missing[0]
         raise ValueError(
-            f"DS filter belief {source!r}: hypothesis ({h.query}, {h.match}) of method {h.method} has no such "
-            f"evidence (it has: {', '.join(sorted(h.evidence)) or 'none'})"
+            f"DS filter belief {source!r}: hypothesis ({h.query}, {h.match}) of method {h.method} has "
+            f"no such evidence (it has: {', '.join(sorted(h.evidence)) or 'none'})"
         )
     return np.array([h.evidence[source] for h in hypotheses], dtype=np.float64)
 
