@@ -83,8 +83,14 @@ def test_yager_rule_is_more_cautious_under_conflict():
 def test_score_floor_rescales_and_config_checks():
     np.testing.assert_allclose(beliefs([0.98, 0.99, 1.0, 0.5], 0.98), [0.0, 0.5, 1.0, 0.0], atol=1e-12)
     assert ds_filter([]).kept == ()
-    bad_options = ({"ignorance": 1.5}, {"d_th": 0.0}, {"threshold": -0.1}, {"rule": "mean"},
-                   {"score_floor": 1.0})
+    bad_options = (
+        {"ignorance": 1.5},
+        {"d_th": 0.0},
+        {"threshold": -0.1},
+        {"rule": "mean"},
+        {"belief": ""},
+        {"score_floor": 1.0},
+    )
     for bad in bad_options:
         with pytest.raises(ValueError):
             DsFilterConfig(**bad)
@@ -132,3 +138,18 @@ def test_near_misses_beside_a_true_revisit_are_rejected_by_the_cycle_test():
 def test_cycle_tolerance_must_be_a_distance():
     with pytest.raises(ValueError, match="cycle_tolerance"):
         DsFilterConfig(cycle_tolerance=-1.0)
+
+
+def test_belief_from_an_evidence_entry_when_the_score_is_no_belief():
+    # A revisit whose loops score ~0 (as laser-bayes's node posterior does for tracked loops) but
+    # whose scans fit well: with the score as belief every neighbour is evidence against and
+    # nothing passes; with the fit as belief the revisit passes, and a badly fitting run does not.
+    poses = retraced_line()
+    good = [LoopHypothesis(60 + i, i, 1e-4, "test", {"fit": 0.97}, np.eye(3)) for i in range(10, 30)]
+    poor = [LoopHypothesis(60 + i, i, 1e-4, "test", {"fit": 0.3}, np.eye(3)) for i in range(32, 50)]
+    hypotheses = good + poor
+    assert not ds_filter(hypotheses, DsFilterConfig(), poses).passed.any()
+    passed = ds_filter(hypotheses, DsFilterConfig(belief="fit"), poses).passed
+    assert passed[: len(good)].sum() >= 16 and not passed[len(good) :].any()
+    with pytest.raises(ValueError, match=r"'inliers'.*\(70, 10\).*it has: fit"):
+        ds_filter(hypotheses, DsFilterConfig(belief="inliers"), poses)

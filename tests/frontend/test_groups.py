@@ -1,9 +1,15 @@
 """Group selection among decided hypotheses (frontend/evidence/groups.py), by hand and on a retraced line."""
 
 import numpy as np
+import pytest
 
 from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, ds_filter
-from loopgraph.frontend.evidence.groups import consistency_edges, select_groups, selected_groups
+from loopgraph.frontend.evidence.groups import (
+    consistency_edges,
+    offset_deviations,
+    select_groups,
+    selected_groups,
+)
 from tests.frontend.retraced_line import identity_loop, retraced_line
 
 
@@ -54,3 +60,39 @@ def test_a_shifted_copy_of_a_revisit_is_dropped_and_the_revisit_kept():
         ds_filter(hypotheses, DsFilterConfig(), positions).passed,
         ds_filter(hypotheses, DsFilterConfig(group_selection=False), positions).passed,
     )
+
+
+def test_offset_deviation_is_the_distance_from_the_groups_consensus():
+    # The revisit (60 + i, i), i = 10..29, and query 80 claimed at frame 16: 4 frames (1.2 m) short.
+    # The second pass's odometry has drifted 3 m sideways: every true loop sees the same offset,
+    # so their deviations are 0, and the near miss's is its 1.2 m, whatever the drift.
+    poses = retraced_line()
+    poses[60:, 1, 2] += 3.0
+    pairs = np.array([(60 + i, i) for i in range(10, 30)] + [(80, 16)])
+    relative = np.tile(np.eye(3), (len(pairs), 1, 1))  # "same place": the true pose of the revisit
+    label = np.zeros(len(pairs), dtype=int)
+    deviation = offset_deviations(pairs, relative, poses, label, 20.0)
+    np.testing.assert_allclose(deviation[:-1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(deviation[-1], 1.2, atol=1e-9)
+    # a loop alone in its group has no voter
+    label[-1] = 1
+    assert np.isnan(offset_deviations(pairs, relative, poses, label, 20.0)[-1])
+
+
+def test_a_near_miss_the_cycle_test_lets_through_is_dropped_by_the_offset_consensus():
+    # With a drift allowance wide enough (cycle_tolerance 1.5 m) the near miss (80, 16), 1.2 m
+    # short, agrees with every true neighbour pairwise and joins their group; measured against
+    # the group's median offset it is 1.2 m out, beyond offset_tolerance (1 m).
+    poses = retraced_line()
+    true = [identity_loop(60 + i, i) for i in range(10, 30)]
+    hypotheses = true + [identity_loop(80, 16)]
+    wide = DsFilterConfig(cycle_tolerance=1.5, offset_tolerance=None)
+    without = ds_filter(hypotheses, wide, poses).passed
+    ours = ds_filter(hypotheses, DsFilterConfig(cycle_tolerance=1.5, offset_tolerance=1.0), poses).passed
+    assert without[-1] and not ours[-1]
+    np.testing.assert_array_equal(ours[:-1], without[:-1])
+    assert ours[:-1].sum() >= 16
+    # at 1.3 m it is inside the tolerance and stays
+    assert ds_filter(hypotheses, DsFilterConfig(cycle_tolerance=1.5, offset_tolerance=1.3), poses).passed[-1]
+    with pytest.raises(ValueError, match="offset_tolerance"):
+        DsFilterConfig(offset_tolerance=0.0)
