@@ -15,7 +15,12 @@ Experiments (default synthetic world, seed 0, 692 frames; BLAS on one thread):
    odometry evidence (default) and images only.
 5. With ``--lip6``: ``loopgraph.detect`` of ``ds-cluster`` on Lip6 Outdoor (R@100P, AUC, time).
 6. With ``--seeds``: ``ds_filter`` on ``fs``'s default hypotheses of each seed, cycle tolerance
-   0.5 / 0.75 m x group selection off / on (correct kept, wrong reaching the back end).
+   0.5 / 0.75 m x group selection off / on x offset consensus off / 1 m (correct kept, wrong
+   reaching the back end).
+7. With ``--process-seeds``: ``loopgraph.process`` of ``laser-bayes`` (its default gate and the
+   earlier, wider one) and of ``fs`` on those seeds, with the filter off, at its defaults and
+   (laser-bayes) with ``belief = "icp_inlier_fraction"``: correct / wrong (truth radius) and
+   wrong-pose loops proposed and reaching the back end, back-end figures, ATE.
 
 Writes ``DIR/bench_ds.json``, ``DIR/ds_cluster_hypotheses.csv`` and ``DIR/bench_ds.md``.
 
@@ -23,6 +28,7 @@ Usage::
 
     python scripts/bench_ds.py --out results/bench_ds [--short-frames 300] \
         [--lip6 /work/shared/data/lip6_outdoor] [--seeds 0 1 2 3 4 5 --skip table shortlist fs process]
+        [--process-seeds 0 1 2 --skip table shortlist fs process]
 """
 
 from __future__ import annotations
@@ -96,7 +102,8 @@ def _compare(reference: set, ours: set, slack: int = 3) -> dict:
     mine = np.array(sorted(ours), dtype=int).reshape(-1, 2)
     # prototypes move by a frame or two when the clusters differ: the same loop within `slack` frames
     beyond = sorted(
-        [int(q), int(m)] for q, m in lost
+        [int(q), int(m)]
+        for q, m in lost
         if not np.any((np.abs(mine[:, 0] - q) <= slack) & (np.abs(mine[:, 1] - m) <= slack))
     )
     return {"lost_exactly": len(lost), "lost_within_3_frames": beyond, "extra": len(ours - reference)}
@@ -139,7 +146,48 @@ def _process_figures(config: dict) -> dict:
     proposed = result.run.proposed if result.run.proposed is not None else result.run.hypotheses
     figures["correct_proposed"] = sum(1 for h in proposed if truth[h.query, h.match])
     figures["wrong_proposed"] = len(proposed) - figures["correct_proposed"]
+    for name, loops in (("proposed", proposed), ("reaching_backend", result.run.hypotheses)):
+        figures[f"wrong_pose_{name}"] = _wrong_poses(loops, result.run.ground_truth)
+    figures["loop_wrong_pose"] = m.get("loop_wrong_pose")
     return figures
+
+
+def _wrong_poses(loops, reference: np.ndarray) -> int | None:
+    """Loops whose relative pose is off the reference by > 0.5 m or 0.1 rad; None without poses."""
+    from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
+
+    if any(h.T_match_query is None or np.shape(h.T_match_query) != (3, 3) for h in loops):
+        return None
+    pairs = np.array([(h.query, h.match) for h in loops], dtype=int).reshape(-1, 2)
+    poses = np.array([h.T_match_query for h in loops]).reshape(-1, 3, 3)
+    return int(wrong_pose(loop_pose_errors(pairs, poses, reference)).sum())
+
+
+# laser-bayes's gate before the heading-bias correction (issue 20): the run that made the map worse
+WIDE_GATE = {"odometry_sigma_xy_quadratic": 0.0003, "odometry_bias_correction": False}
+PROCESS_RUNS = (
+    ("laser-bayes", {}, "none", {}),
+    ("laser-bayes", {}, "ds", {}),
+    ("laser-bayes", {}, "ds", {"belief": "icp_inlier_fraction"}),
+    ("laser-bayes", WIDE_GATE, "none", {}),
+    ("laser-bayes", WIDE_GATE, "ds", {"belief": "icp_inlier_fraction"}),
+    ("fs", {}, "none", {}),
+    ("fs", {}, "ds", {}),
+)
+
+
+def process_table(seeds: list[int]) -> list[dict]:
+    """``PROCESS_RUNS`` through ``loopgraph.process`` on each seed (default back end)."""
+    rows = []
+    for seed in seeds:
+        for method, options, name, filter_options in PROCESS_RUNS:
+            config = {"method": {"name": method, **options}, "filter": {"name": name, **filter_options},
+                      "dataset": {"seed": seed}}  # fmt: skip
+            row = {"seed": seed, "method": method, "method_options": options, "filter": name,
+                   "filter_options": filter_options, **_process_figures(config)}  # fmt: skip
+            rows.append(row)
+            print("process", json.dumps(row), flush=True)
+    return rows
 
 
 def fs_with_filter(min_scores: list[float]) -> list[dict]:
@@ -172,8 +220,9 @@ def filter_sweep(sequence) -> list[dict]:
     return rows
 
 
-def seed_table(seeds: list[int], tolerances=(0.5, 0.75)) -> list[dict]:
-    """``ds_filter`` on ``fs``'s default hypotheses of each seed: cycle tolerance x group selection."""
+def seed_table(seeds: list[int], tolerances=(0.5, 0.75), offsets=(None, 1.0)) -> list[dict]:
+    """``ds_filter`` on ``fs``'s default hypotheses of each seed: cycle tolerance x group selection
+    x offset consensus (only with group selection)."""
     from loopgraph.frontend.datasets.synthetic import odometry_poses
     from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, ds_filter
 
@@ -184,14 +233,18 @@ def seed_table(seeds: list[int], tolerances=(0.5, 0.75)) -> list[dict]:
         hypotheses = run_frontend(sequence, make_method("fs")).hypotheses
         truth = np.array([sequence.loop_truth[h.query, h.match] for h in hypotheses], dtype=bool)
         odometry = odometry_poses(config)
+        variants = [(False, None)] + [(True, offset) for offset in offsets]
         for tolerance in tolerances:
-            for groups in (False, True):
-                filter_config = DsFilterConfig(cycle_tolerance=tolerance, group_selection=groups)
+            for groups, offset in variants:
+                filter_config = DsFilterConfig(
+                    cycle_tolerance=tolerance, group_selection=groups, offset_tolerance=offset
+                )
                 passed = ds_filter(hypotheses, filter_config, odometry).passed
                 rows.append({"seed": seed, "cycle_tolerance": tolerance, "group_selection": groups,
+                             "offset_tolerance": offset,
                              "correct_kept": int((passed & truth).sum()), "correct": int(truth.sum()),
                              "wrong_kept": int((passed & ~truth).sum())})  # fmt: skip
-        print("seed", seed, rows[-2 * len(tolerances) :], flush=True)
+        print("seed", seed, rows[-len(variants) * len(tolerances) :], flush=True)
     return rows
 
 
@@ -226,13 +279,29 @@ def _markdown(report: dict) -> str:
     if "lip6" in report:
         lines.append(f"lip6 ds-cluster detect: {json.dumps(report['lip6'])}")
     if report.get("seeds"):
-        lines += ["", "| seed | cycle_tolerance | group selection | correct kept | wrong to back end |",
-                  "|---|---|---|---|---|"]  # fmt: skip
+        lines += ["", "| seed | cycle_tolerance | group selection | offset tolerance | correct kept | "
+                  "wrong to back end |", "|---|---|---|---|---|---|"]  # fmt: skip
         for r in report["seeds"]:
             share = 100 * r["correct_kept"] / max(r["correct"], 1)
             kept = f"{r['correct_kept']}/{r['correct']} ({share:.1f} %)"
             groups = "on" if r["group_selection"] else "off"
-            lines.append(f"| {r['seed']} | {r['cycle_tolerance']} | {groups} | {kept} | {r['wrong_kept']} |")
+            offset = r.get("offset_tolerance")
+            lines.append(
+                f"| {r['seed']} | {r['cycle_tolerance']} | {groups} | {offset} | {kept} | {r['wrong_kept']} |"
+            )
+    if report.get("process"):
+        cells = ("correct_proposed", "wrong_proposed", "wrong_pose_proposed", "correct_reaching_backend",
+                 "wrong_reaching_backend", "wrong_pose_reaching_backend", "loops_accepted",
+                 "loop_false_positives", "loop_wrong_pose")  # fmt: skip
+        lines += ["", "| seed | method | filter | " + " | ".join(cells) + " | ATE odometry | ATE | ratio |",
+                  "|---" * (len(cells) + 6) + "|"]  # fmt: skip
+        for r in report["process"]:
+            method = r["method"] + (" (wide gate)" if r["method_options"] else "")
+            name = r["filter"] + "".join(f" {k}={v}" for k, v in r["filter_options"].items())
+            ate = f"{r['ate_rmse_odometry']:.3f} | {r['ate_rmse_optimized']:.3f} | {r['ate_ratio']:.3f}"
+            lines.append(
+                f"| {r['seed']} | {method} | {name} | " + " | ".join(str(r[c]) for c in cells) + f" | {ate} |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -244,6 +313,9 @@ def main() -> None:
     parser.add_argument("--lip6", default=None, help="Lip6 Outdoor folder (optional, slow)")
     parser.add_argument("--skip", nargs="*", default=[], choices=["table", "shortlist", "fs", "process"])
     parser.add_argument("--seeds", type=int, nargs="*", default=[], help="seeds of the DS filter's table")
+    parser.add_argument(
+        "--process-seeds", type=int, nargs="*", default=[], help="seeds of the end-to-end table"
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     sequence = generate(SyntheticConfig())
@@ -277,6 +349,8 @@ def main() -> None:
         print("lip6", report["lip6"], flush=True)
     if args.seeds:
         report["seeds"] = seed_table(args.seeds)
+    if args.process_seeds:
+        report["process"] = process_table(args.process_seeds)
     (args.out / "bench_ds.json").write_text(json.dumps(report, indent=2) + "\n")
     (args.out / "bench_ds.md").write_text(_markdown(report))
 
