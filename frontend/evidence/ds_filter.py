@@ -46,7 +46,7 @@ from loopgraph.frontend.evidence.groups import (
     select_groups,
 )
 from loopgraph.frontend.evidence.neighbours import RULES, Evidence, collect_evidence
-from loopgraph.frontend.evidence.odometry import cycle_gaps, odometry_mass, path_lengths
+from loopgraph.frontend.evidence.odometry import cycle_gaps, heading_gaps, odometry_mass, path_lengths
 from loopgraph.frontend.types import LoopHypothesis
 
 __all__ = [
@@ -90,6 +90,11 @@ class DsFilterConfig:
         both odometry sources off.
     odometry_min_sigma : float
         Smallest allowance of the odometry source [m].
+    heading_drift : float
+        Heading error allowed per metre driven [rad/m] when the hypotheses carry relative poses
+        (``frontend.evidence.odometry``, not in the paper); 0 compares positions only.
+    heading_min_sigma : float
+        Smallest heading allowance [rad].
     cycle_tolerance : float or None
         Largest cycle error [m] (plus ``odometry_drift`` times the path driven along both ends)
         at which a neighbour still agrees with a hypothesis; None: every neighbour agrees, as in
@@ -130,6 +135,8 @@ class DsFilterConfig:
     odometry_min_sigma: float = 1.0
     cycle_tolerance: float | None = 0.75
     belief: str = "score"
+    heading_drift: float = 0.0
+    heading_min_sigma: float = 0.2
     group_selection: bool = True
     offset_tolerance: float | None = 1.0
 
@@ -142,6 +149,8 @@ class DsFilterConfig:
             raise ValueError(f"threshold must be in [0, 1], got {self.threshold}")
         if self.rule not in RULES:
             raise ValueError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+        if self.heading_drift < 0 or not self.heading_min_sigma > 0:
+            raise ValueError("heading_drift must be >= 0 and heading_min_sigma > 0")
         if self.odometry_drift < 0 or not self.odometry_min_sigma > 0:
             raise ValueError("odometry_drift must be >= 0 and odometry_min_sigma > 0")
         if self.cycle_tolerance is not None and not self.cycle_tolerance >= 0:
@@ -213,15 +222,21 @@ def _unit(value: float) -> float:
     return float(min(max(value, 0.0), 1.0))
 
 
-def odometry_evidence(pairs: np.ndarray, positions: np.ndarray, config: DsFilterConfig) -> list:
-    """Odometry masses of each ``(query, match)`` pair from the run's positions, shape (N, 2) [m]."""
+def odometry_evidence(
+    pairs: np.ndarray, positions: np.ndarray, config: DsFilterConfig, headings: np.ndarray | None = None
+) -> list:
+    """Odometry masses of each ``(query, match)`` pair from the run's positions, shape (N, 2) [m], and
+    with ``headings`` (K,) [rad] (``odometry.heading_gaps``) from the headings too."""
     driven = path_lengths(positions)
     gaps = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
     lengths = driven[pairs[:, 0]] - driven[pairs[:, 1]]
+    rate = config.heading_drift if headings is not None else 0.0
+    headings = np.zeros(len(pairs)) if headings is None else np.asarray(headings, dtype=np.float64)
     return [
-        odometry_mass(float(g), float(L), config.odometry_drift, config.odometry_min_sigma)
-        for g, L in zip(gaps, lengths, strict=True)
-    ]
+        odometry_mass(float(g), float(L), config.odometry_drift, config.odometry_min_sigma,
+                      heading_gap=float(t), heading_rate=rate, min_heading_sigma=config.heading_min_sigma)
+        for g, L, t in zip(gaps, lengths, headings, strict=True)
+    ]  # fmt: skip
 
 
 def cycle_agreement(
@@ -277,8 +292,12 @@ def ds_filter(
     if odometry is not None and config.odometry_drift > 0:
         odometry = np.asarray(odometry, dtype=np.float64)
         positions = odometry[:, :2, -1] if odometry.ndim == 3 else odometry.reshape(-1, 2)
-        independent = odometry_evidence(pairs, positions, config)
         consistent = cycle_agreement(hypotheses, odometry, config)
+        headings = None
+        if consistent is not None and config.heading_drift > 0:  # 2-D relative poses and odometry poses
+            relative = np.stack([np.asarray(h.T_match_query, dtype=np.float64) for h in hypotheses])
+            headings = heading_gaps(odometry, pairs, relative)
+        independent = odometry_evidence(pairs, positions, config, headings)
     evidence = collect_evidence(
         pairs,
         belief,

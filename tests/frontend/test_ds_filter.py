@@ -153,3 +153,29 @@ def test_belief_from_an_evidence_entry_when_the_score_is_no_belief():
     assert passed[: len(good)].sum() >= 16 and not passed[len(good) :].any()
     with pytest.raises(ValueError, match=r"'inliers'.*\(70, 10\).*it has: fit"):
         ds_filter(hypotheses, DsFilterConfig(belief="inliers"), poses)
+
+
+def test_heading_source_rejects_a_loop_rotated_against_the_odometry():
+    # Two identical passes along x (60 frames of 0.3 m), then the robot stands 15 frames at frame
+    # 40's place. Identity loops along the revisit agree with the odometry's heading; the standing
+    # frames all matched to frame 40 rotated by 90 deg (a junction matched the wrong way round)
+    # agree with each other (their cycles close) and their positions with the odometry: only
+    # the heading contradicts them.
+    from loopgraph.frontend.evidence.odometry import heading_gaps, odometry_mass
+
+    poses = np.concatenate([retraced_line(), np.repeat(retraced_line()[40:41], 15, axis=0)])
+    turned = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    true = [identity_loop(60 + i, i) for i in range(10, 30)]
+    rotated = [LoopHypothesis(120 + k, 40, 0.99, "test", T_match_query=turned) for k in range(15)]
+    pairs = np.array([(h.query, h.match) for h in true + rotated])
+    relative = np.stack([h.T_match_query for h in true + rotated])
+    gaps = heading_gaps(poses, pairs, relative)
+    np.testing.assert_allclose(gaps, [0.0] * len(true) + [np.pi / 2] * len(rotated), atol=1e-12)
+    # the mass by hand: sigma_theta = max(0.2, 0.012 * 18) = 0.216 rad
+    mass = odometry_mass(0.0, 18.0, heading_gap=np.pi / 2, heading_rate=0.012)
+    assert mass[{"notH"}] == pytest.approx(1.0 - np.exp(-0.5 * (np.pi / 2 / 0.216) ** 2))
+    assert odometry_mass(0.0, 18.0, heading_gap=np.pi / 2)[{"notH"}] == 0.0  # heading_rate 0: positions only
+    off = ds_filter(true + rotated, DsFilterConfig(), poses).passed
+    on = ds_filter(true + rotated, DsFilterConfig(heading_drift=0.012), poses).passed
+    assert off[len(true) :].sum() >= 10 and not on[len(true) :].any()
+    np.testing.assert_array_equal(on[: len(true)], off[: len(true)])
