@@ -113,7 +113,7 @@ class DsFilterConfig:
         of the 232 ICP-verified loops of its default synthetic run (seed 0), so eq. 7 turned
         almost every neighbour into evidence against and the filter kept 10 of 192 correct
         loops; ``"icp_inlier_fraction"`` (the share of the query scan the alignment explains:
-        0.87-1.0 for the 1st-50th percentile of correct poses, 0.60-0.90 for wrong ones, seeds
+        1st percentile 0.86 and median 0.98 over correct poses, 0.60-0.90 over wrong ones, seeds
         0-2) kept 191 with no wrong pose.
     group_selection : bool
         After the threshold, keep only the larger of two mutually inconsistent groups of passed
