@@ -19,7 +19,8 @@ Experiments (default synthetic world, seed 0, 692 frames; BLAS on one thread):
    reaching the back end).
 7. With ``--process-seeds``: ``loopgraph.process`` of ``laser-bayes`` (its default gate and the
    earlier, wider one) and of ``fs`` on those seeds, with the filter off, at its defaults and
-   (laser-bayes) with ``belief = "icp_inlier_fraction"``: correct / wrong (truth radius) and
+   (laser-bayes) with ``belief = "icp_inlier_fraction"``, with and without the heading source
+   (``heading_drift = 0.012``): correct / wrong (truth radius) and
    wrong-pose loops proposed and reaching the back end, back-end figures, ATE.
 
 Writes ``DIR/bench_ds.json``, ``DIR/ds_cluster_hypotheses.csv`` and ``DIR/bench_ds.md``.
@@ -171,6 +172,8 @@ PROCESS_RUNS = (
     ("laser-bayes", {}, "ds", {"belief": "icp_inlier_fraction"}),
     ("laser-bayes", WIDE_GATE, "none", {}),
     ("laser-bayes", WIDE_GATE, "ds", {"belief": "icp_inlier_fraction"}),
+    ("laser-bayes", {}, "ds", {"belief": "icp_inlier_fraction", "heading_drift": 0.012}),
+    ("laser-bayes", WIDE_GATE, "ds", {"belief": "icp_inlier_fraction", "heading_drift": 0.012}),
     ("fs", {}, "none", {}),
     ("fs", {}, "ds", {}),
 )

@@ -92,7 +92,10 @@ class DsFilterConfig:
         Smallest allowance of the odometry source [m].
     heading_drift : float
         Heading error allowed per metre driven [rad/m] when the hypotheses carry relative poses
-        (``frontend.evidence.odometry``, not in the paper); 0 compares positions only.
+        (``frontend.evidence.odometry``, not in the paper); 0 compares positions only. 0.012
+        removed the 90 deg junction matches of ``laser-bayes`` with its wider gate (12-13 wrong
+        poses per seed, none left) but costs ``fs`` (coarse Fourier-phase headings) up to 11 % of
+        its correct loops, hence off by default.
     heading_min_sigma : float
         Smallest heading allowance [rad].
     cycle_tolerance : float or None
@@ -123,7 +126,9 @@ class DsFilterConfig:
     offset_tolerance : float or None
         With group selection: drop a kept hypothesis further than this [m] from its group's
         consensus offset between the two passes (``frontend.evidence.groups.offset_deviations``;
-        not in the paper). None: no such test.
+        not in the paper). None: no such test. 1.0 m, chosen on ``fs``'s synthetic seeds 0 and
+        3-5 (0 wrong left, at most one correct loop lost per seed); on seeds 1 and 2, held out,
+        wrong loops reaching the back end fell from 1 and 5 to 0 and 1, correct kept 92 %.
     """
 
     ignorance: float = 0.25
