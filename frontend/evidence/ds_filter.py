@@ -17,8 +17,17 @@ normalised away by agreeing neighbours. When the hypotheses carry relative poses
 decides which neighbours agree (not in the paper): a neighbour whose loop cannot hold together
 with the hypothesis's (``frontend.evidence.odometry.cycle_gaps`` above ``cycle_tolerance`` plus
 the drift allowance) is evidence against it, not for it. Last, of two groups of passed
-hypotheses that cannot both hold, only the larger is kept (``frontend.evidence.groups``; not in
-the paper).
+hypotheses that cannot both hold, only the larger is kept, and a member further than
+``offset_tolerance`` from its group's consensus offset between the two passes is dropped
+(``frontend.evidence.groups``; neither in the paper).
+
+Deviations from the paper (seed 000) beyond those: the paper's belief is the prototypes' visual
+similarity (eq. 6); here it is the method's score, or with ``belief`` an entry of the
+hypothesis's evidence, for methods whose score is not a belief in the loop (``laser-bayes``:
+the ICP inlier fraction instead of its node posterior). The paper decides once, on all
+hypotheses, and has no evidence against a hypothesis other than a neighbour's low similarity
+("only positive evidence can be collected"); the cycle test, group selection and the offset
+consensus are evidence against from geometry, which the paper's images cannot give.
 """
 
 from __future__ import annotations
@@ -30,15 +39,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from loopgraph.frontend.evidence.dempster_shafer import NOT_H, H
-from loopgraph.frontend.evidence.groups import selected_groups
+from loopgraph.frontend.evidence.groups import (
+    consistency_edges,
+    group_labels,
+    offset_deviations,
+    select_groups,
+)
 from loopgraph.frontend.evidence.neighbours import RULES, Evidence, collect_evidence
-from loopgraph.frontend.evidence.odometry import cycle_gaps, odometry_mass, path_lengths
+from loopgraph.frontend.evidence.odometry import cycle_gaps, heading_gaps, odometry_mass, path_lengths
 from loopgraph.frontend.types import LoopHypothesis
 
 __all__ = [
     "DsFilterConfig",
     "DsFilterResult",
     "MASS_KEYS",
+    "belief_values",
     "beliefs",
     "consistent_subset",
     "cycle_agreement",
@@ -75,6 +90,14 @@ class DsFilterConfig:
         both odometry sources off.
     odometry_min_sigma : float
         Smallest allowance of the odometry source [m].
+    heading_drift : float
+        Heading error allowed per metre driven [rad/m] when the hypotheses carry relative poses
+        (``frontend.evidence.odometry``, not in the paper); 0 compares positions only. 0.012
+        removed the 90 deg junction matches of ``laser-bayes`` with its wider gate (12-13 wrong
+        poses per seed, none left) but costs ``fs`` (coarse Fourier-phase headings) up to 11 % of
+        its correct loops, hence off by default.
+    heading_min_sigma : float
+        Smallest heading allowance [rad].
     cycle_tolerance : float or None
         Largest cycle error [m] (plus ``odometry_drift`` times the path driven along both ends)
         at which a neighbour still agrees with a hypothesis; None: every neighbour agrees, as in
@@ -85,11 +108,27 @@ class DsFilterConfig:
         [0, 1] (not in the paper). 0 uses the score as it is; a method whose scores crowd just
         below 1 (``fs``'s cosine similarity: different places score 0.95-0.99) needs a floor so
         that its belief spans [0, 1].
+    belief : str
+        What the belief in ``H`` is read from: ``"score"`` (the hypothesis's score, as the
+        paper's eq. 6 similarity) or the name of an entry of its ``evidence`` in [0, 1] (not in
+        the paper), in either case rescaled by ``score_floor``. For a method whose score is not
+        a belief in the loop: ``laser-bayes``'s score is its node posterior, below 0.01 for 208
+        of the 232 ICP-verified loops of its default synthetic run (seed 0), so eq. 7 turned
+        almost every neighbour into evidence against and the filter kept 10 of 192 correct
+        loops; ``"icp_inlier_fraction"`` (the share of the query scan the alignment explains:
+        1st percentile 0.86 and median 0.98 over correct poses, 0.60-0.90 over wrong ones, seeds
+        0-2) kept 191 with no wrong pose.
     group_selection : bool
         After the threshold, keep only the larger of two mutually inconsistent groups of passed
         hypotheses (``frontend.evidence.groups``; needs the cycle test). On ``fs``'s default
         synthetic hypotheses it removed 12 of the 14 (seed 1) and 5 of the 10 (seed 2) wrong
         ones that passed, and no correct one.
+    offset_tolerance : float or None
+        With group selection: drop a kept hypothesis further than this [m] from its group's
+        consensus offset between the two passes (``frontend.evidence.groups.offset_deviations``;
+        not in the paper). None: no such test. 1.0 m, chosen on ``fs``'s synthetic seeds 0 and
+        3-5 (0 wrong left, at most one correct loop lost per seed); on seeds 1 and 2, held out,
+        wrong loops reaching the back end fell from 1 and 5 to 0 and 1, correct kept 92 %.
     """
 
     ignorance: float = 0.25
@@ -100,7 +139,11 @@ class DsFilterConfig:
     odometry_drift: float = 0.15
     odometry_min_sigma: float = 1.0
     cycle_tolerance: float | None = 0.75
+    belief: str = "score"
+    heading_drift: float = 0.0
+    heading_min_sigma: float = 0.2
     group_selection: bool = True
+    offset_tolerance: float | None = 1.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.ignorance <= 1.0:
@@ -111,12 +154,18 @@ class DsFilterConfig:
             raise ValueError(f"threshold must be in [0, 1], got {self.threshold}")
         if self.rule not in RULES:
             raise ValueError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+        if self.heading_drift < 0 or not self.heading_min_sigma > 0:
+            raise ValueError("heading_drift must be >= 0 and heading_min_sigma > 0")
         if self.odometry_drift < 0 or not self.odometry_min_sigma > 0:
             raise ValueError("odometry_drift must be >= 0 and odometry_min_sigma > 0")
         if self.cycle_tolerance is not None and not self.cycle_tolerance >= 0:
             raise ValueError(f"cycle_tolerance must be >= 0 [m] or None, got {self.cycle_tolerance}")
         if not 0.0 <= self.score_floor < 1.0:
             raise ValueError(f"score_floor must be in [0, 1), got {self.score_floor}")
+        if self.offset_tolerance is not None and not self.offset_tolerance > 0:
+            raise ValueError(f"offset_tolerance must be > 0 [m] or None, got {self.offset_tolerance}")
+        if not isinstance(self.belief, str) or not self.belief:
+            raise ValueError(f'belief must be "score" or an evidence name, got {self.belief!r}')
 
 
 @dataclass(frozen=True)
@@ -153,20 +202,46 @@ def beliefs(scores: np.ndarray, floor: float) -> np.ndarray:
     return np.clip((np.asarray(scores, dtype=np.float64) - floor) / (1.0 - floor), 0.0, 1.0)
 
 
+def belief_values(hypotheses: list[LoopHypothesis], source: str = "score") -> np.ndarray:
+    """Each hypothesis's score, or its evidence entry ``source``, shape (K,).
+
+    Raises
+    ------
+    ValueError
+        A hypothesis has no such evidence entry.
+    """
+    if source == "score":
+        return np.array([h.score for h in hypotheses], dtype=np.float64)
+    missing = [h for h in hypotheses if source not in h.evidence]
+    if missing:
+        h = missing[0]
+        raise ValueError(
+            f"DS filter belief {source!r}: hypothesis ({h.query}, {h.match}) of method {h.method} has "
+            f"no such evidence (it has: {', '.join(sorted(h.evidence)) or 'none'})"
+        )
+    return np.array([h.evidence[source] for h in hypotheses], dtype=np.float64)
+
+
 def _unit(value: float) -> float:
     """``value`` clipped to [0, 1] (a support may exceed 1 by a rounding error)."""
     return float(min(max(value, 0.0), 1.0))
 
 
-def odometry_evidence(pairs: np.ndarray, positions: np.ndarray, config: DsFilterConfig) -> list:
-    """Odometry masses of each ``(query, match)`` pair from the run's positions, shape (N, 2) [m]."""
+def odometry_evidence(
+    pairs: np.ndarray, positions: np.ndarray, config: DsFilterConfig, headings: np.ndarray | None = None
+) -> list:
+    """Odometry masses of each ``(query, match)`` pair from the run's positions, shape (N, 2) [m], and
+    with ``headings`` (K,) [rad] (``odometry.heading_gaps``) from the headings too."""
     driven = path_lengths(positions)
     gaps = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
     lengths = driven[pairs[:, 0]] - driven[pairs[:, 1]]
+    rate = config.heading_drift if headings is not None else 0.0
+    headings = np.zeros(len(pairs)) if headings is None else np.asarray(headings, dtype=np.float64)
     return [
-        odometry_mass(float(g), float(L), config.odometry_drift, config.odometry_min_sigma)
-        for g, L in zip(gaps, lengths, strict=True)
-    ]
+        odometry_mass(float(g), float(L), config.odometry_drift, config.odometry_min_sigma,
+                      heading_gap=float(t), heading_rate=rate, min_heading_sigma=config.heading_min_sigma)
+        for g, L, t in zip(gaps, lengths, headings, strict=True)
+    ]  # fmt: skip
 
 
 def cycle_agreement(
@@ -217,13 +292,17 @@ def ds_filter(
     if not hypotheses:
         return DsFilterResult((), (), np.zeros(0, dtype=bool))
     pairs = np.array([(h.query, h.match) for h in hypotheses], dtype=np.int64)
-    belief = beliefs([h.score for h in hypotheses], config.score_floor)
+    belief = beliefs(belief_values(hypotheses, config.belief), config.score_floor)
     independent, consistent = None, None
     if odometry is not None and config.odometry_drift > 0:
         odometry = np.asarray(odometry, dtype=np.float64)
         positions = odometry[:, :2, -1] if odometry.ndim == 3 else odometry.reshape(-1, 2)
-        independent = odometry_evidence(pairs, positions, config)
         consistent = cycle_agreement(hypotheses, odometry, config)
+        headings = None
+        if consistent is not None and config.heading_drift > 0:  # 2-D relative poses and odometry poses
+            relative = np.stack([np.asarray(h.T_match_query, dtype=np.float64) for h in hypotheses])
+            headings = heading_gaps(odometry, pairs, relative)
+        independent = odometry_evidence(pairs, positions, config, headings)
     evidence = collect_evidence(
         pairs,
         belief,
@@ -250,11 +329,24 @@ def consistent_subset(
 ) -> np.ndarray:
     """Which decided hypotheses survive group selection (``frontend.evidence.groups``), shape (K,).
 
-    All of them when ``config.group_selection`` is off or the cycle test cannot run (no odometry
-    poses (N, 3, 3), or a hypothesis without a 2-D relative pose).
+    Of two opposed groups the larger is kept; then, with ``config.offset_tolerance``, a member
+    further than that from its group's consensus offset (``groups.offset_deviations``) is
+    dropped. All of them when ``config.group_selection`` is off or the cycle test cannot run (no
+    odometry poses (N, 3, 3), or a hypothesis without a 2-D relative pose).
     """
+    everything = np.ones(len(hypotheses), dtype=bool)
     if not config.group_selection or odometry is None or not hypotheses:
-        return np.ones(len(hypotheses), dtype=bool)
-    consistent = cycle_agreement(hypotheses, np.asarray(odometry, dtype=np.float64), config)
+        return everything
+    poses = np.asarray(odometry, dtype=np.float64)
+    consistent = cycle_agreement(hypotheses, poses, config)
+    if consistent is None:
+        return everything
     pairs = np.array([(h.query, h.match) for h in hypotheses], dtype=np.int64)
-    return selected_groups(pairs, config.d_th, consistent)[0]
+    agree, oppose = consistency_edges(pairs, config.d_th, consistent)
+    kept = select_groups(len(pairs), agree, oppose)[0]
+    if config.offset_tolerance is not None:
+        relative = np.stack([np.asarray(h.T_match_query, dtype=np.float64) for h in hypotheses])
+        label = group_labels(len(pairs), agree)
+        # NaN (no voter: a group of one) compares False, so such a loop stays
+        kept &= ~(offset_deviations(pairs, relative, poses, label, config.d_th) > config.offset_tolerance)
+    return kept

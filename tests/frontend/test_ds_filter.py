@@ -83,8 +83,14 @@ def test_yager_rule_is_more_cautious_under_conflict():
 def test_score_floor_rescales_and_config_checks():
     np.testing.assert_allclose(beliefs([0.98, 0.99, 1.0, 0.5], 0.98), [0.0, 0.5, 1.0, 0.0], atol=1e-12)
     assert ds_filter([]).kept == ()
-    bad_options = ({"ignorance": 1.5}, {"d_th": 0.0}, {"threshold": -0.1}, {"rule": "mean"},
-                   {"score_floor": 1.0})
+    bad_options = (
+        {"ignorance": 1.5},
+        {"d_th": 0.0},
+        {"threshold": -0.1},
+        {"rule": "mean"},
+        {"belief": ""},
+        {"score_floor": 1.0},
+    )
     for bad in bad_options:
         with pytest.raises(ValueError):
             DsFilterConfig(**bad)
@@ -132,3 +138,44 @@ def test_near_misses_beside_a_true_revisit_are_rejected_by_the_cycle_test():
 def test_cycle_tolerance_must_be_a_distance():
     with pytest.raises(ValueError, match="cycle_tolerance"):
         DsFilterConfig(cycle_tolerance=-1.0)
+
+
+def test_belief_from_an_evidence_entry_when_the_score_is_no_belief():
+    # A revisit whose loops score ~0 (as laser-bayes's node posterior does for tracked loops) but
+    # whose scans fit well: with the score as belief every neighbour is evidence against and
+    # nothing passes; with the fit as belief the revisit passes, and a badly fitting run does not.
+    poses = retraced_line()
+    good = [LoopHypothesis(60 + i, i, 1e-4, "test", {"fit": 0.97}, np.eye(3)) for i in range(10, 30)]
+    poor = [LoopHypothesis(60 + i, i, 1e-4, "test", {"fit": 0.3}, np.eye(3)) for i in range(32, 50)]
+    hypotheses = good + poor
+    assert not ds_filter(hypotheses, DsFilterConfig(), poses).passed.any()
+    passed = ds_filter(hypotheses, DsFilterConfig(belief="fit"), poses).passed
+    assert passed[: len(good)].sum() >= 16 and not passed[len(good) :].any()
+    with pytest.raises(ValueError, match=r"'inliers'.*\(70, 10\).*it has: fit"):
+        ds_filter(hypotheses, DsFilterConfig(belief="inliers"), poses)
+
+
+def test_heading_source_rejects_a_loop_rotated_against_the_odometry():
+    # Two identical passes along x (60 frames of 0.3 m), then the robot stands 15 frames at frame
+    # 40's place. Identity loops along the revisit agree with the odometry's heading; the standing
+    # frames all matched to frame 40 rotated by 90 deg (a junction matched the wrong way round)
+    # agree with each other (their cycles close) and their positions with the odometry: only
+    # the heading contradicts them.
+    from loopgraph.frontend.evidence.odometry import heading_gaps, odometry_mass
+
+    poses = np.concatenate([retraced_line(), np.repeat(retraced_line()[40:41], 15, axis=0)])
+    turned = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    true = [identity_loop(60 + i, i) for i in range(10, 30)]
+    rotated = [LoopHypothesis(120 + k, 40, 0.99, "test", T_match_query=turned) for k in range(15)]
+    pairs = np.array([(h.query, h.match) for h in true + rotated])
+    relative = np.stack([h.T_match_query for h in true + rotated])
+    gaps = heading_gaps(poses, pairs, relative)
+    np.testing.assert_allclose(gaps, [0.0] * len(true) + [np.pi / 2] * len(rotated), atol=1e-12)
+    # the mass by hand: sigma_theta = max(0.2, 0.012 * 18) = 0.216 rad
+    mass = odometry_mass(0.0, 18.0, heading_gap=np.pi / 2, heading_rate=0.012)
+    assert mass[{"notH"}] == pytest.approx(1.0 - np.exp(-0.5 * (np.pi / 2 / 0.216) ** 2))
+    assert odometry_mass(0.0, 18.0, heading_gap=np.pi / 2)[{"notH"}] == 0.0  # heading_rate 0: positions only
+    off = ds_filter(true + rotated, DsFilterConfig(), poses).passed
+    on = ds_filter(true + rotated, DsFilterConfig(heading_drift=0.012), poses).passed
+    assert off[len(true) :].sum() >= 10 and not on[len(true) :].any()
+    np.testing.assert_array_equal(on[: len(true)], off[: len(true)])
