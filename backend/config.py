@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from loopgraph.backend.rejection import REJECTIONS
 
 __all__ = [
@@ -19,6 +21,7 @@ __all__ = [
     "STAGED",
     "INCREMENTAL_KERNELS",
     "INCREMENTAL_OPTIONS",
+    "ODOMETRY_NOISES",
     "ROBUST_OPTIONS",
     "BackendConfig",
     "SOLVERS",
@@ -49,6 +52,21 @@ City10000 Cauchy reaches ATE 0.041 m where DCS with Phi = 1 switches 93 % of the
 off); see docs/benchmarks/robust.md for the staged option's figures."""
 
 
+ODOMETRY_NOISES = ("motion", "fixed")
+"""``[backend] odometry_noise``: each increment's covariance from the motion model, or fixed sigmas."""
+
+
+def _numbers(name: str, values, size: int) -> tuple[float, ...]:
+    """``values`` as a tuple of ``size`` floats; a clear error when it is not that."""
+    try:
+        out = tuple(float(v) for v in values if not isinstance(v, bool))
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {size} numbers, got {values!r}") from None
+    if len(out) != size or len(out) != len(values):
+        raise ValueError(f"{name} must be {size} numbers, got {values!r}")
+    return out
+
+
 def split_robust(name: str) -> tuple[str, str]:
     """(rejection stage, solver option) of a ``--robust`` spelling: ``"pcm+gnc"`` -> ("pcm", "gnc")."""
     if name not in ROBUST_OPTIONS:
@@ -72,8 +90,25 @@ class BackendConfig:
         Chi-square probability of PCM's pairwise gate.
     incremental : bool
         Solve node by node with iSAM2 instead of batch Levenberg--Marquardt.
+    odometry_noise : str
+        How each odometry increment's covariance is stated: ``"motion"`` (it follows the
+        increment's translation and rotation, plus a systematic heading drift; see
+        ``backend.odometry_covariance``; SE(2) odometry only, SE(3) falls back to ``"fixed"``) or
+        ``"fixed"`` (``odometry_sigmas`` for every increment, whatever its length).
     odometry_sigmas : tuple of float
-        Standard deviation of one odometry increment (x [m], y [m], theta [rad]).
+        ``"fixed"``: standard deviation of one odometry increment (x [m], y [m], theta [rad]);
+        with SE(3) odometry, ``(theta, theta, theta, x, y, y)`` for ``(rx, ry, rz, x, y, z)``.
+    odometry_alphas : tuple of float
+        ``"motion"``: the motion model's ``alpha1`` [rad/rad], ``alpha2`` [rad/m], ``alpha3``
+        [m/m], ``alpha4`` [m/rad] (Thrun et al., table 5.6, standard-deviation form).
+    odometry_floor_sigmas : tuple of float
+        ``"motion"``: deviations added in quadrature to every increment (x [m], y [m], theta
+        [rad]), so that a standing robot's increment keeps a positive-definite covariance.
+    odometry_heading_drift : float
+        ``"motion"``: systematic heading drift of the odometry [rad/m]; 0: none.
+    odometry_drift_length : float
+        ``"motion"``: path length [m] over which the drift's heading random walk equals
+        ``odometry_heading_drift`` times it (``backend.odometry_covariance``).
     max_iterations : int
         Levenberg--Marquardt iteration limit (per LM solve inside GNC).
     relative_error_tol : float
@@ -115,7 +150,12 @@ class BackendConfig:
     rejection: str = "none"
     pcm_probability: float = 0.99
     incremental: bool = False
+    odometry_noise: str = "motion"
     odometry_sigmas: tuple[float, float, float] = (0.02, 0.02, 0.01)
+    odometry_alphas: tuple[float, float, float, float] = (0.01, 0.005, 0.02, 0.002)
+    odometry_floor_sigmas: tuple[float, float, float] = (0.001, 0.001, 0.0005)
+    odometry_heading_drift: float = 0.003
+    odometry_drift_length: float = 100.0
     max_iterations: int = 100
     relative_error_tol: float = 1e-6
     inlier_probability: float = 0.99
@@ -144,7 +184,7 @@ class BackendConfig:
                 raise ValueError(f"robust {robust!r} and rejection {self.rejection!r} disagree")
             object.__setattr__(self, "rejection", rejection)
         object.__setattr__(self, "robust", base)
-        object.__setattr__(self, "odometry_sigmas", tuple(float(s) for s in self.odometry_sigmas))
+        self._check_odometry()
         if self.rejection not in REJECTIONS:
             raise ValueError(f"unknown rejection {self.rejection!r}; choose one of {', '.join(REJECTIONS)}")
         if self.incremental and base not in INCREMENTAL_OPTIONS:
@@ -154,8 +194,6 @@ class BackendConfig:
             )
         if self.incremental and self.rejection != "none":
             raise ValueError("outlier rejection runs on the whole graph; it needs incremental = false")
-        if len(self.odometry_sigmas) != 3 or min(self.odometry_sigmas) <= 0:
-            raise ValueError(f"odometry_sigmas must be three positive numbers, got {self.odometry_sigmas}")
         if self.max_iterations < 1 or self.place_radius <= 0:
             raise ValueError("max_iterations must be >= 1 and place_radius > 0")
         for name in ("pcm_probability", "inlier_probability"):
@@ -167,6 +205,27 @@ class BackendConfig:
             raise ValueError("dcs_phi and relative_error_tol must be positive")
         if self.relinearize_skip < 1 or self.final_updates < 0 or not self.relinearize_threshold > 0:
             raise ValueError("relinearize_skip must be >= 1, final_updates >= 0, relinearize_threshold > 0")
+
+    def _check_odometry(self) -> None:
+        if self.odometry_noise not in ODOMETRY_NOISES:
+            raise ValueError(
+                f"unknown odometry_noise {self.odometry_noise!r}; choose one of {', '.join(ODOMETRY_NOISES)}"
+            )
+        for name, size, positive in (
+            ("odometry_sigmas", 3, True),
+            ("odometry_alphas", 4, False),
+            ("odometry_floor_sigmas", 3, True),
+        ):
+            values = _numbers(name, getattr(self, name), size)
+            if any(not np.isfinite(v) or v < 0 or (positive and v == 0) for v in values):
+                kind = "positive" if positive else "finite and >= 0"
+                raise ValueError(f"{name} must be {size} numbers, each {kind}, got {getattr(self, name)}")
+            object.__setattr__(self, name, values)
+        for name in ("odometry_heading_drift", "odometry_drift_length"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+            object.__setattr__(self, name, float(value))
 
     def _check_mcl(self) -> None:
         if self.solver not in SOLVERS:

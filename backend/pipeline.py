@@ -18,6 +18,7 @@ import numpy as np
 
 from loopgraph.backend.config import BackendConfig
 from loopgraph.backend.observer import PipelineObserver
+from loopgraph.backend.odometry_covariance import odometry_noise
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph, build_pose_graph
 from loopgraph.backend.solve import solve
 from loopgraph.backend.topology import TopologicalMap, build_topology, topology_from_appearance
@@ -27,7 +28,7 @@ from loopgraph.frontend.methods.base import LoopClosureMethod
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
 
 # BackendConfig: from backend.config, re-exported for the pipeline's callers
-__all__ = ["BackendConfig", "FrontendResult", "PipelineResult", "run_frontend", "run_pipeline"]
+__all__ = ["BackendConfig", "FrontendResult", "PipelineResult", "build_and_solve", "run_frontend", "run_pipeline"]
 
 log = logging.getLogger(__name__)
 
@@ -168,6 +169,27 @@ def run_frontend(
     )
 
 
+def build_and_solve(
+    odometry: np.ndarray, hypotheses: Iterable[LoopHypothesis], stamps: np.ndarray, config: BackendConfig
+) -> tuple[PoseGraph, OptimizationResult]:
+    """The back end of a run: the pose graph of the odometry and the loops, solved as configured.
+
+    Parameters
+    ----------
+    odometry : ndarray, shape (N, 3, 3) or (N, 4, 4)
+        Odometry ``T_odom_body`` per frame.
+    hypotheses : iterable of LoopHypothesis
+        The loops handed to the back end (those without a pose give no constraint).
+    stamps : ndarray, shape (N,)
+        Frame times [s].
+    config : BackendConfig
+        The odometry noise it states (``backend.odometry_covariance.odometry_noise``) and the solve.
+    """
+    graph = build_pose_graph(odometry, odometry_noise(odometry, config), hypotheses, stamps)
+    log.info("pose graph: %d nodes, %d loop candidates", len(graph), len(graph.loops))
+    return graph, solve(graph, config)
+
+
 def run_pipeline(
     sequence: Sequence,
     method: LoopClosureMethod,
@@ -235,9 +257,7 @@ def run_pipeline(
     frontend_done = time.perf_counter()
 
     stamps_arr = front.stamps
-    graph = build_pose_graph(odometry_arr, np.asarray(config.odometry_sigmas), hypotheses, stamps_arr)
-    log.info("pose graph: %d nodes, %d loop candidates", len(graph), len(graph.loops))
-    result = solve(graph, config)
+    graph, result = build_and_solve(odometry_arr, hypotheses, stamps_arr, config)
     _notify(observers, "on_optimized", graph, result)
     backend_done = time.perf_counter()
 

@@ -182,23 +182,35 @@ class OptimizationResult:
     step_seconds: np.ndarray | None = None
 
 
-def _diagonal_information(sigmas: np.ndarray) -> np.ndarray:
-    return np.diag(1.0 / np.asarray(sigmas, dtype=np.float64) ** 2)
+def _odometry_information(noise: np.ndarray, n_increments: int, dim: int) -> np.ndarray:
+    """Information of each increment, shape (M, dim, dim), from sigmas or covariances."""
+    noise = np.asarray(noise, dtype=np.float64)
+    if noise.shape == (dim,):
+        return np.broadcast_to(np.diag(1.0 / noise**2), (n_increments, dim, dim))
+    if noise.shape == (n_increments, dim, dim):
+        info = np.linalg.inv(noise)
+        return 0.5 * (info + np.swapaxes(info, 1, 2))
+    raise ValueError(
+        f"odometry noise must be sigmas ({dim},) or covariances ({n_increments}, {dim}, {dim}), got {noise.shape}"
+    )
 
 
-def odometry_constraints(poses: np.ndarray, sigmas: np.ndarray) -> list[Constraint]:
+def odometry_constraints(poses: np.ndarray, noise: np.ndarray) -> list[Constraint]:
     """Constraints between consecutive odometry poses.
 
     Parameters
     ----------
     poses : ndarray, shape (N, 3, 3) or (N, 4, 4)
         Odometry ``T_odom_body`` per node.
-    sigmas : ndarray, shape (3,) or (6,)
-        Standard deviation of one increment per tangent component [m, rad].
+    noise : ndarray, shape (d,) or (N - 1, d, d)
+        Standard deviation of every increment per tangent component [m, rad] (d = 3 for SE(2),
+        6 for SE(3)), or each increment's covariance in its tangent (``backend.odometry_covariance``).
     """
-    info = _diagonal_information(sigmas)
+    poses = np.asarray(poses, dtype=np.float64)
+    dim = 3 if poses.shape[1:] == (3, 3) else 6
+    info = _odometry_information(noise, max(len(poses) - 1, 0), dim)
     return [
-        Constraint(k, k + 1, relative(poses[k], poses[k + 1]), info, "odometry", "odometry", 1.0)
+        Constraint(k, k + 1, relative(poses[k], poses[k + 1]), info[k], "odometry", "odometry", 1.0)
         for k in range(len(poses) - 1)
     ]
 
@@ -218,12 +230,16 @@ def loop_constraints(hypotheses: Iterable[LoopHypothesis]) -> list[Constraint]:
 
 def build_pose_graph(
     odometry: np.ndarray,
-    odometry_sigmas: np.ndarray,
+    odometry_noise: np.ndarray,
     hypotheses: Iterable[LoopHypothesis],
     stamps: np.ndarray | None = None,
 ) -> PoseGraph:
-    """Pose graph with odometry chain and loop constraints, initialised at the odometry."""
-    constraints = odometry_constraints(odometry, odometry_sigmas) + loop_constraints(hypotheses)
+    """Pose graph with odometry chain and loop constraints, initialised at the odometry.
+
+    ``odometry_noise``: sigmas (d,) or per-increment covariances (N - 1, d, d), as
+    ``odometry_constraints``.
+    """
+    constraints = odometry_constraints(odometry, odometry_noise) + loop_constraints(hypotheses)
     return PoseGraph(np.asarray(odometry, dtype=np.float64), tuple(constraints), stamps)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from loopgraph.frontend.geometry import relative, se2, se2_params, wrap_angle
 
-__all__ = ["OdometryNoise", "reference_plus_noise", "sample_motion_model"]
+__all__ = ["OdometryNoise", "motion_model_parts", "reference_plus_noise", "sample_motion_model"]
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,39 @@ def _fold(rot: np.ndarray, fold: bool) -> np.ndarray:
     return np.minimum(np.abs(rot), np.pi - np.abs(rot)) if fold else np.abs(rot)
 
 
+def motion_model_parts(
+    dx: np.ndarray, dy: np.ndarray, dtheta: np.ndarray, noise: OdometryNoise, fold_rotations: bool = True
+) -> tuple[np.ndarray, ...]:
+    """The motion model's split of each increment and the standard deviation of each part.
+
+    The split and the noise of ``sample_motion_model`` (see ``OdometryNoise``): ``rot1`` is 0
+    below ``noise.min_translation``; the biases are not part of it. ``backend.odometry_covariance``
+    propagates these deviations to the increment's tangent.
+
+    Parameters
+    ----------
+    dx, dy, dtheta : ndarray, shape (M,)
+        Increments in the frame of the pose before [m, m, rad]; ``dtheta`` in [-pi, pi].
+    noise : OdometryNoise
+        Its alphas and ``min_translation``.
+    fold_rotations : bool
+        Fold rotations to [0, pi/2] in the noise terms (as ROS AMCL does).
+
+    Returns
+    -------
+    rot1, trans, rot2, std_rot1, std_trans, std_rot2 : ndarray, shape (M,)
+        The parts [rad, m, rad] and their standard deviations [rad, m, rad].
+    """
+    trans = np.hypot(dx, dy)
+    rot1 = np.where(trans < noise.min_translation, 0.0, np.arctan2(dy, dx))
+    rot2 = wrap_angle(dtheta - rot1)
+    fold1, fold2 = _fold(rot1, fold_rotations), _fold(rot2, fold_rotations)
+    std1 = noise.alpha1 * fold1 + noise.alpha2 * trans
+    std_t = noise.alpha3 * trans + noise.alpha4 * (fold1 + fold2)
+    std2 = noise.alpha1 * fold2 + noise.alpha2 * trans
+    return rot1, trans, rot2, std1, std_t, std2
+
+
 def sample_motion_model(
     dx: np.ndarray,
     dy: np.ndarray,
@@ -121,13 +154,7 @@ def sample_motion_model(
     rot1, trans, rot2 : ndarray, shape (M,)
         The noisy first rotation [rad], translation [m] and second rotation [rad].
     """
-    trans = np.hypot(dx, dy)
-    rot1 = np.where(trans < noise.min_translation, 0.0, np.arctan2(dy, dx))
-    rot2 = wrap_angle(dtheta - rot1)
-    fold1, fold2 = _fold(rot1, fold_rotations), _fold(rot2, fold_rotations)
-    std1 = noise.alpha1 * fold1 + noise.alpha2 * trans
-    std_t = noise.alpha3 * trans + noise.alpha4 * (fold1 + fold2)
-    std2 = noise.alpha1 * fold2 + noise.alpha2 * trans
+    rot1, trans, rot2, std1, std_t, std2 = motion_model_parts(dx, dy, dtheta, noise, fold_rotations)
     z = rng.standard_normal((len(trans), 3))
     rot1_hat = rot1 + std1 * z[:, 0] + bias_before * noise.heading_bias * trans
     trans_hat = (trans + std_t * z[:, 1]) * (1.0 + noise.scale_bias)

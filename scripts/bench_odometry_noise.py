@@ -1,0 +1,230 @@
+"""Odometry noise in ``process``: which odometry covariance lets the back end keep the right loops.
+
+Each front end runs ONCE per case (``loopgraph.process`` with the default back end, no output
+folder); its hypotheses, odometry, reference, stamps and loop truth are pickled under
+``CACHE/frontend/CASE.pkl`` (atomic writes). Then only the back end is re-solved for every
+odometry-noise variant and robust option (``backend.pipeline.run_backend``, the same call as
+``process``); each row is cached in ``CACHE/rows.json``, so the command resumes.
+
+Selection (leave one out): the cases are grouped into the four CARMEN logs (``laser-bayes``,
+``reference+noise``, seed 0) and the synthetic world (default method and ``fs``, seeds 0-2). For
+each CARMEN log held out, the variant is chosen on the other three logs and the synthetic world,
+and reported on the held-out log; the default is the variant the same rule picks on all of them.
+The rule, for ``staged``: the largest total of correctly kept loops minus wrong kept loops
+(``loop_pose`` errors, ``eval.loop_metrics.wrong_pose``) on the tuning cases, then the smallest
+mean ATE ratio; a variant that makes a synthetic case worse than the fixed sigmas by more than
+5 % ATE or loses recall there is not eligible.
+
+Usage::
+
+    nice -n 5 .venv/bin/python scripts/bench_odometry_noise.py --cache /work/wt-odomcov-out \
+        [--frontend-only] [--table docs/benchmarks/odometry_noise_table.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import os
+import pickle
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+from loopgraph.frontend.atomic import atomic_write_bytes, atomic_write_text  # noqa: E402
+from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
+
+CARMEN_LOGS = ("intel", "aces", "csail", "freiburg-079")
+
+
+def _carmen(log: str, seed: int) -> dict:
+    return {
+        "name": f"{log}-s{seed}",
+        "group": log if seed == 0 else "extra",
+        "source": str(data_root() / "carmen" / f"{log}-corrected.log.gz"),
+        "method": None,  # the default: laser-bayes on scans
+        "options": {"odometry": "reference+noise", "seed": seed},
+    }
+
+
+def _synthetic(method: str | None, seed: int) -> dict:
+    label = method or "default"
+    return {
+        "name": f"synthetic-{label}-s{seed}",
+        "group": "synthetic",
+        "source": "synthetic",
+        "method": method,
+        "options": {"seed": seed},
+    }
+
+
+CASES = [
+    *(_carmen(log, 0) for log in ("csail", "freiburg-079", "intel", "aces")),
+    *(_synthetic(m, s) for m in (None, "fs") for s in (0, 1, 2)),
+    *(_carmen("intel", s) for s in (1, 2)),
+]
+
+
+def _frontend_path(cache: Path, case: dict) -> Path:
+    return cache / "frontend" / f"{case['name']}.pkl"
+
+
+def _plain_hypothesis(h) -> dict:
+    fields = {f.name: getattr(h, f.name) for f in dataclasses.fields(h)}
+    return {**fields, "evidence": dict(h.evidence)}
+
+
+def _truth_pairs(truth: np.ndarray | None) -> np.ndarray | None:
+    """The (i, j) pairs of a loop truth matrix, shape (K, 2), int (the matrix is N x N)."""
+    return None if truth is None else np.argwhere(truth)
+
+
+def run_frontend_cell(case: dict, cache: Path) -> dict:
+    """The case's front end through ``loopgraph.process`` (default back end), pickled once."""
+    path = _frontend_path(cache, case)
+    if path.exists():
+        return pickle.loads(path.read_bytes())
+    import loopgraph
+
+    tick = time.perf_counter()
+    result = loopgraph.process(case["source"], method=case["method"], dataset_options=case["options"])
+    run = result.run
+    cell = {
+        "case": case,
+        "method": result.config.method.name,
+        "stamps": run.stamps,
+        "odometry": run.odometry,
+        "ground_truth": run.ground_truth,
+        # LoopHypothesis holds a read-only mapping (not picklable): stored as plain fields
+        "hypotheses": [_plain_hypothesis(h) for h in run.hypotheses],
+        "loop_truth": _truth_pairs(result.sequence.loop_truth),
+        "provenance": {k: str(v) for k, v in result.sequence.provenance.items()},
+        "metrics": result.metrics,
+        "seconds": time.perf_counter() - tick,
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, pickle.dumps(cell))
+    return cell
+
+
+FIXED_TODAY = {"odometry_noise": "fixed", "odometry_sigmas": (0.02, 0.02, 0.01)}
+BASE_ALPHAS = (0.01, 0.005, 0.02, 0.002)
+ALPHA_SCALES = (0.5, 1.0, 2.0)
+HEADING_DRIFT = 0.003
+DRIFT_LENGTHS = (0.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
+
+
+def variants() -> dict[str, dict]:
+    """Every odometry-noise variant: name -> ``BackendConfig`` fields."""
+    out = {
+        "fixed 0.02/0.01": FIXED_TODAY,
+        "fixed 0.05/0.03": {"odometry_noise": "fixed", "odometry_sigmas": (0.05, 0.05, 0.03)},
+    }
+    for k in ALPHA_SCALES:
+        for length in DRIFT_LENGTHS:
+            drift = HEADING_DRIFT if length > 0 else 0.0
+            out[f"motion x{k:g}, drift {drift:g} rad/m over {length:g} m"] = {
+                "odometry_noise": "motion",
+                "odometry_alphas": tuple(k * a for a in BASE_ALPHAS),
+                "odometry_heading_drift": drift,
+                "odometry_drift_length": length,
+            }
+    return out
+
+
+def _loop_truth(cell: dict) -> np.ndarray | None:
+    pairs = cell["loop_truth"]
+    if pairs is None:
+        return None
+    n = len(cell["stamps"])
+    truth = np.zeros((n, n), dtype=bool)
+    truth[pairs[:, 0], pairs[:, 1]] = True
+    return truth
+
+
+def solve_cell(cell: dict, fields: dict, robust: str) -> dict:
+    """The back end alone on a cached front end: figures as ``metrics.json`` states them."""
+    from loopgraph.backend.config import BackendConfig
+    from loopgraph.backend.pipeline import PipelineResult, build_and_solve
+    from loopgraph.backend.topology import build_topology
+    from loopgraph.eval.outputs import run_metrics
+    from loopgraph.frontend.types import LoopHypothesis
+
+    config = BackendConfig(robust=robust, **fields)
+    hypotheses = [LoopHypothesis(**h) for h in cell["hypotheses"]]
+    tick = time.perf_counter()
+    graph, result = build_and_solve(cell["odometry"], hypotheses, cell["stamps"], config)
+    seconds = time.perf_counter() - tick
+    accepted = [(c.i, c.j) for c, ok in zip(graph.loops, result.loop_accepted, strict=True) if ok]
+    topology = build_topology(result.poses, accepted, config.place_radius)
+    timing = {"frontend": 0.0, "backend": seconds, "topology": 0.0, "total": seconds}
+    run = PipelineResult(
+        cell["stamps"], cell["odometry"], result.poses, cell["ground_truth"], [], hypotheses, graph, result,
+        topology, timing,
+    )  # fmt: skip
+    sequence = SimpleNamespace(loop_truth=_loop_truth(cell), provenance=cell["provenance"])
+    m = run_metrics(sequence, run)
+    keys = ("ate_rmse_odometry", "ate_rmse_optimized", "ate_ratio", "loops_proposed", "loops_accepted",
+            "loop_wrong_pose", "loop_precision", "loop_recall")  # fmt: skip
+    return {**{k: m.get(k) for k in keys}, "seconds": seconds}
+
+
+def _rows_path(cache: Path) -> Path:
+    return cache / "rows.json"
+
+
+def load_rows(cache: Path) -> dict[str, dict]:
+    path = _rows_path(cache)
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def row_key(case: str, variant: str, robust: str) -> str:
+    return f"{case} | {variant} | {robust}"
+
+
+def solve_rows(cells: dict[str, dict], names: list[str], robust: str, cache: Path, rows: dict) -> None:
+    """Solve (and cache) every (case, variant) pair missing from ``rows``."""
+    grid = variants()
+    for case, cell in cells.items():
+        for name in names:
+            key = row_key(case, name, robust)
+            if key in rows:
+                continue
+            rows[key] = solve_cell(cell, grid[name], robust)
+            atomic_write_text(_rows_path(cache), json.dumps(rows, indent=1, sort_keys=True))
+            r = rows[key]
+            print(f"{key}: ratio {r['ate_ratio']:.4f}, kept {r['loops_accepted']}/{r['loops_proposed']}, "
+                  f"wrong {r['loop_wrong_pose']}, {r['seconds']:.1f} s", flush=True)  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--cache", type=Path, required=True, help="cache folder (outside the repo)")
+    parser.add_argument("--frontend-only", action="store_true", help="only run and cache the front ends")
+    parser.add_argument("--cases", nargs="*", default=None, help="case names (default: all)")
+    args = parser.parse_args(argv)
+    logging.disable(logging.WARNING)
+    cases = [c for c in CASES if args.cases is None or c["name"] in args.cases]
+    for case in cases:
+        cell = run_frontend_cell(case, args.cache)
+        m = cell["metrics"]
+        print(
+            f"{case['name']}: {len(cell['hypotheses'])} hypotheses, ATE ratio {m.get('ate_ratio')}, "
+            f"kept {m.get('loops_accepted')}, {cell['seconds']:.0f} s",
+            flush=True,
+        )
+    if args.frontend_only:
+        return 0
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
