@@ -223,7 +223,8 @@ class BackendConfig:
             object.__setattr__(self, name, values)
         for name in ("odometry_heading_drift", "odometry_drift_length"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not (np.isfinite(value) and value >= 0):
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (number and np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
             object.__setattr__(self, name, float(value))
 

@@ -28,7 +28,14 @@ from loopgraph.frontend.methods.base import LoopClosureMethod
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
 
 # BackendConfig: from backend.config, re-exported for the pipeline's callers
-__all__ = ["BackendConfig", "FrontendResult", "PipelineResult", "build_and_solve", "run_frontend", "run_pipeline"]
+__all__ = [
+    "BackendConfig",
+    "FrontendResult",
+    "PipelineResult",
+    "build_and_solve",
+    "run_frontend",
+    "run_pipeline",
+]
 
 log = logging.getLogger(__name__)
 
@@ -276,7 +283,7 @@ def run_pipeline(
     run = PipelineResult(
         stamps_arr, odometry_arr, result.poses, ground_truth, detections, hypotheses, graph, result,
         topology, timing, proposed, filtered,
-    )
+    )  # fmt: skip
     outputs = dict(finish(run)) if finish is not None else {}
     _notify(observers, "on_finished", outputs)
     return run

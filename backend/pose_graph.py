@@ -191,7 +191,8 @@ def _odometry_information(noise: np.ndarray, n_increments: int, dim: int) -> np.
         info = np.linalg.inv(noise)
         return 0.5 * (info + np.swapaxes(info, 1, 2))
     raise ValueError(
-        f"odometry noise must be sigmas ({dim},) or covariances ({n_increments}, {dim}, {dim}), got {noise.shape}"
+        f"odometry noise must be sigmas ({dim},) or covariances ({n_increments}, {dim}, {dim}), "
+        f"got {noise.shape}"
     )
 
 
