@@ -117,7 +117,7 @@ def run_frontend_cell(case: dict, cache: Path) -> dict:
 
 FIXED_TODAY = {"odometry_noise": "fixed", "odometry_sigmas": (0.02, 0.02, 0.01)}
 BASE_ALPHAS = (0.01, 0.005, 0.02, 0.002)
-ALPHA_SCALES = (0.5, 1.0, 2.0)
+ALPHA_SCALES = (0.5, 1.0, 2.0, 4.0)
 HEADING_DRIFT = 0.003
 DRIFT_LENGTHS = (0.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 
@@ -205,11 +205,81 @@ def solve_rows(cells: dict[str, dict], names: list[str], robust: str, cache: Pat
                   f"wrong {r['loop_wrong_pose']}, {r['seconds']:.1f} s", flush=True)  # fmt: skip
 
 
+def _group_score(rows: dict, cases: list[dict], name: str, groups: set[str]) -> float:
+    """Mean over ``groups`` of the mean staged ATE ratio of the group's cases."""
+    per_group = []
+    for group in sorted(groups):
+        ratios = [rows[row_key(c["name"], name, "staged")]["ate_ratio"] for c in cases if c["group"] == group]
+        per_group.append(float(np.mean(ratios)))
+    return float(np.mean(per_group))
+
+
+def _feasible(rows: dict, cases: list[dict], name: str, groups: set[str]) -> bool:
+    """No tuning case keeps more wrong-pose loops, or has a lower loop precision, than today's sigmas."""
+    for c in cases:
+        if c["group"] not in groups:
+            continue
+        new = rows[row_key(c["name"], name, "staged")]
+        old = rows[row_key(c["name"], "fixed 0.02/0.01", "staged")]
+        if (new["loop_wrong_pose"] or 0) > (old["loop_wrong_pose"] or 0):
+            return False
+        if old["loop_precision"] is not None and (new["loop_precision"] or 0.0) < old["loop_precision"]:
+            return False
+    return True
+
+
+def choose(rows: dict, cases: list[dict], names: list[str], groups: set[str]) -> str:
+    """The variant with the smallest group-mean staged ATE ratio among the feasible ones on ``groups``."""
+    feasible = [n for n in names if _feasible(rows, cases, n, groups)] or names
+    return min(feasible, key=lambda n: _group_score(rows, cases, n, groups))
+
+
+def _cell(row: dict) -> str:
+    kept = f"{row['loops_accepted']}/{row['loops_proposed']}"
+    return f"{row['ate_ratio']:.4f} ({kept}, {row['loop_wrong_pose']} wrong)"
+
+
+def report(cases: list[dict], rows: dict, names: list[str]) -> str:
+    """Markdown: the leave-one-out choices, then every variant on every case."""
+    groups = sorted({c["group"] for c in cases if c["group"] != "extra"})
+    default = choose(rows, cases, names, set(groups))
+    lines = [
+        "Leave one out: the variant chosen on the other groups, reported on the held-out group "
+        "(staged, then gnc with the same variant, then gnc with today's fixed sigmas). "
+        "Cell: ATE ratio (loops kept / proposed, kept loops with a wrong pose).",
+        "",
+        "| held out | chosen on the others | case | staged | gnc (same) | staged, fixed today "
+        "| gnc, fixed today |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for held in groups:
+        chosen = choose(rows, cases, names, set(groups) - {held})
+        for c in (c for c in cases if c["group"] == held):
+            get = lambda n, r, c=c: _cell(rows[row_key(c["name"], n, r)])  # noqa: E731
+            lines.append(
+                f"| {held} | {chosen} | {c['name']} | {get(chosen, 'staged')} | {get(chosen, 'gnc')} | "
+                f"{get('fixed 0.02/0.01', 'staged')} | {get('fixed 0.02/0.01', 'gnc')} |"
+            )
+    lines += ["", f"Chosen on all groups (the default): **{default}**.", ""]
+    header = "| variant | score | " + " | ".join(c["name"] for c in cases) + " |"
+    lines += [header, "|" + "---|" * (len(cases) + 2)]
+    for robust in ("staged", "gnc"):
+        for n in names:
+            if not all(row_key(c["name"], n, robust) in rows for c in cases):
+                continue
+            score = _group_score(rows, cases, n, set(groups)) if robust == "staged" else float("nan")
+            cells = " | ".join(_cell(rows[row_key(c["name"], n, robust)]) for c in cases)
+            lines.append(f"| {robust}: {n} | {score:.4f} | {cells} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--cache", type=Path, required=True, help="cache folder (outside the repo)")
     parser.add_argument("--frontend-only", action="store_true", help="only run and cache the front ends")
     parser.add_argument("--cases", nargs="*", default=None, help="case names (default: all)")
+    parser.add_argument("--robust", nargs="+", default=["staged", "gnc"], help="back ends to re-solve")
+    parser.add_argument("--table", type=Path, default=None, help="write the markdown table here")
     args = parser.parse_args(argv)
     logging.disable(logging.WARNING)
     cases = [c for c in CASES if args.cases is None or c["name"] in args.cases]
@@ -223,6 +293,15 @@ def main(argv: list[str] | None = None) -> int:
         )
     if args.frontend_only:
         return 0
+    cells = {c["name"]: run_frontend_cell(c, args.cache) for c in cases}
+    rows = load_rows(args.cache)
+    names = list(variants())
+    for robust in args.robust:
+        solve_rows(cells, names, robust, args.cache, rows)
+    table = report(cases, rows, names)
+    print(table)
+    if args.table is not None:
+        atomic_write_text(args.table, table)
     return 0
 
 
