@@ -94,7 +94,8 @@ class BackendConfig:
         How each odometry increment's covariance is stated: ``"motion"`` (it follows the
         increment's translation and rotation, plus a systematic heading drift; see
         ``backend.odometry_covariance``; SE(2) odometry only, SE(3) falls back to ``"fixed"``) or
-        ``"fixed"`` (``odometry_sigmas`` for every increment, whatever its length).
+        ``"fixed"`` (``odometry_sigmas`` for every increment, whatever its length). ``solver =
+        "mcl"`` always uses ``odometry_sigmas``.
     odometry_sigmas : tuple of float
         ``"fixed"``: standard deviation of one odometry increment (x [m], y [m], theta [rad]);
         with SE(3) odometry, ``(theta, theta, theta, x, y, y)`` for ``(rx, ry, rz, x, y, z)``.

@@ -134,15 +134,17 @@ def odometry_noise(odometry: np.ndarray, config: BackendConfig) -> np.ndarray:
     Returns
     -------
     ndarray, shape (N - 1, 3, 3), (3,) or (6,)
-        ``"motion"`` on SE(2): each increment's covariance. ``"fixed"``: ``odometry_sigmas``;
+        ``"motion"`` on SE(2): each increment's covariance. ``"fixed"``: ``odometry_sigmas``.
         SE(3) odometry always gets fixed sigmas (the motion model is planar), ``(theta, theta,
-        theta, x, y, y)`` in GTSAM's ``(rx, ry, rz, x, y, z)`` order.
+        theta, x, y, y)`` in GTSAM's ``(rx, ry, rz, x, y, z)`` order; so does ``solver =
+        "mcl"``, whose particle spread was measured with them (``backend.mcl``,
+        ``tests/eval/test_mcl_process.py``).
     """
     odometry = np.asarray(odometry, dtype=np.float64)
     x, y, theta = config.odometry_sigmas
     if odometry.shape[1:] == (4, 4):
         return np.array([theta, theta, theta, x, y, y])
-    if config.odometry_noise == "fixed":
+    if config.odometry_noise == "fixed" or config.solver == "mcl":
         return np.array([x, y, theta])
     return increment_covariances(
         odometry,

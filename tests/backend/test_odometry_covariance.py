@@ -89,6 +89,8 @@ def test_config_chooses_motion_or_fixed_and_se3_keeps_fixed_sigmas():
     assert motion.shape == (4, 3, 3) and np.all(np.linalg.eigvalsh(motion) > 0)
     fixed = odometry_noise(truth, BackendConfig(odometry_noise="fixed", odometry_sigmas=(0.1, 0.2, 0.03)))
     np.testing.assert_array_equal(fixed, [0.1, 0.2, 0.03])
+    mcl = odometry_noise(truth, BackendConfig(solver="mcl"))  # its particle spread was measured so
+    np.testing.assert_array_equal(mcl, [0.02, 0.02, 0.01])
     spatial = se2_to_se3(truth)
     sigmas = odometry_noise(spatial, BackendConfig())
     np.testing.assert_array_equal(sigmas, [0.01, 0.01, 0.01, 0.02, 0.02, 0.02])
