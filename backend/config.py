@@ -153,10 +153,12 @@ class BackendConfig:
     incremental: bool = False
     odometry_noise: str = "motion"
     odometry_sigmas: tuple[float, float, float] = (0.02, 0.02, 0.01)
-    odometry_alphas: tuple[float, float, float, float] = (0.01, 0.005, 0.02, 0.002)
+    # chosen leave-one-out on the CARMEN logs and the synthetic world (docs/benchmarks/robust.md,
+    # "Odometry noise in process"; scripts/bench_odometry_noise.py)
+    odometry_alphas: tuple[float, float, float, float] = (0.03, 0.015, 0.06, 0.006)
     odometry_floor_sigmas: tuple[float, float, float] = (0.001, 0.001, 0.0005)
     odometry_heading_drift: float = 0.003
-    odometry_drift_length: float = 100.0
+    odometry_drift_length: float = 50.0
     max_iterations: int = 100
     relative_error_tol: float = 1e-6
     inlier_probability: float = 0.99

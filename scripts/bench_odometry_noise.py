@@ -3,8 +3,8 @@
 Each front end runs ONCE per case (``loopgraph.process`` with the default back end, no output
 folder); its hypotheses, odometry, reference, stamps and loop truth are pickled under
 ``CACHE/frontend/CASE.pkl`` (atomic writes). Then only the back end is re-solved for every
-odometry-noise variant and robust option (``backend.pipeline.run_backend``, the same call as
-``process``); each row is cached in ``CACHE/rows.json``, so the command resumes.
+odometry-noise variant with ``staged`` (``backend.pipeline.build_and_solve``, the same call as
+``process``), and with ``gnc`` for today's fixed sigmas and every variant the selection picks; each row is cached in ``CACHE/rows.json``, so the command resumes.
 
 Selection (leave one out): the cases are grouped into the four CARMEN logs (``laser-bayes``,
 ``reference+noise``, seed 0) and the synthetic world (default method and ``fs``, seeds 0-2). For
@@ -115,11 +115,14 @@ def run_frontend_cell(case: dict, cache: Path) -> dict:
     return cell
 
 
+SYNTHETIC_SLACK = 1.0
+"""A variant is feasible only if, for each method, the synthetic world's mean ATE ratio over the
+seeds is at most this many times today's (the target: the synthetic world does not get worse)."""
 FIXED_TODAY = {"odometry_noise": "fixed", "odometry_sigmas": (0.02, 0.02, 0.01)}
 BASE_ALPHAS = (0.01, 0.005, 0.02, 0.002)
-ALPHA_SCALES = (0.5, 1.0, 2.0, 4.0)
+ALPHA_SCALES = (0.5, 1.0, 2.0, 3.0, 4.0)
 HEADING_DRIFT = 0.003
-DRIFT_LENGTHS = (0.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
+DRIFT_LENGTHS = (0.0, 10.0, 30.0, 50.0, 100.0, 300.0, 1000.0)
 
 
 def variants() -> dict[str, dict]:
@@ -177,6 +180,79 @@ def solve_cell(cell: dict, fields: dict, robust: str) -> dict:
     return {**{k: m.get(k) for k in keys}, "seconds": seconds}
 
 
+def _adjoint(T: np.ndarray) -> np.ndarray:
+    """SE(2) adjoint of ``T`` in GTSAM's ``(x, y, theta)`` tangent, shape (3, 3)."""
+    A = np.eye(3)
+    A[:2, :2] = T[:2, :2]
+    A[0, 2], A[1, 2] = T[1, 2], -T[0, 2]
+    return A
+
+
+def chain_calibration(cell: dict, fields: dict, windows: tuple[int, ...] = (1, 30, 300)) -> dict[int, float]:
+    """Mean squared Mahalanobis error of the odometry over ``W`` steps against the reference.
+
+    For windows of ``W`` increments (starts every ``max(W // 3, 7)`` nodes) the composed odometry
+    is compared with the reference's relative pose (``se2_log``, the end's tangent) under the
+    covariance the variant states, propagated along the chain. A calibrated model gives 3 (the
+    tangent's dimension); far above 3 at long windows is the drift a per-step model misses,
+    which a loop closing over that path meets in the back end's chi-square gate.
+    """
+    from loopgraph.backend.config import BackendConfig
+    from loopgraph.backend.odometry_covariance import odometry_noise
+    from loopgraph.frontend.geometry import inverse, relative, se2_log
+
+    odo, ref = cell["odometry"], cell["ground_truth"]
+    noise = odometry_noise(odo, BackendConfig(**fields))
+    cov = np.broadcast_to(np.diag(noise**2), (len(odo) - 1, 3, 3)) if noise.ndim == 1 else noise
+    steps = relative(odo[:-1], odo[1:])
+    out = {}
+    for w in windows:
+        r2 = []
+        for start in range(0, len(odo) - w, max(w // 3, 7)):
+            sigma, to_end = np.zeros((3, 3)), np.eye(3)
+            for k in range(start + w - 1, start - 1, -1):  # increment k seen from the window's end
+                A = _adjoint(inverse(to_end))
+                sigma += A @ cov[k] @ A.T
+                to_end = steps[k] @ to_end
+            xi = se2_log(relative(relative(odo[start], odo[start + w]), relative(ref[start], ref[start + w])))
+            r2.append(float(xi @ np.linalg.solve(sigma, xi)))
+        out[w] = float(np.mean(r2))
+    return out
+
+
+def _with_and_without_drift(name: str) -> list[str]:
+    """``name`` and the same motion variant without the drift term (``name`` alone if fixed)."""
+    if not name.startswith("motion"):
+        return [name]
+    return [name, name.split(",")[0] + ", drift 0 rad/m over 0 m"]
+
+
+def calibration_table(cells: dict[str, dict], names: list[str], cache: Path) -> str:
+    """Markdown: ``chain_calibration`` of each variant on the seed-0 cases (cached)."""
+    path = cache / "calibration.json"
+    done = json.loads(path.read_text()) if path.exists() else {}
+    grid = variants()
+    lines = [
+        "",
+        "Chain calibration: mean r^2 of the odometry over W steps against the reference, under the "
+        "stated covariance (3 when calibrated).",
+        "",
+        "| variant | case | W = 1 | W = 30 | W = 300 |",
+        "|---|---|---|---|---|",
+    ]
+    for name in names:
+        for case, cell in cells.items():
+            if not case.endswith("-s0") or "-fs-" in case:
+                continue
+            key = f"{case} | {name}"
+            if key not in done:
+                done[key] = {str(w): r2 for w, r2 in chain_calibration(cell, grid[name]).items()}
+                atomic_write_text(path, json.dumps(done, indent=1, sort_keys=True))
+            r = done[key]
+            lines.append(f"| {name} | {case} | {r['1']:.1f} | {r['30']:.1f} | {r['300']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
 def _rows_path(cache: Path) -> Path:
     return cache / "rows.json"
 
@@ -215,16 +291,26 @@ def _group_score(rows: dict, cases: list[dict], name: str, groups: set[str]) -> 
 
 
 def _feasible(rows: dict, cases: list[dict], name: str, groups: set[str]) -> bool:
-    """No tuning case keeps more wrong-pose loops, or has a lower loop precision, than today's sigmas."""
+    """No tuning case has a lower loop precision than with today's sigmas, no CARMEN log keeps
+    more wrong-pose loops (on the synthetic world ``fs``'s coarse loop poses count as wrong poses
+    while their frames are right: there the frame truth alone decides), and the synthetic world
+    (when tuned on) does not end worse on the mean over its seeds."""
     for c in cases:
         if c["group"] not in groups:
             continue
         new = rows[row_key(c["name"], name, "staged")]
         old = rows[row_key(c["name"], "fixed 0.02/0.01", "staged")]
-        if (new["loop_wrong_pose"] or 0) > (old["loop_wrong_pose"] or 0):
+        if c["group"] != "synthetic" and (new["loop_wrong_pose"] or 0) > (old["loop_wrong_pose"] or 0):
             return False
         if old["loop_precision"] is not None and (new["loop_precision"] or 0.0) < old["loop_precision"]:
             return False
+    if "synthetic" in groups:  # per method, the mean over the seeds (one seed moves by +-15 %)
+        for method in {c["method"] for c in cases if c["group"] == "synthetic"}:
+            same = [c["name"] for c in cases if c["group"] == "synthetic" and c["method"] == method]
+            new_mean = np.mean([rows[row_key(n, name, "staged")]["ate_ratio"] for n in same])
+            old_mean = np.mean([rows[row_key(n, "fixed 0.02/0.01", "staged")]["ate_ratio"] for n in same])
+            if new_mean > SYNTHETIC_SLACK * old_mean:
+                return False
     return True
 
 
@@ -278,7 +364,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cache", type=Path, required=True, help="cache folder (outside the repo)")
     parser.add_argument("--frontend-only", action="store_true", help="only run and cache the front ends")
     parser.add_argument("--cases", nargs="*", default=None, help="case names (default: all)")
-    parser.add_argument("--robust", nargs="+", default=["staged", "gnc"], help="back ends to re-solve")
     parser.add_argument("--table", type=Path, default=None, help="write the markdown table here")
     args = parser.parse_args(argv)
     logging.disable(logging.WARNING)
@@ -296,9 +381,15 @@ def main(argv: list[str] | None = None) -> int:
     cells = {c["name"]: run_frontend_cell(c, args.cache) for c in cases}
     rows = load_rows(args.cache)
     names = list(variants())
-    for robust in args.robust:
-        solve_rows(cells, names, robust, args.cache, rows)
+    solve_rows(cells, names, "staged", args.cache, rows)
+    # gnc only where the report compares with it: today's sigmas and every variant a fold chooses
+    groups = {c["group"] for c in cases if c["group"] != "extra"}
+    chosen = {choose(rows, cases, names, groups - {held}) for held in groups}
+    chosen.add(choose(rows, cases, names, groups))
+    solve_rows(cells, ["fixed 0.02/0.01", *sorted(chosen)], "gnc", args.cache, rows)
     table = report(cases, rows, names)
+    table += calibration_table(cells, ["fixed 0.02/0.01", "fixed 0.05/0.03", *_with_and_without_drift(
+        choose(rows, cases, names, groups))], args.cache)  # fmt: skip
     print(table)
     if args.table is not None:
         atomic_write_text(args.table, table)

@@ -7,11 +7,18 @@ import pytest
 
 from loopgraph.backend.config import BackendConfig
 from loopgraph.backend.odometry_covariance import increment_covariances, motion_covariances, odometry_noise
+from loopgraph.backend.pipeline import build_and_solve
 from loopgraph.backend.pose_graph import build_pose_graph
 from loopgraph.eval.run_config import run_config_from_mapping
 from loopgraph.frontend.config import ConfigError
-from loopgraph.frontend.datasets.odometry_noise import OdometryNoise, sample_motion_model
-from loopgraph.frontend.geometry import relative, se2, se2_log, se2_to_se3
+from loopgraph.frontend.datasets.odometry_noise import (
+    OdometryNoise,
+    reference_plus_noise,
+    sample_motion_model,
+)
+from loopgraph.frontend.geometry import relative, se2, se2_exp, se2_log, se2_to_se3
+from loopgraph.frontend.types import LoopHypothesis
+from tests.backend.square_world import square_truth
 
 ALPHAS = (0.04, 0.03, 0.05, 0.02)
 FLOORS = (0.001, 0.002, 0.0005)
@@ -116,3 +123,38 @@ def test_a_bad_odometry_noise_value_is_a_clear_config_error(backend, message):
     with pytest.raises(ConfigError, match="backend") as raised:
         run_config_from_mapping({"backend": backend})
     assert message in str(raised.value)
+
+
+def _biased_laps(seed: int) -> tuple[np.ndarray, np.ndarray, list[LoopHypothesis]]:
+    """Two and a half laps of a 30 m square (1 m steps) with CARMEN's ``reference+noise`` odometry
+    (heading bias 0.003 rad/m, scale bias 1 %), and 16 correct loops 120 and 240 m apart."""
+    rng = np.random.default_rng(seed)
+    truth = square_truth(300, 30.0)
+    odometry = reference_plus_noise(truth, OdometryNoise(), seed)
+    sigma = np.array([0.05, 0.05, 0.01])
+    loops = [
+        LoopHypothesis(i + 120 * m, i, 0.9, "test", {}, relative(truth[i], truth[i + 120 * m]) @ se2_exp(
+            rng.normal(0, sigma)), np.diag(1 / sigma**2))
+        for m in (1, 2) for i in range(0, 300 - 120 * m, 15)
+    ]  # fmt: skip
+    return truth, odometry, loops
+
+
+def test_staged_keeps_long_loops_over_biased_odometry_that_fixed_sigmas_reject():
+    kept = {"fixed": [], "motion": []}
+    for seed in range(6):
+        truth, odometry, loops = _biased_laps(seed)
+        for noise in kept:
+            config = BackendConfig(odometry_noise=noise)
+            _, result = build_and_solve(odometry, loops, np.arange(len(truth), dtype=float), config)
+            all_kept = bool(result.loop_accepted.all())
+            kept[noise].append(all_kept)
+            if all_kept:  # the loops pull the drift out
+                rms = [
+                    np.sqrt(np.mean(np.sum((p[:, :2, 2] - truth[:, :2, 2]) ** 2, 1)))
+                    for p in (result.poses, odometry)
+                ]
+                assert rms[0] < 0.15 * rms[1], (seed, noise, rms)  # measured: at most 0.10
+    # measured: fixed sigmas keep them at 2 of the 6 seeds, the motion model at 5
+    assert all(m for f, m in zip(kept["fixed"], kept["motion"], strict=True) if f)
+    assert sum(kept["motion"]) >= sum(kept["fixed"]) + 2
