@@ -3,22 +3,24 @@
 Each front end runs ONCE per case (``loopgraph.process`` with the default back end, no output
 folder); its hypotheses, odometry, reference, stamps and loop truth are pickled under
 ``CACHE/frontend/CASE.pkl`` (atomic writes). Then only the back end is re-solved for every
-odometry-noise variant with ``staged`` (``backend.pipeline.build_and_solve``, the same call as
-``process``), and with ``gnc`` for today's fixed sigmas and every variant the selection picks; each row is cached in ``CACHE/rows.json``, so the command resumes.
+odometry-noise variant (``variants``) with ``staged`` (``backend.pipeline.build_and_solve``, the
+call ``process`` makes), and with ``gnc`` for today's fixed sigmas and every variant the
+selection picks; each row is cached in ``CACHE/rows.json``, so the command resumes.
 
-Selection (leave one out): the cases are grouped into the four CARMEN logs (``laser-bayes``,
-``reference+noise``, seed 0) and the synthetic world (default method and ``fs``, seeds 0-2). For
-each CARMEN log held out, the variant is chosen on the other three logs and the synthetic world,
-and reported on the held-out log; the default is the variant the same rule picks on all of them.
-The rule, for ``staged``: the largest total of correctly kept loops minus wrong kept loops
-(``loop_pose`` errors, ``eval.loop_metrics.wrong_pose``) on the tuning cases, then the smallest
-mean ATE ratio; a variant that makes a synthetic case worse than the fixed sigmas by more than
-5 % ATE or loses recall there is not eligible.
+Selection (leave one out, ``choose``): five groups, the four CARMEN logs (``laser-bayes``,
+``reference+noise``, seed 0) and the synthetic world (default method and ``fs``, seeds 0-2); Intel
+seeds 1-2 are reported outside the rule. For each group held out, the variant is chosen on the
+others and reported on it; the default is the one chosen on all five. Feasible (``_feasible``): no
+tuning case loses loop precision against today's sigmas, no CARMEN log keeps more wrong-pose
+loops, the synthetic world's mean ATE ratio over its seeds (per method) is not above today's;
+among the feasible, the smallest mean over groups of the mean ``staged`` ATE ratio.
+``chain_calibration`` measures how well each variant states the odometry's real error over
+windows of 1, 30 and 300 steps.
 
 Usage::
 
-    nice -n 5 .venv/bin/python scripts/bench_odometry_noise.py --cache /work/wt-odomcov-out \
-        [--frontend-only] [--table docs/benchmarks/odometry_noise_table.md]
+    OMP_NUM_THREADS=1 nice -n 5 python scripts/bench_odometry_noise.py --cache DIR [--table FILE.md]
+        [--frontend-only] [--cases NAME ...]
 """
 
 from __future__ import annotations
