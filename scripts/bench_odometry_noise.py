@@ -390,8 +390,11 @@ def main(argv: list[str] | None = None) -> int:
     chosen.add(choose(rows, cases, names, groups))
     solve_rows(cells, ["fixed 0.02/0.01", *sorted(chosen)], "gnc", args.cache, rows)
     table = report(cases, rows, names)
-    table += calibration_table(cells, ["fixed 0.02/0.01", "fixed 0.05/0.03", *_with_and_without_drift(
-        choose(rows, cases, names, groups))], args.cache)  # fmt: skip
+    # the motion model at the scale the simulator's alphas are close to (x1), and the chosen one
+    calibrated = _with_and_without_drift("motion x1, drift 0.003 rad/m over 50 m")
+    default = _with_and_without_drift(choose(rows, cases, names, groups))
+    fixed = ["fixed 0.02/0.01", "fixed 0.05/0.03"]
+    table += calibration_table(cells, [*fixed, *calibrated, *default], args.cache)
     print(table)
     if args.table is not None:
         atomic_write_text(args.table, table)
