@@ -78,8 +78,8 @@ def motion_covariances(
     """
     increments = np.asarray(increments, dtype=np.float64).reshape(-1, 3)
     noise = OdometryNoise(*alphas, heading_bias=0.0, scale_bias=0.0, min_translation=min_translation)
-    rot1, trans, rot2, std1, std_t, std2 = motion_model_parts(*increments.T, noise)
-    del rot1  # the Jacobian in the end's frame depends on rot2 and trans only
+    # the Jacobian in the end's frame depends on rot2 and trans only, not on rot1
+    _, trans, rot2, std1, std_t, std2 = motion_model_parts(*increments.T, noise)
     s, c = np.sin(rot2), np.cos(rot2)
     jac = np.zeros((len(trans), 3, 3))
     jac[:, 0, 0], jac[:, 1, 0], jac[:, 2, 0] = trans * s, trans * c, 1.0
