@@ -52,6 +52,7 @@ from loopgraph.frontend.types import LoopHypothesis
 __all__ = [
     "DsFilterConfig",
     "DsFilterResult",
+    "BELIEF_KEY",
     "MASS_KEYS",
     "belief_values",
     "beliefs",
@@ -109,9 +110,10 @@ class DsFilterConfig:
         below 1 (``fs``'s cosine similarity: different places score 0.95-0.99) needs a floor so
         that its belief spans [0, 1].
     belief : str
-        What the belief in ``H`` is read from: ``"score"`` (the hypothesis's score, as the
-        paper's eq. 6 similarity) or the name of an entry of its ``evidence`` in [0, 1] (not in
-        the paper), in either case rescaled by ``score_floor``. For a method whose score is not
+        What the belief in ``H`` is read from: ``"auto"`` (the default: the hypothesis's
+        ``evidence["belief"]`` when its method states one, else its score), ``"score"`` (the
+        score, as the paper's eq. 6 similarity) or the name of an entry of its ``evidence`` in
+        [0, 1] (not in the paper), in every case rescaled by ``score_floor``. For a method whose score is not
         a belief in the loop: ``laser-bayes``'s score is its node posterior, below 0.01 for 208
         of the 232 ICP-verified loops of its default synthetic run (seed 0), so eq. 7 turned
         almost every neighbour into evidence against and the filter kept 10 of 192 correct
@@ -139,7 +141,7 @@ class DsFilterConfig:
     odometry_drift: float = 0.15
     odometry_min_sigma: float = 1.0
     cycle_tolerance: float | None = 0.75
-    belief: str = "score"
+    belief: str = "auto"
     heading_drift: float = 0.0
     heading_min_sigma: float = 0.2
     group_selection: bool = True
@@ -165,7 +167,7 @@ class DsFilterConfig:
         if self.offset_tolerance is not None and not self.offset_tolerance > 0:
             raise ValueError(f"offset_tolerance must be > 0 [m] or None, got {self.offset_tolerance}")
         if not isinstance(self.belief, str) or not self.belief:
-            raise ValueError(f'belief must be "score" or an evidence name, got {self.belief!r}')
+            raise ValueError(f'belief must be "auto", "score" or an evidence name, got {self.belief!r}')
 
 
 @dataclass(frozen=True)
@@ -202,8 +204,15 @@ def beliefs(scores: np.ndarray, floor: float) -> np.ndarray:
     return np.clip((np.asarray(scores, dtype=np.float64) - floor) / (1.0 - floor), 0.0, 1.0)
 
 
-def belief_values(hypotheses: list[LoopHypothesis], source: str = "score") -> np.ndarray:
+BELIEF_KEY = "belief"
+"""The evidence entry in which a method states its own belief in a loop, in [0, 1], when its score
+is not one (``laser-bayes``: the ICP inlier fraction; its score is a node posterior)."""
+
+
+def belief_values(hypotheses: list[LoopHypothesis], source: str = "auto") -> np.ndarray:
     """Each hypothesis's score, or its evidence entry ``source``, shape (K,).
+
+    ``"auto"``: the entry ``BELIEF_KEY`` where a hypothesis has it, else its score.
 
     Raises
     ------
@@ -212,6 +221,8 @@ def belief_values(hypotheses: list[LoopHypothesis], source: str = "score") -> np
     """
     if source == "score":
         return np.array([h.score for h in hypotheses], dtype=np.float64)
+    if source == "auto":
+        return np.array([h.evidence.get(BELIEF_KEY, h.score) for h in hypotheses], dtype=np.float64)
     missing = [h for h in hypotheses if source not in h.evidence]
     if missing:
         h = missing[0]

@@ -1,5 +1,7 @@
 """Neighbour evidence (eqs. 5-7) and the Dempster-Shafer filter stage on small, hand-checked cases."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -153,6 +155,10 @@ def test_belief_from_an_evidence_entry_when_the_score_is_no_belief():
     assert passed[: len(good)].sum() >= 16 and not passed[len(good) :].any()
     with pytest.raises(ValueError, match=r"'inliers'.*\(70, 10\).*it has: fit"):
         ds_filter(hypotheses, DsFilterConfig(belief="inliers"), poses)
+    # "auto" (the default) reads the belief a method states in evidence["belief"], else the score
+    stated = [dataclasses.replace(h, evidence={"belief": h.evidence["fit"]}) for h in hypotheses]
+    np.testing.assert_array_equal(ds_filter(stated, DsFilterConfig(), poses).passed, passed)
+    assert not ds_filter(stated, DsFilterConfig(belief="score"), poses).passed.any()
 
 
 def test_heading_source_rejects_a_loop_rotated_against_the_odometry():
