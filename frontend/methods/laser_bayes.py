@@ -122,7 +122,8 @@ Deviations from the paper, and why:
   verified match a new one agrees with is accepted too; with ``track_window`` a confirmed
   revisit is followed scan by scan where the last accepted loop and the odometry since it
   predict the query (one ICP run from that pose onto the mapped scan nearest the prediction,
-  the same fitness, odometry and cycle checks). This uses the odometry as a local pose estimate,
+  the same fitness, odometry and cycle checks; the bookkeeping of both, with the sequence
+  check's memory, is ``frontend.laser.revisits``). This uses the odometry as a local pose estimate,
   as the paper's node motion model (eq. 21) does at the level of nodes. Whether they are on by
   default is decided by the leave-one-building-out protocol of ``docs/benchmarks/laser_bayes.md``
   (``scripts/lobo_laser_bayes.py``).
@@ -159,7 +160,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.stats import chi2
 
-from loopgraph.frontend.geometry import relative, se3_to_se2
+from loopgraph.frontend.geometry import se3_to_se2
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.markov import (
     combine_levels,
@@ -172,6 +173,7 @@ from loopgraph.frontend.laser.markov import (
     submap_update,
 )
 from loopgraph.frontend.laser.pca_space import MapSpace, ScanScatter, project
+from loopgraph.frontend.laser.revisits import Match, Revisits, judge, keep_tracked, track_prediction
 from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
 from loopgraph.frontend.laser.verification import (
@@ -238,10 +240,8 @@ class LaserBayesMethod:
         # per scan: the path moments of the odometry's steps so far (heading_bias_moments)
         self._moments: list[np.ndarray] = []
         self._accepted: list[LoopHypothesis] = []
-        # verified matches of the last queries: (query slot, match slot, T_match_query, hypothesis)
-        self._verified: list[tuple[int, int, np.ndarray, LoopHypothesis]] = []
-        self._accepted_pairs: set[tuple[int, int]] = set()
-        self._last_accepted: tuple[int, int, np.ndarray, LoopHypothesis] | None = None
+        # the sequence checks' memory: recent verified matches, accepted pairs, tracking anchor
+        self._revisits = Revisits()
         self.history: list[dict] = []
         # seconds per scan: the whole observe (wall and this process's CPU time: on a shared
         # machine the wall time counts the other processes too), its ICP verification, and
@@ -377,13 +377,6 @@ class LaserBayesMethod:
         path = abs(self._path[slot_query] - self._path[slot_match])
         levers = self._levers(slot_query, slot_match)
         return odometry_excludes(odo_q, odo_m, path, self.config, gate, levers)
-
-    def _partners(self, match: tuple[int, int, np.ndarray]) -> list:
-        """Verified matches of the last ``consistency_window`` queries that ``match`` agrees with."""
-        c = self.config
-        gate = float(chi2.ppf(0.99, 3))
-        recent = [v for v in self._verified if 0 < match[0] - v[0] <= c.consistency_window]
-        return [v for v in recent if self.cycle_chi2(v[:3], match) <= gate]
 
     def _verify(self, query_points, slots: np.ndarray, slot_query: int) -> tuple[int, IcpResult] | None:
         """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
@@ -577,61 +570,34 @@ class LaserBayesMethod:
         )
 
     def _judge(self, slot_now: int, slot: int, res: IcpResult, hyp: LoopHypothesis, accepted: list) -> bool:
-        """Accept a verified match when the sequence agrees with it (appends to ``accepted``).
-
-        The match joins the recent verified matches; it is accepted when it closes a consistent
-        cycle with one of them (``consistency_window``; always when that is 0), and with
-        ``accept_partners`` so is every such partner not yet accepted (the first verified match
-        of a revisit, which had nothing to agree with when it was made).
-        """
+        """``revisits.judge`` of a verified match; appends what it accepts to ``accepted``."""
         c = self.config
-        match = (slot_now, slot, res.T_target_source, hyp)
-        partners = self._partners(match[:3]) if c.consistency_window else []
-        self._verified = [v for v in self._verified if slot_now - v[0] <= c.consistency_window] + [match]
-        if c.consistency_window and not partners:
+        match = Match(slot_now, slot, res.T_target_source, hyp)
+        newly = judge(self._revisits, match, self.cycle_chi2, c.consistency_window, c.accept_partners)
+        if newly is None:
             return False
-        for v in ([*partners] if c.accept_partners else []) + [match]:
-            key = (v[3].query, v[3].match)
-            if key not in self._accepted_pairs:
-                self._accepted_pairs.add(key)
-                accepted.append(v[3])
-        self._last_accepted = match
+        accepted.extend(newly)
         return True
 
     def _track(self, frame: Frame, slot_now: int, n_mapped: int, accepted: list) -> None:
         """Follow a confirmed revisit: align the query where the last accepted loop predicts it.
 
-        Within ``track_window`` scans of the last accepted loop ``(q, m, T_m_q)``, the query is
-        predicted in the frame of ``m`` by the odometry since ``q`` (accurate over a short
-        stretch), the mapped scan nearest that prediction (by the odometry around ``m``) is the
-        target, and one ICP run starts from the predicted pose. The result passes the same
-        fitness, degeneracy, odometry and sequence checks as any other match; the partner of the
-        cycle test is the last accepted loop itself. A revisit thus gives a constraint per scan
-        while the appearance inference hesitates, and a turn inside a revisited place keeps the
-        overlap a 180 deg scanner still has.
+        One ICP run from the pose ``revisits.track_prediction`` gives, onto the mapped scan
+        nearest it; the result passes the same fitness, degeneracy and odometry checks as any
+        other match, and the cycle test with the last accepted loop (``revisits.keep_tracked``).
+        A revisit thus gives a constraint per scan while the appearance inference hesitates, and
+        a turn inside a revisited place keeps the overlap a 180 deg scanner still has.
         """
         c = self.config
-        last = self._last_accepted
-        if c.track_window == 0 or last is None or not 0 < slot_now - last[0] <= c.track_window:
+        last = self._revisits.last_accepted
+        predicted = track_prediction(
+            last, self._odometry, slot_now, n_mapped, c.track_window, c.icp_max_translation
+        )
+        if predicted is None:
             return
-        q0, m0, T0, _ = last
-        odo = self._odometry
-        if any(odo[k] is None for k in (q0, m0, slot_now)):
-            return
-        T_m0_now = T0 @ relative(odo[q0], odo[slot_now])
-        # the mapped scans around m0 (four per tracked scan either way) that have odometry
-        span = np.arange(max(0, m0 - c.track_window * 4), min(n_mapped, m0 + c.track_window * 4 + 1))
-        span = np.asarray([k for k in span if odo[k] is not None], dtype=int)
-        if len(span) == 0:
-            return
-        T_m0_s = relative(odo[m0], np.asarray([odo[k] for k in span]))
-        offsets = np.linalg.norm(T_m0_s[:, :2, 2] - T_m0_now[:2, 2], axis=1)
-        slot = int(span[np.argmin(offsets)])
-        if offsets.min() > c.icp_max_translation:
-            return
+        slot, T_init = predicted
         started = time.perf_counter()
         target, tree, normals = self._points_of(slot)
-        T_init = relative(T_m0_s[int(np.argmin(offsets))], T_m0_now)
         res = icp_2d_batch(
             scan_points(frame.scan),
             target,
@@ -644,16 +610,14 @@ class LaserBayesMethod:
         gate = self._odometry_gate()
         if not icp_fit_accepted(res, c) or self.odometry_chi2(slot_now, slot, res.T_target_source) > gate:
             return
-        match = (slot_now, slot, res.T_target_source)
-        if self.cycle_chi2(last[:3], match) > float(chi2.ppf(0.99, 3)):
-            return
-        hyp = self._hypothesis(frame.index, slot_now, slot, res, last[3].score, {"tracked": 1.0})
-        self._verified = [v for v in self._verified if slot_now - v[0] <= c.consistency_window] + [
-            (*match, hyp)
-        ]
-        self._accepted_pairs.add((hyp.query, hyp.match))
-        accepted.append(hyp)
-        self._last_accepted = (*match, hyp)
+        hyp = self._hypothesis(frame.index, slot_now, slot, res, last.hypothesis.score, {"tracked": 1.0})
+        if keep_tracked(
+            self._revisits,
+            Match(slot_now, slot, res.T_target_source, hyp),
+            self.cycle_chi2,
+            c.consistency_window,
+        ):
+            accepted.append(hyp)
 
     def finish(self) -> list[LoopHypothesis]:
         """Every loop accepted online."""
