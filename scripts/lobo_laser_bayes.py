@@ -14,7 +14,7 @@ chosen on the other three logs and the synthetic world, and reported on the held
 
 The default configuration is the one the same rule picks with all four logs as tuning set.
 Rows are cached in ``--out/cache.json`` (atomic writes) and reused: the command resumes (use one
-``--out`` per ``--robust``).
+``--out`` per back-end setting: ``--robust``, ``--odometry-sigmas``).
 
 Usage::
 
@@ -58,16 +58,24 @@ GRID = {
     "track10, linear gate": {**_TRACK, **_LINEAR},
     "bias gate": {**_NO_TRACK, **_BIAS},
     "track10, bias gate": {**_TRACK, **_BIAS},
+    # issue 20, third session: the scans before a revisit's first accepted loop tracked back
+    "track10, bias gate, back": {**_TRACK, **_BIAS, "track_back": True},
+    "track20, bias gate, back": {**_TRACK, **_BIAS, "track_window": 20, "track_back": True},
 }
 
 
-def cases(names: list[str] | None = None, robust: str | None = None) -> list[tuple[str, dict]]:
+def cases(
+    names: list[str] | None = None, robust: str | None = None, odometry_sigmas: list[float] | None = None
+) -> list[tuple[str, dict]]:
     """(grid name, case) for every run: the synthetic world and the small logs first, Freiburg last.
 
     ``names`` limits the runs to those grid entries, run in that order (all when None);
-    ``robust`` is the back end's robust option (its default when None).
+    ``robust`` is the back end's robust option and ``odometry_sigmas`` its odometry sigmas (its
+    defaults when None).
     """
     backend = {} if robust is None else {"robust": robust}
+    if odometry_sigmas is not None:
+        backend["odometry_sigmas"] = tuple(odometry_sigmas)
 
     def case(log: str, seed: int, method: dict) -> dict:
         odometry = "synthetic" if log == "synthetic" else "reference+noise"
@@ -177,6 +185,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--configs", nargs="*", default=None, help="only these grid entries")
     parser.add_argument("--robust", default=None, help="the back end's robust option (default: its default)")
+    parser.add_argument(
+        "--odometry-sigmas",
+        type=float,
+        nargs=3,
+        default=None,
+        help="the back end's odometry sigmas [m, m, rad] (default: its default)",
+    )
     args = parser.parse_args(argv)
     unknown = set(args.configs or ()) - set(GRID)
     if unknown:
@@ -184,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     cache = args.out / "cache.json"
     rows: dict = json.loads(cache.read_text()) if cache.exists() else {}
-    for name, case in cases(args.configs, args.robust):
+    for name, case in cases(args.configs, args.robust, args.odometry_sigmas):
         key = key_of(case)
         if key in rows.get(name, {}):
             continue

@@ -124,6 +124,9 @@ class LaserBayesConfig:
     track_window : int
         Scans after an accepted loop during which the query is also aligned where that loop and
         the odometry predict it (``LaserBayesMethod._track``); 0 turns the tracking off.
+    track_back : bool
+        When a revisit's first loop is accepted, also align the ``track_window`` scans before it
+        where that loop and the odometry predict them (``LaserBayesMethod._track_back``).
     record_posteriors : bool
         Keep every scan's posteriors in ``history``.
     """
@@ -168,6 +171,7 @@ class LaserBayesConfig:
     consistency_sigma: tuple = (0.1, 0.05, 0.02, 0.01)
     accept_partners: bool = True
     track_window: int = 10
+    track_back: bool = False
     record_posteriors: bool = True
 
     def __post_init__(self) -> None:

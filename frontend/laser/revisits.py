@@ -25,7 +25,10 @@ __all__ = [
     "CYCLE_GATE",
     "Match",
     "Revisits",
+    "back_anchor",
+    "back_queries",
     "judge",
+    "keep_back",
     "keep_tracked",
     "partners",
     "track_prediction",
@@ -66,12 +69,15 @@ class Revisits:
         The latest accepted loop, the anchor of the tracking.
     by_query : dict of int to Match
         The latest accepted loop of every query slot that has one.
+    tried_back : set of int
+        Query slots already tracked back to (each is tried once).
     """
 
     verified: list[Match] = field(default_factory=list)
     accepted_pairs: set[tuple[int, int]] = field(default_factory=set)
     last_accepted: Match | None = None
     by_query: dict[int, Match] = field(default_factory=dict)
+    tried_back: set[int] = field(default_factory=set)
 
     def remember(self, match: Match, window: int) -> None:
         """Add ``match`` to the verified matches, forgetting those older than ``window`` queries."""
@@ -127,10 +133,11 @@ def track_prediction(
 ) -> tuple[int, np.ndarray] | None:
     """Target scan and initial pose of the tracking step for the query in ``slot_now``.
 
-    Within ``window`` scans after the accepted loop ``last = (q, m, T_m_q)``, the query is
-    predicted in the frame of ``m`` by the odometry between ``q`` and the query (accurate over a
-    short stretch); the target is the mapped scan (slots below ``n_mapped``, within ``4 window``
-    slots of ``m``) nearest that prediction by the odometry around ``m``.
+    Within ``window`` scans of the accepted loop ``last = (q, m, T_m_q)`` (after it, or before it
+    when tracking back), the query is predicted in the frame of ``m`` by the odometry between
+    ``q`` and the query (accurate over a short stretch); the target is the mapped scan (slots
+    below ``n_mapped``, within ``4 window`` slots of ``m``) nearest that prediction by the
+    odometry around ``m``.
 
     Parameters
     ----------
@@ -144,7 +151,7 @@ def track_prediction(
     (int, (3, 3) ndarray) or None
         The target slot and ``T_target_query``, the ICP start; None when nothing is tracked.
     """
-    if window == 0 or last is None or not 0 < slot_now - last.query <= window:
+    if window == 0 or last is None or not 0 < abs(slot_now - last.query) <= window:
         return None
     q0, m0, T0 = last.triple
     if any(odometry[k] is None for k in (q0, m0, slot_now)):
@@ -175,3 +182,44 @@ def keep_tracked(state: Revisits, match: Match, cycle: CycleTest, window: int) -
     state.accept(match)
     state.last_accepted = match
     return True
+
+
+def back_queries(state: Revisits, slot_now: int, window: int) -> list[int]:
+    """Query slots before ``slot_now`` to track back from its loops, nearest first.
+
+    From an accepted ``slot_now`` the walk goes back over the slots without a loop, at most
+    ``window`` slots beyond the nearest accepted loop after them (the anchor, ``back_anchor``),
+    and returns at most ``window`` of them. Slots that have a loop are passed over (they are
+    anchors themselves); a slot in ``state.tried_back`` ends the walk (it was tried from the same
+    revisit before).
+    """
+    if window == 0 or slot_now not in state.by_query:
+        return []
+    out, anchor = [], slot_now
+    for k in range(slot_now - 1, -1, -1):
+        if k in state.by_query:
+            anchor = k
+        elif k in state.tried_back or anchor - k > window or len(out) == window:
+            break
+        else:
+            out.append(k)
+    return out
+
+
+def back_anchor(state: Revisits, slot: int) -> Match:
+    """The accepted loop of the nearest query after ``slot`` (``back_queries`` ensures one)."""
+    k = slot + 1
+    while k not in state.by_query:
+        k += 1
+    return state.by_query[k]
+
+
+def keep_back(state: Revisits, anchor: Match, match: Match, cycle: CycleTest) -> bool:
+    """Accept a match tracked back from ``anchor`` when the cycle they close is consistent.
+
+    It becomes the anchor of the queries before it; the forward tracking and the verified
+    matches of the sequence check are left as they are (they look ahead, this looks back).
+    """
+    if cycle(anchor.triple, match.triple) > CYCLE_GATE:
+        return False
+    return state.accept(match)

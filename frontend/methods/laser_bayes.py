@@ -173,7 +173,16 @@ from loopgraph.frontend.laser.markov import (
     submap_update,
 )
 from loopgraph.frontend.laser.pca_space import MapSpace, ScanScatter, project
-from loopgraph.frontend.laser.revisits import Match, Revisits, judge, keep_tracked, track_prediction
+from loopgraph.frontend.laser.revisits import (
+    Match,
+    Revisits,
+    back_anchor,
+    back_queries,
+    judge,
+    keep_back,
+    keep_tracked,
+    track_prediction,
+)
 from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
 from loopgraph.frontend.laser.verification import (
@@ -434,6 +443,7 @@ class LaserBayesMethod:
             candidates, accepted = self._decide(frame, slot_now, n_mapped, shifted, travel, diagnostics)
             if not any(h.query == frame.index for h in accepted):
                 self._track(frame, slot_now, n_mapped, accepted)
+            self._track_back(slot_now, accepted)
         self._accepted.extend(accepted)
         elapsed = time.perf_counter() - start
         self.timing["observe"].append(elapsed)
@@ -582,24 +592,60 @@ class LaserBayesMethod:
     def _track(self, frame: Frame, slot_now: int, n_mapped: int, accepted: list) -> None:
         """Follow a confirmed revisit: align the query where the last accepted loop predicts it.
 
-        One ICP run from the pose ``revisits.track_prediction`` gives, onto the mapped scan
-        nearest it; the result passes the same fitness, degeneracy and odometry checks as any
-        other match, and the cycle test with the last accepted loop (``revisits.keep_tracked``).
-        A revisit thus gives a constraint per scan while the appearance inference hesitates, and
-        a turn inside a revisited place keeps the overlap a 180 deg scanner still has.
+        ``_tracked_match`` from the last accepted loop, kept when it passes the cycle test with
+        that loop (``revisits.keep_tracked``). A revisit thus gives a constraint per scan while
+        the appearance inference hesitates, and a turn inside a revisited place keeps the overlap
+        a 180 deg scanner still has.
         """
         c = self.config
-        last = self._revisits.last_accepted
+        match = self._tracked_match(slot_now, n_mapped, self._revisits.last_accepted, 1.0)
+        if match is not None and keep_tracked(self._revisits, match, self.cycle_chi2, c.consistency_window):
+            accepted.append(match.hypothesis)
+
+    def _track_back(self, slot_now: int, accepted: list) -> None:
+        """Track a revisit back from its first accepted loop (``track_back``; appends to ``accepted``).
+
+        Called when this scan accepted loops. The scans just before a revisit's first accepted
+        loop (``revisits.back_queries``) were driven while the appearance inference was being
+        confirmed: each is aligned where the nearest accepted loop after it and the odometry
+        predict it, onto the scans mapped when it was observed, and kept when it passes the
+        cycle test with that loop (``revisits.keep_back``). Each scan is tried once; a success
+        is the anchor of the scans before it, so the walk follows the revisit back until
+        ``track_window`` scans in a row fail. The loops belong to earlier queries (reported by
+        ``finish``).
+        """
+        c = self.config
+        if not c.track_back or not accepted:
+            return
+        indices = np.asarray(self._indices)
+        for slot in back_queries(self._revisits, slot_now, c.track_window):
+            self._revisits.tried_back.add(slot)
+            anchor = back_anchor(self._revisits, slot)
+            n_mapped = int(np.searchsorted(indices, indices[slot] - c.exclusion_window, "right"))
+            match = self._tracked_match(slot, min(n_mapped, slot), anchor, -1.0)
+            if match is not None and keep_back(self._revisits, anchor, match, self.cycle_chi2):
+                accepted.append(match.hypothesis)
+
+    def _tracked_match(
+        self, slot_query: int, n_mapped: int, anchor: Match | None, direction: float
+    ) -> Match | None:
+        """One ICP run of a stored query scan from the pose the accepted loop ``anchor`` predicts.
+
+        The start and target are ``revisits.track_prediction``'s; the result must pass the same
+        fitness, degeneracy and odometry checks as any other match. ``direction`` is recorded as
+        the hypothesis' ``tracked`` evidence (1 forward, -1 back). None when nothing aligns.
+        """
+        c = self.config
         predicted = track_prediction(
-            last, self._odometry, slot_now, n_mapped, c.track_window, c.icp_max_translation
+            anchor, self._odometry, slot_query, n_mapped, c.track_window, c.icp_max_translation
         )
         if predicted is None:
-            return
+            return None
         slot, T_init = predicted
         started = time.perf_counter()
         target, tree, normals = self._points_of(slot)
         res = icp_2d_batch(
-            scan_points(frame.scan),
+            scan_points(self._scans[slot_query]),
             target,
             T_init[None],
             inlier_distance=c.icp_inlier_distance,
@@ -608,16 +654,13 @@ class LaserBayesMethod:
         )[0]
         self._verify_seconds += time.perf_counter() - started
         gate = self._odometry_gate()
-        if not icp_fit_accepted(res, c) or self.odometry_chi2(slot_now, slot, res.T_target_source) > gate:
-            return
-        hyp = self._hypothesis(frame.index, slot_now, slot, res, last.hypothesis.score, {"tracked": 1.0})
-        if keep_tracked(
-            self._revisits,
-            Match(slot_now, slot, res.T_target_source, hyp),
-            self.cycle_chi2,
-            c.consistency_window,
-        ):
-            accepted.append(hyp)
+        if not icp_fit_accepted(res, c) or self.odometry_chi2(slot_query, slot, res.T_target_source) > gate:
+            return None
+        query = self._indices[slot_query]
+        hyp = self._hypothesis(
+            query, slot_query, slot, res, anchor.hypothesis.score, {"tracked": float(direction)}
+        )
+        return Match(slot_query, slot, res.T_target_source, hyp)
 
     def finish(self) -> list[LoopHypothesis]:
         """Every loop accepted online."""

@@ -261,3 +261,23 @@ def test_a_half_scan_driven_the_other_way_does_not_pass_the_fitness_bounds():
     assert icp_fit_accepted(res, config)
     err = se2_params(relative(T_true, res.T_target_source))
     assert np.hypot(err[0], err[1]) < 0.05 and abs(err[2]) < 0.01
+
+
+def test_tracking_back_adds_correct_loops_before_a_revisits_first_one():
+    frames = _corridor_run(odometry="truth")
+    base = dict(exclusion_window=30, node_length=3.0, epsilon=0.001, record_posteriors=False)
+    runs = {}
+    for back in (False, True):
+        method = LaserBayesMethod(LaserBayesConfig(**base, track_back=back))
+        for f in frames:
+            method.observe(f)
+        runs[back] = method.finish()
+    forward, both = runs[False], runs[True]
+    back = [h for h in both if h.evidence.get("tracked") == -1.0]
+    assert back and min(h.query for h in both) < min(h.query for h in forward)
+    assert {(h.query, h.match) for h in forward} <= {(h.query, h.match) for h in both}
+    for h in back:
+        ref = relative(frames[h.match].ground_truth, frames[h.query].ground_truth)
+        err = se2_params(relative(ref, h.T_match_query))
+        assert np.hypot(err[0], err[1]) < 0.3 and abs(err[2]) < 0.05
+        assert h.query - h.match >= base["exclusion_window"]  # only scans mapped when it was seen
