@@ -60,7 +60,14 @@ GRID = {
     "track10, bias gate": {**_TRACK, **_BIAS},
     # issue 20, third session: the scans before a revisit's first accepted loop tracked back
     "track10, bias gate, back": {**_TRACK, **_BIAS, "track_back": True},
-    "track20, bias gate, back": {**_TRACK, **_BIAS, "track_window": 20, "track_back": True},
+    "track10, bias gate, back, 3 targets": {**_TRACK, **_BIAS, "track_back": True, "track_targets": 3},
+    "track20, bias gate, back, 3 targets": {
+        **_TRACK,
+        **_BIAS,
+        "track_window": 20,
+        "track_back": True,
+        "track_targets": 3,
+    },
 }
 
 

@@ -124,6 +124,9 @@ class LaserBayesConfig:
     track_window : int
         Scans after an accepted loop during which the query is also aligned where that loop and
         the odometry predict it (``LaserBayesMethod._track``); 0 turns the tracking off.
+    track_targets : int
+        Mapped scans nearest the tracking's prediction that ICP tries (one run each from the
+        predicted pose); the passing alignment with the most inliers is kept.
     track_back : bool
         When a revisit's first loop is accepted, also align the ``track_window`` scans before it
         where that loop and the odometry predict them (``LaserBayesMethod._track_back``).
@@ -171,6 +174,7 @@ class LaserBayesConfig:
     consistency_sigma: tuple = (0.1, 0.05, 0.02, 0.01)
     accept_partners: bool = True
     track_window: int = 10
+    track_targets: int = 1
     track_back: bool = False
     record_posteriors: bool = True
 
@@ -191,6 +195,7 @@ class LaserBayesConfig:
             "candidates",
             "icp_nodes",
             "icp_candidates",
+            "track_targets",
         )
         for name in ints:
             if int(getattr(self, name)) < 1:

@@ -130,44 +130,46 @@ def track_prediction(
     n_mapped: int,
     window: int,
     max_translation: float,
-) -> tuple[int, np.ndarray] | None:
-    """Target scan and initial pose of the tracking step for the query in ``slot_now``.
+    targets: int = 1,
+) -> list[tuple[int, np.ndarray]]:
+    """Target scans and initial poses of the tracking step for the query in ``slot_now``.
 
     Within ``window`` scans of the accepted loop ``last = (q, m, T_m_q)`` (after it, or before it
     when tracking back), the query is predicted in the frame of ``m`` by the odometry between
-    ``q`` and the query (accurate over a short stretch); the target is the mapped scan (slots
-    below ``n_mapped``, within ``4 window`` slots of ``m``) nearest that prediction by the
-    odometry around ``m``.
+    ``q`` and the query (accurate over a short stretch); the targets are the ``targets`` mapped
+    scans (slots below ``n_mapped``, within ``4 window`` slots of ``m``) nearest that prediction
+    by the odometry around ``m``, nearest first.
 
     Parameters
     ----------
     odometry : list of (3, 3) ndarray or None
         Planar odometry pose of every stored scan.
     max_translation : float
-        Largest distance of the prediction from the target scan [m]; farther gives None.
+        Largest distance of the prediction from a target scan [m]; farther ones are left out.
+    targets : int
+        Most targets returned.
 
     Returns
     -------
-    (int, (3, 3) ndarray) or None
-        The target slot and ``T_target_query``, the ICP start; None when nothing is tracked.
+    list of (int, (3, 3) ndarray)
+        Target slot and ``T_target_query``, the ICP start, per target; empty when nothing is
+        tracked.
     """
     if window == 0 or last is None or not 0 < abs(slot_now - last.query) <= window:
-        return None
+        return []
     q0, m0, T0 = last.triple
     if any(odometry[k] is None for k in (q0, m0, slot_now)):
-        return None
+        return []
     T_m0_now = T0 @ relative(odometry[q0], odometry[slot_now])
     # the mapped scans around m0 (four per tracked scan either way) that have odometry
     span = np.arange(max(0, m0 - window * 4), min(n_mapped, m0 + window * 4 + 1))
     span = np.asarray([k for k in span if odometry[k] is not None], dtype=int)
     if len(span) == 0:
-        return None
+        return []
     T_m0_s = relative(odometry[m0], np.asarray([odometry[k] for k in span]))
     offsets = np.linalg.norm(T_m0_s[:, :2, 2] - T_m0_now[:2, 2], axis=1)
-    nearest = int(np.argmin(offsets))
-    if offsets[nearest] > max_translation:
-        return None
-    return int(span[nearest]), relative(T_m0_s[nearest], T_m0_now)
+    nearest = np.argsort(offsets, kind="stable")[:targets]
+    return [(int(span[k]), relative(T_m0_s[k], T_m0_now)) for k in nearest if offsets[k] <= max_translation]
 
 
 def keep_tracked(state: Revisits, match: Match, cycle: CycleTest, window: int) -> bool:

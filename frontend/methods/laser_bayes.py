@@ -631,31 +631,47 @@ class LaserBayesMethod:
     ) -> Match | None:
         """One ICP run of a stored query scan from the pose the accepted loop ``anchor`` predicts.
 
-        The start and target are ``revisits.track_prediction``'s; the result must pass the same
-        fitness, degeneracy and odometry checks as any other match. ``direction`` is recorded as
+        The starts and targets are ``revisits.track_prediction``'s (``track_targets`` of them);
+        a result must pass the same fitness, degeneracy and odometry checks as any other match,
+        and of those that do the one with the most inliers is kept. ``direction`` is recorded as
         the hypothesis' ``tracked`` evidence (1 forward, -1 back). None when nothing aligns.
         """
         c = self.config
         predicted = track_prediction(
-            anchor, self._odometry, slot_query, n_mapped, c.track_window, c.icp_max_translation
+            anchor,
+            self._odometry,
+            slot_query,
+            n_mapped,
+            c.track_window,
+            c.icp_max_translation,
+            c.track_targets,
         )
-        if predicted is None:
+        if not predicted:
             return None
-        slot, T_init = predicted
         started = time.perf_counter()
-        target, tree, normals = self._points_of(slot)
-        res = icp_2d_batch(
-            scan_points(self._scans[slot_query]),
-            target,
-            T_init[None],
-            inlier_distance=c.icp_inlier_distance,
-            target_tree=tree,
-            target_normals=normals,
-        )[0]
-        self._verify_seconds += time.perf_counter() - started
+        query_points = scan_points(self._scans[slot_query])
         gate = self._odometry_gate()
-        if not icp_fit_accepted(res, c) or self.odometry_chi2(slot_query, slot, res.T_target_source) > gate:
+        best: tuple[int, IcpResult] | None = None
+        for slot, T_init in predicted:
+            target, tree, normals = self._points_of(slot)
+            res = icp_2d_batch(
+                query_points,
+                target,
+                T_init[None],
+                inlier_distance=c.icp_inlier_distance,
+                target_tree=tree,
+                target_normals=normals,
+            )[0]
+            ok = (
+                icp_fit_accepted(res, c)
+                and not self.odometry_chi2(slot_query, slot, res.T_target_source) > gate
+            )
+            if ok and (best is None or res.inlier_fraction > best[1].inlier_fraction):
+                best = (slot, res)
+        self._verify_seconds += time.perf_counter() - started
+        if best is None:
             return None
+        slot, res = best
         query = self._indices[slot_query]
         hyp = self._hypothesis(
             query, slot_query, slot, res, anchor.hypothesis.score, {"tracked": float(direction)}

@@ -49,14 +49,18 @@ def test_track_prediction_follows_the_odometry_from_the_anchor():
     # straight line, 0.5 m per scan; the revisit at slot 100 matches slot 10 with an offset 0.2 m
     odometry = [se2(0.5 * k, 0.0, 0.0) for k in range(120)]
     anchor = _match(100, 10, dx=0.2)
-    slot, T = track_prediction(anchor, odometry, 103, 60, 10, 3.0)
+    [(slot, T)] = track_prediction(anchor, odometry, 103, 60, 10, 3.0)
     # predicted 1.5 + 0.2 m past slot 10: the nearest mapped scan is 13, 0.2 m behind the query
     assert slot == 13 and np.allclose(T, se2(0.2, 0.0, 0.0))
-    slot, T = track_prediction(anchor, odometry, 97, 40, 10, 3.0)  # back: slot 97 -> 7
+    [(slot, T)] = track_prediction(anchor, odometry, 97, 40, 10, 3.0)  # back: slot 97 -> 7
     assert slot == 7 and np.allclose(T, se2(0.2, 0.0, 0.0))
-    assert track_prediction(anchor, odometry, 111, 60, 10, 3.0) is None  # outside the window
-    assert track_prediction(anchor, odometry, 103, 60, 0, 3.0) is None  # tracking off
-    assert track_prediction(None, odometry, 103, 60, 10, 3.0) is None
+    # three targets, nearest first: 13 (0.2 m), 14 (0.3 m), 12 (0.7 m)
+    three = track_prediction(anchor, odometry, 103, 60, 10, 3.0, targets=3)
+    assert [k for k, _ in three] == [13, 14, 12] and np.allclose(three[1][1], se2(-0.3, 0.0, 0.0))
+    assert len(track_prediction(anchor, odometry, 103, 60, 10, 0.5, targets=3)) == 2  # 0.5 m radius
+    assert track_prediction(anchor, odometry, 111, 60, 10, 3.0) == []  # outside the window
+    assert track_prediction(anchor, odometry, 103, 60, 0, 3.0) == []  # tracking off
+    assert track_prediction(None, odometry, 103, 60, 10, 3.0) == []
 
 
 def test_back_queries_walk_back_from_a_new_revisit_over_accepted_slots():
