@@ -54,7 +54,16 @@ TODAY_RECALL = {
 TODAY = {**TODAY_RECALL, "icp_prefilter": False, "icp_screen": (), "icp_coarse_points": 0}
 # the exact speed-ups alone: odometry prefilter and batched starts, no screening
 EXACT = {**TODAY_RECALL, "icp_screen": (), "icp_coarse_points": 0}
-VARIANTS = {"today": TODAY, "exact": EXACT, "default": {}}
+# the default of the second session of issue 20 (before tracking back, several tracking targets
+# and tracking first)
+SECOND = {"track_back": False, "track_targets": 1, "track_min_inliers": 0.6, "track_first": False}
+VARIANTS = {
+    "today": TODAY,
+    "exact": EXACT,
+    "second": SECOND,
+    "track first": {**SECOND, "track_first": True},
+    "default": {},
+}
 
 
 def bench_log(name: str, overrides: dict) -> dict:
@@ -133,11 +142,11 @@ def bench_pca(frames: int = 2000, beams: int = 361, dimension: int = 40) -> dict
     }
 
 
-def report(rows: dict, pca: dict) -> str:
-    """Markdown table: per log, today's and the default verification side by side."""
+def report(rows: dict, pca: dict, reference: str = "today") -> str:
+    """Markdown table: per log, the variants side by side, their loops compared with ``reference``'s."""
     lines = [
         "| log | scans | beams | variant | appearance mean [ms] | ICP mean | total mean | total p95 "
-        "| CPU mean [ms] | loops accepted | wrong pose | same loops as today | load |",
+        f"| CPU mean [ms] | loops accepted | wrong pose | same loops as {reference} | load |",
         "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---|---:|",
     ]
     for log in LOGS:
@@ -145,10 +154,10 @@ def report(rows: dict, pca: dict) -> str:
             r = rows.get(f"{log}/{variant}")
             if r is None:
                 continue
-            today = rows.get(f"{log}/today")
+            today = rows.get(f"{log}/{reference}")
             same = (
                 "-"
-                if variant == "today" or today is None
+                if variant == reference or today is None
                 else (
                     "yes"
                     if sorted(map(tuple, r["pairs"])) == sorted(map(tuple, today["pairs"]))
@@ -179,11 +188,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cache", type=Path, default=None, help="JSON of finished rows (resumable)")
     parser.add_argument("--logs", nargs="*", default=list(LOGS))
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
+    parser.add_argument("--reference", default="today", help="the variant whose loops the others match")
     args = parser.parse_args(argv)
     logging.disable(logging.WARNING)
     args.out.mkdir(parents=True, exist_ok=True)
     cache = args.cache or args.out / "cache.json"
     rows = json.loads(cache.read_text()) if cache.exists() else {}
+    unknown = set(args.variants) - set(VARIANTS)
+    if unknown:
+        parser.error(f"unknown variants {sorted(unknown)}; choose from {sorted(VARIANTS)}")
     for log in args.logs:
         for variant in args.variants:
             key = f"{log}/{variant}"
@@ -193,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
             atomic_write_text(cache, json.dumps(rows, indent=1))
             print(key, f"{rows[key]['ms_per_scan_mean']:.1f} ms/scan", flush=True)
     pca = bench_pca()
-    text = report(rows, pca)
+    text = report(rows, pca, args.reference)
     atomic_write_text(args.out / "bench.json", json.dumps({"rows": rows, "pca_2000": pca}, indent=1))
     atomic_write_text(args.out / "bench.md", text)
     print(text)

@@ -127,6 +127,13 @@ class LaserBayesConfig:
     track_targets : int
         Mapped scans nearest the tracking's prediction that ICP tries (one run each from the
         predicted pose); the passing alignment with the most inliers is kept.
+    track_min_inliers : float
+        Smallest ICP inlier fraction of a tracked alignment (started at the pose the odometry
+        and an accepted loop predict, and checked against that loop by the cycle test).
+    track_first : bool
+        Track a followed revisit before the appearance search's ICP check, and skip that check
+        when the tracking aligns (one ICP run instead of up to ``icp_nodes x icp_candidates x
+        starts``); otherwise the tracking runs only when the check found nothing.
     track_back : bool
         When a revisit's first loop is accepted, also align the ``track_window`` scans before it
         where that loop and the odometry predict them (``LaserBayesMethod._track_back``).
@@ -175,6 +182,8 @@ class LaserBayesConfig:
     accept_partners: bool = True
     track_window: int = 10
     track_targets: int = 1
+    track_min_inliers: float = 0.6
+    track_first: bool = False
     track_back: bool = False
     record_posteriors: bool = True
 
@@ -209,6 +218,7 @@ class LaserBayesConfig:
             "conflict_likelihood",
             "min_posterior",
             "icp_min_inliers",
+            "track_min_inliers",
             "odometry_gate",
         ):
             if not 0.0 <= getattr(self, name) <= 1.0:

@@ -51,17 +51,17 @@ def cycle_error(T_m1_q1: np.ndarray, T_m2_q2: np.ndarray, odo_q1, odo_q2, odo_m1
     return relative(T_m1_q1 @ relative(odo_q1, odo_q2), relative(odo_m1, odo_m2) @ T_m2_q2)
 
 
-def icp_fit_accepted(res, config: LaserBayesConfig) -> bool:
+def icp_fit_accepted(res, config: LaserBayesConfig, min_inliers: float | None = None) -> bool:
     """Whether an ICP result (``scan_matching.IcpResult``) passes the fitness and degeneracy bounds.
 
-    Converged, inlier fraction at least ``icp_min_inliers``, RMSE at most ``icp_max_rmse``,
-    translation at most ``icp_max_translation`` and translation condition at most
-    ``icp_max_condition``.
+    Converged, inlier fraction at least ``min_inliers`` (``icp_min_inliers`` when None), RMSE at
+    most ``icp_max_rmse``, translation at most ``icp_max_translation`` and translation condition
+    at most ``icp_max_condition``.
     """
     c = config
     return bool(
         res.converged
-        and res.inlier_fraction >= c.icp_min_inliers
+        and res.inlier_fraction >= (c.icp_min_inliers if min_inliers is None else min_inliers)
         and res.rmse <= c.icp_max_rmse
         and np.linalg.norm(res.T_target_source[:2, 2]) <= c.icp_max_translation
         and translation_condition(res.information) <= c.icp_max_condition

@@ -262,6 +262,7 @@ class LaserBayesMethod:
             "pca_rebuild": [],
         }
         self._verify_seconds = 0.0
+        self._gate: float | None = None
         self._stop_inference()
 
     def _stop_inference(self) -> None:
@@ -374,9 +375,11 @@ class LaserBayesMethod:
         return cycle_chi2(first, second, self._odometry, self._path, self.config.consistency_sigma)
 
     def _odometry_gate(self) -> float:
-        """Chi-square bound (3 DoF) of the odometry gate; inf when the gate is off."""
-        c = self.config
-        return float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
+        """Chi-square bound (3 DoF) of the odometry gate; inf when the gate is off (computed once)."""
+        if self._gate is None:
+            c = self.config
+            self._gate = float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
+        return self._gate
 
     def _odometry_excludes(self, slot_query: int, slot_match: int, gate: float) -> bool:
         """``verification.odometry_excludes`` between two stored scans (False without odometry)."""
@@ -440,8 +443,14 @@ class LaserBayesMethod:
         if n_mapped == 0:
             self._stop_inference()
         else:
-            candidates, accepted = self._decide(frame, slot_now, n_mapped, shifted, travel, diagnostics)
-            if not any(h.query == frame.index for h in accepted):
+            tracked: list[LoopHypothesis] = []
+            if c.track_first:
+                self._track(frame, slot_now, n_mapped, tracked)
+            candidates, accepted = self._decide(
+                frame, slot_now, n_mapped, shifted, travel, diagnostics, verify=not tracked
+            )
+            accepted = tracked + accepted
+            if not c.track_first and not any(h.query == frame.index for h in accepted):
                 self._track(frame, slot_now, n_mapped, accepted)
             self._track_back(slot_now, accepted)
         self._accepted.extend(accepted)
@@ -459,7 +468,8 @@ class LaserBayesMethod:
         diagnostics["late_accepted"] = float(len(accepted) - len(own))
         return LoopDetection(frame.index, tuple(candidates), own, diagnostics, distributions)
 
-    def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics):
+    def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics, verify=True):
+        """Inference step and candidates; with ``verify`` the ICP check of a ready decision."""
         c = self.config
         W = self._eigen[:n_mapped]
         submaps = np.asarray(self._submap_of[:n_mapped])
@@ -530,7 +540,7 @@ class LaserBayesMethod:
             )
         accepted = []
         ready = self._steps >= c.confirm_frames and node_post[order[0]] >= c.min_posterior
-        if ready and lik[node_submap[order[0]]] >= c.conflict_likelihood:
+        if verify and ready and lik[node_submap[order[0]]] >= c.conflict_likelihood:
             q_pts = scan_points(frame.scan)
             for rank, node in enumerate(order[: c.icp_nodes]):
                 members = np.flatnonzero(nodes == node)
@@ -663,7 +673,7 @@ class LaserBayesMethod:
                 target_normals=normals,
             )[0]
             ok = (
-                icp_fit_accepted(res, c)
+                icp_fit_accepted(res, c, c.track_min_inliers)
                 and not self.odometry_chi2(slot_query, slot, res.T_target_source) > gate
             )
             if ok and (best is None or res.inlier_fraction > best[1].inlier_fraction):

@@ -281,3 +281,24 @@ def test_tracking_back_adds_correct_loops_before_a_revisits_first_one():
         err = se2_params(relative(ref, h.T_match_query))
         assert np.hypot(err[0], err[1]) < 0.3 and abs(err[2]) < 0.05
         assert h.query - h.match >= base["exclusion_window"]  # only scans mapped when it was seen
+
+
+def test_tracking_first_replaces_the_appearance_check_while_a_revisit_is_followed():
+    frames = _corridor_run(odometry="truth")
+    base = dict(exclusion_window=30, node_length=3.0, epsilon=0.001, record_posteriors=False)
+    runs = {}
+    for first in (False, True):
+        method = LaserBayesMethod(LaserBayesConfig(**base, track_first=first))
+        for f in frames:
+            method.observe(f)
+        runs[first] = method.finish()
+    checked, first = runs[False], runs[True]
+    tracked = [h for h in first if h.evidence.get("tracked")]
+    assert tracked and not any(h.evidence.get("tracked") for h in checked)
+    # a tracked scan skips the appearance check (it has no other loop), and no query is lost
+    assert not {h.query for h in tracked} & {h.query for h in first if not h.evidence.get("tracked")}
+    assert {h.query for h in first} >= {h.query for h in checked}
+    for h in first:
+        ref = relative(frames[h.match].ground_truth, frames[h.query].ground_truth)
+        err = se2_params(relative(ref, h.T_match_query))
+        assert np.hypot(err[0], err[1]) < 0.3 and abs(err[2]) < 0.05
