@@ -68,8 +68,8 @@ VARIANTS = {
 
 def bench_log(name: str, overrides: dict) -> dict:
     """Per-scan times and accepted loops of one method run on a CARMEN log."""
-    from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
-    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence
+    from loopgraph.eval.loop_metrics import loop_pose_errors, loop_precision_recall, wrong_pose
+    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence, with_loop_truth
     from loopgraph.frontend.methods import make_method
 
     sequence = carmen_sequence(
@@ -89,6 +89,8 @@ def bench_log(name: str, overrides: dict) -> dict:
     poses = np.asarray([h.T_match_query for h in loops]).reshape(-1, 3, 3)
     reference = np.asarray([f.ground_truth for f in sequence.frames])
     wrong = wrong_pose(loop_pose_errors(pairs, poses, reference))
+    # the loop truth of every run (reference positions within 3 m, at least 50 scans apart)
+    recall = loop_precision_recall(pairs, with_loop_truth(sequence).loop_truth)["recall"]
     return {
         "log": name,
         "scans": len(sequence),
@@ -103,6 +105,8 @@ def bench_log(name: str, overrides: dict) -> dict:
         "pca_rebuilds": len(rebuild),
         "accepted": len(loops),
         "wrong_pose": int(wrong.sum()),
+        "recall": recall,
+        "queries": len(set(pairs[:, 0].tolist())),
         "pairs": pairs.tolist(),
         "load_average": os.getloadavg()[0],
     }
@@ -142,12 +146,18 @@ def bench_pca(frames: int = 2000, beams: int = 361, dimension: int = 40) -> dict
     }
 
 
+def _recall(row: dict) -> str:
+    """The row's loop recall against the 3 m truth, or ``-`` where not measured."""
+    return "-" if row.get("recall") is None else f"{row['recall']:.3f}"
+
+
 def report(rows: dict, pca: dict, reference: str = "today") -> str:
     """Markdown table: per log, the variants side by side, their loops compared with ``reference``'s."""
     lines = [
         "| log | scans | beams | variant | appearance mean [ms] | ICP mean | total mean | total p95 "
-        f"| CPU mean [ms] | loops accepted | wrong pose | same loops as {reference} | load |",
-        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---|---:|",
+        f"| CPU mean [ms] | loops accepted | queries | wrong pose | recall (3 m) | same loops as {reference} "
+        "| load |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|",
     ]
     for log in LOGS:
         for variant in VARIANTS:
@@ -167,7 +177,8 @@ def report(rows: dict, pca: dict, reference: str = "today") -> str:
             lines.append(
                 f"| {log} | {r['scans']} | {r['beams']} | {variant} | {r['ms_appearance_mean']:.1f} | "
                 f"{r['ms_verify_mean']:.1f} | {r['ms_per_scan_mean']:.1f} | {r['ms_per_scan_p95']:.1f} | "
-                f"{r['cpu_ms_per_scan']:.1f} | {r['accepted']} | {r['wrong_pose']} | {same} | "
+                f"{r['cpu_ms_per_scan']:.1f} | {r['accepted']} | {r.get('queries', '-')} | "
+                f"{r['wrong_pose']} | {_recall(r)} | {same} | "
                 f"{r['load_average']:.1f} |"
             )
     p = pca

@@ -127,6 +127,21 @@ Deviations from the paper, and why:
   as the paper's node motion model (eq. 21) does at the level of nodes. Whether they are on by
   default is decided by the leave-one-building-out protocol of ``docs/benchmarks/laser_bayes.md``
   (``scripts/lobo_laser_bayes.py``).
+- Tracking back, several targets, tracking first (issue 20, third session, not in the paper):
+  with ``track_back`` the scans before a revisit's first accepted loop, driven while the
+  appearance inference was still being confirmed, are aligned where the nearest accepted loop
+  after them and the odometry predict them (each scan tried once, back until ``track_window``
+  scans in a row fail; the same fitness, odometry and cycle checks; the loops belong to earlier
+  queries and reach the back end by ``finish``). With ``track_targets`` > 1 the tracking tries
+  the mapped scans nearest its prediction, not only the nearest; the passing alignment with
+  the most inliers is kept.
+  With ``track_first`` a followed revisit is tracked before the appearance search's ICP
+  check, which is skipped when the tracking aligns: one ICP run instead of up to
+  ``icp_nodes x icp_candidates`` multi-start runs, on the scans where the appearance check
+  would mostly confirm what the tracking finds. The defaults are chosen by the
+  leave-one-building-out table of ``docs/benchmarks/laser_bayes.md`` (third session).
+  ``track_min_inliers`` (default 0.6, the value of ``icp_min_inliers``) was added but not
+  varied: it went through no protocol.
 - Revisits driven the other way are not matched: a 180 deg scanner turned around sees the
   half-plane it had behind it. Measured on the reference poses (``scripts/measure_laser_opposite.py``,
   seed 0): of the revisiting scans whose every true match was seen with a heading more than
