@@ -49,8 +49,10 @@ EXTRA = (("aces", 3), ("aces", 4))
 _QUADRATIC = {"odometry_sigma_xy_quadratic": 3e-4, "odometry_bias_correction": False}
 _LINEAR = {"odometry_sigma_xy_quadratic": 0.0, "odometry_bias_correction": False}
 _BIAS = {"odometry_sigma_xy_quadratic": 0.0, "odometry_bias_correction": True}
-_TRACK = {"accept_partners": True, "track_window": 10}
-_NO_TRACK = {"accept_partners": False, "track_window": 0}
+# the tracking knobs of the third session, off in the entries before it (their defaults then)
+_NO_BACK = {"track_back": False, "track_targets": 1, "track_first": False}
+_TRACK = {"accept_partners": True, "track_window": 10, **_NO_BACK}
+_NO_TRACK = {"accept_partners": False, "track_window": 0, **_NO_BACK}
 GRID = {
     "today": {**_NO_TRACK, **_QUADRATIC},
     "track10": {**_TRACK, **_QUADRATIC},
@@ -61,6 +63,13 @@ GRID = {
     # issue 20, third session: the scans before a revisit's first accepted loop tracked back
     "track10, bias gate, back": {**_TRACK, **_BIAS, "track_back": True},
     "track10, bias gate, back, 3 targets": {**_TRACK, **_BIAS, "track_back": True, "track_targets": 3},
+    "track10, bias gate, back, 3 targets, first": {
+        **_TRACK,
+        **_BIAS,
+        "track_back": True,
+        "track_targets": 3,
+        "track_first": True,
+    },
     "track20, bias gate, back, 3 targets": {
         **_TRACK,
         **_BIAS,

@@ -135,8 +135,9 @@ class LaserBayesConfig:
         when the tracking aligns (one ICP run instead of up to ``icp_nodes x icp_candidates x
         starts``); otherwise the tracking runs only when the check found nothing.
     track_back : bool
-        When a revisit's first loop is accepted, also align the ``track_window`` scans before it
-        where that loop and the odometry predict them (``LaserBayesMethod._track_back``).
+        When loops are accepted, also align the scans before a revisit's first one where the
+        nearest accepted loop and the odometry predict them, back until ``track_window`` scans
+        in a row fail (``LaserBayesMethod._track_back``).
     record_posteriors : bool
         Keep every scan's posteriors in ``history``.
     """
@@ -181,10 +182,10 @@ class LaserBayesConfig:
     consistency_sigma: tuple = (0.1, 0.05, 0.02, 0.01)
     accept_partners: bool = True
     track_window: int = 10
-    track_targets: int = 1
+    track_targets: int = 3
     track_min_inliers: float = 0.6
-    track_first: bool = False
-    track_back: bool = False
+    track_first: bool = True
+    track_back: bool = True
     record_posteriors: bool = True
 
     def __post_init__(self) -> None:

@@ -285,7 +285,9 @@ def test_tracking_back_adds_correct_loops_before_a_revisits_first_one():
 
 def test_tracking_first_replaces_the_appearance_check_while_a_revisit_is_followed():
     frames = _corridor_run(odometry="truth")
-    base = dict(exclusion_window=30, node_length=3.0, epsilon=0.001, record_posteriors=False)
+    base = dict(
+        exclusion_window=30, node_length=3.0, epsilon=0.001, record_posteriors=False, track_back=False
+    )
     runs = {}
     for first in (False, True):
         method = LaserBayesMethod(LaserBayesConfig(**base, track_first=first))
