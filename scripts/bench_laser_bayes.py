@@ -63,6 +63,7 @@ VARIANTS = {
     "second": SECOND,
     "track first": {**SECOND, "track_first": True},
     "default": {},
+    "2 scans": {"icp_candidates": 2},
 }
 
 

@@ -70,6 +70,15 @@ GRID = {
         "track_targets": 3,
         "track_first": True,
     },
+    # speed: two scans per tried node instead of three
+    "track10, bias gate, back, 3 targets, first, 2 scans": {
+        **_TRACK,
+        **_BIAS,
+        "track_back": True,
+        "track_targets": 3,
+        "track_first": True,
+        "icp_candidates": 2,
+    },
     "track20, bias gate, back, 3 targets": {
         **_TRACK,
         **_BIAS,

@@ -137,9 +137,12 @@ Deviations from the paper, and why:
   the most inliers is kept.
   With ``track_first`` a followed revisit is tracked before the appearance search's ICP
   check, which is skipped when the tracking aligns: one ICP run instead of up to
-  ``icp_nodes x icp_candidates`` multi-start runs, on the scans where the appearance check
-  would mostly confirm what the tracking finds. The defaults are chosen by the
-  leave-one-building-out table of ``docs/benchmarks/laser_bayes.md`` (third session).
+  ``icp_nodes x icp_candidates`` multi-start runs. The defaults (all three on) are chosen by the
+  leave-one-building-out table of ``docs/benchmarks/laser_bayes.md`` (third session; seed 0,
+  staged back end with odometry sigmas 0.05 / 0.05 / 0.03): recall kept 0.321 -> 0.452 on ACES,
+  0.162 -> 0.187 on Intel, 0.021 -> 0.029 on Freiburg, with no wrong-pose loop kept (Intel: 2
+  before); the front end's own wrong-pose loops Intel 14 of 128 -> 12 of 146, Freiburg 54 of
+  345 -> 80 of 480.
   ``track_min_inliers`` (default 0.6, the value of ``icp_min_inliers``) was added but not
   varied: it went through no protocol.
 - Revisits driven the other way are not matched: a 180 deg scanner turned around sees the
