@@ -54,13 +54,23 @@ TODAY_RECALL = {
 TODAY = {**TODAY_RECALL, "icp_prefilter": False, "icp_screen": (), "icp_coarse_points": 0}
 # the exact speed-ups alone: odometry prefilter and batched starts, no screening
 EXACT = {**TODAY_RECALL, "icp_screen": (), "icp_coarse_points": 0}
-VARIANTS = {"today": TODAY, "exact": EXACT, "default": {}}
+# the default of the second session of issue 20 (before tracking back, several tracking targets
+# and tracking first)
+SECOND = {"track_back": False, "track_targets": 1, "track_min_inliers": 0.6, "track_first": False}
+VARIANTS = {
+    "today": TODAY,
+    "exact": EXACT,
+    "second": SECOND,
+    "track first": {**SECOND, "track_first": True},
+    "default": {},
+    "2 scans": {"icp_candidates": 2},
+}
 
 
 def bench_log(name: str, overrides: dict) -> dict:
     """Per-scan times and accepted loops of one method run on a CARMEN log."""
-    from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
-    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence
+    from loopgraph.eval.loop_metrics import loop_pose_errors, loop_precision_recall, wrong_pose
+    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence, with_loop_truth
     from loopgraph.frontend.methods import make_method
 
     sequence = carmen_sequence(
@@ -80,6 +90,8 @@ def bench_log(name: str, overrides: dict) -> dict:
     poses = np.asarray([h.T_match_query for h in loops]).reshape(-1, 3, 3)
     reference = np.asarray([f.ground_truth for f in sequence.frames])
     wrong = wrong_pose(loop_pose_errors(pairs, poses, reference))
+    # the loop truth of every run (reference positions within 3 m, at least 50 scans apart)
+    recall = loop_precision_recall(pairs, with_loop_truth(sequence).loop_truth)["recall"]
     return {
         "log": name,
         "scans": len(sequence),
@@ -94,6 +106,8 @@ def bench_log(name: str, overrides: dict) -> dict:
         "pca_rebuilds": len(rebuild),
         "accepted": len(loops),
         "wrong_pose": int(wrong.sum()),
+        "recall": recall,
+        "queries": len(set(pairs[:, 0].tolist())),
         "pairs": pairs.tolist(),
         "load_average": os.getloadavg()[0],
     }
@@ -133,22 +147,28 @@ def bench_pca(frames: int = 2000, beams: int = 361, dimension: int = 40) -> dict
     }
 
 
-def report(rows: dict, pca: dict) -> str:
-    """Markdown table: per log, today's and the default verification side by side."""
+def _recall(row: dict) -> str:
+    """The row's loop recall against the 3 m truth, or ``-`` where not measured."""
+    return "-" if row.get("recall") is None else f"{row['recall']:.3f}"
+
+
+def report(rows: dict, pca: dict, reference: str = "today") -> str:
+    """Markdown table: per log, the variants side by side, their loops compared with ``reference``'s."""
     lines = [
         "| log | scans | beams | variant | appearance mean [ms] | ICP mean | total mean | total p95 "
-        "| CPU mean [ms] | loops accepted | wrong pose | same loops as today | load |",
-        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---|---:|",
+        f"| CPU mean [ms] | loops accepted | queries | wrong pose | recall (3 m) | same loops as {reference} "
+        "| load |",
+        "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|",
     ]
     for log in LOGS:
         for variant in VARIANTS:
             r = rows.get(f"{log}/{variant}")
             if r is None:
                 continue
-            today = rows.get(f"{log}/today")
+            today = rows.get(f"{log}/{reference}")
             same = (
                 "-"
-                if variant == "today" or today is None
+                if variant == reference or today is None
                 else (
                     "yes"
                     if sorted(map(tuple, r["pairs"])) == sorted(map(tuple, today["pairs"]))
@@ -158,7 +178,8 @@ def report(rows: dict, pca: dict) -> str:
             lines.append(
                 f"| {log} | {r['scans']} | {r['beams']} | {variant} | {r['ms_appearance_mean']:.1f} | "
                 f"{r['ms_verify_mean']:.1f} | {r['ms_per_scan_mean']:.1f} | {r['ms_per_scan_p95']:.1f} | "
-                f"{r['cpu_ms_per_scan']:.1f} | {r['accepted']} | {r['wrong_pose']} | {same} | "
+                f"{r['cpu_ms_per_scan']:.1f} | {r['accepted']} | {r.get('queries', '-')} | "
+                f"{r['wrong_pose']} | {_recall(r)} | {same} | "
                 f"{r['load_average']:.1f} |"
             )
     p = pca
@@ -179,11 +200,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cache", type=Path, default=None, help="JSON of finished rows (resumable)")
     parser.add_argument("--logs", nargs="*", default=list(LOGS))
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
+    parser.add_argument("--reference", default="today", help="the variant whose loops the others match")
     args = parser.parse_args(argv)
     logging.disable(logging.WARNING)
     args.out.mkdir(parents=True, exist_ok=True)
     cache = args.cache or args.out / "cache.json"
     rows = json.loads(cache.read_text()) if cache.exists() else {}
+    unknown = set(args.variants) - set(VARIANTS)
+    if unknown:
+        parser.error(f"unknown variants {sorted(unknown)}; choose from {sorted(VARIANTS)}")
     for log in args.logs:
         for variant in args.variants:
             key = f"{log}/{variant}"
@@ -193,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
             atomic_write_text(cache, json.dumps(rows, indent=1))
             print(key, f"{rows[key]['ms_per_scan_mean']:.1f} ms/scan", flush=True)
     pca = bench_pca()
-    text = report(rows, pca)
+    text = report(rows, pca, args.reference)
     atomic_write_text(args.out / "bench.json", json.dumps({"rows": rows, "pca_2000": pca}, indent=1))
     atomic_write_text(args.out / "bench.md", text)
     print(text)

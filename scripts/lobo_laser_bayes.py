@@ -14,7 +14,7 @@ chosen on the other three logs and the synthetic world, and reported on the held
 
 The default configuration is the one the same rule picks with all four logs as tuning set.
 Rows are cached in ``--out/cache.json`` (atomic writes) and reused: the command resumes (use one
-``--out`` per ``--robust``).
+``--out`` per back-end setting: ``--robust``, ``--odometry-sigmas``).
 
 Usage::
 
@@ -49,8 +49,10 @@ EXTRA = (("aces", 3), ("aces", 4))
 _QUADRATIC = {"odometry_sigma_xy_quadratic": 3e-4, "odometry_bias_correction": False}
 _LINEAR = {"odometry_sigma_xy_quadratic": 0.0, "odometry_bias_correction": False}
 _BIAS = {"odometry_sigma_xy_quadratic": 0.0, "odometry_bias_correction": True}
-_TRACK = {"accept_partners": True, "track_window": 10}
-_NO_TRACK = {"accept_partners": False, "track_window": 0}
+# the tracking knobs of the third session, off in the entries before it (their defaults then)
+_NO_BACK = {"track_back": False, "track_targets": 1, "track_first": False}
+_TRACK = {"accept_partners": True, "track_window": 10, **_NO_BACK}
+_NO_TRACK = {"accept_partners": False, "track_window": 0, **_NO_BACK}
 GRID = {
     "today": {**_NO_TRACK, **_QUADRATIC},
     "track10": {**_TRACK, **_QUADRATIC},
@@ -58,16 +60,47 @@ GRID = {
     "track10, linear gate": {**_TRACK, **_LINEAR},
     "bias gate": {**_NO_TRACK, **_BIAS},
     "track10, bias gate": {**_TRACK, **_BIAS},
+    # issue 20, third session: the scans before a revisit's first accepted loop tracked back
+    "track10, bias gate, back": {**_TRACK, **_BIAS, "track_back": True},
+    "track10, bias gate, back, 3 targets": {**_TRACK, **_BIAS, "track_back": True, "track_targets": 3},
+    "track10, bias gate, back, 3 targets, first": {
+        **_TRACK,
+        **_BIAS,
+        "track_back": True,
+        "track_targets": 3,
+        "track_first": True,
+    },
+    # speed: two scans per tried node instead of three
+    "track10, bias gate, back, 3 targets, first, 2 scans": {
+        **_TRACK,
+        **_BIAS,
+        "track_back": True,
+        "track_targets": 3,
+        "track_first": True,
+        "icp_candidates": 2,
+    },
+    "track20, bias gate, back, 3 targets": {
+        **_TRACK,
+        **_BIAS,
+        "track_window": 20,
+        "track_back": True,
+        "track_targets": 3,
+    },
 }
 
 
-def cases(names: list[str] | None = None, robust: str | None = None) -> list[tuple[str, dict]]:
+def cases(
+    names: list[str] | None = None, robust: str | None = None, odometry_sigmas: list[float] | None = None
+) -> list[tuple[str, dict]]:
     """(grid name, case) for every run: the synthetic world and the small logs first, Freiburg last.
 
     ``names`` limits the runs to those grid entries, run in that order (all when None);
-    ``robust`` is the back end's robust option (its default when None).
+    ``robust`` is the back end's robust option and ``odometry_sigmas`` its odometry sigmas (its
+    defaults when None).
     """
     backend = {} if robust is None else {"robust": robust}
+    if odometry_sigmas is not None:
+        backend["odometry_sigmas"] = tuple(odometry_sigmas)
 
     def case(log: str, seed: int, method: dict) -> dict:
         odometry = "synthetic" if log == "synthetic" else "reference+noise"
@@ -177,6 +210,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--configs", nargs="*", default=None, help="only these grid entries")
     parser.add_argument("--robust", default=None, help="the back end's robust option (default: its default)")
+    parser.add_argument(
+        "--odometry-sigmas",
+        type=float,
+        nargs=3,
+        default=None,
+        help="the back end's odometry sigmas [m, m, rad] (default: its default)",
+    )
     args = parser.parse_args(argv)
     unknown = set(args.configs or ()) - set(GRID)
     if unknown:
@@ -184,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     cache = args.out / "cache.json"
     rows: dict = json.loads(cache.read_text()) if cache.exists() else {}
-    for name, case in cases(args.configs, args.robust):
+    for name, case in cases(args.configs, args.robust, args.odometry_sigmas):
         key = key_of(case)
         if key in rows.get(name, {}):
             continue

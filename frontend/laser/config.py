@@ -124,6 +124,20 @@ class LaserBayesConfig:
     track_window : int
         Scans after an accepted loop during which the query is also aligned where that loop and
         the odometry predict it (``LaserBayesMethod._track``); 0 turns the tracking off.
+    track_targets : int
+        Mapped scans nearest the tracking's prediction that ICP tries (one run each from the
+        predicted pose); the passing alignment with the most inliers is kept.
+    track_min_inliers : float
+        Smallest ICP inlier fraction of a tracked alignment (started at the pose the odometry
+        and an accepted loop predict, and checked against that loop by the cycle test).
+    track_first : bool
+        Track a followed revisit before the appearance search's ICP check, and skip that check
+        when the tracking aligns (one ICP run instead of up to ``icp_nodes x icp_candidates x
+        starts``); otherwise the tracking runs only when the check found nothing.
+    track_back : bool
+        When loops are accepted, also align the scans before a revisit's first one where the
+        nearest accepted loop and the odometry predict them, back until ``track_window`` scans
+        in a row fail (``LaserBayesMethod._track_back``).
     record_posteriors : bool
         Keep every scan's posteriors in ``history``.
     """
@@ -168,6 +182,10 @@ class LaserBayesConfig:
     consistency_sigma: tuple = (0.1, 0.05, 0.02, 0.01)
     accept_partners: bool = True
     track_window: int = 10
+    track_targets: int = 3
+    track_min_inliers: float = 0.6
+    track_first: bool = True
+    track_back: bool = True
     record_posteriors: bool = True
 
     def __post_init__(self) -> None:
@@ -187,6 +205,7 @@ class LaserBayesConfig:
             "candidates",
             "icp_nodes",
             "icp_candidates",
+            "track_targets",
         )
         for name in ints:
             if int(getattr(self, name)) < 1:
@@ -200,6 +219,7 @@ class LaserBayesConfig:
             "conflict_likelihood",
             "min_posterior",
             "icp_min_inliers",
+            "track_min_inliers",
             "odometry_gate",
         ):
             if not 0.0 <= getattr(self, name) <= 1.0:

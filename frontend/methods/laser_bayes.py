@@ -122,10 +122,29 @@ Deviations from the paper, and why:
   verified match a new one agrees with is accepted too; with ``track_window`` a confirmed
   revisit is followed scan by scan where the last accepted loop and the odometry since it
   predict the query (one ICP run from that pose onto the mapped scan nearest the prediction,
-  the same fitness, odometry and cycle checks). This uses the odometry as a local pose estimate,
+  the same fitness, odometry and cycle checks; the bookkeeping of both, with the sequence
+  check's memory, is ``frontend.laser.revisits``). This uses the odometry as a local pose estimate,
   as the paper's node motion model (eq. 21) does at the level of nodes. Whether they are on by
   default is decided by the leave-one-building-out protocol of ``docs/benchmarks/laser_bayes.md``
   (``scripts/lobo_laser_bayes.py``).
+- Tracking back, several targets, tracking first (issue 20, third session, not in the paper):
+  with ``track_back`` the scans before a revisit's first accepted loop, driven while the
+  appearance inference was still being confirmed, are aligned where the nearest accepted loop
+  after them and the odometry predict them (each scan tried once, back until ``track_window``
+  scans in a row fail; the same fitness, odometry and cycle checks; the loops belong to earlier
+  queries and reach the back end by ``finish``). With ``track_targets`` > 1 the tracking tries
+  the mapped scans nearest its prediction, not only the nearest; the passing alignment with
+  the most inliers is kept.
+  With ``track_first`` a followed revisit is tracked before the appearance search's ICP
+  check, which is skipped when the tracking aligns: one ICP run instead of up to
+  ``icp_nodes x icp_candidates`` multi-start runs. The defaults (all three on) are chosen by the
+  leave-one-building-out table of ``docs/benchmarks/laser_bayes.md`` (third session; seed 0,
+  staged back end with odometry sigmas 0.05 / 0.05 / 0.03): recall kept 0.321 -> 0.452 on ACES,
+  0.162 -> 0.187 on Intel, 0.021 -> 0.029 on Freiburg, with no wrong-pose loop kept (Intel: 2
+  before); the front end's own wrong-pose loops Intel 14 of 128 -> 12 of 146, Freiburg 54 of
+  345 -> 80 of 480.
+  ``track_min_inliers`` (default 0.6, the value of ``icp_min_inliers``) was added but not
+  varied: it went through no protocol.
 - Revisits driven the other way are not matched: a 180 deg scanner turned around sees the
   half-plane it had behind it. Measured on the reference poses (``scripts/measure_laser_opposite.py``,
   seed 0): of the revisiting scans whose every true match was seen with a heading more than
@@ -159,7 +178,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.stats import chi2
 
-from loopgraph.frontend.geometry import relative, se3_to_se2
+from loopgraph.frontend.geometry import se3_to_se2
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.markov import (
     combine_levels,
@@ -172,6 +191,16 @@ from loopgraph.frontend.laser.markov import (
     submap_update,
 )
 from loopgraph.frontend.laser.pca_space import MapSpace, ScanScatter, project
+from loopgraph.frontend.laser.revisits import (
+    Match,
+    Revisits,
+    back_anchor,
+    back_queries,
+    judge,
+    keep_back,
+    keep_tracked,
+    track_prediction,
+)
 from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
 from loopgraph.frontend.laser.verification import (
@@ -238,10 +267,8 @@ class LaserBayesMethod:
         # per scan: the path moments of the odometry's steps so far (heading_bias_moments)
         self._moments: list[np.ndarray] = []
         self._accepted: list[LoopHypothesis] = []
-        # verified matches of the last queries: (query slot, match slot, T_match_query, hypothesis)
-        self._verified: list[tuple[int, int, np.ndarray, LoopHypothesis]] = []
-        self._accepted_pairs: set[tuple[int, int]] = set()
-        self._last_accepted: tuple[int, int, np.ndarray, LoopHypothesis] | None = None
+        # the sequence checks' memory: recent verified matches, accepted pairs, tracking anchor
+        self._revisits = Revisits()
         self.history: list[dict] = []
         # seconds per scan: the whole observe (wall and this process's CPU time: on a shared
         # machine the wall time counts the other processes too), its ICP verification, and
@@ -253,6 +280,7 @@ class LaserBayesMethod:
             "pca_rebuild": [],
         }
         self._verify_seconds = 0.0
+        self._gate: float | None = None
         self._stop_inference()
 
     def _stop_inference(self) -> None:
@@ -365,9 +393,11 @@ class LaserBayesMethod:
         return cycle_chi2(first, second, self._odometry, self._path, self.config.consistency_sigma)
 
     def _odometry_gate(self) -> float:
-        """Chi-square bound (3 DoF) of the odometry gate; inf when the gate is off."""
-        c = self.config
-        return float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
+        """Chi-square bound (3 DoF) of the odometry gate; inf when the gate is off (computed once)."""
+        if self._gate is None:
+            c = self.config
+            self._gate = float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
+        return self._gate
 
     def _odometry_excludes(self, slot_query: int, slot_match: int, gate: float) -> bool:
         """``verification.odometry_excludes`` between two stored scans (False without odometry)."""
@@ -377,13 +407,6 @@ class LaserBayesMethod:
         path = abs(self._path[slot_query] - self._path[slot_match])
         levers = self._levers(slot_query, slot_match)
         return odometry_excludes(odo_q, odo_m, path, self.config, gate, levers)
-
-    def _partners(self, match: tuple[int, int, np.ndarray]) -> list:
-        """Verified matches of the last ``consistency_window`` queries that ``match`` agrees with."""
-        c = self.config
-        gate = float(chi2.ppf(0.99, 3))
-        recent = [v for v in self._verified if 0 < match[0] - v[0] <= c.consistency_window]
-        return [v for v in recent if self.cycle_chi2(v[:3], match) <= gate]
 
     def _verify(self, query_points, slots: np.ndarray, slot_query: int) -> tuple[int, IcpResult] | None:
         """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
@@ -438,9 +461,16 @@ class LaserBayesMethod:
         if n_mapped == 0:
             self._stop_inference()
         else:
-            candidates, accepted = self._decide(frame, slot_now, n_mapped, shifted, travel, diagnostics)
-            if not any(h.query == frame.index for h in accepted):
+            tracked: list[LoopHypothesis] = []
+            if c.track_first:
+                self._track(frame, slot_now, n_mapped, tracked)
+            candidates, accepted = self._decide(
+                frame, slot_now, n_mapped, shifted, travel, diagnostics, verify=not tracked
+            )
+            accepted = tracked + accepted
+            if not c.track_first and not any(h.query == frame.index for h in accepted):
                 self._track(frame, slot_now, n_mapped, accepted)
+            self._track_back(slot_now, accepted)
         self._accepted.extend(accepted)
         elapsed = time.perf_counter() - start
         self.timing["observe"].append(elapsed)
@@ -456,7 +486,8 @@ class LaserBayesMethod:
         diagnostics["late_accepted"] = float(len(accepted) - len(own))
         return LoopDetection(frame.index, tuple(candidates), own, diagnostics, distributions)
 
-    def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics):
+    def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics, verify=True):
+        """Inference step and candidates; with ``verify`` the ICP check of a ready decision."""
         c = self.config
         W = self._eigen[:n_mapped]
         submaps = np.asarray(self._submap_of[:n_mapped])
@@ -527,7 +558,7 @@ class LaserBayesMethod:
             )
         accepted = []
         ready = self._steps >= c.confirm_frames and node_post[order[0]] >= c.min_posterior
-        if ready and lik[node_submap[order[0]]] >= c.conflict_likelihood:
+        if verify and ready and lik[node_submap[order[0]]] >= c.conflict_likelihood:
             q_pts = scan_points(frame.scan)
             for rank, node in enumerate(order[: c.icp_nodes]):
                 members = np.flatnonzero(nodes == node)
@@ -577,83 +608,103 @@ class LaserBayesMethod:
         )
 
     def _judge(self, slot_now: int, slot: int, res: IcpResult, hyp: LoopHypothesis, accepted: list) -> bool:
-        """Accept a verified match when the sequence agrees with it (appends to ``accepted``).
-
-        The match joins the recent verified matches; it is accepted when it closes a consistent
-        cycle with one of them (``consistency_window``; always when that is 0), and with
-        ``accept_partners`` so is every such partner not yet accepted (the first verified match
-        of a revisit, which had nothing to agree with when it was made).
-        """
+        """``revisits.judge`` of a verified match; appends what it accepts to ``accepted``."""
         c = self.config
-        match = (slot_now, slot, res.T_target_source, hyp)
-        partners = self._partners(match[:3]) if c.consistency_window else []
-        self._verified = [v for v in self._verified if slot_now - v[0] <= c.consistency_window] + [match]
-        if c.consistency_window and not partners:
+        match = Match(slot_now, slot, res.T_target_source, hyp)
+        newly = judge(self._revisits, match, self.cycle_chi2, c.consistency_window, c.accept_partners)
+        if newly is None:
             return False
-        for v in ([*partners] if c.accept_partners else []) + [match]:
-            key = (v[3].query, v[3].match)
-            if key not in self._accepted_pairs:
-                self._accepted_pairs.add(key)
-                accepted.append(v[3])
-        self._last_accepted = match
+        accepted.extend(newly)
         return True
 
     def _track(self, frame: Frame, slot_now: int, n_mapped: int, accepted: list) -> None:
         """Follow a confirmed revisit: align the query where the last accepted loop predicts it.
 
-        Within ``track_window`` scans of the last accepted loop ``(q, m, T_m_q)``, the query is
-        predicted in the frame of ``m`` by the odometry since ``q`` (accurate over a short
-        stretch), the mapped scan nearest that prediction (by the odometry around ``m``) is the
-        target, and one ICP run starts from the predicted pose. The result passes the same
-        fitness, degeneracy, odometry and sequence checks as any other match; the partner of the
-        cycle test is the last accepted loop itself. A revisit thus gives a constraint per scan
-        while the appearance inference hesitates, and a turn inside a revisited place keeps the
-        overlap a 180 deg scanner still has.
+        ``_tracked_match`` from the last accepted loop, kept when it passes the cycle test with
+        that loop (``revisits.keep_tracked``). A revisit thus gives a constraint per scan while
+        the appearance inference hesitates, and a turn inside a revisited place keeps the overlap
+        a 180 deg scanner still has.
         """
         c = self.config
-        last = self._last_accepted
-        if c.track_window == 0 or last is None or not 0 < slot_now - last[0] <= c.track_window:
+        match = self._tracked_match(slot_now, n_mapped, self._revisits.last_accepted, 1.0)
+        if match is not None and keep_tracked(self._revisits, match, self.cycle_chi2, c.consistency_window):
+            accepted.append(match.hypothesis)
+
+    def _track_back(self, slot_now: int, accepted: list) -> None:
+        """Track a revisit back from its first accepted loop (``track_back``; appends to ``accepted``).
+
+        Called when this scan accepted loops. The scans just before a revisit's first accepted
+        loop (``revisits.back_queries``) were driven while the appearance inference was being
+        confirmed: each is aligned where the nearest accepted loop after it and the odometry
+        predict it, onto the scans mapped when it was observed, and kept when it passes the
+        cycle test with that loop (``revisits.keep_back``). Each scan is tried once; a success
+        is the anchor of the scans before it, so the walk follows the revisit back until
+        ``track_window`` scans in a row fail. The loops belong to earlier queries (reported by
+        ``finish``).
+        """
+        c = self.config
+        if not c.track_back or not accepted:
             return
-        q0, m0, T0, _ = last
-        odo = self._odometry
-        if any(odo[k] is None for k in (q0, m0, slot_now)):
-            return
-        T_m0_now = T0 @ relative(odo[q0], odo[slot_now])
-        # the mapped scans around m0 (four per tracked scan either way) that have odometry
-        span = np.arange(max(0, m0 - c.track_window * 4), min(n_mapped, m0 + c.track_window * 4 + 1))
-        span = np.asarray([k for k in span if odo[k] is not None], dtype=int)
-        if len(span) == 0:
-            return
-        T_m0_s = relative(odo[m0], np.asarray([odo[k] for k in span]))
-        offsets = np.linalg.norm(T_m0_s[:, :2, 2] - T_m0_now[:2, 2], axis=1)
-        slot = int(span[np.argmin(offsets)])
-        if offsets.min() > c.icp_max_translation:
-            return
+        indices = np.asarray(self._indices)
+        for slot in back_queries(self._revisits, slot_now, c.track_window):
+            self._revisits.tried_back.add(slot)
+            anchor = back_anchor(self._revisits, slot)
+            n_mapped = int(np.searchsorted(indices, indices[slot] - c.exclusion_window, "right"))
+            match = self._tracked_match(slot, min(n_mapped, slot), anchor, -1.0)
+            if match is not None and keep_back(self._revisits, anchor, match, self.cycle_chi2):
+                accepted.append(match.hypothesis)
+
+    def _tracked_match(
+        self, slot_query: int, n_mapped: int, anchor: Match | None, direction: float
+    ) -> Match | None:
+        """One ICP run of a stored query scan from the pose the accepted loop ``anchor`` predicts.
+
+        The starts and targets are ``revisits.track_prediction``'s (``track_targets`` of them);
+        a result must pass the same fitness, degeneracy and odometry checks as any other match,
+        and of those that do the one with the most inliers is kept. ``direction`` is recorded as
+        the hypothesis' ``tracked`` evidence (1 forward, -1 back). None when nothing aligns.
+        """
+        c = self.config
+        predicted = track_prediction(
+            anchor,
+            self._odometry,
+            slot_query,
+            n_mapped,
+            c.track_window,
+            c.icp_max_translation,
+            c.track_targets,
+        )
+        if not predicted:
+            return None
         started = time.perf_counter()
-        target, tree, normals = self._points_of(slot)
-        T_init = relative(T_m0_s[int(np.argmin(offsets))], T_m0_now)
-        res = icp_2d_batch(
-            scan_points(frame.scan),
-            target,
-            T_init[None],
-            inlier_distance=c.icp_inlier_distance,
-            target_tree=tree,
-            target_normals=normals,
-        )[0]
-        self._verify_seconds += time.perf_counter() - started
+        query_points = scan_points(self._scans[slot_query])
         gate = self._odometry_gate()
-        if not icp_fit_accepted(res, c) or self.odometry_chi2(slot_now, slot, res.T_target_source) > gate:
-            return
-        match = (slot_now, slot, res.T_target_source)
-        if self.cycle_chi2(last[:3], match) > float(chi2.ppf(0.99, 3)):
-            return
-        hyp = self._hypothesis(frame.index, slot_now, slot, res, last[3].score, {"tracked": 1.0})
-        self._verified = [v for v in self._verified if slot_now - v[0] <= c.consistency_window] + [
-            (*match, hyp)
-        ]
-        self._accepted_pairs.add((hyp.query, hyp.match))
-        accepted.append(hyp)
-        self._last_accepted = (*match, hyp)
+        best: tuple[int, IcpResult] | None = None
+        for slot, T_init in predicted:
+            target, tree, normals = self._points_of(slot)
+            res = icp_2d_batch(
+                query_points,
+                target,
+                T_init[None],
+                inlier_distance=c.icp_inlier_distance,
+                target_tree=tree,
+                target_normals=normals,
+            )[0]
+            ok = (
+                icp_fit_accepted(res, c, c.track_min_inliers)
+                and not self.odometry_chi2(slot_query, slot, res.T_target_source) > gate
+            )
+            if ok and (best is None or res.inlier_fraction > best[1].inlier_fraction):
+                best = (slot, res)
+        self._verify_seconds += time.perf_counter() - started
+        if best is None:
+            return None
+        slot, res = best
+        query = self._indices[slot_query]
+        hyp = self._hypothesis(
+            query, slot_query, slot, res, anchor.hypothesis.score, {"tracked": float(direction)}
+        )
+        return Match(slot_query, slot, res.T_target_source, hyp)
 
     def finish(self) -> list[LoopHypothesis]:
         """Every loop accepted online."""
