@@ -27,7 +27,9 @@ Per scan (``observe``), following the paper's sections:
   revisit may then be followed by tracking (``track_window``, see the deviations).
 
 Score of a candidate: the posterior probability of its topological node (eq. 13), in [0, 1].
-Candidates are the ``candidates`` nodes of highest posterior, each represented by its frame
+That is not a belief that the loop is right (below 0.01 for most verified loops), so each loop
+also states the ICP inlier fraction as ``evidence["belief"]``, which the DS filter reads by
+default (``frontend.evidence.ds_filter.BELIEF_KEY``). Candidates are the ``candidates`` nodes of highest posterior, each represented by its frame
 nearest to the query in the map space. The posteriors over submaps and nodes are exposed by
 ``posterior()`` and recorded per scan in ``history`` (``record_posteriors``).
 
@@ -178,6 +180,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.stats import chi2
 
+from loopgraph.frontend.evidence.ds_filter import BELIEF_KEY
 from loopgraph.frontend.geometry import se3_to_se2
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.markov import (
@@ -592,6 +595,8 @@ class LaserBayesMethod:
         evidence = dict(evidence)
         evidence.update(
             icp_inlier_fraction=res.inlier_fraction,
+            # the DS filter's belief in this loop: the node posterior (the score) is not one
+            **{BELIEF_KEY: res.inlier_fraction},
             icp_rmse=res.rmse,
             icp_iterations=float(res.iterations),
             odometry_chi2=self.odometry_chi2(slot_now, slot, res.T_target_source),
