@@ -31,6 +31,13 @@ stage hands the next fewer wrong loops or a better estimate:
    a dropped loop costs the gate, so dropping correct loops costs, and so does the strain of
    wrong loops bent into fitting; the number of loops kept alone chose wrongly on Manhattan,
    where 2 wrong loops of a group fit beside all but one correct loop).
+
+   3a. If neither keeps any loop, least squares of the supported loops is a third hypothesis,
+   settled from its own solution and chosen by the same cost: when every loop is in one or two
+   places and the dead-reckoned guess is far from all of them, DCS switches each off from the
+   start while least squares fits them all (CSAIL with ``laser-bayes``'s tracking: 12 correct
+   loops, r^2 1300-6500 under DCS at the gate, 0.0-0.2 at least squares). Only then: on the
+   benchmark graphs the DCS hypotheses always keep loops, so their cells are untouched.
 4. **Settle**: least squares on the kept loops, then the loops that fit this solution are kept
    and the solve is repeated (warm) until the kept set no longer changes (at most
    ``SETTLE_ROUNDS`` solves). Loops that nearly fit are tried once (``NEAR``): without its 37
@@ -212,6 +219,18 @@ def solve_staged(
         cost = _tls_cost(result, allowed, gate)
         if best is None or cost < best[0]:
             best = (cost, result)
+    if not best[1].loop_accepted.any() and supported.any():
+        # step 3a: neither DCS hypothesis kept a loop, so least squares of the supported loops is
+        # the last hypothesis (what GNC starts from, without the unsupported loops), chosen by the
+        # same cost. Where every loop is in one or two places and the dead-reckoned guess is far
+        # from all of them, DCS switches each off from the start (CSAIL, laser-bayes with its
+        # tracking: 12 correct loops at r^2 1300-6500 under DCS, 0.0-0.2 at this solve).
+        hypothesis = solve(graph, "none", keep=supported)
+        confirmed = _confirmed(hypothesis, allowed, supported, agreement, gate)
+        result, more = _settle(graph, hypothesis.poses, confirmed, allowed, gate, solve)
+        iterations += hypothesis.iterations + more
+        if _tls_cost(result, allowed, gate) < best[0]:
+            best = (_tls_cost(result, allowed, gate), result)
     return _finished(best[1], iterations, tick)
 
 

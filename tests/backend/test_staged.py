@@ -194,3 +194,38 @@ def test_a_wrong_loop_that_bends_an_unconstrained_stretch_is_refused(shared_data
     precision, recall = precision_recall(result.loop_accepted, is_wrong)
     assert precision == 1.0 and recall == 1.0
     assert ate_rmse(result.poses, bench.truth) == pytest.approx(clean, rel=1e-3)
+
+
+def test_loops_in_one_place_far_from_the_dead_reckoned_guess_are_kept() -> None:
+    # Four laps whose odometry turns 0.01 rad too much per metre (the heading bias of wheel
+    # odometry), so dead reckoning ends metres off; loops only where the last lap ends, back to
+    # where the first began (one revisit, as laser-bayes's tracking gives on CSAIL). DCS at the
+    # gate, started from dead reckoning, switches each of them off; least squares fits them all.
+    from scipy.stats import chi2
+
+    from loopgraph.backend.gtsam_adapter import optimize
+
+    rng = np.random.default_rng(3)
+    truth = square_truth(N)
+    bias = se2(0.0, 0.0, 0.01)
+    steps = [
+        relative(truth[k], truth[k + 1]) @ bias @ se2_exp(rng.normal(0, ODOM_SIGMA / 10))
+        for k in range(N - 1)
+    ]
+    odometry = [truth[0]]
+    for step in steps:
+        odometry.append(odometry[-1] @ step)
+    pairs = [(i, N - LAP + i) for i in range(0, 12)]
+    measured = [relative(truth[i], truth[j]) @ se2_exp(rng.normal(0, LOOP_SIGMA)) for i, j in pairs]
+    odometry_information, loop_information = np.diag(ODOM_SIGMA**-2.0), np.diag(LOOP_SIGMA**-2.0)
+    constraints = [Constraint(k, k + 1, steps[k], odometry_information, "odometry") for k in range(N - 1)]
+    loops = zip(pairs, measured, strict=True)
+    constraints += [Constraint(i, j, Z, loop_information, "loop") for (i, j), Z in loops]
+    graph = PoseGraph(np.stack(odometry), tuple(constraints))
+    assert ate(graph.poses, truth) > 3.0
+    dcs = optimize(graph, "dcs", dcs_phi=float(chi2.ppf(0.99, 3)))
+    assert not dcs.loop_accepted.any()  # the case: every loop off from the dead-reckoned guess
+    result = solve_robust(graph, STAGED)
+    plain = solve_robust(graph, "none")
+    assert result.loop_accepted.all()
+    np.testing.assert_allclose(result.poses, plain.poses, atol=1e-6)
