@@ -141,20 +141,26 @@ def _biased_laps(seed: int) -> tuple[np.ndarray, np.ndarray, list[LoopHypothesis
 
 
 def test_staged_keeps_long_loops_over_biased_odometry_that_fixed_sigmas_reject():
-    kept = {"fixed": [], "motion": []}
+    from scipy.stats import chi2
+
+    from loopgraph.backend.gtsam_adapter import optimize
+
+    gate = float(chi2.ppf(0.99, 3))
+    dcs_kept = {"fixed": [], "motion": []}
     for seed in range(6):
         truth, odometry, loops = _biased_laps(seed)
-        for noise in kept:
+        for noise in dcs_kept:
             config = BackendConfig(odometry_noise=noise)
-            _, result = build_and_solve(odometry, loops, np.arange(len(truth), dtype=float), config)
-            all_kept = bool(result.loop_accepted.all())
-            kept[noise].append(all_kept)
-            if all_kept:  # the loops pull the drift out
-                rms = [
-                    np.sqrt(np.mean(np.sum((p[:, :2, 2] - truth[:, :2, 2]) ** 2, 1)))
-                    for p in (result.poses, odometry)
-                ]
-                assert rms[0] < 0.15 * rms[1], (seed, noise, rms)  # measured: at most 0.10
-    # measured: fixed sigmas keep them at 2 of the 6 seeds, the motion model at 5
-    assert all(m for f, m in zip(kept["fixed"], kept["motion"], strict=True) if f)
-    assert sum(kept["motion"]) >= sum(kept["fixed"]) + 2
+            graph, result = build_and_solve(odometry, loops, np.arange(len(truth), dtype=float), config)
+            assert result.loop_accepted.all(), (seed, noise)  # staged keeps them either way (step 3a)
+            rms = [
+                np.sqrt(np.mean(np.sum((p[:, :2, 2] - truth[:, :2, 2]) ** 2, 1)))
+                for p in (result.poses, odometry)
+            ]
+            assert rms[0] < 0.15 * rms[1], (seed, noise, rms)  # measured: at most 0.10
+            # the stated noise decides whether DCS, started from dead reckoning, already keeps them
+            graph = build_pose_graph(odometry, odometry_noise(odometry, config), loops)
+            dcs_kept[noise].append(bool(optimize(graph, "dcs", dcs_phi=gate).loop_accepted.all()))
+    # measured: DCS at the gate keeps them at 2 of the 6 seeds with fixed sigmas, 5 with the motion model
+    assert all(m for f, m in zip(dcs_kept["fixed"], dcs_kept["motion"], strict=True) if f)
+    assert sum(dcs_kept["motion"]) >= sum(dcs_kept["fixed"]) + 2
