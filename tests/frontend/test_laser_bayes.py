@@ -65,6 +65,14 @@ def corridor():
     return frames, method, detections
 
 
+def _decisions(frames, config: LaserBayesConfig) -> list:
+    """``finish``'s loops of a fresh method that observed ``frames``."""
+    method = LaserBayesMethod(config)
+    for f in frames:
+        method.observe(f)
+    return method.finish()
+
+
 def test_odometry_gate_rejects_loops_the_odometry_contradicts(corridor):
     frames, method, _ = corridor
     gated = LaserBayesMethod(
@@ -229,10 +237,7 @@ def test_tracking_follows_a_real_revisit_with_correct_poses(shared_data):
     runs = {}
     plain = {"accept_partners": False, "track_window": 0}
     for name, extra in (("plain", plain), ("tracked", {"accept_partners": True, "track_window": 10})):
-        method = LaserBayesMethod(LaserBayesConfig(record_posteriors=False, **extra))
-        for f in frames:
-            method.observe(f)
-        runs[name] = method.finish()
+        runs[name] = _decisions(frames, LaserBayesConfig(record_posteriors=False, **extra))
     tracked = [h for h in runs["tracked"] if h.evidence.get("tracked")]
     assert tracked and len({h.query for h in runs["tracked"]}) > len({h.query for h in runs["plain"]})
     pairs = np.asarray([(h.query, h.match) for h in tracked])
@@ -268,10 +273,7 @@ def test_tracking_back_adds_correct_loops_before_a_revisits_first_one():
     base = dict(exclusion_window=30, node_length=3.0, epsilon=0.001, record_posteriors=False)
     runs = {}
     for back in (False, True):
-        method = LaserBayesMethod(LaserBayesConfig(**base, track_back=back))
-        for f in frames:
-            method.observe(f)
-        runs[back] = method.finish()
+        runs[back] = _decisions(frames, LaserBayesConfig(**base, track_back=back))
     forward, both = runs[False], runs[True]
     back = [h for h in both if h.evidence.get("tracked") == -1.0]
     assert back and min(h.query for h in both) < min(h.query for h in forward)
@@ -290,10 +292,7 @@ def test_tracking_first_replaces_the_appearance_check_while_a_revisit_is_followe
     )
     runs = {}
     for first in (False, True):
-        method = LaserBayesMethod(LaserBayesConfig(**base, track_first=first))
-        for f in frames:
-            method.observe(f)
-        runs[first] = method.finish()
+        runs[first] = _decisions(frames, LaserBayesConfig(**base, track_first=first))
     checked, first = runs[False], runs[True]
     tracked = [h for h in first if h.evidence.get("tracked")]
     assert tracked and not any(h.evidence.get("tracked") for h in checked)
