@@ -29,9 +29,10 @@ Per scan (``observe``), following the paper's sections:
 Score of a candidate: the posterior probability of its topological node (eq. 13), in [0, 1].
 That is not a belief that the loop is right (below 0.01 for most verified loops), so each loop
 also states the ICP inlier fraction as ``evidence["belief"]``, which the DS filter reads by
-default (``frontend.evidence.ds_filter.BELIEF_KEY``). Candidates are the ``candidates`` nodes of highest posterior, each represented by its frame
-nearest to the query in the map space. The posteriors over submaps and nodes are exposed by
-``posterior()`` and recorded per scan in ``history`` (``record_posteriors``).
+default (``frontend.evidence.ds_filter.BELIEF_KEY``). Candidates are the ``candidates`` nodes of
+highest posterior, each represented by its frame nearest to the query in the map space. The
+posteriors over submaps and nodes are exposed by ``posterior()`` and recorded per scan in
+``history`` (``record_posteriors``).
 
 Deviations from the paper, and why:
 
