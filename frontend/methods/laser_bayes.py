@@ -179,7 +179,6 @@ from typing import ClassVar
 
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.stats import chi2
 
 from loopgraph.frontend.evidence.ds_filter import BELIEF_KEY
 from loopgraph.frontend.geometry import se3_to_se2
@@ -194,6 +193,7 @@ from loopgraph.frontend.laser.markov import (
     shift_prediction,
     submap_update,
 )
+from loopgraph.frontend.laser.odometry_record import OdometryRecord
 from loopgraph.frontend.laser.pca_space import MapSpace, ScanScatter, project
 from loopgraph.frontend.laser.revisits import (
     Match,
@@ -207,14 +207,7 @@ from loopgraph.frontend.laser.revisits import (
 )
 from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
-from loopgraph.frontend.laser.verification import (
-    cycle_chi2,
-    heading_bias_levers,
-    heading_bias_moments,
-    icp_fit_accepted,
-    odometry_chi2,
-    odometry_excludes,
-)
+from loopgraph.frontend.laser.verification import icp_fit_accepted
 from loopgraph.frontend.laser.wavelet import haar_approximation
 from loopgraph.frontend.scan_matching import (
     IcpResult,
@@ -266,10 +259,7 @@ class LaserBayesMethod:
         self._submap_of: list[int] = []
         self._node_of: list[int] = []
         self._previous_position: np.ndarray | None = None
-        self._odometry: list[np.ndarray | None] = []
-        self._path: list[float] = []
-        # per scan: the path moments of the odometry's steps so far (heading_bias_moments)
-        self._moments: list[np.ndarray] = []
+        self.odometry = OdometryRecord(c)  # per scan: pose, path driven, heading-bias moments
         self._accepted: list[LoopHypothesis] = []
         # the sequence checks' memory: recent verified matches, accepted pairs, tracking anchor
         self._revisits = Revisits()
@@ -284,7 +274,6 @@ class LaserBayesMethod:
             "pca_rebuild": [],
         }
         self._verify_seconds = 0.0
-        self._gate: float | None = None
         self._stop_inference()
 
     def _stop_inference(self) -> None:
@@ -307,10 +296,7 @@ class LaserBayesMethod:
         moved = np.zeros(2) if self._previous_position is None else position - self._previous_position
         travel = float(np.linalg.norm(moved))
         self._previous_position = position
-        self._odometry.append(None if frame.odometry is None else _planar(frame.odometry))
-        self._path.append((self._path[-1] if self._path else 0.0) + travel)
-        moments = self._moments[-1] if self._moments else np.zeros((2, 2))
-        self._moments.append(heading_bias_moments(moments, self._path[-1] - travel, moved, travel))
+        self.odometry.add(None if frame.odometry is None else _planar(frame.odometry), moved, travel)
         step = self._segmenter.update(haar_approximation(ranges, c.wavelet_levels), heading, travel)
         if self._scatter is None:
             self._scatter = ScanScatter(len(ranges))
@@ -373,72 +359,50 @@ class LaserBayesMethod:
         self._steps += 1
 
     # ------------------------------------------------------------------------------ decision
-    def odometry_chi2(self, slot_query: int, slot_match: int, T_match_query: np.ndarray) -> float:
-        """``verification.odometry_chi2`` between two stored scans; NaN when one has no odometry."""
-        odo_q, odo_m = self._odometry[slot_query], self._odometry[slot_match]
-        if odo_q is None or odo_m is None:
-            return float("nan")
-        path = abs(self._path[slot_query] - self._path[slot_match])
-        levers = self._levers(slot_query, slot_match)
-        return odometry_chi2(odo_q, odo_m, path, T_match_query, self.config, levers)
-
-    def _levers(self, slot_query: int, slot_match: int) -> np.ndarray:
-        """``verification.heading_bias_levers`` from the match to the (later) query, (2, 2)."""
-        return heading_bias_levers(
-            self._odometry[slot_match],
-            self._odometry[slot_query],
-            self._path[slot_match],
-            self._moments[slot_match],
-            self._moments[slot_query],
-        )
-
     def cycle_chi2(self, first: tuple[int, int, np.ndarray], second: tuple[int, int, np.ndarray]) -> float:
         """``verification.cycle_chi2`` of two matches ``(query slot, match slot, T_match_query)``."""
-        return cycle_chi2(first, second, self._odometry, self._path, self.config.consistency_sigma)
+        return self.odometry.cycle_chi2(first, second)
 
-    def _odometry_gate(self) -> float:
-        """Chi-square bound (3 DoF) of the odometry gate; inf when the gate is off (computed once)."""
-        if self._gate is None:
-            c = self.config
-            self._gate = float(chi2.ppf(c.odometry_gate, 3)) if c.odometry_gate > 0 else np.inf
-        return self._gate
-
-    def _odometry_excludes(self, slot_query: int, slot_match: int, gate: float) -> bool:
-        """``verification.odometry_excludes`` between two stored scans (False without odometry)."""
-        odo_q, odo_m = self._odometry[slot_query], self._odometry[slot_match]
-        if odo_q is None or odo_m is None:
-            return False
-        path = abs(self._path[slot_query] - self._path[slot_match])
-        levers = self._levers(slot_query, slot_match)
-        return odometry_excludes(odo_q, odo_m, path, self.config, gate, levers)
+    def _best_alignment(self, slot_query: int, attempts, min_inliers: float | None = None):
+        """Of ICP ``attempts`` ``(slot, IcpResult)`` of the query slot, the one with the most inliers
+        among those that pass the fitness bounds and the odometry gate; None when none does."""
+        c, gate = self.config, self.odometry.gate
+        started = time.perf_counter()
+        best: tuple[int, IcpResult] | None = None
+        for slot, res in attempts:
+            ok = icp_fit_accepted(res, c, min_inliers)
+            if ok and np.isfinite(gate):
+                ok = not self.odometry.chi2(slot_query, slot, res.T_target_source) > gate
+            if ok and (best is None or res.inlier_fraction > best[1].inlier_fraction):
+                best = (slot, res)
+        self._verify_seconds += time.perf_counter() - started
+        return best
 
     def _verify(self, query_points, slots: np.ndarray, slot_query: int) -> tuple[int, IcpResult] | None:
         """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
         c = self.config
-        started = time.perf_counter()
-        gate = self._odometry_gate()
-        best: tuple[int, IcpResult] | None = None
-        for slot in slots:
-            if c.icp_prefilter and self._odometry_excludes(slot_query, int(slot), gate):
-                continue
-            target, tree, normals = self._points_of(int(slot))
-            res = icp_2d_multistart(
-                query_points,
-                target,
-                np.radians(c.icp_start_degrees),
-                inlier_distance=c.icp_inlier_distance,
-                target_tree=tree,
-                target_normals=normals,
-                screen=c.icp_screen,
-                coarse_stride=max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1,
-            )
-            ok = icp_fit_accepted(res, c)
-            if ok and np.isfinite(gate):
-                ok = not self.odometry_chi2(slot_query, int(slot), res.T_target_source) > gate
-            if ok and (best is None or res.inlier_fraction > best[1].inlier_fraction):
-                best = (int(slot), res)
-        self._verify_seconds += time.perf_counter() - started
-        return best
+        coarse_stride = max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1
+
+        def attempts():
+            for slot in (int(s) for s in slots):
+                if c.icp_prefilter and self.odometry.excludes(slot_query, slot):
+                    continue
+                target, tree, normals = self._points_of(slot)
+                yield (
+                    slot,
+                    icp_2d_multistart(
+                        query_points,
+                        target,
+                        np.radians(c.icp_start_degrees),
+                        inlier_distance=c.icp_inlier_distance,
+                        target_tree=tree,
+                        target_normals=normals,
+                        screen=c.icp_screen,
+                        coarse_stride=coarse_stride,
+                    ),
+                )
+
+        return self._best_alignment(slot_query, attempts())
 
     def observe(self, frame: Frame) -> LoopDetection:
         """Answer ``frame`` against the mapped scans, then add it to the map."""
@@ -600,8 +564,8 @@ class LaserBayesMethod:
             **{BELIEF_KEY: res.inlier_fraction},
             icp_rmse=res.rmse,
             icp_iterations=float(res.iterations),
-            odometry_chi2=self.odometry_chi2(slot_now, slot, res.T_target_source),
-            path_length=float(self._path[slot_now] - self._path[slot]),
+            odometry_chi2=self.odometry.chi2(slot_now, slot, res.T_target_source),
+            path_length=self.odometry.path_between(slot_now, slot),
         )
         return LoopHypothesis(
             query,
@@ -673,7 +637,7 @@ class LaserBayesMethod:
         c = self.config
         predicted = track_prediction(
             anchor,
-            self._odometry,
+            self.odometry.poses,
             slot_query,
             n_mapped,
             c.track_window,
@@ -682,27 +646,24 @@ class LaserBayesMethod:
         )
         if not predicted:
             return None
-        started = time.perf_counter()
         query_points = scan_points(self._scans[slot_query])
-        gate = self._odometry_gate()
-        best: tuple[int, IcpResult] | None = None
-        for slot, T_init in predicted:
-            target, tree, normals = self._points_of(slot)
-            res = icp_2d_batch(
-                query_points,
-                target,
-                T_init[None],
-                inlier_distance=c.icp_inlier_distance,
-                target_tree=tree,
-                target_normals=normals,
-            )[0]
-            ok = (
-                icp_fit_accepted(res, c, c.track_min_inliers)
-                and not self.odometry_chi2(slot_query, slot, res.T_target_source) > gate
-            )
-            if ok and (best is None or res.inlier_fraction > best[1].inlier_fraction):
-                best = (slot, res)
-        self._verify_seconds += time.perf_counter() - started
+
+        def attempts():
+            for slot, T_init in predicted:
+                target, tree, normals = self._points_of(slot)
+                yield (
+                    slot,
+                    icp_2d_batch(
+                        query_points,
+                        target,
+                        T_init[None],
+                        inlier_distance=c.icp_inlier_distance,
+                        target_tree=tree,
+                        target_normals=normals,
+                    )[0],
+                )
+
+        best = self._best_alignment(slot_query, attempts(), c.track_min_inliers)
         if best is None:
             return None
         slot, res = best
