@@ -43,6 +43,7 @@ __all__ = [
     "loop_precision_recall",
     "loop_pose_errors",
     "wrong_pose",
+    "wrong_pose_count",
     "OUTCOMES",
     "LoopEvaluation",
     "near_truth",
@@ -424,6 +425,31 @@ def wrong_pose(errors: np.ndarray, max_translation: float = 0.5, max_rotation: f
     the two places (a correct constraint between scans 3.02 m apart is not a false loop)."""
     errors = np.asarray(errors, dtype=np.float64).reshape(-1, 2)
     return (errors[:, 0] > max_translation) | (errors[:, 1] > max_rotation)
+
+
+def wrong_pose_count(hypotheses, reference) -> int | None:
+    """How many loop hypotheses have a wrong relative pose (``wrong_pose``) against the reference.
+
+    Parameters
+    ----------
+    hypotheses : iterable of LoopHypothesis
+        Those without an SE(2) ``T_match_query`` are not counted.
+    reference : sequence of ndarray (3, 3), one per frame
+        Reference poses ``T_world_frame``.
+
+    Returns
+    -------
+    int or None
+        None when the reference is not planar at every frame (none, or SE(3)).
+    """
+    if any(r is None or np.shape(r) != (3, 3) for r in reference):
+        return None
+    posed = [h for h in hypotheses if h.T_match_query is not None and np.shape(h.T_match_query) == (3, 3)]
+    if not posed:
+        return 0
+    pairs = np.array([(h.query, h.match) for h in posed], dtype=np.int64)
+    errors = loop_pose_errors(pairs, np.array([h.T_match_query for h in posed]), np.asarray(reference))
+    return int(wrong_pose(errors).sum())
 
 
 def loop_precision_recall(accepted_pairs: np.ndarray, truth: np.ndarray, tolerance: int = 0) -> dict:

@@ -155,13 +155,11 @@ def _process_figures(config: dict) -> dict:
 
 def _wrong_poses(loops, reference: np.ndarray) -> int | None:
     """Loops whose relative pose is off the reference by > 0.5 m or 0.1 rad; None without poses."""
-    from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
+    from loopgraph.eval.loop_metrics import wrong_pose_count
 
     if any(h.T_match_query is None or np.shape(h.T_match_query) != (3, 3) for h in loops):
         return None
-    pairs = np.array([(h.query, h.match) for h in loops], dtype=int).reshape(-1, 2)
-    poses = np.array([h.T_match_query for h in loops]).reshape(-1, 3, 3)
-    return int(wrong_pose(loop_pose_errors(pairs, poses, reference)).sum())
+    return wrong_pose_count(loops, reference)
 
 
 # laser-bayes's gate before the heading-bias correction (issue 20): the run that made the map worse

@@ -40,7 +40,7 @@ import numpy as np  # noqa: E402
 from fusion_cache import DATASETS, Replay, available, member_cell, replay_frames, replayed_fusion  # noqa: E402
 
 from loopgraph.backend.pipeline import run_frontend, run_pipeline  # noqa: E402
-from loopgraph.eval.loop_metrics import evaluate_loops, loop_pose_errors, near_truth, wrong_pose  # noqa: E402
+from loopgraph.eval.loop_metrics import evaluate_loops, near_truth, wrong_pose_count  # noqa: E402
 from loopgraph.eval.outputs import run_metrics  # noqa: E402
 from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
 from loopgraph.frontend.evidence.ds_filter import DsFilterConfig  # noqa: E402
@@ -82,19 +82,6 @@ def _wrong(pairs: list[tuple[int, int]], truth: np.ndarray, tolerance: int) -> t
     return right, len(pairs) - right
 
 
-def _wrong_poses(hypotheses, reference) -> int | None:
-    """How many of the decided hypotheses' relative poses are wrong (``wrong_pose``: more than
-    0.5 m or 0.1 rad off the reference); None without a planar reference (Lip6)."""
-    if any(r is None or np.shape(r) != (3, 3) for r in reference):
-        return None
-    posed = [h for h in hypotheses if h.T_match_query is not None]
-    if not posed:
-        return 0
-    pairs = np.array([(h.query, h.match) for h in posed], dtype=np.int64)
-    errors = loop_pose_errors(pairs, np.array([h.T_match_query for h in posed]), np.asarray(reference))
-    return int(wrong_pose(errors).sum())
-
-
 def _composite(composition: str, cache: Path, dataset: str):
     """The replayed composition after ``finish`` (its ``fused`` list is filled)."""
     cells = {m: member_cell(m, dataset, cache) for m in _members(composition)}
@@ -116,7 +103,7 @@ def frontend_row(front_end: str, dataset: str, cache: Path) -> dict:
             decided = [h for d in cell["detections"] for h in d.accepted]
             right, wrong = _wrong([(h.query, h.match) for h in decided], cell["truth"], tolerance)
             return {"r100": m["recall_at_100_precision"], "auc": m["pr_auc"], "right": right, "wrong": wrong,
-                    "wrong_pose": _wrong_poses(decided, cell["ground_truth"]),
+                    "wrong_pose": wrong_pose_count(decided, cell["ground_truth"]),
                     "ms": m["ms_per_frame_mean"]}  # fmt: skip
         method, cell = _composite(front_end, cache, dataset)
         fused = [f.hypothesis for f in method.fused]
@@ -131,7 +118,7 @@ def frontend_row(front_end: str, dataset: str, cache: Path) -> dict:
         conflicts = [h.evidence["fusion_conflict"] for h in kept]
         fusion_ms = 1000 * method.timing["fusion"][0] / len(cell["stamps"])  # run_frontend's finish
         return {"r100": ev["recall_at_100_precision"], "auc": ev["auc"], "right": right, "wrong": wrong,
-                "wrong_pose": _wrong_poses(kept, cell["ground_truth"]),
+                "wrong_pose": wrong_pose_count(kept, cell["ground_truth"]),
                 "ms": 1000 * ms, "kept_conflict_max": max(conflicts, default=0.0),
                 "fusion_ms": fusion_ms}  # fmt: skip
 

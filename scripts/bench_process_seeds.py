@@ -17,20 +17,8 @@ import argparse
 import json
 import time
 
-import numpy as np
-
 import loopgraph
-from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
-
-
-def wrong_poses_to_backend(run) -> tuple[int, int]:
-    """(hypotheses with a pose handed to the back end, how many have a wrong pose)."""
-    posed = [h for h in run.hypotheses if h.T_match_query is not None]
-    if not posed:
-        return 0, 0
-    pairs = np.array([(h.query, h.match) for h in posed], dtype=np.int64)
-    errors = loop_pose_errors(pairs, np.array([h.T_match_query for h in posed]), np.asarray(run.ground_truth))
-    return len(posed), int(wrong_pose(errors).sum())
+from loopgraph.eval.loop_metrics import wrong_pose_count
 
 
 def run_row(method: str, seed: int, loop_filter: str) -> dict:
@@ -41,7 +29,9 @@ def run_row(method: str, seed: int, loop_filter: str) -> dict:
         config["filter"] = {"name": loop_filter}
     result = loopgraph.process("synthetic", method=method, config=config)
     m = result.metrics
-    handed, wrong = wrong_poses_to_backend(result.run)
+    run = result.run
+    handed = sum(h.T_match_query is not None for h in run.hypotheses)
+    wrong = wrong_pose_count(run.hypotheses, run.ground_truth)
     return {
         "method": method, "filter": loop_filter, "seed": seed,
         "ate_odometry": round(m["ate_rmse_odometry"], 4), "ate": round(m["ate_rmse_optimized"], 4),

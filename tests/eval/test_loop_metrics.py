@@ -203,3 +203,20 @@ def test_wrong_pose_scores_the_constraint_not_the_distance_between_the_places():
     np.testing.assert_allclose(errors[3], [np.hypot(0.3, 0.3), 0.05], atol=1e-12)
     assert wrong_pose(errors).tolist() == [False, True, True, False]
     assert loop_pose_errors(np.zeros((0, 2), dtype=int), np.zeros((0, 3, 3)), reference).shape == (0, 2)
+
+
+def test_wrong_pose_count_of_hypotheses_against_the_reference():
+    from loopgraph.eval.loop_metrics import wrong_pose_count
+    from loopgraph.frontend.geometry import relative, se2
+    from loopgraph.frontend.types import LoopHypothesis
+
+    reference = [se2(float(k), 0.0, 0.0) for k in range(10)]
+
+    def loop(q: int, m: int, error) -> LoopHypothesis:
+        return LoopHypothesis(q, m, 0.9, "t", {}, relative(reference[m], reference[q]) @ error, np.eye(3))
+
+    right, off, turned = loop(9, 1, se2(0, 0, 0)), loop(8, 2, se2(0.6, 0, 0)), loop(7, 3, se2(0, 0, 0.2))
+    unposed = LoopHypothesis(6, 0, 0.9, "t", {})
+    assert wrong_pose_count([right, off, turned, unposed], reference) == 2
+    assert wrong_pose_count([right], reference) == 0 and wrong_pose_count([], reference) == 0
+    assert wrong_pose_count([right], [None] * 10) is None  # no planar reference
