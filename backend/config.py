@@ -110,6 +110,13 @@ class BackendConfig:
     odometry_drift_length : float
         ``"motion"``: path length [m] over which the drift's heading random walk equals
         ``odometry_heading_drift`` times it (``backend.odometry_covariance``).
+    heading_bias : bool
+        Estimate a constant odometry heading bias [rad/m] from the loops before the solve,
+        correct each increment's rotation by it and state its uncertainty in place of the drift
+        term (``backend.heading_bias``). Needs ``odometry_noise = "motion"`` and ``solver =
+        "gtsam"``; SE(3) odometry is left as it is.
+    heading_bias_prior : float
+        ``heading_bias``: standard deviation of the bias's zero-mean prior [rad/m].
     max_iterations : int
         Levenberg--Marquardt iteration limit (per LM solve inside GNC).
     relative_error_tol : float
@@ -159,6 +166,8 @@ class BackendConfig:
     odometry_floor_sigmas: tuple[float, float, float] = (0.001, 0.001, 0.0005)
     odometry_heading_drift: float = 0.003
     odometry_drift_length: float = 50.0
+    heading_bias: bool = False
+    heading_bias_prior: float = 0.01
     max_iterations: int = 100
     relative_error_tol: float = 1e-6
     inlier_probability: float = 0.99
@@ -230,6 +239,15 @@ class BackendConfig:
             if not (number and np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
             object.__setattr__(self, name, float(value))
+        if not isinstance(self.heading_bias, bool):
+            raise ValueError(f"heading_bias must be true or false, got {self.heading_bias!r}")
+        prior = self.heading_bias_prior
+        number = isinstance(prior, int | float) and not isinstance(prior, bool)
+        if not (number and np.isfinite(prior) and prior > 0):
+            raise ValueError(f"heading_bias_prior must be a positive number [rad/m], got {prior!r}")
+        object.__setattr__(self, "heading_bias_prior", float(prior))
+        if self.heading_bias and (self.odometry_noise != "motion" or self.solver != "gtsam"):
+            raise ValueError('heading_bias needs odometry_noise = "motion" and solver = "gtsam"')
 
     def _check_mcl(self) -> None:
         if self.solver not in SOLVERS:

@@ -17,9 +17,10 @@ from typing import Any
 import numpy as np
 
 from loopgraph.backend.config import BackendConfig
+from loopgraph.backend.heading_bias import debiased_odometry
 from loopgraph.backend.observer import PipelineObserver
 from loopgraph.backend.odometry_covariance import odometry_noise
-from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph, build_pose_graph
+from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph, build_pose_graph, loop_constraints
 from loopgraph.backend.solve import solve
 from loopgraph.backend.topology import TopologicalMap, build_topology, topology_from_appearance
 from loopgraph.frontend.errors import DataError
@@ -190,9 +191,18 @@ def build_and_solve(
     stamps : ndarray, shape (N,)
         Frame times [s].
     config : BackendConfig
-        The odometry noise it states (``backend.odometry_covariance.odometry_noise``) and the solve.
+        The odometry noise it states (``backend.odometry_covariance.odometry_noise``), the
+        heading bias taken out of SE(2) odometry first (``heading_bias``:
+        ``backend.heading_bias``; the graph then starts from the corrected odometry) and the solve.
     """
-    graph = build_pose_graph(odometry, odometry_noise(odometry, config), hypotheses, stamps)
+    odometry, hypotheses = np.asarray(odometry, dtype=np.float64), list(hypotheses)
+    if config.heading_bias and odometry.shape[1:] == (3, 3):
+        odometry, noise, estimate = debiased_odometry(odometry, tuple(loop_constraints(hypotheses)), config)
+        log.info("heading bias %.5f +- %.5f rad/m (%d of %d loops fit it)", estimate.bias, estimate.sigma,
+                 int(estimate.inliers.sum()), len(estimate.inliers))  # fmt: skip
+    else:
+        noise = odometry_noise(odometry, config)
+    graph = build_pose_graph(odometry, noise, hypotheses, stamps)
     log.info("pose graph: %d nodes, %d loop candidates", len(graph), len(graph.loops))
     return graph, solve(graph, config)
 

@@ -121,6 +121,8 @@ SYNTHETIC_SLACK = 1.0
 """A variant is feasible only if, for each method, the synthetic world's mean ATE ratio over the
 seeds is at most this many times today's (the target: the synthetic world does not get worse)."""
 FIXED_TODAY = {"odometry_noise": "fixed", "odometry_sigmas": (0.02, 0.02, 0.01)}
+TODAY = "fixed 0.02/0.01"
+"""The variant the rule compares with (``_feasible``): the sigmas ``process`` stated before."""
 BASE_ALPHAS = (0.01, 0.005, 0.02, 0.002)
 ALPHA_SCALES = (0.5, 1.0, 2.0, 3.0, 4.0)
 HEADING_DRIFT = 0.003
@@ -268,9 +270,11 @@ def row_key(case: str, variant: str, robust: str) -> str:
     return f"{case} | {variant} | {robust}"
 
 
-def solve_rows(cells: dict[str, dict], names: list[str], robust: str, cache: Path, rows: dict) -> None:
-    """Solve (and cache) every (case, variant) pair missing from ``rows``."""
-    grid = variants()
+def solve_rows(cells: dict[str, dict], names: list[str], robust: str, cache: Path, rows: dict,
+               grid: dict[str, dict] | None = None) -> None:  # fmt: skip
+    """Solve (and cache) every (case, variant) pair missing from ``rows``; ``grid``: name ->
+    ``BackendConfig`` fields (default ``variants()``)."""
+    grid = variants() if grid is None else grid
     for case, cell in cells.items():
         for name in names:
             key = row_key(case, name, robust)
@@ -292,8 +296,8 @@ def _group_score(rows: dict, cases: list[dict], name: str, groups: set[str]) -> 
     return float(np.mean(per_group))
 
 
-def _feasible(rows: dict, cases: list[dict], name: str, groups: set[str]) -> bool:
-    """No tuning case has a lower loop precision than with today's sigmas, no CARMEN log keeps
+def _feasible(rows: dict, cases: list[dict], name: str, groups: set[str], baseline: str = TODAY) -> bool:
+    """No tuning case has a lower loop precision than with ``baseline``, no CARMEN log keeps
     more wrong-pose loops (on the synthetic world ``fs``'s coarse loop poses count as wrong poses
     while their frames are right: there the frame truth alone decides), and the synthetic world
     (when tuned on) does not end worse on the mean over its seeds."""
@@ -301,7 +305,7 @@ def _feasible(rows: dict, cases: list[dict], name: str, groups: set[str]) -> boo
         if c["group"] not in groups:
             continue
         new = rows[row_key(c["name"], name, "staged")]
-        old = rows[row_key(c["name"], "fixed 0.02/0.01", "staged")]
+        old = rows[row_key(c["name"], baseline, "staged")]
         if c["group"] != "synthetic" and (new["loop_wrong_pose"] or 0) > (old["loop_wrong_pose"] or 0):
             return False
         if old["loop_precision"] is not None and (new["loop_precision"] or 0.0) < old["loop_precision"]:
@@ -310,15 +314,16 @@ def _feasible(rows: dict, cases: list[dict], name: str, groups: set[str]) -> boo
         for method in {c["method"] for c in cases if c["group"] == "synthetic"}:
             same = [c["name"] for c in cases if c["group"] == "synthetic" and c["method"] == method]
             new_mean = np.mean([rows[row_key(n, name, "staged")]["ate_ratio"] for n in same])
-            old_mean = np.mean([rows[row_key(n, "fixed 0.02/0.01", "staged")]["ate_ratio"] for n in same])
+            old_mean = np.mean([rows[row_key(n, baseline, "staged")]["ate_ratio"] for n in same])
             if new_mean > SYNTHETIC_SLACK * old_mean:
                 return False
     return True
 
 
-def choose(rows: dict, cases: list[dict], names: list[str], groups: set[str]) -> str:
-    """The variant with the smallest group-mean staged ATE ratio among the feasible ones on ``groups``."""
-    feasible = [n for n in names if _feasible(rows, cases, n, groups)] or names
+def choose(rows: dict, cases: list[dict], names: list[str], groups: set[str], baseline: str = TODAY) -> str:
+    """The variant with the smallest group-mean staged ATE ratio among the feasible ones on ``groups``
+    (feasible against ``baseline``)."""
+    feasible = [n for n in names if _feasible(rows, cases, n, groups, baseline)] or names
     return min(feasible, key=lambda n: _group_score(rows, cases, n, groups))
 
 
@@ -327,26 +332,25 @@ def _cell(row: dict) -> str:
     return f"{row['ate_ratio']:.4f} ({kept}, {row['loop_wrong_pose']} wrong)"
 
 
-def report(cases: list[dict], rows: dict, names: list[str]) -> str:
-    """Markdown: the leave-one-out choices, then every variant on every case."""
+def report(cases: list[dict], rows: dict, names: list[str], baseline: str = TODAY) -> str:
+    """Markdown: the leave-one-out choices (against ``baseline``), then every variant on every case."""
     groups = sorted({c["group"] for c in cases if c["group"] != "extra"})
-    default = choose(rows, cases, names, set(groups))
+    default = choose(rows, cases, names, set(groups), baseline)
     lines = [
         "Leave one out: the variant chosen on the other groups, reported on the held-out group "
-        "(staged, then gnc with the same variant, then gnc with today's fixed sigmas). "
+        f"(staged, then gnc with the same variant, then staged and gnc with {baseline}). "
         "Cell: ATE ratio (loops kept / proposed, kept loops with a wrong pose).",
         "",
-        "| held out | chosen on the others | case | staged | gnc (same) | staged, fixed today "
-        "| gnc, fixed today |",
+        "| held out | chosen on the others | case | staged | gnc (same) | staged, baseline | gnc, baseline |",
         "|---|---|---|---|---|---|---|",
     ]
     for held in groups:
-        chosen = choose(rows, cases, names, set(groups) - {held})
+        chosen = choose(rows, cases, names, set(groups) - {held}, baseline)
         for c in (c for c in cases if c["group"] == held):
             get = lambda n, r, c=c: _cell(rows[row_key(c["name"], n, r)])  # noqa: E731
             lines.append(
                 f"| {held} | {chosen} | {c['name']} | {get(chosen, 'staged')} | {get(chosen, 'gnc')} | "
-                f"{get('fixed 0.02/0.01', 'staged')} | {get('fixed 0.02/0.01', 'gnc')} |"
+                f"{get(baseline, 'staged')} | {get(baseline, 'gnc')} |"
             )
     lines += ["", f"Chosen on all groups (the default): **{default}**.", ""]
     header = "| variant | score | " + " | ".join(c["name"] for c in cases) + " |"
