@@ -114,7 +114,8 @@ class BackendConfig:
         Estimate a constant odometry heading bias [rad/m] from the loops before the solve,
         correct each increment's rotation by it and state its uncertainty in place of the drift
         term (``backend.heading_bias``). Needs ``odometry_noise = "motion"`` and ``solver =
-        "gtsam"``; SE(3) odometry is left as it is.
+        "gtsam"``; SE(3) odometry is left as it is. Only ``process`` (``build_and_solve``) reads it:
+        ``optimize`` on a pose-graph file has no odometry model to correct.
     heading_bias_prior : float
         ``heading_bias``: standard deviation of the bias's zero-mean prior [rad/m].
     max_iterations : int

@@ -43,7 +43,7 @@ from bench_odometry_noise import (  # noqa: E402
 from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
 
 TODAY = "heading bias off (today)"
-PRIORS = (0.003, 0.01, 0.03, 0.1)
+PRIORS = (0.001, 0.003, 0.01, 0.03, 0.1)
 """Standard deviations of the bias's prior [rad/m] (``heading_bias_prior``)."""
 
 
