@@ -12,8 +12,9 @@ five groups (the four CARMEN logs with ``laser-bayes`` and ``reference+noise`` s
 synthetic world, default method and ``fs``, seeds 0-2); a variant is feasible on the tuning
 groups if no case loses loop precision, no CARMEN log keeps more wrong-pose loops and the
 synthetic world's mean ATE ratio (per method) is not above today's; among the feasible, the
-smallest mean over groups of the mean ``staged`` ATE ratio. Intel seeds 1-2 are reported
-outside the rule.
+smallest mean over groups of the mean ``staged`` ATE ratio. Intel seeds 1-2, and ``EXTRA``
+(Freiburg 079, CSAIL and ACES seeds 1-2, the synthetic world's default method seeds 3-5) are
+reported outside the rule.
 
 Usage::
 
@@ -32,6 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_odometry_noise import (  # noqa: E402
     CASES,
+    _carmen,
+    _synthetic,
     choose,
     load_rows,
     report,
@@ -43,6 +46,11 @@ from bench_odometry_noise import (  # noqa: E402
 from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
 
 TODAY = "heading bias off (today)"
+EXTRA = [
+    *(_carmen(log, s) for log in ("freiburg-079", "csail", "aces") for s in (1, 2)),
+    *({**_synthetic(None, s), "group": "extra"} for s in (3, 4, 5)),
+]
+"""More seeds, reported outside the rule (group ``extra``), as Intel's seeds 1-2 are."""
 PRIORS = (0.001, 0.003, 0.01, 0.03, 0.1)
 """Standard deviations of the bias's prior [rad/m] (``heading_bias_prior``)."""
 
@@ -96,19 +104,23 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--cache", type=Path, required=True, help="cache folder (outside the repo)")
     parser.add_argument("--table", type=Path, default=None, help="write the markdown table here")
+    parser.add_argument("--frontend-only", action="store_true", help="only run and cache the front ends")
     args = parser.parse_args(argv)
     logging.disable(logging.WARNING)
-    cells = {c["name"]: run_frontend_cell(c, args.cache) for c in CASES}
+    cases = [*CASES, *EXTRA]
+    cells = {c["name"]: run_frontend_cell(c, args.cache) for c in cases}
+    if args.frontend_only:
+        return 0
     grid = variants()
     names = list(grid)
     rows = load_rows(args.cache)
     solve_rows(cells, names, "staged", args.cache, rows, grid)
-    groups = {c["group"] for c in CASES if c["group"] != "extra"}
-    default = choose(rows, CASES, names, groups, TODAY)
-    chosen = {choose(rows, CASES, names, groups - {held}, TODAY) for held in groups} | {default}
+    groups = {c["group"] for c in cases if c["group"] != "extra"}
+    default = choose(rows, cases, names, groups, TODAY)
+    chosen = {choose(rows, cases, names, groups - {held}, TODAY) for held in groups} | {default}
     solve_rows(cells, [TODAY, *sorted(chosen)], "gnc", args.cache, rows, grid)
-    table = report(CASES, rows, names, TODAY)
-    table += "\n" + summary_table(CASES, rows, [n for n in names if n != TODAY])
+    table = report(cases, rows, names, TODAY)
+    table += "\n" + summary_table(cases, rows, [n for n in names if n != TODAY])
     seconds = {n: _estimate_seconds(cells["freiburg-079-s0"], grid[n]) for n in names if n != TODAY}
     table += "\nThe estimate and correction alone on freiburg-079-s0 (4791 poses): " + ", ".join(
         f"{n}: {s * 1000:.0f} ms" for n, s in seconds.items()
