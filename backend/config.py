@@ -118,6 +118,11 @@ class BackendConfig:
         ``optimize`` on a pose-graph file has no odometry model to correct.
     heading_bias_prior : float
         ``heading_bias``: standard deviation of the bias's zero-mean prior [rad/m].
+    heading_bias_alphas : tuple of float
+        ``heading_bias``: the motion model's alphas (as ``odometry_alphas``) of the heading random
+        walk the estimate weighs the loops with: the calibrated model, where ``odometry_alphas``
+        states about three times it for the chi-square gates (docs/benchmarks/robust.md,
+        "Odometry heading bias").
     max_iterations : int
         Levenberg--Marquardt iteration limit (per LM solve inside GNC).
     relative_error_tol : float
@@ -169,6 +174,7 @@ class BackendConfig:
     odometry_drift_length: float = 50.0
     heading_bias: bool = False
     heading_bias_prior: float = 0.01
+    heading_bias_alphas: tuple[float, float, float, float] = (0.01, 0.005, 0.02, 0.002)
     max_iterations: int = 100
     relative_error_tol: float = 1e-6
     inlier_probability: float = 0.99
@@ -228,6 +234,7 @@ class BackendConfig:
             ("odometry_sigmas", 3, True),
             ("odometry_alphas", 4, False),
             ("odometry_floor_sigmas", 3, True),
+            ("heading_bias_alphas", 4, False),
         ):
             values = _numbers(name, getattr(self, name), size)
             if any(not np.isfinite(v) or v < 0 or (positive and v == 0) for v in values):

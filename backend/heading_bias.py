@@ -208,7 +208,8 @@ def debiased_odometry(
     loops : tuple of Constraint
         The loop constraints the pose graph will hold.
     config : BackendConfig
-        ``odometry_noise = "motion"``; ``heading_bias_prior`` and ``inlier_probability``.
+        ``odometry_noise = "motion"``; ``heading_bias_prior``, ``heading_bias_alphas`` (the
+        random walk of step 1) and ``inlier_probability``.
 
     Returns
     -------
@@ -219,8 +220,13 @@ def debiased_odometry(
         as the heading drift term over the whole path (module docstring, step 4).
     estimate : HeadingBias
     """
-    no_drift = dataclasses.replace(config, odometry_heading_drift=0.0, odometry_drift_length=0.0)
-    heading_variances = odometry_noise(odometry, no_drift)[:, 2, 2]
+    walk = dataclasses.replace(
+        config,
+        odometry_alphas=config.heading_bias_alphas,
+        odometry_heading_drift=0.0,
+        odometry_drift_length=0.0,
+    )
+    heading_variances = odometry_noise(odometry, walk)[:, 2, 2]
     estimate = estimate_heading_bias(
         odometry, heading_variances, loops, config.heading_bias_prior, config.inlier_probability
     )

@@ -53,13 +53,19 @@ EXTRA = [
 """More seeds, reported outside the rule (group ``extra``), as Intel's seeds 1-2 are."""
 PRIORS = (0.001, 0.003, 0.01, 0.03, 0.1)
 """Standard deviations of the bias's prior [rad/m] (``heading_bias_prior``)."""
+WALKS = {"x1": (0.01, 0.005, 0.02, 0.002), "x3": (0.03, 0.015, 0.06, 0.006)}
+"""The estimate's heading random walk (``heading_bias_alphas``): the calibrated motion model (x1
+of ``bench_odometry_noise``'s grid) or the one the back end states (x3, ``odometry_alphas``)."""
 
 
 def variants() -> dict[str, dict]:
-    """Name -> ``BackendConfig`` fields: today's default, and the bias estimated with each prior."""
+    """Name -> ``BackendConfig`` fields: today's default, and the bias estimated with each prior
+    and random walk."""
     out = {TODAY: {}}
-    for prior in PRIORS:
-        out[f"heading bias, prior {prior:g} rad/m"] = {"heading_bias": True, "heading_bias_prior": prior}
+    for walk, alphas in WALKS.items():
+        for prior in PRIORS:
+            name = f"heading bias, prior {prior:g} rad/m, walk {walk}"
+            out[name] = {"heading_bias": True, "heading_bias_prior": prior, "heading_bias_alphas": alphas}
     return out
 
 
