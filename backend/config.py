@@ -120,9 +120,10 @@ class BackendConfig:
         ``heading_bias``: standard deviation of the bias's zero-mean prior [rad/m].
     heading_bias_alphas : tuple of float
         ``heading_bias``: the motion model's alphas (as ``odometry_alphas``) of the heading random
-        walk the estimate weighs the loops with: the calibrated model, where ``odometry_alphas``
-        states about three times it for the chi-square gates (docs/benchmarks/robust.md,
-        "Odometry heading bias").
+        walk the estimate weighs the loops with. The default is ``odometry_alphas``' (three times
+        the calibrated model); the calibrated ``(0.01, 0.005, 0.02, 0.002)`` estimates the bias
+        closer but keeps wrong-pose loops on Freiburg 079 (docs/benchmarks/robust.md, "Odometry
+        heading bias").
     max_iterations : int
         Levenberg--Marquardt iteration limit (per LM solve inside GNC).
     relative_error_tol : float
@@ -174,7 +175,7 @@ class BackendConfig:
     odometry_drift_length: float = 50.0
     heading_bias: bool = False
     heading_bias_prior: float = 0.01
-    heading_bias_alphas: tuple[float, float, float, float] = (0.01, 0.005, 0.02, 0.002)
+    heading_bias_alphas: tuple[float, float, float, float] = (0.03, 0.015, 0.06, 0.006)
     max_iterations: int = 100
     relative_error_tol: float = 1e-6
     inlier_probability: float = 0.99

@@ -58,6 +58,10 @@ WALKS = {"x1": (0.01, 0.005, 0.02, 0.002), "x3": (0.03, 0.015, 0.06, 0.006)}
 of ``bench_odometry_noise``'s grid) or the one the back end states (x3, ``odometry_alphas``)."""
 
 
+SHOWN = ("heading bias, prior 0.01 rad/m, walk x1",)
+"""Variants the summary table shows besides those a fold chooses."""
+
+
 def variants() -> dict[str, dict]:
     """Name -> ``BackendConfig`` fields: today's default, and the bias estimated with each prior
     and random walk."""
@@ -126,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     chosen = {choose(rows, cases, names, groups - {held}, TODAY) for held in groups} | {default}
     solve_rows(cells, [TODAY, *sorted(chosen)], "gnc", args.cache, rows, grid)
     table = report(cases, rows, names, TODAY)
-    table += "\n" + summary_table(cases, rows, [n for n in names if n != TODAY])
+    shown = sorted(chosen - {TODAY}) + [n for n in SHOWN if n not in chosen]
+    table += "\n" + summary_table(cases, rows, shown)
     seconds = {n: _estimate_seconds(cells["freiburg-079-s0"], grid[n]) for n in names if n != TODAY}
     table += "\nThe estimate and correction alone on freiburg-079-s0 (4791 poses): " + ", ".join(
         f"{n}: {s * 1000:.0f} ms" for n, s in seconds.items()

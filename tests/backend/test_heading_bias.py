@@ -83,7 +83,7 @@ def test_staged_with_the_bias_estimated_ends_closer_to_the_truth():
                                         BackendConfig(heading_bias=on))  # fmt: skip
             assert not result.loop_accepted[-10:].any()  # no wrong loop kept either way
             errors[on].append(np.sqrt(np.mean(np.sum((result.poses[:, :2, 2] - truth[:, :2, 2]) ** 2, 1))))
-    # measured (seeds 0-2): RMS 0.336, 0.481, 0.200 m off; 0.153, 0.095, 0.317 m on
+    # measured (seeds 0-2): RMS 0.336, 0.481, 0.200 m off; 0.174, 0.083, 0.174 m on
     assert np.mean(errors[True]) < 0.8 * np.mean(errors[False]), errors
 
 
