@@ -110,6 +110,23 @@ def summary_table(cases: list[dict], rows: dict, names: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def ratio_grid(cases: list[dict], rows: dict, names: list[str]) -> str:
+    """Markdown: the staged ATE ratio and kept wrong-pose loops of every variant on every case."""
+    short = [c["name"].replace("synthetic-", "syn-").replace("default-", "") for c in cases]
+    lines = [
+        "Cell: staged ATE ratio / kept loops with a wrong pose.",
+        "",
+        "| variant | " + " | ".join(short) + " |",
+        "|" + "---|" * (len(cases) + 1),
+    ]
+    for n in names:
+        cells = [rows[row_key(c["name"], n, "staged")] for c in cases]
+        lines.append(
+            f"| {n} | " + " | ".join(f"{r['ate_ratio']:.4f} / {r['loop_wrong_pose']}" for r in cells) + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--cache", type=Path, required=True, help="cache folder (outside the repo)")
@@ -129,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     default = choose(rows, cases, names, groups, TODAY)
     chosen = {choose(rows, cases, names, groups - {held}, TODAY) for held in groups} | {default}
     solve_rows(cells, [TODAY, *sorted(chosen)], "gnc", args.cache, rows, grid)
-    table = report(cases, rows, names, TODAY)
+    table = report(cases, rows, names, TODAY).split("\n| variant | score |")[0]  # its wide grid: ratio_grid
+    table += "\n" + ratio_grid(cases, rows, names)
     shown = sorted(chosen - {TODAY}) + [n for n in SHOWN if n not in chosen]
     table += "\n" + summary_table(cases, rows, shown)
     seconds = {n: _estimate_seconds(cells["freiburg-079-s0"], grid[n]) for n in names if n != TODAY}
