@@ -10,7 +10,8 @@ cannot hold a shared constant, so ``b`` is estimated before the solve and the od
 1. **Heading residual of each loop at the odometry.** For a loop ``T_i_j`` the odometry's
    relative heading minus the loop's is ``r = b (s_j - s_i) + e`` (``s`` the odometry's
    travelled distance; headings compose additively in SE(2)), with ``e`` zero-mean of variance
-   the sum of the odometry increments' heading variances between ``i`` and ``j`` plus the loop's
+   the sum of the odometry increments' heading variances between ``i`` and ``j`` (the motion
+   model with ``heading_bias_alphas``, no drift term) plus the loop's
    own heading variance: linear in ``b``, no solve needed. Loops whose spans overlap share that
    random walk, so the residuals' covariance is full (``(L, L)``).
 2. **Robust estimate.** Wrong loops give heading residuals anywhere in ``[-pi, pi]``, so ``b``
@@ -30,12 +31,13 @@ cannot hold a shared constant, so ``b`` is estimated before the solve and the od
    run's whole path ``S`` (heading variance ``sigma_b^2 S t`` per increment), which bounds
    ``sigma_b^2 P^2`` on every sub-path. It replaces the drift term (which stood for the bias).
 
-Why outside the graph, measured: a ``gtsam.CustomFactor`` holding ``b`` in every odometry factor
-of Freiburg 079 (4790 factors) costs a Python callback per factor and linearisation, and
-``staged`` solves the graph several times; the estimate here is one vectorised pass over the
-loops (see docs/benchmarks/robust.md, "Odometry heading bias"). It also corrects the initial
-guess that ``staged``'s first DCS solve judges the loops at, which a bias variable starting at 0
-would not.
+Why outside the graph, measured (``scripts/measure_bias_factor_cost.py``, Freiburg 079's 4790
+odometry factors): a ``gtsam.CustomFactor`` holding ``b`` in every odometry factor costs 0.18 s per
+linearisation against 0.021 s for ``BetweenFactorPose2``, and one iteration of gtsam's C++
+Levenberg--Marquardt 18.3 s against 0.125 s, where ``staged`` solves the graph several times; the
+estimate here takes about 0.1 s (docs/benchmarks/robust.md, "Odometry heading bias"). It also
+corrects the initial guess that ``staged``'s first DCS solve judges the loops at, which a bias
+variable starting at 0 would not.
 """
 
 from __future__ import annotations
