@@ -120,7 +120,7 @@ class BackendConfig:
         ``heading_bias``: standard deviation of the bias's zero-mean prior [rad/m].
     heading_bias_alphas : tuple of float
         ``heading_bias``: the motion model's alphas (as ``odometry_alphas``) of the heading random
-        walk the estimate weighs the loops with. The default is ``odometry_alphas``' (three times
+        walk the estimate weighs the loops with. The default equals ``odometry_alphas``' (three times
         the calibrated model); the calibrated ``(0.01, 0.005, 0.02, 0.002)`` estimates the bias
         closer but keeps wrong-pose loops on Freiburg 079 (docs/benchmarks/robust.md, "Odometry
         heading bias").
