@@ -23,7 +23,16 @@ from scipy.spatial import cKDTree
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.types import LaserScan
 
-__all__ = ["IcpResult", "icp_2d", "icp_2d_batch", "icp_2d_multistart", "line_normals", "scan_points"]
+__all__ = [
+    "IcpResult",
+    "icp_2d",
+    "icp_2d_batch",
+    "icp_2d_multistart",
+    "icp_2d_multistart_targets",
+    "icp_2d_targets",
+    "line_normals",
+    "scan_points",
+]
 
 
 @dataclass(frozen=True)
@@ -174,11 +183,13 @@ def _sorted_median(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
     return 0.5 * (values[rows, counts // 2] + values[rows, (counts - 1) // 2])
 
 
-def _duplicates(T: np.ndarray, close: np.ndarray, alive: np.ndarray) -> np.ndarray:
-    """Runs at the pose (within 0.05 m, 0.02 rad) of an alive run with more close matches, (K,)."""
+def _duplicates(T: np.ndarray, close: np.ndarray, alive: np.ndarray, target_of: np.ndarray) -> np.ndarray:
+    """Runs at the pose (within 0.05 m, 0.02 rad) of an alive run onto the same target (``target_of``,
+    (K,)) with more close matches, (K,)."""
     K = len(T)
     theta = np.arctan2(T[:, 1, 0], T[:, 0, 0])
     same = np.linalg.norm(T[:, None, :2, 2] - T[None, :, :2, 2], axis=2) < 0.05
+    same &= target_of[:, None] == target_of[None, :]
     same &= np.abs((theta[:, None] - theta[None, :] + np.pi) % (2 * np.pi) - np.pi) < 0.02
     better = (close[None, :] > close[:, None]) | (
         (close[None, :] == close[:, None]) & (np.arange(K)[None, :] < np.arange(K)[:, None])
@@ -231,23 +242,93 @@ def icp_2d_batch(
     -------
     list of IcpResult, one per start, in order.
     """
-    source = np.asarray(source, dtype=np.float64).reshape(-1, 2)
     target = np.asarray(target, dtype=np.float64).reshape(-1, 2)
     T = np.array(T_inits, dtype=np.float64).reshape(-1, 3, 3)
+    if len(target) < max(3, min_matches // 2):  # no tree needed: every run fails
+        tree, normals = None, (np.zeros((len(target), 2)), np.zeros(len(target), dtype=bool))
+    else:
+        tree = target_tree if target_tree is not None else cKDTree(target)
+        normals = target_normals if target_normals is not None else line_normals(target, tree)
+    return icp_2d_targets(
+        source,
+        [(target, tree, normals)],
+        T,
+        np.zeros(len(T), dtype=int),
+        max_iterations=max_iterations,
+        initial_gate=initial_gate,
+        final_gate=final_gate,
+        inlier_distance=inlier_distance,
+        tolerance=tolerance,
+        min_matches=min_matches,
+        screen=screen,
+        coarse_stride=coarse_stride,
+    )
+
+
+def icp_2d_targets(
+    source: np.ndarray,
+    targets: Sequence[tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]],
+    T_inits: np.ndarray,
+    target_of: np.ndarray,
+    *,
+    max_iterations: int = 30,
+    initial_gate: float = 2.0,
+    final_gate: float = 0.3,
+    inlier_distance: float = 0.1,
+    tolerance: float = 1e-4,
+    min_matches: int = 20,
+    screen: Sequence[tuple[int, float]] = (),
+    coarse_stride: int = 1,
+) -> list[IcpResult]:
+    """``icp_2d_batch`` of one source onto several targets at once, each run onto its own target.
+
+    Every run does exactly the iterations ``icp_2d_batch`` does for it onto its target alone
+    (the results are bit-identical): each iteration queries each target's tree once for its
+    runs, and the rest of the iteration (residuals, weights, normal equations, updates, the
+    screens) is shared by all runs. A loop search aligns one query scan onto up to 24 candidate
+    scans, most of them for a few iterations: per call, not per point, is where the time went.
+
+    Parameters
+    ----------
+    source : ndarray, shape (P, 2)
+        Scan end points in the source frame [m].
+    targets : sequence of (points (Q, 2), cKDTree, (normals (Q, 2), valid (Q,)))
+        Each target's end points, their tree and ``line_normals``; the tree is not used (may
+        be None) for a target of fewer than ``max(3, min_matches // 2)`` points, whose runs fail.
+    T_inits : ndarray, shape (K, 3, 3)
+        Initial ``T_target_source`` of each run.
+    target_of : ndarray, shape (K,), int
+        Index into ``targets`` of each run's target.
+    max_iterations, initial_gate, final_gate, inlier_distance, tolerance, min_matches, screen,
+    coarse_stride
+        As for ``icp_2d_batch``; a screen's duplicate test compares runs onto the same target only.
+
+    Returns
+    -------
+    list of IcpResult, one per run, in order.
+    """
+    source = np.asarray(source, dtype=np.float64).reshape(-1, 2)
+    T = np.array(T_inits, dtype=np.float64).reshape(-1, 3, 3)
+    target_of = np.asarray(target_of, dtype=int).reshape(-1)
     K, P = len(T), len(source)
-    if P < min_matches or len(target) < max(3, min_matches // 2):
+    small = np.array([len(points) < max(3, min_matches // 2) for points, _, _ in targets], dtype=bool)
+    if P < min_matches or small.all():
         return [IcpResult(T[k], np.zeros((3, 3)), 0.0, float("inf"), False, 0) for k in range(K)]
-    tree = target_tree if target_tree is not None else cKDTree(target)
-    normals, valid = target_normals if target_normals is not None else line_normals(target, tree)
-    # one extra row for the tree's "no neighbour" index len(target): not valid, zero normal
-    valid_or_none = np.append(valid, False)
-    normals_or_none = np.concatenate([normals, np.zeros((1, 2))])
-    target_or_none = np.concatenate([target, np.zeros((1, 2))])
+    # the targets' rows stacked, each followed by a row for its tree's "no neighbour" index
+    # len(points): not valid, zero normal; a row holds the normal and the point side by side,
+    # fetched by one gather an iteration
+    sizes = np.array([len(points) for points, _, _ in targets])
+    offsets = np.concatenate([[0], np.cumsum(sizes + 1)[:-1]])
+    valid_or_none = np.zeros(int(np.sum(sizes + 1)), dtype=bool)
+    lines_or_none = np.zeros((len(valid_or_none), 4))
+    for (points, _, (normals, valid)), start, size in zip(targets, offsets, sizes, strict=True):
+        valid_or_none[start : start + size] = valid
+        lines_or_none[start : start + size, :2], lines_or_none[start : start + size, 2:] = normals, points
     half = max(1, max_iterations // 2)
     decay = (final_gate / initial_gate) ** (1.0 / half)
-    active = np.ones(K, dtype=bool)
+    active = ~small[target_of]
     converged = np.zeros(K, dtype=bool)
-    failed = np.zeros(K, dtype=bool)
+    failed = ~active
     iterations = np.zeros(K, dtype=int)
     screens = {int(i): float(f) for i, f in screen if int(i) > 0}
     screen_at = min(screens, default=0)
@@ -262,24 +343,24 @@ def icp_2d_batch(
         P = len(points)
         R, t = T[run, :2, :2], T[run, :2, 2]
         moved = points @ np.swapaxes(R, 1, 2) + t[:, None, :]  # (k, P, 2)
-        dist, idx = tree.query(moved.reshape(-1, 2), distance_upper_bound=gate)
-        dist, idx = dist.reshape(len(run), P), idx.reshape(len(run), P)
+        dist, idx = _nearest(targets, target_of[run], offsets, moved, gate)
         ok = valid_or_none[idx]  # a neighbour within the gate, on a line-like stretch
-        counts = ok.sum(axis=1)
+        counts = np.count_nonzero(ok, axis=1)
         # the coarse points must hold as large a share of matches as the full scan would
         short = counts < (min_matches if points is source else -(-min_matches * P // len(source)))
         if short.any():
             failed[run[short]] = True
             active[run[short]] = False
-        n = normals_or_none[idx]  # (k, P, 2); rows that are not ok get zero weight below
-        r = np.where(ok, (n * (moved - target_or_none[idx])).sum(axis=2), 0.0)
+        lines = lines_or_none[idx]  # (k, P, 4); rows that are not ok get zero weight below
+        n = lines[..., :2]
+        r = np.where(ok, (n * (moved - lines[..., 2:])).sum(axis=2), 0.0)
         if iteration in screens:
             # counted as _finish counts inliers: point-to-line where the target is line-like,
             # point-to-point elsewhere
             point_close = ~ok & (dist <= inlier_distance)
             close = (ok & (np.abs(r) <= inlier_distance)).sum(axis=1) + point_close.sum(axis=1)
             weak = ~short & (close < screens[iteration] * P)
-            weak |= ~short & ~weak & _duplicates(T[run], close, ~short & ~weak)
+            weak |= ~short & ~weak & _duplicates(T[run], close, ~short & ~weak, target_of[run])
             failed[run[weak]] = True
             active[run[weak]] = False
             short |= weak
@@ -290,22 +371,25 @@ def icp_2d_batch(
             run, ok, n, r, moved, counts = run[keep], ok[keep], n[keep], r[keep], moved[keep], counts[keep]
         # left perturbation exp(delta) T: d q / d theta = J q
         J = np.concatenate([n, (n[..., 0] * -moved[..., 1] + n[..., 1] * moved[..., 0])[..., None]], axis=2)
-        absr = np.where(ok, np.abs(r), np.inf)
-        absr.sort(axis=1)
-        scale = np.maximum(_sorted_median(absr, counts) * 1.4826, 0.01)
-        w = np.where(ok, 1.0 / np.maximum(1.0, np.abs(r) / (1.345 * scale[:, None])), 0.0)
+        absr = np.abs(r)
+        ordered = np.where(ok, absr, np.inf)
+        ordered.sort(axis=1)
+        scale = np.maximum(_sorted_median(ordered, counts) * 1.4826, 0.01)
+        w = np.where(ok, 1.0 / np.maximum(1.0, absr / (1.345 * scale[:, None])), 0.0)
         Jt = np.swapaxes(J, 1, 2)
         H = Jt @ (J * w[..., None]) + _DAMPING
         delta = -np.linalg.solve(H, Jt @ (w * r)[..., None])[..., 0]
         T[run] = _se2_stack(delta) @ T[run]
-        done = (np.linalg.norm(delta, axis=1) < tolerance) & (gate <= final_gate)
-        converged[run[done]] = True
-        active[run[done]] = False
+        if gate <= final_gate:  # converged: a small update at the final gate
+            done = run[np.linalg.norm(delta, axis=1) < tolerance]
+            converged[done] = True
+            active[done] = False
     results = []
     for k in range(K):
         if failed[k]:
             results.append(IcpResult(T[k], np.zeros((3, 3)), 0.0, float("inf"), False, int(iterations[k])))
             continue
+        target, tree, (normals, valid) = targets[target_of[k]]
         results.append(
             _finish(
                 T[k],
@@ -322,6 +406,26 @@ def icp_2d_batch(
             )
         )
     return results
+
+
+def _nearest(targets, target_of: np.ndarray, offsets: np.ndarray, moved: np.ndarray, gate: float):
+    """Nearest target point within ``gate`` of each moved source point, each run in its own target.
+
+    Returns the distances, shape (k, P) (inf where none), and the rows of the stacked target
+    table of ``icp_2d_targets`` (its "no neighbour" row where none), shape (k, P).
+    """
+    k, P = moved.shape[:2]
+    first = target_of[0]
+    if (target_of == first).all():  # one tree query for all runs
+        dist, idx = targets[first][1].query(moved.reshape(-1, 2), distance_upper_bound=gate)
+        idx = idx.reshape(k, P)
+        return dist.reshape(k, P), idx + offsets[first] if offsets[first] else idx
+    dist, idx = np.empty((k, P)), np.empty((k, P), dtype=np.intp)
+    for j in np.unique(target_of):
+        rows = target_of == j
+        d, i = targets[j][1].query(moved[rows].reshape(-1, 2), distance_upper_bound=gate)
+        dist[rows], idx[rows] = d.reshape(-1, P), i.reshape(-1, P) + offsets[j]
+    return dist, idx
 
 
 def _finish(
@@ -378,19 +482,52 @@ def icp_2d_multistart(
     **options
         Passed to ``icp_2d``.
     """
-    if len(start_angles) == 0:
-        raise ValueError("icp_2d_multistart needs at least one start angle")
     target = np.asarray(target, dtype=np.float64).reshape(-1, 2)
     tree = target_tree if target_tree is not None else cKDTree(target)
     normals = target_normals if target_normals is not None else line_normals(target, tree)
-    results = icp_2d_batch(
+    return icp_2d_multistart_targets(source, [(target, tree, normals)], start_angles, **options)[0]
+
+
+def icp_2d_multistart_targets(
+    source: np.ndarray,
+    targets: Sequence[tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]],
+    start_angles: Sequence[float],
+    **options,
+) -> list[IcpResult]:
+    """``icp_2d_multistart`` of one source onto each of several targets, all in one batch.
+
+    Parameters
+    ----------
+    source : ndarray, shape (P, 2)
+        Scan end points in the source frame [m].
+    targets : sequence of (points (Q, 2), cKDTree, (normals (Q, 2), valid (Q,)))
+        As for ``icp_2d_targets``.
+    start_angles : sequence of float
+        Initial rotations of ``T_target_source`` [rad]; at least one.
+    **options
+        Passed to ``icp_2d_targets``.
+
+    Returns
+    -------
+    list of IcpResult
+        Per target, in order, the result ``icp_2d_multistart`` keeps (bit-identical to it).
+    """
+    if len(start_angles) == 0:
+        raise ValueError("icp_2d_multistart needs at least one start angle")
+    starts = se2(0.0, 0.0, np.asarray(start_angles, dtype=np.float64)).reshape(-1, 3, 3)
+    S = len(starts)
+    results = icp_2d_targets(
         source,
-        target,
-        se2(0.0, 0.0, np.asarray(start_angles, dtype=np.float64)),
-        target_tree=tree,
-        target_normals=normals,
+        targets,
+        np.tile(starts, (len(targets), 1, 1)),
+        np.repeat(np.arange(len(targets)), S),
         **options,
     )
+    return [_best_start(results[j * S : (j + 1) * S]) for j in range(len(targets))]
+
+
+def _best_start(results: list[IcpResult]) -> IcpResult:
+    """The converged result with the most inliers (then the smallest RMSE); else the first."""
     converged = [r for r in results if r.converged]
     if not converged:
         return results[0]

@@ -211,8 +211,8 @@ from loopgraph.frontend.laser.verification import icp_fit_accepted
 from loopgraph.frontend.laser.wavelet import haar_approximation
 from loopgraph.frontend.scan_matching import (
     IcpResult,
-    icp_2d_batch,
-    icp_2d_multistart,
+    icp_2d_multistart_targets,
+    icp_2d_targets,
     line_normals,
     scan_points,
 )
@@ -378,31 +378,37 @@ class LaserBayesMethod:
         self._verify_seconds += time.perf_counter() - started
         return best
 
-    def _verify(self, query_points, slots: np.ndarray, slot_query: int) -> tuple[int, IcpResult] | None:
-        """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
+    def _verify_nodes(self, query_points, groups: list, slot_query: int):
+        """Per group of slots (a node's candidate scans), in order, ``_verify``'s best alignment.
+
+        A generator: the first group is aligned alone (when it is accepted the search ends), the
+        others in one batch when the first is consumed (``scan_matching.icp_2d_targets``).
+        """
+        yield from self._verify(query_points, groups[:1], slot_query)
+        if len(groups) > 1:
+            yield from self._verify(query_points, groups[1:], slot_query)
+
+    def _verify(self, query_points, groups: list, slot_query: int) -> list[tuple[int, IcpResult] | None]:
+        """Best ICP alignment of the query onto one of each group's slots, in one batch (None: all fail)."""
         c = self.config
         coarse_stride = max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1
-
-        def attempts():
-            for slot in (int(s) for s in slots):
-                if c.icp_prefilter and self.odometry.excludes(slot_query, slot):
-                    continue
-                target, tree, normals = self._points_of(slot)
-                yield (
-                    slot,
-                    icp_2d_multistart(
-                        query_points,
-                        target,
-                        np.radians(c.icp_start_degrees),
-                        inlier_distance=c.icp_inlier_distance,
-                        target_tree=tree,
-                        target_normals=normals,
-                        screen=c.icp_screen,
-                        coarse_stride=coarse_stride,
-                    ),
-                )
-
-        return self._best_alignment(slot_query, attempts())
+        tried = [
+            [int(s) for s in slots if not (c.icp_prefilter and self.odometry.excludes(slot_query, int(s)))]
+            for slots in groups
+        ]
+        flat = [slot for slots in tried for slot in slots]
+        started = time.perf_counter()
+        results = icp_2d_multistart_targets(
+            query_points,
+            [self._points_of(slot) for slot in flat],
+            np.radians(c.icp_start_degrees),
+            inlier_distance=c.icp_inlier_distance,
+            screen=c.icp_screen,
+            coarse_stride=coarse_stride,
+        )
+        self._verify_seconds += time.perf_counter() - started
+        attempts = iter(zip(flat, results, strict=True))
+        return [self._best_alignment(slot_query, [next(attempts) for _ in slots]) for slots in tried]
 
     def observe(self, frame: Frame) -> LoopDetection:
         """Answer ``frame`` against the mapped scans, then add it to the map."""
@@ -528,10 +534,11 @@ class LaserBayesMethod:
         ready = self._steps >= c.confirm_frames and node_post[order[0]] >= c.min_posterior
         if verify and ready and lik[node_submap[order[0]]] >= c.conflict_likelihood:
             q_pts = scan_points(frame.scan)
-            for rank, node in enumerate(order[: c.icp_nodes]):
+            groups = []
+            for node in order[: c.icp_nodes]:
                 members = np.flatnonzero(nodes == node)
-                slots = members[np.argsort(distances[members], kind="stable")[: c.icp_candidates]]
-                found = self._verify(q_pts, slots, slot_now)
+                groups.append(members[np.argsort(distances[members], kind="stable")[: c.icp_candidates]])
+            for rank, found in enumerate(self._verify_nodes(q_pts, groups, slot_now)):
                 if found is None:
                     continue
                 slot, res = found
@@ -646,24 +653,17 @@ class LaserBayesMethod:
         )
         if not predicted:
             return None
-        query_points = scan_points(self._scans[slot_query])
-
-        def attempts():
-            for slot, T_init in predicted:
-                target, tree, normals = self._points_of(slot)
-                yield (
-                    slot,
-                    icp_2d_batch(
-                        query_points,
-                        target,
-                        T_init[None],
-                        inlier_distance=c.icp_inlier_distance,
-                        target_tree=tree,
-                        target_normals=normals,
-                    )[0],
-                )
-
-        best = self._best_alignment(slot_query, attempts(), c.track_min_inliers)
+        slots = [slot for slot, _ in predicted]
+        started = time.perf_counter()
+        results = icp_2d_targets(
+            scan_points(self._scans[slot_query]),
+            [self._points_of(slot) for slot in slots],
+            np.stack([T_init for _, T_init in predicted]),
+            np.arange(len(slots)),
+            inlier_distance=c.icp_inlier_distance,
+        )
+        self._verify_seconds += time.perf_counter() - started
+        best = self._best_alignment(slot_query, zip(slots, results, strict=True), c.track_min_inliers)
         if best is None:
             return None
         slot, res = best

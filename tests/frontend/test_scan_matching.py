@@ -128,3 +128,65 @@ def test_screened_matcher_recovers_the_reference_motion_of_real_scan_pairs(aces,
     assert res.converged and res.inlier_fraction >= 0.6
     err = se2_params(relative(T_ref, res.T_target_source))
     assert np.hypot(err[0], err[1]) < 0.15 and abs(err[2]) < 0.03
+
+
+def _same(a, b) -> bool:
+    """Two IcpResults equal field by field, bit for bit."""
+    return (
+        np.array_equal(a.T_target_source, b.T_target_source)
+        and np.array_equal(a.information, b.information)
+        and (a.inlier_fraction, a.rmse, a.converged, a.iterations)
+        == (b.inlier_fraction, b.rmse, b.converged, b.iterations)
+    )
+
+
+def _prepared(points):
+    from scipy.spatial import cKDTree
+
+    from loopgraph.frontend.scan_matching import line_normals
+
+    tree = cKDTree(points)
+    return points, tree, line_normals(points, tree)
+
+
+def test_runs_onto_several_targets_equal_each_target_alone_bit_for_bit():
+    """One batch onto three targets (one too small to align) gives what each target's own batch gives,
+    with the screens and the coarse points on. The first two are scans of the same room: their
+    runs reach the same pose, and the duplicate test must not stop one target's for the other's."""
+    from loopgraph.frontend.scan_matching import icp_2d_targets
+
+    T_true = se2(0.2, 0.1, np.radians(30))
+    source = (_room(seed=1) - T_true[:2, 2]) @ T_true[:2, :2]
+    targets = [_prepared(_room()), _prepared(_room(seed=3)), _prepared(_room(seed=4)[:5])]
+    starts = se2(np.zeros(4), np.zeros(4), np.radians([30.0, 32.0, 150.0, -120.0]))
+    options = {"screen": ((3, 0.3), (8, 0.4)), "coarse_stride": 4}
+    runs = np.repeat(np.arange(3), 4)
+    together = icp_2d_targets(source, targets, np.tile(starts, (3, 1, 1)), runs, **options)
+    alone = [
+        r
+        for points, tree, normals in targets
+        for r in icp_2d_batch(source, points, starts, target_tree=tree, target_normals=normals, **options)
+    ]
+    assert all(_same(a, b) for a, b in zip(together, alone, strict=True))
+    for first in (0, 4):  # onto either scan of the room: 30 and 32 deg reach one pose, one goes on
+        kept = [r for r in together[first : first + 2] if r.converged]
+        assert len(kept) == 1 and kept[0].inlier_fraction > 0.95
+    assert not any(r.converged for r in together[8:]) and all(r.iterations == 0 for r in together[8:])
+
+
+def test_multistart_onto_several_targets_keeps_what_multistart_keeps():
+    from loopgraph.frontend.scan_matching import icp_2d_multistart_targets
+
+    T_true = se2(0.4, -0.3, np.radians(25))
+    source = (_room(seed=2) - T_true[:2, 2]) @ T_true[:2, :2]
+    targets = [_prepared(_room(seed=s)) for s in (0, 5, 6)]
+    angles = np.radians([0.0, 20.0, -20.0, 40.0, -40.0])
+    options = {"screen": ((3, 0.3), (8, 0.4)), "coarse_stride": 3}
+    together = icp_2d_multistart_targets(source, targets, angles, **options)
+    for (points, tree, normals), res in zip(targets, together, strict=True):
+        alone = icp_2d_multistart(source, points, angles, target_tree=tree, target_normals=normals, **options)
+        assert _same(res, alone)
+        assert res.converged and res.inlier_fraction > 0.9
+        np.testing.assert_allclose(se2_params(res.T_target_source), se2_params(T_true), atol=0.02)
+    with pytest.raises(ValueError, match="start angle"):
+        icp_2d_multistart_targets(source, targets, [])
