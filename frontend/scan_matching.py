@@ -412,19 +412,23 @@ def _nearest(targets, target_of: np.ndarray, offsets: np.ndarray, moved: np.ndar
     """Nearest target point within ``gate`` of each moved source point, each run in its own target.
 
     Returns the distances, shape (k, P) (inf where none), and the rows of the stacked target
-    table of ``icp_2d_targets`` (its "no neighbour" row where none), shape (k, P).
+    table of ``icp_2d_targets`` (its "no neighbour" row where none), shape (k, P). One tree
+    query per stretch of consecutive runs onto the same target (runs come grouped by target).
     """
     k, P = moved.shape[:2]
-    first = target_of[0]
-    if (target_of == first).all():  # one tree query for all runs
-        dist, idx = targets[first][1].query(moved.reshape(-1, 2), distance_upper_bound=gate)
+    ends = [*(np.flatnonzero(target_of[1:] != target_of[:-1]) + 1).tolist(), k]
+    if len(ends) == 1:  # one target: the arrays the query returns
+        j = target_of[0]
+        dist, idx = targets[j][1].query(moved.reshape(-1, 2), distance_upper_bound=gate)
         idx = idx.reshape(k, P)
-        return dist.reshape(k, P), idx + offsets[first] if offsets[first] else idx
+        return dist.reshape(k, P), idx + offsets[j] if offsets[j] else idx
     dist, idx = np.empty((k, P)), np.empty((k, P), dtype=np.intp)
-    for j in np.unique(target_of):
-        rows = target_of == j
-        d, i = targets[j][1].query(moved[rows].reshape(-1, 2), distance_upper_bound=gate)
-        dist[rows], idx[rows] = d.reshape(-1, P), i.reshape(-1, P) + offsets[j]
+    start = 0
+    for end in ends:
+        j = target_of[start]
+        d, i = targets[j][1].query(moved[start:end].reshape(-1, 2), distance_upper_bound=gate)
+        dist[start:end], idx[start:end] = d.reshape(-1, P), i.reshape(-1, P) + offsets[j]
+        start = end
     return dist, idx
 
 
