@@ -88,6 +88,19 @@ def test_submap_models_and_likelihood():
     )
 
 
+def test_submap_centres_are_the_frames_summed_in_order_bit_for_bit():
+    """The centres equal the sums accumulated frame by frame (np.add.at) over the counts, exactly."""
+    rng = np.random.default_rng(3)
+    W = rng.normal(size=(500, 40)) * 10
+    labels = np.sort(rng.integers(0, 37, 500))
+    centres, _, counts = submap_models(W, labels, 40)
+    sums = np.zeros((40, 40))
+    np.add.at(sums, labels, W)
+    used = counts > 0
+    assert np.array_equal(centres[used], sums[used] / counts[used, None])
+    assert not used.all() and np.all(centres[~used] == 0.0)
+
+
 def test_shift_model_moves_gamma_forward_and_wraps():
     b = np.array([0.0, 1.0, 0.0])
     np.testing.assert_allclose(shift_prediction(b, 0.7, True), [0, 0.3, 0.7])
