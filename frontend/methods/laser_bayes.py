@@ -378,18 +378,14 @@ class LaserBayesMethod:
         self._verify_seconds += time.perf_counter() - started
         return best
 
-    def _verify_nodes(self, query_points, groups: list, slot_query: int):
-        """Per group of slots (a node's candidate scans), in order, ``_verify``'s best alignment.
-
-        A generator: the first group is aligned alone (when it is accepted the search ends), the
-        others in one batch when the first is consumed (``scan_matching.icp_2d_targets``).
-        """
-        yield from self._verify(query_points, groups[:1], slot_query)
-        if len(groups) > 1:
-            yield from self._verify(query_points, groups[1:], slot_query)
-
     def _verify(self, query_points, groups: list, slot_query: int) -> list[tuple[int, IcpResult] | None]:
-        """Best ICP alignment of the query onto one of each group's slots, in one batch (None: all fail)."""
+        """Best ICP alignment of the query onto one of each group's slots (None: all fail), in one batch.
+
+        A group is a node's candidate scans. All nodes go into one ``scan_matching.icp_2d_targets``
+        batch, also those after the node whose match is accepted: the first node is rarely it (10
+        of the 96 loops the appearance search accepted on the four logs and the synthetic world,
+        seed 0), and one batch costs less than two.
+        """
         c = self.config
         coarse_stride = max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1
         tried = [
@@ -538,7 +534,7 @@ class LaserBayesMethod:
             for node in order[: c.icp_nodes]:
                 members = np.flatnonzero(nodes == node)
                 groups.append(members[np.argsort(distances[members], kind="stable")[: c.icp_candidates]])
-            for rank, found in enumerate(self._verify_nodes(q_pts, groups, slot_now)):
+            for rank, found in enumerate(self._verify(q_pts, groups, slot_now)):
                 if found is None:
                     continue
                 slot, res = found
