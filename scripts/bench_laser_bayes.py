@@ -15,6 +15,10 @@ Every (log, variant) row is cached in ``--cache`` (JSON, written atomically) and
 next call: today's runs on Freiburg 079 take about half an hour. Delete a row to re-measure it.
 BLAS runs on one thread unless ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS`` say otherwise.
 
+``--versus CACHE`` adds a table of this run's rows against the rows of the same (log, variant) in
+another run's cache, e.g. one made with another commit's code: CPU ms per scan of both, loops,
+wrong poses, recall and the loops the two share (``versus.md``).
+
 Usage::
 
     PYTHONPATH=. python scripts/bench_laser_bayes.py --out results/bench_laser_bayes \\
@@ -193,6 +197,29 @@ def report(rows: dict, pca: dict, reference: str = "today") -> str:
     return "\n".join(lines) + "\n"
 
 
+def versus_report(rows: dict, other: dict, label: str) -> str:
+    """Markdown table: each row of ``rows`` against the row of the same key in ``other`` (``label``)."""
+    lines = [
+        f"| log | variant | CPU mean [ms], {label} | CPU mean [ms], this run | ratio "
+        f"| loops ({label} / this) | wrong pose | recall (3 m) | loops shared | load |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---|---:|",
+    ]
+    for key, r in rows.items():
+        o = other.get(key)
+        if o is None:
+            continue
+        mine, theirs = set(map(tuple, r["pairs"])), set(map(tuple, o["pairs"]))
+        shared = "all (same pairs)" if mine == theirs else f"{len(mine & theirs)} of {len(theirs)}"
+        lines.append(
+            f"| {r['log']} | {key.split('/', 1)[1]} | {o['cpu_ms_per_scan']:.1f} | "
+            f"{r['cpu_ms_per_scan']:.1f} | {r['cpu_ms_per_scan'] / o['cpu_ms_per_scan']:.2f} | "
+            f"{o['accepted']} / {r['accepted']} | "
+            f"{o['wrong_pose']} / {r['wrong_pose']} | {_recall(o)} / {_recall(r)} | {shared} | "
+            f"{o['load_average']:.1f} / {r['load_average']:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Write ``bench.json`` and ``bench.md`` into ``--out``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -201,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--logs", nargs="*", default=list(LOGS))
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
     parser.add_argument("--reference", default="today", help="the variant whose loops the others match")
+    parser.add_argument("--versus", type=Path, default=None, help="another run's cache to compare rows with")
+    parser.add_argument("--versus-label", default="other", help="the other run's name in the table")
     args = parser.parse_args(argv)
     logging.disable(logging.WARNING)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -222,6 +251,14 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write_text(args.out / "bench.json", json.dumps({"rows": rows, "pca_2000": pca}, indent=1))
     atomic_write_text(args.out / "bench.md", text)
     print(text)
+    if args.versus is not None:
+        try:
+            other = json.loads(args.versus.read_text())
+        except (OSError, json.JSONDecodeError) as error:
+            parser.error(f"--versus {args.versus}: not a cache of this script ({error})")
+        versus = versus_report(rows, other, args.versus_label)
+        atomic_write_text(args.out / "versus.md", versus)
+        print(versus)
     return 0
 
 
