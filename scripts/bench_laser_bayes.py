@@ -68,6 +68,9 @@ VARIANTS = {
     "track first": {**SECOND, "track_first": True},
     "default": {},
     "2 scans": {"icp_candidates": 2},
+    # the appearance search's ICP on the 5 most probable nodes, not 8: no loop it accepted on the
+    # four logs and the synthetic world (seed 0) came from node rank 5, 6 or 7
+    "5 nodes": {"icp_nodes": 5},
 }
 
 
