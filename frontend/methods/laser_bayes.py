@@ -158,8 +158,11 @@ Deviations from the paper, and why:
   made from it without accepting the wrong ones too.
 - Speed of the verification (issue 20): the five starts of a candidate run as one batch (one
   tree query per iteration for all, ``scan_matching.icp_2d_batch``; each start does exactly
-  the iterations a single run would), a candidate whose odometry distance already fails the
-  odometry gate for any translation ICP may accept is skipped (``icp_prefilter``, exact), and
+  the iterations a single run would), and so do all candidates of a loop search and the
+  tracking's targets (``scan_matching.icp_2d_targets``: a tree query per target an iteration,
+  the rest of the iteration shared; bit-identical, 0.7-0.8 of the CPU time), a candidate
+  whose odometry distance already fails the odometry gate for any translation ICP may accept
+  is skipped (``icp_prefilter``, exact), and
   the runs are screened coarse to fine (``icp_screen``, ``icp_coarse_points``): until iteration
   3 only about 60 query points are matched; a run with fewer than 30 % of its points within the
   inlier distance at iteration 3, or 40 % at iteration 8, or at the pose of a better run, stops.
