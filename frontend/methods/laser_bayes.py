@@ -391,12 +391,12 @@ class LaserBayesMethod:
         """
         c = self.config
         coarse_stride = max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1
+        started = time.perf_counter()  # the prefilter and the targets' trees count as verification
         tried = [
             [int(s) for s in slots if not (c.icp_prefilter and self.odometry.excludes(slot_query, int(s)))]
             for slots in groups
         ]
         flat = [slot for slots in tried for slot in slots]
-        started = time.perf_counter()
         results = icp_2d_multistart_targets(
             query_points,
             [self._points_of(slot) for slot in flat],
