@@ -53,6 +53,8 @@ _BIAS = {"odometry_sigma_xy_quadratic": 0.0, "odometry_bias_correction": True}
 _NO_BACK = {"track_back": False, "track_targets": 1, "track_first": False}
 _TRACK = {"accept_partners": True, "track_window": 10, **_NO_BACK}
 _NO_TRACK = {"accept_partners": False, "track_window": 0, **_NO_BACK}
+# the third session's default
+_FIRST = {**_TRACK, **_BIAS, "track_back": True, "track_targets": 3, "track_first": True}
 GRID = {
     "today": {**_NO_TRACK, **_QUADRATIC},
     "track10": {**_TRACK, **_QUADRATIC},
@@ -78,6 +80,19 @@ GRID = {
         "track_targets": 3,
         "track_first": True,
         "icp_candidates": 2,
+    },
+    # issue 20, fourth session: the tracking (and the appearance check) aligns onto a local
+    # submap, the mapped scans 2 either side of the target merged by the odometry
+    "track10, bias gate, back, 3 targets, first, submap 2": {**_FIRST, "track_submap_scans": 2},
+    "track10, bias gate, back, 3 targets, first, submap 2, icp submap 2": {
+        **_FIRST,
+        "track_submap_scans": 2,
+        "icp_submap_scans": 2,
+    },
+    "track20, bias gate, back, 3 targets, first, submap 2": {
+        **_FIRST,
+        "track_window": 20,
+        "track_submap_scans": 2,
     },
     "track20, bias gate, back, 3 targets": {
         **_TRACK,

@@ -130,6 +130,13 @@ class LaserBayesConfig:
     track_min_inliers : float
         Smallest ICP inlier fraction of a tracked alignment (started at the pose the odometry
         and an accepted loop predict, and checked against that loop by the cycle test).
+    track_submap_scans : int
+        ICP target of the tracking (forward and back): the mapped scans this many either side of
+        each target scan merged into its frame by the odometry (``frontend.laser.local_submap``),
+        so that a query 2-3 m off or round a corner still overlaps it; 0 aligns onto the scan
+        alone. The constraint stays between the query and the target scan.
+    icp_submap_scans : int
+        The same for the appearance search's ICP check (its candidate scans); 0 the scan alone.
     track_first : bool
         Track a followed revisit before the appearance search's ICP check, and skip that check
         when the tracking aligns (one ICP run instead of up to ``icp_nodes x icp_candidates x
@@ -184,6 +191,8 @@ class LaserBayesConfig:
     track_window: int = 10
     track_targets: int = 3
     track_min_inliers: float = 0.6
+    track_submap_scans: int = 0
+    icp_submap_scans: int = 0
     track_first: bool = True
     track_back: bool = True
     record_posteriors: bool = True
@@ -244,8 +253,9 @@ class LaserBayesConfig:
             raise ValueError("odometry_sigma_xy, _xy_quadratic and odometry_sigma_theta must be >= 0")
         if self.icp_coarse_points < 0:
             raise ValueError(f"icp_coarse_points must be >= 0, got {self.icp_coarse_points}")
-        if self.track_window < 0:
-            raise ValueError(f"track_window must be >= 0, got {self.track_window}")
+        for name in ("track_window", "track_submap_scans", "icp_submap_scans"):
+            if int(getattr(self, name)) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.consistency_window < 0 or not self.icp_max_condition >= 1:
             raise ValueError("consistency_window must be >= 0 and icp_max_condition >= 1")
         sigma = tuple(self.consistency_sigma)

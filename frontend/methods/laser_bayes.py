@@ -183,6 +183,7 @@ from scipy.spatial import cKDTree
 from loopgraph.frontend.evidence.ds_filter import BELIEF_KEY
 from loopgraph.frontend.geometry import se3_to_se2
 from loopgraph.frontend.laser.config import LaserBayesConfig
+from loopgraph.frontend.laser.local_submap import merge_scans, submap_slots
 from loopgraph.frontend.laser.markov import (
     combine_levels,
     entropy,
@@ -220,6 +221,9 @@ from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["LaserBayesConfig", "LaserBayesMethod"]
 
+# local submaps kept for reuse (the tracking tries the same few targets scan after scan)
+_SUBMAP_CACHE = 256
+
 
 def _planar(pose: np.ndarray) -> np.ndarray:
     pose = np.asarray(pose, dtype=np.float64)
@@ -255,6 +259,7 @@ class LaserBayesMethod:
         self._ranges: list[np.ndarray] = []
         self._scans: list = []
         self._points: dict[int, tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]] = {}
+        self._submaps: dict[tuple[int, ...], tuple] = {}  # _target_of's local submaps
         self._eigen = np.zeros((0, 0))
         self._submap_of: list[int] = []
         self._node_of: list[int] = []
@@ -328,6 +333,23 @@ class LaserBayesMethod:
             self._points[slot] = (pts, tree, line_normals(pts, tree))
         return self._points[slot]
 
+    def _target_of(self, slot: int, scans: int, n_mapped: int):
+        """ICP target of match ``slot``: the scan alone (``scans`` 0) or its local submap.
+
+        The submap (``frontend.laser.local_submap``) merges the mapped scans ``scans`` either
+        side into ``slot``'s frame; points, tree and normals as ``_points_of`` (cached by slots).
+        """
+        slots = submap_slots(slot, scans, n_mapped, self.odometry.poses) if scans else (slot,)
+        if len(slots) == 1:
+            return self._points_of(slot)
+        if slots not in self._submaps:
+            if len(self._submaps) >= _SUBMAP_CACHE:
+                del self._submaps[next(iter(self._submaps))]  # the oldest
+            pts = merge_scans(slots, slot, lambda k: self._points_of(k)[0], self.odometry.poses)
+            tree = cKDTree(pts)
+            self._submaps[slots] = (pts, tree, line_normals(pts, tree))
+        return self._submaps[slots]
+
     # ----------------------------------------------------------------------------- inference
     def _grow(self, belief: np.ndarray, size: int) -> np.ndarray:
         if len(belief) >= size:
@@ -378,8 +400,10 @@ class LaserBayesMethod:
         self._verify_seconds += time.perf_counter() - started
         return best
 
-    def _verify(self, query_points, slots: np.ndarray, slot_query: int) -> tuple[int, IcpResult] | None:
-        """Best ICP alignment of the query onto one of ``slots``, or None when all fail."""
+    def _verify(
+        self, query_points, slots: np.ndarray, slot_query: int, n_mapped: int
+    ) -> tuple[int, IcpResult] | None:
+        """Best ICP alignment of the query onto one of ``slots`` (or their local submaps), or None."""
         c = self.config
         coarse_stride = max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1
 
@@ -387,7 +411,7 @@ class LaserBayesMethod:
             for slot in (int(s) for s in slots):
                 if c.icp_prefilter and self.odometry.excludes(slot_query, slot):
                     continue
-                target, tree, normals = self._points_of(slot)
+                target, tree, normals = self._target_of(slot, c.icp_submap_scans, n_mapped)
                 yield (
                     slot,
                     icp_2d_multistart(
@@ -531,7 +555,7 @@ class LaserBayesMethod:
             for rank, node in enumerate(order[: c.icp_nodes]):
                 members = np.flatnonzero(nodes == node)
                 slots = members[np.argsort(distances[members], kind="stable")[: c.icp_candidates]]
-                found = self._verify(q_pts, slots, slot_now)
+                found = self._verify(q_pts, slots, slot_now, n_mapped)
                 if found is None:
                     continue
                 slot, res = found
@@ -650,7 +674,7 @@ class LaserBayesMethod:
 
         def attempts():
             for slot, T_init in predicted:
-                target, tree, normals = self._points_of(slot)
+                target, tree, normals = self._target_of(slot, c.track_submap_scans, n_mapped)
                 yield (
                     slot,
                     icp_2d_batch(

@@ -303,3 +303,23 @@ def test_tracking_first_replaces_the_appearance_check_while_a_revisit_is_followe
         ref = relative(frames[h.match].ground_truth, frames[h.query].ground_truth)
         err = se2_params(relative(ref, h.T_match_query))
         assert np.hypot(err[0], err[1]) < 0.3 and abs(err[2]) < 0.05
+
+
+def test_tracking_onto_local_submaps_follows_more_of_a_real_revisit(shared_data):
+    """ACES up to scan 280: merged neighbours give the tracking the overlap one scan lacks."""
+    from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
+    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence
+
+    sequence = carmen_sequence(
+        shared_data / "carmen" / "aces-corrected.log.gz", odometry="reference+noise", seed=0
+    )
+    frames = sequence.frames[:280]
+    reference = np.asarray([f.ground_truth for f in frames])
+    runs = {
+        k: _decisions(frames, LaserBayesConfig(record_posteriors=False, track_submap_scans=k)) for k in (0, 2)
+    }
+    alone, merged = ({h.query for h in runs[k] if h.evidence.get("tracked")} for k in (0, 2))
+    assert len(merged) > len(alone)
+    pairs = np.asarray([(h.query, h.match) for h in runs[2]])
+    errors = loop_pose_errors(pairs, np.asarray([h.T_match_query for h in runs[2]]), reference)
+    assert not wrong_pose(errors).any()

@@ -1,0 +1,83 @@
+"""Local submaps of method ``laser-bayes``: a few mapped scans merged into one ICP target (issue 20).
+
+A single 180 deg scan seen from 2-3 m away, or round a corner, shares too few points with the
+query for the inlier fraction an accepted loop needs, although the scans driven just before
+and after it see the rest of the place. Merged into the frame of the match scan with the
+odometry between them (accurate over a few scans, unlike the odometry across a loop), they
+make one target that covers what the query sees; the alignment is still ``T_match_query``, a
+constraint between the query and the match scan. Not in Chen & Wang (their metric check is by
+hand); the project's earlier node-map test merged a whole node (10 m) and blurred it
+(``frontend.methods.laser_bayes``, deviations), so only ``scans`` either side are merged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from loopgraph.frontend.geometry import relative
+
+__all__ = ["submap_slots", "merge_scans"]
+
+
+def submap_slots(
+    centre: int, scans: int, n_mapped: int, poses: Sequence[np.ndarray | None]
+) -> tuple[int, ...]:
+    """The slots of the local submap around ``centre``: ``scans`` either side, mapped, with odometry.
+
+    Parameters
+    ----------
+    centre : int
+        Slot of the match scan (in the result, whatever ``n_mapped`` says).
+    scans : int
+        Scans taken on each side of ``centre``; 0 gives the match scan alone.
+    n_mapped : int
+        Slots below this are mapped (older than the exclusion window).
+    poses : sequence of (3, 3) ndarray or None
+        Odometry pose of every stored slot.
+
+    Returns
+    -------
+    tuple of int
+        Sorted slots, ``centre`` among them; only ``centre`` when it has no odometry.
+    """
+    if poses[centre] is None:
+        return (centre,)
+    lo, hi = max(0, centre - scans), min(n_mapped, centre + scans + 1)
+    return tuple(sorted({centre, *(k for k in range(lo, hi) if poses[k] is not None)}))
+
+
+def merge_scans(
+    slots: Sequence[int],
+    centre: int,
+    points_of: Callable[[int], np.ndarray],
+    poses: Sequence[np.ndarray | None],
+) -> np.ndarray:
+    """End points of ``slots`` in the frame of ``centre``, placed by the odometry between them.
+
+    Parameters
+    ----------
+    slots : sequence of int
+        Slots to merge (``submap_slots``); every one has an odometry pose.
+    centre : int
+        The slot whose frame the result is in.
+    points_of : callable
+        ``points_of(slot)`` gives that scan's end points, (N, 2) [m], in its own frame.
+    poses : sequence of (3, 3) ndarray
+        Odometry pose ``T_odom_body`` of every slot.
+
+    Returns
+    -------
+    ndarray, shape (M, 2)
+        The merged points [m], ``centre``'s own first.
+    """
+    order = [centre, *(k for k in slots if k != centre)]
+    merged = []
+    for k in order:
+        pts = np.asarray(points_of(k), dtype=np.float64).reshape(-1, 2)
+        if k != centre:
+            T = relative(poses[centre], poses[k])
+            pts = pts @ T[:2, :2].T + T[:2, 2]
+        merged.append(pts)
+    return np.concatenate(merged, axis=0)
