@@ -9,8 +9,9 @@ loop kept by the back end is put in the first class it fits:
 - ``cycle / sequence``: an ICP alignment passed the fitness bounds and the odometry gate, but
   the sequence check (cycle with another match) rejected it;
 - ``odometry gate``: an alignment passed the fitness bounds, none the odometry gate;
-- ``ICP fitness (tracked)`` / ``ICP fitness (appearance)``: ICP ran on it (from the tracking's
-  prediction / from the appearance search), nothing passed the fitness bounds;
+- ``ICP fitness (tracked)`` / ``ICP fitness (appearance, ...)``: ICP ran on it (from the
+  tracking's prediction / from the appearance search, split by whether one of the scans tried
+  is a true match), nothing passed the fitness bounds;
 - ``never tried, next to a loop``: no ICP run, but a scan within ``track_window`` of it has a
   kept loop; ``never tried``: the rest.
 
@@ -59,7 +60,8 @@ CLASSES = (
     "cycle / sequence",
     "odometry gate",
     "ICP fitness (tracked)",
-    "ICP fitness (appearance)",
+    "ICP fitness (appearance, a true target)",
+    "ICP fitness (appearance, no true target)",
     "never tried, next to a loop",
     "never tried",
 )
@@ -70,8 +72,8 @@ class RecordingMethod(LaserBayesMethod):
 
     def reset(self) -> None:
         super().reset()
-        # slot -> list of (kind, fitness passed, odometry passed)
-        self.attempts: dict[int, list[tuple[str, bool, bool]]] = {}
+        # query slot -> list of (kind, target slot, fitness passed, odometry passed)
+        self.attempts: dict[int, list[tuple[str, int, bool, bool]]] = {}
         self._kind = "appearance"
 
     def _tracked_match(self, slot_query, n_mapped, anchor, direction):
@@ -88,7 +90,7 @@ class RecordingMethod(LaserBayesMethod):
             for slot, res in attempts:
                 fit = icp_fit_accepted(res, c, min_inliers)
                 odo = fit and not self.odometry.chi2(slot_query, slot, res.T_target_source) > gate
-                seen.append((self._kind, fit, bool(odo)))
+                seen.append((self._kind, int(slot), fit, bool(odo)))
                 yield slot, res
 
         best = super()._best_alignment(slot_query, recorded(), min_inliers)
@@ -114,18 +116,19 @@ def classify(method: RecordingMethod, sequence, run, window: int) -> tuple[dict[
             out[q] = CLASSES[0]
         elif q in proposed_any:
             out[q] = CLASSES[1]
-        elif any(odo for _, _, odo in tries):
+        elif any(odo for *_, odo in tries):
             out[q] = CLASSES[2]
-        elif any(fit for _, fit, _ in tries):
+        elif any(fit for _, _, fit, _ in tries):
             out[q] = CLASSES[3]
-        elif any(kind == "tracked" for kind, _, _ in tries):
+        elif any(kind == "tracked" for kind, *_ in tries):
             out[q] = CLASSES[4]
         elif tries:
-            out[q] = CLASSES[5]
+            true_target = any(truth[q, method._indices[slot]] for _, slot, _, _ in tries)
+            out[q] = CLASSES[5] if true_target else CLASSES[6]
         elif len(kept_any) and np.min(np.abs(kept_any - q)) <= window:
-            out[q] = CLASSES[6]
-        else:
             out[q] = CLASSES[7]
+        else:
+            out[q] = CLASSES[8]
     return out, sorted(kept_true)
 
 

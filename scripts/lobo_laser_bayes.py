@@ -84,6 +84,12 @@ GRID = {
     # issue 20, fourth session: the tracking (and the appearance check) aligns onto a local
     # submap, the mapped scans 2 either side of the target merged by the odometry
     "track10, bias gate, back, 3 targets, first, submap 2": {**_FIRST, "track_submap_scans": 2},
+    "track20, bias gate, back, 3 targets, first, submap 2, track inliers 0.5": {
+        **_FIRST,
+        "track_window": 20,
+        "track_submap_scans": 2,
+        "track_min_inliers": 0.5,
+    },
     "track10, bias gate, back, 3 targets, first, submap 2, icp submap 2": {
         **_FIRST,
         "track_submap_scans": 2,
