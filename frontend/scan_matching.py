@@ -359,7 +359,6 @@ def icp_2d_multistart(
     *,
     target_tree: cKDTree | None = None,
     target_normals: tuple[np.ndarray, np.ndarray] | None = None,
-    extra_starts: np.ndarray | None = None,
     **options,
 ) -> IcpResult:
     """Best of ``icp_2d`` runs started at the rotations ``start_angles`` (zero translation).
@@ -376,8 +375,6 @@ def icp_2d_multistart(
         Initial rotations of ``T_target_source`` [rad]; at least one.
     target_tree, target_normals
         As for ``icp_2d``; computed once for every start when not given.
-    extra_starts : ndarray, shape (K, 3, 3), optional
-        Further initial ``T_target_source`` (e.g. a pose prediction), run after the rotations.
     **options
         Passed to ``icp_2d``.
     """
@@ -386,13 +383,10 @@ def icp_2d_multistart(
     target = np.asarray(target, dtype=np.float64).reshape(-1, 2)
     tree = target_tree if target_tree is not None else cKDTree(target)
     normals = target_normals if target_normals is not None else line_normals(target, tree)
-    starts = se2(0.0, 0.0, np.asarray(start_angles, dtype=np.float64))
-    if extra_starts is not None:
-        starts = np.concatenate([starts, np.asarray(extra_starts, dtype=np.float64).reshape(-1, 3, 3)])
     results = icp_2d_batch(
         source,
         target,
-        starts,
+        se2(0.0, 0.0, np.asarray(start_angles, dtype=np.float64)),
         target_tree=tree,
         target_normals=normals,
         **options,

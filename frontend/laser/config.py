@@ -65,9 +65,6 @@ class LaserBayesConfig:
     icp_start_degrees : tuple of float
         Initial rotations of the ICP runs on each candidate scan [deg]; the converged run with the
         most inliers is kept (``frontend.scan_matching.icp_2d_multistart``).
-    icp_odometry_start : bool
-        Start one more ICP run of the appearance check at the odometry's relative pose between
-        the candidate and the query (the odometry gate accepts only poses near it anyway).
     icp_screen : tuple of (int, float)
         ``(iteration, fraction)`` pairs: an ICP run with fewer point-to-line inliers than
         ``fraction`` of the query's points at that iteration, or at the pose of a better run, is
@@ -173,7 +170,6 @@ class LaserBayesConfig:
     icp_nodes: int = 8
     icp_candidates: int = 3
     icp_start_degrees: tuple = (0.0, 20.0, -20.0, 40.0, -40.0)
-    icp_odometry_start: bool = False
     icp_screen: tuple = ((3, 0.3), (8, 0.4))
     icp_coarse_points: int = 60
     icp_prefilter: bool = True

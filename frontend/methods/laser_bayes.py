@@ -181,7 +181,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from loopgraph.frontend.evidence.ds_filter import BELIEF_KEY
-from loopgraph.frontend.geometry import relative, se3_to_se2
+from loopgraph.frontend.geometry import se3_to_se2
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.local_submap import merge_scans, submap_slots
 from loopgraph.frontend.laser.markov import (
@@ -421,20 +421,12 @@ class LaserBayesMethod:
                         inlier_distance=c.icp_inlier_distance,
                         target_tree=tree,
                         target_normals=normals,
-                        extra_starts=self._odometry_start(slot_query, slot),
                         screen=c.icp_screen,
                         coarse_stride=coarse_stride,
                     ),
                 )
 
         return self._best_alignment(slot_query, attempts())
-
-    def _odometry_start(self, slot_query: int, slot: int) -> np.ndarray | None:
-        """The odometry's ``T_match_query`` as one more ICP start (``icp_odometry_start``), (1, 3, 3)."""
-        poses = self.odometry.poses
-        if not self.config.icp_odometry_start or poses[slot_query] is None or poses[slot] is None:
-            return None
-        return relative(poses[slot], poses[slot_query])[None]
 
     def observe(self, frame: Frame) -> LoopDetection:
         """Answer ``frame`` against the mapped scans, then add it to the map."""
