@@ -81,19 +81,13 @@ GRID = {
         "track_first": True,
         "icp_candidates": 2,
     },
-    # issue 20, fourth session: the tracking (and the appearance check) aligns onto a local
-    # submap, the mapped scans 2 either side of the target merged by the odometry
+    # issue 20, fourth session: the tracking aligns onto a local submap, the mapped scans 2
+    # either side of the target merged by the odometry; the tracking reaches 20 / 30 scans
     "track10, bias gate, back, 3 targets, first, submap 2": {**_FIRST, "track_submap_scans": 2},
-    "track20, bias gate, back, 3 targets, first, submap 2, track inliers 0.5": {
+    "track30, bias gate, back, 3 targets, first, submap 2": {
         **_FIRST,
-        "track_window": 20,
+        "track_window": 30,
         "track_submap_scans": 2,
-        "track_min_inliers": 0.5,
-    },
-    "track10, bias gate, back, 3 targets, first, submap 2, icp submap 2": {
-        **_FIRST,
-        "track_submap_scans": 2,
-        "icp_submap_scans": 2,
     },
     "track20, bias gate, back, 3 targets, first, submap 2": {
         **_FIRST,
