@@ -13,12 +13,18 @@ hand); the project's earlier node-map test merged a whole node (10 m) and blurre
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from loopgraph.frontend.geometry import relative
+from loopgraph.frontend.scan_matching import line_normals, scan_points
 
-__all__ = ["submap_slots", "merge_scans"]
+__all__ = ["IcpTargets", "merge_scans", "submap_slots"]
+
+# an ICP target: end points (N, 2) [m], their tree, their line normals (line_normals' pair)
+Target = tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]
 
 
 def submap_slots(
@@ -81,3 +87,46 @@ def merge_scans(
             pts = pts @ T[:2, :2].T + T[:2, 2]
         merged.append(pts)
     return np.concatenate(merged, axis=0)
+
+
+def _target(points: np.ndarray) -> Target:
+    tree = cKDTree(points)
+    return points, tree, line_normals(points, tree)
+
+
+@dataclass
+class IcpTargets:
+    """ICP targets of the method's stored scans, cached (the same targets are tried again and again).
+
+    Attributes
+    ----------
+    scans : list of LaserScan
+        The stored scans, by slot (the method's own list: it grows as scans arrive).
+    poses : list of (3, 3) ndarray or None
+        Their odometry poses, by slot (likewise shared).
+    submap_limit : int
+        Local submaps kept; the oldest is dropped beyond it (single scans are all kept).
+    """
+
+    scans: list
+    poses: list
+    submap_limit: int = 256
+    _single: dict = field(default_factory=dict, repr=False)
+    _merged: dict = field(default_factory=dict, repr=False)
+
+    def scan(self, slot: int) -> Target:
+        """The target of one stored scan."""
+        if slot not in self._single:
+            self._single[slot] = _target(scan_points(self.scans[slot]))
+        return self._single[slot]
+
+    def around(self, slot: int, scans: int, n_mapped: int) -> Target:
+        """The local submap of ``slot`` (``submap_slots``, in its frame); the scan alone for 0."""
+        slots = submap_slots(slot, scans, n_mapped, self.poses) if scans else (slot,)
+        if len(slots) == 1:
+            return self.scan(slot)
+        if slots not in self._merged:
+            if len(self._merged) >= self.submap_limit:
+                del self._merged[next(iter(self._merged))]  # the oldest
+            self._merged[slots] = _target(merge_scans(slots, slot, lambda k: self.scan(k)[0], self.poses))
+        return self._merged[slots]

@@ -178,12 +178,11 @@ import time
 from typing import ClassVar
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from loopgraph.frontend.evidence.ds_filter import BELIEF_KEY
 from loopgraph.frontend.geometry import se3_to_se2
 from loopgraph.frontend.laser.config import LaserBayesConfig
-from loopgraph.frontend.laser.local_submap import merge_scans, submap_slots
+from loopgraph.frontend.laser.local_submap import IcpTargets
 from loopgraph.frontend.laser.markov import (
     combine_levels,
     entropy,
@@ -214,15 +213,11 @@ from loopgraph.frontend.scan_matching import (
     IcpResult,
     icp_2d_batch,
     icp_2d_multistart,
-    line_normals,
     scan_points,
 )
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["LaserBayesConfig", "LaserBayesMethod"]
-
-# local submaps kept for reuse (the tracking tries the same few targets scan after scan)
-_SUBMAP_CACHE = 256
 
 
 def _planar(pose: np.ndarray) -> np.ndarray:
@@ -258,13 +253,12 @@ class LaserBayesMethod:
         self._indices: list[int] = []
         self._ranges: list[np.ndarray] = []
         self._scans: list = []
-        self._points: dict[int, tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]] = {}
-        self._submaps: dict[tuple[int, ...], tuple] = {}  # _target_of's local submaps
         self._eigen = np.zeros((0, 0))
         self._submap_of: list[int] = []
         self._node_of: list[int] = []
         self._previous_position: np.ndarray | None = None
         self.odometry = OdometryRecord(c)  # per scan: pose, path driven, heading-bias moments
+        self._targets = IcpTargets(self._scans, self.odometry.poses)  # ICP targets, cached
         self._accepted: list[LoopHypothesis] = []
         # the sequence checks' memory: recent verified matches, accepted pairs, tracking anchor
         self._revisits = Revisits()
@@ -324,31 +318,6 @@ class LaserBayesMethod:
         else:
             self._eigen = np.vstack([self._eigen, project(ranges, self._space)[None, :]])
         return step.new_submap and len(self._indices) > 1, travel
-
-    def _points_of(self, slot: int) -> tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]:
-        """End points of a stored scan, their tree and line normals (cached: ICP targets repeat)."""
-        if slot not in self._points:
-            pts = scan_points(self._scans[slot])
-            tree = cKDTree(pts)
-            self._points[slot] = (pts, tree, line_normals(pts, tree))
-        return self._points[slot]
-
-    def _target_of(self, slot: int, scans: int, n_mapped: int):
-        """ICP target of match ``slot``: the scan alone (``scans`` 0) or its local submap.
-
-        The submap (``frontend.laser.local_submap``) merges the mapped scans ``scans`` either
-        side into ``slot``'s frame; points, tree and normals as ``_points_of`` (cached by slots).
-        """
-        slots = submap_slots(slot, scans, n_mapped, self.odometry.poses) if scans else (slot,)
-        if len(slots) == 1:
-            return self._points_of(slot)
-        if slots not in self._submaps:
-            if len(self._submaps) >= _SUBMAP_CACHE:
-                del self._submaps[next(iter(self._submaps))]  # the oldest
-            pts = merge_scans(slots, slot, lambda k: self._points_of(k)[0], self.odometry.poses)
-            tree = cKDTree(pts)
-            self._submaps[slots] = (pts, tree, line_normals(pts, tree))
-        return self._submaps[slots]
 
     # ----------------------------------------------------------------------------- inference
     def _grow(self, belief: np.ndarray, size: int) -> np.ndarray:
@@ -411,7 +380,7 @@ class LaserBayesMethod:
             for slot in (int(s) for s in slots):
                 if c.icp_prefilter and self.odometry.excludes(slot_query, slot):
                     continue
-                target, tree, normals = self._target_of(slot, c.icp_submap_scans, n_mapped)
+                target, tree, normals = self._targets.around(slot, c.icp_submap_scans, n_mapped)
                 yield (
                     slot,
                     icp_2d_multistart(
@@ -674,7 +643,7 @@ class LaserBayesMethod:
 
         def attempts():
             for slot, T_init in predicted:
-                target, tree, normals = self._target_of(slot, c.track_submap_scans, n_mapped)
+                target, tree, normals = self._targets.around(slot, c.track_submap_scans, n_mapped)
                 yield (
                     slot,
                     icp_2d_batch(
