@@ -135,6 +135,14 @@ class LaserBayesConfig:
         each target scan merged into its frame by the odometry (``frontend.laser.local_submap``),
         so that a query 2-3 m off or round a corner still overlaps it; 0 aligns onto the scan
         alone. The constraint stays between the query and the target scan.
+    track_span_from_anchor : bool
+        The tracking's targets are searched within 4 mapped scans per scan between the query
+        and its anchor loop, around the anchor's match (True), or within 4 per scan of
+        ``track_window`` (False, the third session's reach); see ``revisits.track_prediction``.
+    track_max_shift : float
+        Largest distance of a tracked alignment from the pose the anchor and the odometry
+        predicted, its ICP start [m] (the tracking's prior is the odometry of a few scans, far
+        more precise than across a loop); 0 does not bound it.
     icp_submap_scans : int
         The same for the appearance search's ICP check (its candidate scans); 0 the scan alone.
     track_first : bool
@@ -192,6 +200,8 @@ class LaserBayesConfig:
     track_targets: int = 3
     track_min_inliers: float = 0.6
     track_submap_scans: int = 0
+    track_span_from_anchor: bool = False
+    track_max_shift: float = 0.0
     icp_submap_scans: int = 0
     track_first: bool = True
     track_back: bool = True
@@ -247,8 +257,9 @@ class LaserBayesConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.likelihood not in ("paper", "gaussian"):
             raise ValueError(f"likelihood must be 'paper' or 'gaussian', got {self.likelihood!r}")
-        if self.range_clip < 0:
-            raise ValueError(f"range_clip must be >= 0, got {self.range_clip}")
+        for name in ("range_clip", "track_max_shift"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if min(self.odometry_sigma_xy, self.odometry_sigma_xy_quadratic, self.odometry_sigma_theta) < 0:
             raise ValueError("odometry_sigma_xy, _xy_quadratic and odometry_sigma_theta must be >= 0")
         if self.icp_coarse_points < 0:

@@ -131,14 +131,18 @@ def track_prediction(
     window: int,
     max_translation: float,
     targets: int = 1,
+    span_from_anchor: bool = False,
 ) -> list[tuple[int, np.ndarray]]:
     """Target scans and initial poses of the tracking step for the query in ``slot_now``.
 
     Within ``window`` scans of the accepted loop ``last = (q, m, T_m_q)`` (after it, or before it
     when tracking back), the query is predicted in the frame of ``m`` by the odometry between
     ``q`` and the query (accurate over a short stretch); the targets are the ``targets`` mapped
-    scans (slots below ``n_mapped``, within ``4 window`` slots of ``m``) nearest that prediction
-    by the odometry around ``m``, nearest first.
+    scans (slots below ``n_mapped``, within ``4 window`` slots of ``m``, or with
+    ``span_from_anchor`` within 4 slots per slot between ``q`` and the query) nearest that
+    prediction by the odometry around ``m``, nearest first. The odometry between ``m`` and a
+    target drifts too: a long window searched in full takes targets of another pass whose
+    predicted pose is off by that drift.
 
     Parameters
     ----------
@@ -162,7 +166,8 @@ def track_prediction(
         return []
     T_m0_now = T0 @ relative(odometry[q0], odometry[slot_now])
     # the mapped scans around m0 (four per tracked scan either way) that have odometry
-    span = np.arange(max(0, m0 - window * 4), min(n_mapped, m0 + window * 4 + 1))
+    reach = 4 * (abs(slot_now - q0) if span_from_anchor else window)
+    span = np.arange(max(0, m0 - reach), min(n_mapped, m0 + reach + 1))
     span = np.asarray([k for k in span if odometry[k] is not None], dtype=int)
     if len(span) == 0:
         return []

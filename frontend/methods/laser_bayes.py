@@ -636,34 +636,35 @@ class LaserBayesMethod:
             c.track_window,
             c.icp_max_translation,
             c.track_targets,
+            c.track_span_from_anchor,
         )
         if not predicted:
             return None
         query_points = scan_points(self._scans[slot_query])
+        shifts = {}  # target slot -> distance of the alignment from the prediction [m]
 
         def attempts():
             for slot, T_init in predicted:
                 target, tree, normals = self._targets.around(slot, c.track_submap_scans, n_mapped)
-                yield (
-                    slot,
-                    icp_2d_batch(
-                        query_points,
-                        target,
-                        T_init[None],
-                        inlier_distance=c.icp_inlier_distance,
-                        target_tree=tree,
-                        target_normals=normals,
-                    )[0],
-                )
+                res = icp_2d_batch(
+                    query_points,
+                    target,
+                    T_init[None],
+                    inlier_distance=c.icp_inlier_distance,
+                    target_tree=tree,
+                    target_normals=normals,
+                )[0]
+                shifts[slot] = float(np.linalg.norm(res.T_target_source[:2, 2] - T_init[:2, 2]))
+                if not c.track_max_shift or shifts[slot] <= c.track_max_shift:
+                    yield slot, res
 
         best = self._best_alignment(slot_query, attempts(), c.track_min_inliers)
         if best is None:
             return None
         slot, res = best
         query = self._indices[slot_query]
-        hyp = self._hypothesis(
-            query, slot_query, slot, res, anchor.hypothesis.score, {"tracked": float(direction)}
-        )
+        evidence = {"tracked": float(direction), "track_shift": shifts[slot]}
+        hyp = self._hypothesis(query, slot_query, slot, res, anchor.hypothesis.score, evidence)
         return Match(slot_query, slot, res.T_target_source, hyp)
 
     def finish(self) -> list[LoopHypothesis]:
