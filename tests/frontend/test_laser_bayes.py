@@ -323,3 +323,28 @@ def test_tracking_onto_local_submaps_follows_more_of_a_real_revisit(shared_data)
     pairs = np.asarray([(h.query, h.match) for h in runs[2]])
     errors = loop_pose_errors(pairs, np.asarray([h.T_match_query for h in runs[2]]), reference)
     assert not wrong_pose(errors).any()
+
+
+def test_tracking_near_its_prediction_keeps_only_alignments_close_to_it(shared_data):
+    """ACES up to scan 280 with the tracked alignments bound to 5 cm of their prediction."""
+    from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
+    from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence
+
+    sequence = carmen_sequence(
+        shared_data / "carmen" / "aces-corrected.log.gz", odometry="reference+noise", seed=0
+    )
+    frames = sequence.frames[:280]
+    reference = np.asarray([f.ground_truth for f in frames])
+    options = dict(record_posteriors=False, track_submap_scans=2, track_span_from_anchor=True)
+    free, bound = (
+        _decisions(frames, LaserBayesConfig(**options, track_max_shift=shift)) for shift in (0.0, 0.05)
+    )
+    shifts = [h.evidence["track_shift"] for h in bound if h.evidence.get("tracked")]
+    assert shifts and max(shifts) <= 0.05
+    # without the bound some tracked alignments end farther from their prediction
+    assert max(h.evidence["track_shift"] for h in free if h.evidence.get("tracked")) > 0.05
+    pairs = np.asarray([(h.query, h.match) for h in bound])
+    errors = loop_pose_errors(pairs, np.asarray([h.T_match_query for h in bound]), reference)
+    assert not wrong_pose(errors).any()
+    with pytest.raises(ValueError, match="track_max_shift"):
+        LaserBayesConfig(track_max_shift=-0.1)

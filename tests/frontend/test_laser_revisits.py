@@ -93,3 +93,17 @@ def test_keep_back_and_keep_tracked_need_a_consistent_cycle():
     assert not keep_back(state, anchor, _match(99, 9), _slid)  # accepted once
     assert not keep_tracked(state, _match(102, 12, dx=0.5), _slid, 10)
     assert keep_tracked(state, _match(102, 12), _slid, 10) and state.last_accepted.query == 102
+
+
+def test_track_prediction_near_the_anchor_leaves_out_targets_of_another_pass():
+    # the odometry runs along x; slots 30-39 are a second pass of the stretch of slots 0-9, whose
+    # odometry drifted 0.3 m: by the odometry the second pass lies nearer the prediction
+    odometry = [se2(0.5 * k, 0.0, 0.0) for k in range(30)]
+    odometry += [se2(0.5 * (k - 30) + 0.3, 0.0, 0.0) for k in range(30, 40)]
+    odometry += [se2(0.5 * k, 5.0, 0.0) for k in range(40, 130)]
+    anchor = _match(120, 4, dx=0.3)  # the query 120 was 0.3 m ahead of slot 4
+    # query 121 is predicted 0.8 m ahead of slot 4: slot 35 lies 0.0 m off, slot 6 0.2 m
+    [(far, _)] = track_prediction(anchor, odometry, 121, 100, 10, 3.0)
+    [(near, T)] = track_prediction(anchor, odometry, 121, 100, 10, 3.0, span_from_anchor=True)
+    # one scan after the anchor only the slots within 4 of slot 4 are searched
+    assert far == 35 and near == 6 and np.allclose(T, se2(-0.2, 0.0, 0.0))
