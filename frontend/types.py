@@ -125,7 +125,9 @@ class Frame:
             if not isinstance(image, np.ndarray) or image.dtype != np.uint8:
                 raise ValueError(f"frame {self.index}: image must be a uint8 array")
             if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] != 3):
-                raise ValueError(f"frame {self.index}: image must be (H, W) or (H, W, 3), got {image.shape}")
+                raise ValueError(
+                    f"frame {self.index}: image must be (H, W) or (H, W, 3), got {image.shape}"
+                )
             if self.camera not in CAMERA_MODELS:
                 raise ValueError(
                     f"frame {self.index}: camera must be one of {CAMERA_MODELS}, got {self.camera!r}"
@@ -163,7 +165,9 @@ class Sequence:
             n = len(self.frames)
             truth = np.asarray(self.loop_truth, dtype=bool)
             if truth.shape != (n, n):
-                raise ValueError(f"sequence {self.name}: loop_truth must be ({n}, {n}), got {truth.shape}")
+                raise ValueError(
+                    f"sequence {self.name}: loop_truth must be ({n}, {n}), got {truth.shape}"
+                )
             object.__setattr__(self, "loop_truth", _readonly(truth))
         object.__setattr__(self, "provenance", MappingProxyType(dict(self.provenance)))
 

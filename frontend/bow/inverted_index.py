@@ -89,12 +89,8 @@ class InvertedIndex:
             self._rows.append([])
         if top > len(self.document_frequency):
             self.document_frequency = np.concatenate(
-                [
-                    self.document_frequency,
-                    np.zeros(
-                        max(top, 2 * len(self.document_frequency)) - len(self.document_frequency), np.int64
-                    ),
-                ]
+                [self.document_frequency, np.zeros(max(top, 2 * len(self.document_frequency))
+                                                   - len(self.document_frequency), np.int64)]
             )
         if self._count + n > len(self._place):
             capacity = max(2 * len(self._place), self._count + n, 1024)

@@ -36,12 +36,8 @@ def _best_per_word_place(word: np.ndarray, place: np.ndarray, value: np.ndarray)
 
 
 def place_scores(
-    scoring: str,
-    postings: Postings,
-    query_histograms: np.ndarray,
-    document_frequency: np.ndarray,
-    place_sizes: np.ndarray,
-    places: int,
+    scoring: str, postings: Postings, query_histograms: np.ndarray, document_frequency: np.ndarray,
+    place_sizes: np.ndarray, places: int,
 ) -> np.ndarray:
     """Score of every stored place for one query, shape (places,), >= 0.
 

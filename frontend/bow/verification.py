@@ -31,9 +31,8 @@ def _errors(e: np.ndarray, bq: np.ndarray, bm: np.ndarray) -> np.ndarray:
     n_m = np.einsum("hij,kj->hki", e, bm)  # normal of b_q's circle
     n_q = np.einsum("hji,kj->hki", e, bq)  # normal of b_m's circle
     r = np.abs(np.einsum("hki,ki->hk", n_m, bq))
-    return np.maximum(
-        r / np.maximum(np.linalg.norm(n_m, axis=2), 1e-12), r / np.maximum(np.linalg.norm(n_q, axis=2), 1e-12)
-    )
+    return np.maximum(r / np.maximum(np.linalg.norm(n_m, axis=2), 1e-12),
+                      r / np.maximum(np.linalg.norm(n_q, axis=2), 1e-12))
 
 
 def epipolar_inliers(

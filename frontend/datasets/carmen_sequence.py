@@ -70,8 +70,6 @@ class CarmenConfig:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
         if self.fov is not None and not 0 < float(self.fov) <= 2 * np.pi:
             raise ValueError(f"fov must be in (0, 2 pi] rad, got {self.fov}")
-
-
 _REPAIR_STEP = 1e-3  # [s] spacing given to a scan stamp that runs backwards
 
 

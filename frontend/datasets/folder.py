@@ -64,12 +64,8 @@ def _pose_fields(pose: np.ndarray | None, what: str, index: int) -> list[str]:
 
 
 def _sensors_of(frame: Frame) -> tuple[str, ...]:
-    present = {
-        "image": frame.image,
-        "scan": frame.scan,
-        "odometry": frame.odometry,
-        "ground_truth": frame.ground_truth,
-    }
+    present = {"image": frame.image, "scan": frame.scan, "odometry": frame.odometry,
+               "ground_truth": frame.ground_truth}
     return tuple(name for name in _SENSORS if present[name] is not None)
 
 
@@ -92,24 +88,12 @@ def _write_contents(sequence: Sequence, folder: Path) -> None:
         raise DataError(None, f"sequence {sequence.name!r} has no frames; nothing to write")
     first = sequence.frames[0]
     sensors = _sensors_of(first)
-    meta: dict[str, Any] = {
-        "format": FORMAT,
-        "version": _VERSION,
-        "name": sequence.name,
-        "frames": n,
-        "sensors": list(sensors),
-        "camera": None,
-        "image_size": None,
-        "image_channels": None,
-        "beam_angles": None,
-        "max_range": None,
-    }
+    meta: dict[str, Any] = {"format": FORMAT, "version": _VERSION, "name": sequence.name, "frames": n,
+                            "sensors": list(sensors), "camera": None, "image_size": None,
+                            "image_channels": None, "beam_angles": None, "max_range": None}
     if first.image is not None:
-        meta.update(
-            camera=first.camera,
-            image_size=[first.image.shape[1], first.image.shape[0]],
-            image_channels=1 if first.image.ndim == 2 else 3,
-        )
+        meta.update(camera=first.camera, image_size=[first.image.shape[1], first.image.shape[0]],
+                    image_channels=1 if first.image.ndim == 2 else 3)
         (folder / "images").mkdir()
     if first.scan is not None:
         meta.update(beam_angles=[float(a) for a in first.scan.angles], max_range=first.scan.max_range)
@@ -123,37 +107,24 @@ def _write_contents(sequence: Sequence, folder: Path) -> None:
         for k in range(n):
             frame = first if k == 0 else sequence.frames[k]
             if frame.index != k or not frame.stamp > previous:
-                raise DataError(
-                    None,
-                    f"frame {k}: index {frame.index} and stamp {frame.stamp} must be {k} "
-                    f"and after the previous stamp {previous}",
-                )
+                raise DataError(None, f"frame {k}: index {frame.index} and stamp {frame.stamp} must be {k} "
+                                      f"and after the previous stamp {previous}")
             previous = frame.stamp
             if _sensors_of(frame) != sensors:
                 raise DataError(None, f"frame {k} has sensors {_sensors_of(frame)}, frame 0 has {sensors}")
             if frame.image is not None:
                 shape = first.image.shape
                 if frame.image.shape != shape or frame.camera != first.camera:
-                    raise DataError(
-                        None,
-                        f"frame {k}: image {frame.image.shape} {frame.camera} differs "
-                        f"from frame 0's {shape} {first.camera}",
-                    )
+                    raise DataError(None, f"frame {k}: image {frame.image.shape} {frame.camera} differs "
+                                          f"from frame 0's {shape} {first.camera}")
                 (folder / "images" / _image_name(k)).write_bytes(_encode_png(frame.image, k))
             if frame.scan is not None:
                 if frame.scan.max_range != first.scan.max_range or not np.array_equal(
-                    frame.scan.angles, first.scan.angles
-                ):
+                        frame.scan.angles, first.scan.angles):
                     raise DataError(None, f"frame {k}: scan beams differ from frame 0's")
                 scans_out.writerow([k, *(repr(float(r)) for r in frame.scan.ranges)])
-            frames_out.writerow(
-                [
-                    k,
-                    repr(float(frame.stamp)),
-                    *_pose_fields(frame.odometry, "odometry", k),
-                    *_pose_fields(frame.ground_truth, "ground truth", k),
-                ]
-            )
+            frames_out.writerow([k, repr(float(frame.stamp)), *_pose_fields(frame.odometry, "odometry", k),
+                                 *_pose_fields(frame.ground_truth, "ground truth", k)])
     meta["loop_truth"] = sequence.loop_truth is not None
     if sequence.loop_truth is not None:
         if np.triu(sequence.loop_truth).any():
@@ -233,9 +204,8 @@ def _number(path: Path, line: int, column: str, text: str, integer: bool = False
     try:
         value = int(text) if integer else float(text)
     except ValueError:
-        raise DataError(
-            path, f"column {column}: {text!r} is not {'an integer' if integer else 'a number'}", line=line
-        ) from None
+        raise DataError(path, f"column {column}: {text!r} is not {'an integer' if integer else 'a number'}",
+                        line=line) from None
     if not math.isfinite(value):
         raise DataError(path, f"column {column}: {text} (NaN or inf)", line=line)
     return value
@@ -258,17 +228,8 @@ def _read_meta(folder: Path) -> dict:
         raise DataError(path, f"unreadable: {error}") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise DataError(path, f"not a {FORMAT} description")
-    for key in (
-        "name",
-        "frames",
-        "sensors",
-        "camera",
-        "image_size",
-        "beam_angles",
-        "max_range",
-        "loop_truth",
-        "provenance",
-    ):
+    for key in ("name", "frames", "sensors", "camera", "image_size", "beam_angles", "max_range",
+                "loop_truth", "provenance"):
         if key not in meta:
             raise DataError(path, f"missing key {key!r}")
     unknown = set(meta["sensors"]) - set(_SENSORS)
@@ -389,15 +350,8 @@ class FolderFrames(LazyFrames):
     Raises ``DataError`` naming the image file when it cannot be decoded or has the wrong size.
     """
 
-    def __init__(
-        self,
-        folder: Path,
-        meta: dict,
-        stamps: np.ndarray,
-        odometry: np.ndarray | None,
-        truth: np.ndarray | None,
-        ranges: np.ndarray | None,
-    ) -> None:
+    def __init__(self, folder: Path, meta: dict, stamps: np.ndarray, odometry: np.ndarray | None,
+                 truth: np.ndarray | None, ranges: np.ndarray | None) -> None:
         self._folder, self._meta = folder, meta
         self._stamps, self._odometry, self._truth, self._ranges = stamps, odometry, truth, ranges
         self._angles = None if ranges is None else np.asarray(meta["beam_angles"], dtype=float)
@@ -490,10 +444,5 @@ def read_dataset(path: str | Path, validate: bool = False) -> Sequence:
             frames.load_image(k)
     provenance = dict(meta["provenance"])
     provenance["path"] = str(folder.resolve())
-    return Sequence(
-        name=str(meta["name"]),
-        frames=frames,
-        sensors=tuple(sensors),
-        loop_truth=loop_truth,
-        provenance=provenance,
-    )
+    return Sequence(name=str(meta["name"]), frames=frames, sensors=tuple(sensors), loop_truth=loop_truth,
+                    provenance=provenance)

@@ -75,7 +75,6 @@ _OCCLUDER_TRACKS = (  # corridor centre lines the pillars walk along, world [m]
     ((34.0, 5.4), (34.0, 24.6)),
 )
 
-
 def _whole(value) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
@@ -146,32 +145,22 @@ class SyntheticConfig:
     def __post_init__(self) -> None:
         checks = (
             (_whole(self.seed) and self.seed >= 0, "seed must be an integer >= 0"),
-            (
-                _whole(self.panorama_width) and self.panorama_width >= 8,
-                "panorama_width must be an integer >= 8",
-            ),
-            (
-                _whole(self.panorama_height) and self.panorama_height >= 4,
-                "panorama_height must be an integer >= 4",
-            ),
+            (_whole(self.panorama_width) and self.panorama_width >= 8,
+             "panorama_width must be an integer >= 8"),
+            (_whole(self.panorama_height) and self.panorama_height >= 4,
+             "panorama_height must be an integer >= 4"),
             (_whole(self.beams) and self.beams >= 3, "beams must be an integer >= 3"),
             (_real(self.max_range) and self.max_range > 0, "max_range must be > 0 [m]"),
             (_real(self.range_noise) and self.range_noise >= 0, "range_noise must be >= 0 [m]"),
-            (
-                _real(self.odometry_translation_noise) and self.odometry_translation_noise >= 0,
-                "odometry_translation_noise must be >= 0",
-            ),
-            (
-                _real(self.odometry_rotation_noise) and self.odometry_rotation_noise >= 0,
-                "odometry_rotation_noise must be >= 0 [rad/rad]",
-            ),
+            (_real(self.odometry_translation_noise) and self.odometry_translation_noise >= 0,
+             "odometry_translation_noise must be >= 0"),
+            (_real(self.odometry_rotation_noise) and self.odometry_rotation_noise >= 0,
+             "odometry_rotation_noise must be >= 0 [rad/rad]"),
             (_real(self.heading_bias), "heading_bias must be a finite number [rad/m]"),
             (_real(self.loop_radius) and self.loop_radius > 0, "loop_radius must be > 0 [m]"),
             (_whole(self.loop_min_gap) and self.loop_min_gap >= 1, "loop_min_gap must be an integer >= 1"),
-            (
-                _real(self.illumination_change) and 0 <= self.illumination_change < 1,
-                "illumination_change must be in [0, 1)",
-            ),
+            (_real(self.illumination_change) and 0 <= self.illumination_change < 1,
+             "illumination_change must be in [0, 1)"),
             (_whole(self.occluders) and 0 <= self.occluders <= 64, "occluders must be an integer in [0, 64]"),
             (_real(self.step) and 0.05 <= self.step <= 2.0, "step must be in [0.05, 2.0] m"),
             (_real(self.image_noise) and self.image_noise >= 0, "image_noise must be >= 0"),
@@ -354,9 +343,8 @@ def render_panorama(config: SyntheticConfig, pose, stamp: float | None = None) -
     """
     p = _as_params(pose)
     occ = _visible_occluders(config, p[:2], stamp)
-    return render.render_view(
-        synthetic_world(config.seed), p, config.panorama_width, config.panorama_height, occ
-    )
+    return render.render_view(synthetic_world(config.seed), p, config.panorama_width,
+                              config.panorama_height, occ)
 
 
 def beam_angles(beams: int) -> np.ndarray:

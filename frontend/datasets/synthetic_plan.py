@@ -25,35 +25,14 @@ _ROOM_B_CCW = tuple((x + 17.0, y) for x, y in _ROOM_A_CCW)  # the same template 
 ROUTE = (
     # lap 1: out of room C (never revisited, so the run starts nowhere a later pass approaches
     # from behind), west loop counter-clockwise on the centre lines, through room A
-    (12.6, 27.8),
-    (12.6, 24.0),
-    (6.0, 24.0),
-    (6.0, 6.0),
-    (11.6, 6.0),
-    *_ROOM_A_CCW,
-    (11.6, 6.0),
-    (20.0, 6.0),
-    (20.0, 24.0),
-    (6.0, 24.0),
+    (12.6, 27.8), (12.6, 24.0), (6.0, 24.0), (6.0, 6.0), (11.6, 6.0), *_ROOM_A_CCW, (11.6, 6.0),
+    (20.0, 6.0), (20.0, 24.0), (6.0, 24.0),
     # lap 2: west corridor and south corridor again, shifted 0.4 m, twin room B, east loop
-    (6.0, 13.0),
-    (6.4, 9.5),
-    (6.4, 6.4),
-    (28.6, 6.4),
-    *_ROOM_B_CCW,
-    (28.6, 6.0),
-    (34.0, 6.0),
-    (34.0, 23.6),
-    (20.4, 23.6),
+    (6.0, 13.0), (6.4, 9.5), (6.4, 6.4), (28.6, 6.4), *_ROOM_B_CCW, (28.6, 6.0), (34.0, 6.0),
+    (34.0, 23.6), (20.4, 23.6),
     # lap 3: west loop clockwise, 0.4 m off the centre lines, room A the other way round, and
     # back through the door of room C where the run began
-    (20.4, 5.6),
-    (11.6, 5.6),
-    *_ROOM_A_CW,
-    (11.6, 5.6),
-    (5.6, 5.6),
-    (5.6, 24.4),
-    (12.6, 24.4),
+    (20.4, 5.6), (11.6, 5.6), *_ROOM_A_CW, (11.6, 5.6), (5.6, 5.6), (5.6, 24.4), (12.6, 24.4),
     (12.6, 26.6),
 )
 

@@ -216,13 +216,8 @@ def _build_walls(zones, doors):
     return grid, seg_a, seg_e, np.array([s[2] for s in segments]), np.array([s[3] for s in segments]), faces
 
 
-def build_world(
-    seed: int,
-    zones: tuple[Zone, ...],
-    doors: tuple,
-    copies: tuple[CopyPlace, ...],
-    occluder_textures: int = 8,
-) -> World:
+def build_world(seed: int, zones: tuple[Zone, ...], doors: tuple, copies: tuple[CopyPlace, ...],
+                occluder_textures: int = 8) -> World:
     """Build the walls of a floor plan and all its textures for ``seed`` (a fraction of a second).
 
     Parameters
@@ -257,10 +252,8 @@ def build_world(
         key = (zone.template, int(np.abs(n[1])), line, int(n.sum()))
         if key not in strips:
             width = int(np.ceil(np.ptp(corners) * WALL_PPM)) + 1
-            strips[key] = (
-                sum(v.shape[1] + 8 for _, v in strips.values()),
-                wall_strip(seed, zone.template, key, _WALL_ROWS, width),
-            )
+            strips[key] = (sum(v.shape[1] + 8 for _, v in strips.values()),
+                           wall_strip(seed, zone.template, key, _WALL_ROWS, width))
         u0.append(float((seg_a[s] - zone.offset) @ right - corners.min()))
         du.append(float(seg_e[s] @ right))
         offset.append(strips[key][0])
@@ -276,27 +269,15 @@ def build_world(
         for target, is_ceiling in ((floor, False), (ceiling, True)):
             rng = np.random.default_rng(key_seed(seed, "surface", zone.template, int(is_ceiling)))
             target[y0 + oy : y1 + oy, x0 + ox : x1 + ox] = surface_patch(
-                rng, y1 - y0, x1 - x0, is_ceiling, zone.kind == "room"
-            )
+                rng, y1 - y0, x1 - x0, is_ceiling, zone.kind == "room")
     occluders = np.stack([occluder_texture(np.random.default_rng(key_seed(seed, "occluder", k)),
                                            OCCLUDER_HEIGHT, OCCLUDER_RADIUS)
                           for k in range(occluder_textures)])  # fmt: skip
-    arrays = dict(
-        seg_a=seg_a,
-        seg_e=seg_e,
-        face_left=face_left,
-        face_right=face_right,
-        face_u0=np.array(u0),
-        face_du=np.array(du),
-        face_offset=np.array(offset),
-        face_length=np.array(length),
-        face_shade=np.array(shade, np.float32),
-        atlas=mip_stack(atlas),
-        floor=mip_stack(floor),
-        ceiling=mip_stack(ceiling),
-        occluder_textures=occluders,
-        zone_grid=grid,
-    )
+    arrays = dict(seg_a=seg_a, seg_e=seg_e, face_left=face_left, face_right=face_right,
+                  face_u0=np.array(u0), face_du=np.array(du), face_offset=np.array(offset),
+                  face_length=np.array(length), face_shade=np.array(shade, np.float32),
+                  atlas=mip_stack(atlas), floor=mip_stack(floor), ceiling=mip_stack(ceiling),
+                  occluder_textures=occluders, zone_grid=grid)
     for array in arrays.values():
         array.setflags(write=False)
     return World(zones=zones, copies=copies, atlas_width=atlas.shape[1], map_shape=(h, w), **arrays)
@@ -381,23 +362,15 @@ def render_view(
     face = np.where(left, world.face_left[seg], world.face_right[seg])
     tan_e = np.tan(VFOV_HALF * (1.0 - (2.0 * np.arange(height) + 1.0) / height))
     z = CAMERA_HEIGHT + t[None, :] * tan_e[:, None]  # (H, W) height of the wall point seen
-    u = (
-        np.clip(
-            ((world.face_u0[face] + s * world.face_du[face]) * WALL_PPM).astype(int),
-            0,
-            world.face_length[face] - 1,
-        )
-        + world.face_offset[face]
-    )
+    u = np.clip(((world.face_u0[face] + s * world.face_du[face]) * WALL_PPM).astype(int), 0,
+                world.face_length[face] - 1) + world.face_offset[face]
     v = np.clip(((WALL_HEIGHT - z) * WALL_PPM).astype(int), 0, _WALL_ROWS - 1)
     level = _levels(t * dphi * WALL_PPM)
     rgb = world.atlas[(level * _WALL_ROWS + v) * world.atlas_width + u].astype(np.float32)
     rgb *= (world.face_shade[face] / (1.0 + _FOG * t))[None, :, None]
     mh, mw = world.map_shape
-    for rows, surface, rise in (
-        (tan_e < 0, world.floor, -CAMERA_HEIGHT),
-        (tan_e > 0, world.ceiling, WALL_HEIGHT - CAMERA_HEIGHT),
-    ):
+    for rows, surface, rise in ((tan_e < 0, world.floor, -CAMERA_HEIGHT),
+                                (tan_e > 0, world.ceiling, WALL_HEIGHT - CAMERA_HEIGHT)):
         dist = rise / tan_e[rows]  # (rows,) horizontal distance of the floor / ceiling point
         px = np.clip(((x + dist[:, None] * dirs[:, 0]) * FLOOR_PPM).astype(int), 0, mw - 1)
         py = np.clip(((y + dist[:, None] * dirs[:, 1]) * FLOOR_PPM).astype(int), 0, mh - 1)

@@ -111,7 +111,7 @@ def _decorate(rng, img: np.ndarray) -> None:
             eh = int(rng.uniform(0.4, 0.9) * ppm) if kind != "sign" else int(0.2 * ppm)
             bottom = h - int(rng.uniform(0.9, 1.4) * ppm)
             top = max(bottom - eh, 2)
-            back = colour((0.1, 0.4), (0.4, 0.6)) if kind == "board" else colour((0.3, 1.0), (0.4, 1.0))
+            back = (colour((0.1, 0.4), (0.4, 0.6)) if kind == "board" else colour((0.3, 1.0), (0.4, 1.0)))
             cv2.rectangle(img, (x, top), (x + ew, bottom), back, -1)
             cv2.rectangle(img, (x, top), (x + ew, bottom), colour((0, 0.3), (0.1, 0.4)), 2)
             items = int(rng.integers(4, 10)) if kind == "board" else int(rng.integers(2, 6))
@@ -129,16 +129,8 @@ def _decorate(rng, img: np.ndarray) -> None:
             for line in range(int(rng.integers(1, 3))):
                 scale = rng.uniform(0.3, 0.5)
                 org = (x + 3, min(top + 12 + 12 * line, bottom - 3))
-                cv2.putText(
-                    img,
-                    _text(rng, max(ew // 9, 2)),
-                    org,
-                    cv2.FONT_HERSHEY_SIMPLEX,
-                    scale,
-                    colour((0, 0.6), (0, 0.3)),
-                    1,
-                    cv2.LINE_AA,
-                )
+                cv2.putText(img, _text(rng, max(ew // 9, 2)), org, cv2.FONT_HERSHEY_SIMPLEX, scale,
+                            colour((0, 0.6), (0, 0.3)), 1, cv2.LINE_AA)
         x += ew + int(rng.uniform(0.2, 1.6) * ppm)
 
 

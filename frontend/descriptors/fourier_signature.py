@@ -162,7 +162,9 @@ def signature_score(squared: np.ndarray, query_sq_norm: float, normalize: bool =
     return 1.0 / (1.0 + squared / scale)
 
 
-def relative_heading(query: np.ndarray, match: np.ndarray, resolution: int = 2048) -> tuple[float, float]:
+def relative_heading(
+    query: np.ndarray, match: np.ndarray, resolution: int = 2048
+) -> tuple[float, float]:
     """Heading of the query view relative to the match view, from the signatures' phases.
 
     If the query robot is turned by ``dtheta`` (counter-clockwise) with respect to the match

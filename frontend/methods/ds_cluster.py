@@ -261,15 +261,8 @@ class DsClusterMethod:
             vd = self._measured[(slot, other)]
             evidence = {"distance": distance, "rank": float(rank), "matches": float(vd.matches)}
             candidates.append(
-                LoopHypothesis(
-                    index,
-                    self._indices[other],
-                    self._similarity(distance),
-                    self.name,
-                    evidence,
-                    se2(0.0, 0.0, vd.alignment),
-                    self._information(),
-                )  # fmt: skip
+                LoopHypothesis(index, self._indices[other], self._similarity(distance), self.name, evidence,
+                               se2(0.0, 0.0, vd.alignment), self._information())  # fmt: skip
             )
         accepted = tuple(candidates[:1]) if candidates and found[0][0] <= c.cluster_distance else ()
         diagnostics = {"best_distance": found[0][0]} if found else {}
@@ -309,12 +302,8 @@ class DsClusterMethod:
         xy = np.asarray(self._odometry)
         driven = path_lengths(xy)
         return [
-            odometry_mass(
-                float(np.linalg.norm(xy[q] - xy[m])),
-                float(driven[q] - driven[m]),
-                c.odometry_drift,
-                c.odometry_min_sigma,
-            )  # fmt: skip
+            odometry_mass(float(np.linalg.norm(xy[q] - xy[m])), float(driven[q] - driven[m]),
+                          c.odometry_drift, c.odometry_min_sigma)  # fmt: skip
             for q, m, _, _ in raw
         ]
 
@@ -350,15 +339,8 @@ class DsClusterMethod:
             extra.update(mass_columns(ev))
             score = float(min(max(ev.support, 0.0), 1.0))
             self.hypotheses.append(
-                LoopHypothesis(
-                    self._indices[q],
-                    self._indices[m],
-                    score,
-                    self.name,
-                    extra,
-                    se2(0.0, 0.0, heading),
-                    self._information(),
-                )  # fmt: skip
+                LoopHypothesis(self._indices[q], self._indices[m], score, self.name, extra,
+                               se2(0.0, 0.0, heading), self._information())  # fmt: skip
             )
             self.accepted[k] = ev.support >= c.support_threshold
         return [h for h, ok in zip(self.hypotheses, self.accepted, strict=True) if ok]

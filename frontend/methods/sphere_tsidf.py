@@ -216,15 +216,11 @@ class SphereTsidfConfig:
             (0.0 < self.fov_deg < 180.0, "fov_deg must be in (0, 180)"),
             (self.word_radius > 0, "word_radius must be > 0"),
             (self.codebook_index in WORD_INDEXES, f"codebook_index must be one of {WORD_INDEXES}"),
-            (
-                2 <= self.codebook_branching <= self.codebook_leaf
-                and min(self.codebook_beam, self.codebook_spill) >= 1,
-                "need 2 <= codebook_branching <= codebook_leaf, codebook_beam >= 1 and codebook_spill >= 1",
-            ),
-            (
-                1 <= self.codebook_probes <= self.codebook_cells <= self.codebook_train,
-                "need 1 <= codebook_probes <= codebook_cells <= codebook_train",
-            ),
+            (2 <= self.codebook_branching <= self.codebook_leaf
+             and min(self.codebook_beam, self.codebook_spill) >= 1,
+             "need 2 <= codebook_branching <= codebook_leaf, codebook_beam >= 1 and codebook_spill >= 1"),
+            (1 <= self.codebook_probes <= self.codebook_cells <= self.codebook_train,
+             "need 1 <= codebook_probes <= codebook_cells <= codebook_train"),
             (self.bins >= 1, "bins must be >= 1"),
             (self.exclusion_window >= 1, "exclusion_window must be >= 1"),
             (self.sigma > 0, "sigma must be > 0"),
@@ -237,30 +233,18 @@ class SphereTsidfConfig:
             (0 <= self.mass_weight <= 1, "mass_weight must be in [0, 1]"),
             (self.ransac_iterations >= 1, "ransac_iterations must be >= 1"),
             (self.candidates >= 1, "candidates must be >= 1"),
-            (
-                self.translation_sigma > 0 and self.heading_sigma > 0,
-                "translation_sigma and heading_sigma must be > 0",
-            ),
-            (
-                self.baseline_frames >= 1 and self.min_baseline >= 0,
-                "baseline_frames >= 1 and min_baseline >= 0",
-            ),
-            (
-                self.min_parallax_deg >= 0 and self.pose_threshold_deg > 0,
-                "min_parallax_deg >= 0 and pose_threshold_deg > 0",
-            ),
-            (
-                self.pose_min_inliers >= 3 and self.pose_iterations >= 1,
-                "pose_min_inliers >= 3 and pose_iterations >= 1",
-            ),
-            (
-                self.pose_sigma_floor_deg > 0 and self.pose_covariance_scale > 0,
-                "pose_sigma_floor_deg and pose_covariance_scale must be > 0",
-            ),
-            (
-                self.pose_min_translation_sigma >= 0 and self.pose_min_heading_sigma >= 0,
-                "pose_min_translation_sigma and pose_min_heading_sigma must be >= 0",
-            ),
+            (self.translation_sigma > 0 and self.heading_sigma > 0,
+             "translation_sigma and heading_sigma must be > 0"),
+            (self.baseline_frames >= 1 and self.min_baseline >= 0,
+             "baseline_frames >= 1 and min_baseline >= 0"),
+            (self.min_parallax_deg >= 0 and self.pose_threshold_deg > 0,
+             "min_parallax_deg >= 0 and pose_threshold_deg > 0"),
+            (self.pose_min_inliers >= 3 and self.pose_iterations >= 1,
+             "pose_min_inliers >= 3 and pose_iterations >= 1"),
+            (self.pose_sigma_floor_deg > 0 and self.pose_covariance_scale > 0,
+             "pose_sigma_floor_deg and pose_covariance_scale must be > 0"),
+            (self.pose_min_translation_sigma >= 0 and self.pose_min_heading_sigma >= 0,
+             "pose_min_translation_sigma and pose_min_heading_sigma must be >= 0"),
         )
         for ok, message in checks:
             if not ok:
@@ -427,12 +411,8 @@ class SphereTsidfMethod:
         index = self._index
         places = index.places
         scores = place_scores(
-            c.scoring,
-            index.postings(words[~new]),
-            histograms[~new],
-            index.document_frequency,
-            np.asarray(index.place_sizes),
-            places,
+            c.scoring, index.postings(words[~new]), histograms[~new],
+            index.document_frequency, np.asarray(index.place_sizes), places,
         )
         eligible = int(np.searchsorted(self._frame_indices, frame.index - c.exclusion_window, side="right"))
         posterior = self._filter(scores[:eligible])
@@ -446,26 +426,13 @@ class SphereTsidfMethod:
                 score = min(mass, 1.0)
                 if c.verify:
                     score = (1.0 - c.mass_weight + c.mass_weight * score) * min(1.0, inliers / c.inlier_scale)
-                evidence = {
-                    "mass": mass,
-                    "posterior": float(posterior[1 + place]),
-                    "matches": float(matches),
-                    "inliers": float(inliers),
-                    "dtheta": heading,
-                    "scores": float(scores[place]),
-                }
+                evidence = {"mass": mass, "posterior": float(posterior[1 + place]), "matches": float(matches),
+                            "inliers": float(inliers), "dtheta": heading, "scores": float(scores[place])}
                 T, information, more = self._constraint(bearings, qi, mi, place, heading, frame.index)
-                candidates.append(
-                    LoopHypothesis(
-                        frame.index,
-                        self._frame_indices[place],
-                        float(np.clip(score, 0.0, 1.0)),
-                        self.name,
-                        {**evidence, **more},
-                        T,
-                        information,
-                    )
-                )
+                candidates.append(LoopHypothesis(
+                    frame.index, self._frame_indices[place], float(np.clip(score, 0.0, 1.0)), self.name,
+                    {**evidence, **more}, T, information,
+                ))
             candidates.sort(key=lambda h: -h.score)
         accepted = []
         if candidates and candidates[0].score >= c.min_posterior:
@@ -479,19 +446,11 @@ class SphereTsidfMethod:
         planar = frame.odometry is not None and np.shape(frame.odometry) == (3, 3)
         self._odometry.append(np.asarray(frame.odometry, dtype=np.float64) if planar else None)
         diagnostics = {
-            "no_loop": float(posterior[0]),
-            "features": float(len(words)),
-            "new_words": float(new.sum()),
-            "words": float(len(self._codebook)),
-            "best_score": candidates[0].score if candidates else 0.0,
+            "no_loop": float(posterior[0]), "features": float(len(words)), "new_words": float(new.sum()),
+            "words": float(len(self._codebook)), "best_score": candidates[0].score if candidates else 0.0,
         }
-        return LoopDetection(
-            frame.index,
-            tuple(candidates),
-            tuple(accepted),
-            diagnostics,
-            {"posterior": posterior} if eligible else {},
-        )
+        return LoopDetection(frame.index, tuple(candidates), tuple(accepted), diagnostics,
+                             {"posterior": posterior} if eligible else {})
 
     def _information(self) -> np.ndarray:
         c = self.config
