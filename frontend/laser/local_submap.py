@@ -8,6 +8,17 @@ make one target that covers what the query sees; the alignment is still ``T_matc
 constraint between the query and the match scan. Not in Chen & Wang (their metric check is by
 hand); the project's earlier node-map test merged a whole node (10 m) and blurred it
 (``frontend.methods.laser_bayes``, deviations), so only ``scans`` either side are merged.
+From the reference pose the submap of 2 scans either side passed the fitness bounds with a
+correct pose for 27 of the 44 ACES revisiting scans that had no kept loop, the scan alone for 9
+(``scripts/diagnose_laser_recall.py``, seed 0).
+
+Two checks came with it (``LaserBayesConfig.track_span_from_anchor``, ``track_max_shift``): with
+the tracking reaching 30 scans, its target span (4 scans per scan of the window around the
+anchor's match) took scans of another pass that the odometry between them placed near the
+prediction with a pose off by that odometry's drift, and chains of tracked loops slid along
+corridors (Intel, seed 0: 7 wrong-pose loops kept by the back end); searching 4 scans per scan
+since the anchor, and rejecting a tracked alignment farther than 0.3 m from its prediction (the
+odometry of a few scans, far more precise than across a loop), kept none.
 """
 
 from __future__ import annotations

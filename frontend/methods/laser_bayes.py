@@ -148,6 +148,10 @@ Deviations from the paper, and why:
   345 -> 80 of 480.
   ``track_min_inliers`` (default 0.6, the value of ``icp_min_inliers``) was added but not
   varied: it went through no protocol.
+- Local submaps, prediction bound, targets near the anchor (issue 20, fourth session, not in
+  the paper): ``track_submap_scans``, ``track_max_shift`` and ``track_span_from_anchor``, why
+  and measured in ``frontend.laser.local_submap``; on by default as the leave-one-building-out
+  table of ``docs/benchmarks/laser_bayes.md`` chooses.
 - Revisits driven the other way are not matched: a 180 deg scanner turned around sees the
   half-plane it had behind it. Measured on the reference poses (``scripts/measure_laser_opposite.py``,
   seed 0): of the revisiting scans whose every true match was seen with a heading more than
