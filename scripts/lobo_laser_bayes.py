@@ -94,12 +94,12 @@ GRID = {
         "track_window": 20,
         "track_submap_scans": 2,
     },
-    # the tracked alignment within 0.3 m of its prediction, the targets near the anchor's match
-    "track10, bias gate, back, 3 targets, first, submap 2, shift 0.3, near": {
+    # the tracked alignment within 0.3 m of its prediction; the targets near the anchor's match
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.3": {
         **_FIRST,
+        "track_window": 30,
         "track_submap_scans": 2,
         "track_max_shift": 0.3,
-        "track_span_from_anchor": True,
     },
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.3, near": {
         **_FIRST,

@@ -136,8 +136,8 @@ class LaserBayesConfig:
         so that a query 2-3 m off or round a corner still overlaps it; 0 aligns onto the scan
         alone. The constraint stays between the query and the target scan.
     track_span_from_anchor : bool
-        The tracking's targets are searched within 4 mapped scans per scan between the query
-        and its anchor loop, around the anchor's match (True), or within 4 per scan of
+        The tracking's targets are searched around the anchor's match within 4 mapped scans per
+        scan between the query and its anchor loop, at least 40 (True), or within 4 per scan of
         ``track_window`` (False, the third session's reach); see ``revisits.track_prediction``.
     track_max_shift : float
         Largest distance of a tracked alignment from the pose the anchor and the odometry

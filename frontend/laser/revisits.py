@@ -23,6 +23,7 @@ from loopgraph.frontend.types import LoopHypothesis
 
 __all__ = [
     "CYCLE_GATE",
+    "SPAN_FLOOR",
     "Match",
     "Revisits",
     "back_anchor",
@@ -34,6 +35,9 @@ __all__ = [
     "track_prediction",
 ]
 
+# scans since the anchor below which the tracking's target span stays 4 x 10 slots (the reach
+# of the third session's default window) with span_from_anchor
+SPAN_FLOOR = 10
 # chi-square bound (3 DoF, 0.99) of the cycle test between two matches
 CYCLE_GATE = float(chi2.ppf(0.99, 3))
 
@@ -139,7 +143,8 @@ def track_prediction(
     when tracking back), the query is predicted in the frame of ``m`` by the odometry between
     ``q`` and the query (accurate over a short stretch); the targets are the ``targets`` mapped
     scans (slots below ``n_mapped``, within ``4 window`` slots of ``m``, or with
-    ``span_from_anchor`` within 4 slots per slot between ``q`` and the query) nearest that
+    ``span_from_anchor`` within 4 slots per slot between ``q`` and the query, at least
+    ``4 SPAN_FLOOR``) nearest that
     prediction by the odometry around ``m``, nearest first. The odometry between ``m`` and a
     target drifts too: a long window searched in full takes targets of another pass whose
     predicted pose is off by that drift.
@@ -166,7 +171,7 @@ def track_prediction(
         return []
     T_m0_now = T0 @ relative(odometry[q0], odometry[slot_now])
     # the mapped scans around m0 (four per tracked scan either way) that have odometry
-    reach = 4 * (abs(slot_now - q0) if span_from_anchor else window)
+    reach = 4 * (max(abs(slot_now - q0), SPAN_FLOOR) if span_from_anchor else window)
     span = np.arange(max(0, m0 - reach), min(n_mapped, m0 + reach + 1))
     span = np.asarray([k for k in span if odometry[k] is not None], dtype=int)
     if len(span) == 0:

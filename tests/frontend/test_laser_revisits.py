@@ -96,14 +96,14 @@ def test_keep_back_and_keep_tracked_need_a_consistent_cycle():
 
 
 def test_track_prediction_near_the_anchor_leaves_out_targets_of_another_pass():
-    # the odometry runs along x; slots 30-39 are a second pass of the stretch of slots 0-9, whose
+    # the odometry runs along x; slots 50-59 are a second pass of the stretch of slots 0-9, whose
     # odometry drifted 0.3 m: by the odometry the second pass lies nearer the prediction
-    odometry = [se2(0.5 * k, 0.0, 0.0) for k in range(30)]
-    odometry += [se2(0.5 * (k - 30) + 0.3, 0.0, 0.0) for k in range(30, 40)]
-    odometry += [se2(0.5 * k, 5.0, 0.0) for k in range(40, 130)]
-    anchor = _match(120, 4, dx=0.3)  # the query 120 was 0.3 m ahead of slot 4
-    # query 121 is predicted 0.8 m ahead of slot 4: slot 35 lies 0.0 m off, slot 6 0.2 m
-    [(far, _)] = track_prediction(anchor, odometry, 121, 100, 10, 3.0)
-    [(near, T)] = track_prediction(anchor, odometry, 121, 100, 10, 3.0, span_from_anchor=True)
-    # one scan after the anchor only the slots within 4 of slot 4 are searched
-    assert far == 35 and near == 6 and np.allclose(T, se2(-0.2, 0.0, 0.0))
+    odometry = [se2(0.5 * k, 0.0, 0.0) for k in range(50)]
+    odometry += [se2(0.5 * (k - 50) + 0.3, 0.0, 0.0) for k in range(50, 60)]
+    odometry += [se2(0.5 * k, 5.0, 0.0) for k in range(60, 200)]
+    anchor = _match(150, 4, dx=0.3)  # the query 150 was 0.3 m ahead of slot 4
+    # query 151 is predicted 0.8 m ahead of slot 4: slot 55 lies 0.0 m off, slot 6 0.2 m
+    [(far, _)] = track_prediction(anchor, odometry, 151, 120, 30, 3.0)  # 4 x 30 slots around 4
+    [(near, T)] = track_prediction(anchor, odometry, 151, 120, 30, 3.0, span_from_anchor=True)
+    # one scan after the anchor the span is the floor, 4 x 10 slots: slot 55 is outside it
+    assert far == 55 and near == 6 and np.allclose(T, se2(-0.2, 0.0, 0.0))
