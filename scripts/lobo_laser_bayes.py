@@ -101,6 +101,13 @@ GRID = {
         "track_submap_scans": 2,
         "track_max_shift": 0.3,
     },
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near": {
+        **_FIRST,
+        "track_window": 30,
+        "track_submap_scans": 2,
+        "track_max_shift": 0.5,
+        "track_span_from_anchor": True,
+    },
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.3, near": {
         **_FIRST,
         "track_window": 30,
