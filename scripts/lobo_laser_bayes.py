@@ -51,8 +51,10 @@ _LINEAR = {"odometry_sigma_xy_quadratic": 0.0, "odometry_bias_correction": False
 _BIAS = {"odometry_sigma_xy_quadratic": 0.0, "odometry_bias_correction": True}
 # the tracking knobs of the third session, off in the entries before it (their defaults then)
 _NO_BACK = {"track_back": False, "track_targets": 1, "track_first": False}
-_TRACK = {"accept_partners": True, "track_window": 10, **_NO_BACK}
-_NO_TRACK = {"accept_partners": False, "track_window": 0, **_NO_BACK}
+# the fourth session's knobs, off in the entries before it
+_NO_SUBMAP = {"track_submap_scans": 0, "track_max_shift": 0.0, "track_span_from_anchor": False}
+_TRACK = {"accept_partners": True, "track_window": 10, **_NO_BACK, **_NO_SUBMAP}
+_NO_TRACK = {"accept_partners": False, "track_window": 0, **_NO_BACK, **_NO_SUBMAP}
 # the third session's default
 _FIRST = {**_TRACK, **_BIAS, "track_back": True, "track_targets": 3, "track_first": True}
 GRID = {
@@ -82,25 +84,14 @@ GRID = {
         "icp_candidates": 2,
     },
     # issue 20, fourth session: the tracking aligns onto a local submap, the mapped scans 2
-    # either side of the target merged by the odometry; the tracking reaches 20 / 30 scans
+    # either side of the target merged by the odometry; the tracking reaches 10 / 30 scans
     "track10, bias gate, back, 3 targets, first, submap 2": {**_FIRST, "track_submap_scans": 2},
     "track30, bias gate, back, 3 targets, first, submap 2": {
         **_FIRST,
         "track_window": 30,
         "track_submap_scans": 2,
     },
-    "track20, bias gate, back, 3 targets, first, submap 2": {
-        **_FIRST,
-        "track_window": 20,
-        "track_submap_scans": 2,
-    },
     # the tracked alignment within 0.3 m of its prediction; the targets near the anchor's match
-    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.3": {
-        **_FIRST,
-        "track_window": 30,
-        "track_submap_scans": 2,
-        "track_max_shift": 0.3,
-    },
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near": {
         **_FIRST,
         "track_window": 30,

@@ -16,9 +16,11 @@ Two checks came with it (``LaserBayesConfig.track_span_from_anchor``, ``track_ma
 the tracking reaching 30 scans, its target span (4 scans per scan of the window around the
 anchor's match) took scans of another pass that the odometry between them placed near the
 prediction with a pose off by that odometry's drift, and chains of tracked loops slid along
-corridors (Intel, seed 0: 7 wrong-pose loops kept by the back end); searching 4 scans per scan
-since the anchor, and rejecting a tracked alignment farther than 0.3 m from its prediction (the
-odometry of a few scans, far more precise than across a loop), kept none.
+corridors (Intel, seed 0: 7 wrong-pose loops kept by the back end). Searching 4 scans per scan
+since the anchor (at least 40, the reach of the earlier 10-scan window) and rejecting a tracked
+alignment that ends farther than 0.5 m from its prediction (the anchor and the odometry of a
+few scans, far more precise than the odometry across a loop) kept none there
+(``docs/benchmarks/laser_bayes.md``, fourth session).
 """
 
 from __future__ import annotations
