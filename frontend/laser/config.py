@@ -196,12 +196,12 @@ class LaserBayesConfig:
     consistency_window: int = 10
     consistency_sigma: tuple = (0.1, 0.05, 0.02, 0.01)
     accept_partners: bool = True
-    track_window: int = 30
+    track_window: int = 10
     track_targets: int = 3
     track_min_inliers: float = 0.6
-    track_submap_scans: int = 2
-    track_span_from_anchor: bool = True
-    track_max_shift: float = 0.5
+    track_submap_scans: int = 0
+    track_span_from_anchor: bool = False
+    track_max_shift: float = 0.0
     icp_submap_scans: int = 0
     track_first: bool = True
     track_back: bool = True
