@@ -148,6 +148,10 @@ Deviations from the paper, and why:
   345 -> 80 of 480.
   ``track_min_inliers`` (default 0.6, the value of ``icp_min_inliers``) was added but not
   varied: it went through no protocol.
+- Local submaps, prediction bound, targets near the anchor (issue 20, fourth session, not in
+  the paper): ``track_submap_scans``, ``track_max_shift`` and ``track_span_from_anchor``, why
+  and measured in ``frontend.laser.local_submap``; on by default as the leave-one-building-out
+  table of ``docs/benchmarks/laser_bayes.md`` chooses.
 - Revisits driven the other way are not matched: a 180 deg scanner turned around sees the
   half-plane it had behind it. Measured on the reference poses (``scripts/measure_laser_opposite.py``,
   seed 0): of the revisiting scans whose every true match was seen with a heading more than
@@ -181,11 +185,11 @@ import time
 from typing import ClassVar
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from loopgraph.frontend.evidence.ds_filter import BELIEF_KEY
 from loopgraph.frontend.geometry import se3_to_se2
 from loopgraph.frontend.laser.config import LaserBayesConfig
+from loopgraph.frontend.laser.local_submap import IcpTargets
 from loopgraph.frontend.laser.markov import (
     combine_levels,
     entropy,
@@ -216,7 +220,6 @@ from loopgraph.frontend.scan_matching import (
     IcpResult,
     icp_2d_multistart_targets,
     icp_2d_targets,
-    line_normals,
     scan_points,
 )
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
@@ -257,12 +260,12 @@ class LaserBayesMethod:
         self._indices: list[int] = []
         self._ranges: list[np.ndarray] = []
         self._scans: list = []
-        self._points: dict[int, tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]] = {}
         self._eigen = np.zeros((0, 0))
         self._submap_of: list[int] = []
         self._node_of: list[int] = []
         self._previous_position: np.ndarray | None = None
         self.odometry = OdometryRecord(c)  # per scan: pose, path driven, heading-bias moments
+        self._targets = IcpTargets(self._scans, self.odometry.poses)  # ICP targets, cached
         self._accepted: list[LoopHypothesis] = []
         # the sequence checks' memory: recent verified matches, accepted pairs, tracking anchor
         self._revisits = Revisits()
@@ -323,14 +326,6 @@ class LaserBayesMethod:
             self._eigen = np.vstack([self._eigen, project(ranges, self._space)[None, :]])
         return step.new_submap and len(self._indices) > 1, travel
 
-    def _points_of(self, slot: int) -> tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]:
-        """End points of a stored scan, their tree and line normals (cached: ICP targets repeat)."""
-        if slot not in self._points:
-            pts = scan_points(self._scans[slot])
-            tree = cKDTree(pts)
-            self._points[slot] = (pts, tree, line_normals(pts, tree))
-        return self._points[slot]
-
     # ----------------------------------------------------------------------------- inference
     def _grow(self, belief: np.ndarray, size: int) -> np.ndarray:
         if len(belief) >= size:
@@ -381,10 +376,13 @@ class LaserBayesMethod:
         self._verify_seconds += time.perf_counter() - started
         return best
 
-    def _verify(self, query_points, groups: list, slot_query: int) -> list[tuple[int, IcpResult] | None]:
+    def _verify(
+        self, query_points, groups: list, slot_query: int, n_mapped: int
+    ) -> list[tuple[int, IcpResult] | None]:
         """Best ICP alignment of the query onto one of each group's slots (None: all fail), in one batch.
 
-        A group is a node's candidate scans. All nodes go into one ``scan_matching.icp_2d_targets``
+        A group is a node's candidate scans (each aligned onto as its local submap with
+        ``icp_submap_scans``). All nodes go into one ``scan_matching.icp_2d_targets``
         batch, also those after the node whose match is accepted: the first node is rarely it (10
         of the 96 loops the appearance search accepted on the four logs and the synthetic world,
         seed 0), and one batch costs less than two.
@@ -399,7 +397,7 @@ class LaserBayesMethod:
         flat = [slot for slots in tried for slot in slots]
         results = icp_2d_multistart_targets(
             query_points,
-            [self._points_of(slot) for slot in flat],
+            [self._targets.around(slot, c.icp_submap_scans, n_mapped) for slot in flat],
             np.radians(c.icp_start_degrees),
             inlier_distance=c.icp_inlier_distance,
             screen=c.icp_screen,
@@ -537,7 +535,7 @@ class LaserBayesMethod:
             for node in order[: c.icp_nodes]:
                 members = np.flatnonzero(nodes == node)
                 groups.append(members[np.argsort(distances[members], kind="stable")[: c.icp_candidates]])
-            for rank, found in enumerate(self._verify(q_pts, groups, slot_now)):
+            for rank, found in enumerate(self._verify(q_pts, groups, slot_now, n_mapped)):
                 if found is None:
                     continue
                 slot, res = found
@@ -649,6 +647,7 @@ class LaserBayesMethod:
             c.track_window,
             c.icp_max_translation,
             c.track_targets,
+            c.track_span_from_anchor,
         )
         if not predicted:
             return None
@@ -656,20 +655,29 @@ class LaserBayesMethod:
         started = time.perf_counter()
         results = icp_2d_targets(
             scan_points(self._scans[slot_query]),
-            [self._points_of(slot) for slot in slots],
+            [self._targets.around(slot, c.track_submap_scans, n_mapped) for slot in slots],
             np.stack([T_init for _, T_init in predicted]),
             np.arange(len(slots)),
             inlier_distance=c.icp_inlier_distance,
         )
         self._verify_seconds += time.perf_counter() - started
-        best = self._best_alignment(slot_query, zip(slots, results, strict=True), c.track_min_inliers)
+        # distance of each alignment from its prediction [m]
+        shifts = {
+            slot: float(np.linalg.norm(res.T_target_source[:2, 2] - T_init[:2, 2]))
+            for (slot, T_init), res in zip(predicted, results, strict=True)
+        }
+        near = [
+            (slot, res)
+            for slot, res in zip(slots, results, strict=True)
+            if not c.track_max_shift or shifts[slot] <= c.track_max_shift
+        ]
+        best = self._best_alignment(slot_query, near, c.track_min_inliers)
         if best is None:
             return None
         slot, res = best
         query = self._indices[slot_query]
-        hyp = self._hypothesis(
-            query, slot_query, slot, res, anchor.hypothesis.score, {"tracked": float(direction)}
-        )
+        evidence = {"tracked": float(direction), "track_shift": shifts[slot]}
+        hyp = self._hypothesis(query, slot_query, slot, res, anchor.hypothesis.score, evidence)
         return Match(slot_query, slot, res.T_target_source, hyp)
 
     def finish(self) -> list[LoopHypothesis]:
