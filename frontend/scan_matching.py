@@ -30,6 +30,7 @@ __all__ = [
     "icp_2d_multistart",
     "icp_2d_multistart_targets",
     "icp_2d_targets",
+    "icp_target",
     "line_normals",
     "scan_points",
 ]
@@ -97,6 +98,19 @@ def line_normals(points: np.ndarray, tree: cKDTree, neighbours: int = 5) -> tupl
     normals = vectors[:, :, 0]
     valid = (values[:, 0] <= 0.09 * np.maximum(values[:, 1], 1e-12)) & (k >= 3)
     return normals, valid
+
+
+IcpTarget = tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]
+"""An ICP target: end points (Q, 2) [m], their tree, and their ``line_normals`` (normals, valid)."""
+
+
+def icp_target(
+    points: np.ndarray, tree: cKDTree | None = None, normals: tuple[np.ndarray, np.ndarray] | None = None
+) -> IcpTarget:
+    """The ICP target of ``points`` (Q, 2) [m]: the tree and the normals built where not given."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    tree = tree if tree is not None else cKDTree(points)
+    return points, tree, normals if normals is not None else line_normals(points, tree)
 
 
 def _right_jacobian(T: np.ndarray, source: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -245,13 +259,12 @@ def icp_2d_batch(
     target = np.asarray(target, dtype=np.float64).reshape(-1, 2)
     T = np.array(T_inits, dtype=np.float64).reshape(-1, 3, 3)
     if len(target) < max(3, min_matches // 2):  # no tree needed: every run fails
-        tree, normals = None, (np.zeros((len(target), 2)), np.zeros(len(target), dtype=bool))
+        one = (target, None, (np.zeros((len(target), 2)), np.zeros(len(target), dtype=bool)))
     else:
-        tree = target_tree if target_tree is not None else cKDTree(target)
-        normals = target_normals if target_normals is not None else line_normals(target, tree)
+        one = icp_target(target, target_tree, target_normals)
     return icp_2d_targets(
         source,
-        [(target, tree, normals)],
+        [one],
         T,
         np.zeros(len(T), dtype=int),
         max_iterations=max_iterations,
@@ -267,7 +280,7 @@ def icp_2d_batch(
 
 def icp_2d_targets(
     source: np.ndarray,
-    targets: Sequence[tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]],
+    targets: Sequence[IcpTarget],
     T_inits: np.ndarray,
     target_of: np.ndarray,
     *,
@@ -486,15 +499,13 @@ def icp_2d_multistart(
     **options
         Passed to ``icp_2d``.
     """
-    target = np.asarray(target, dtype=np.float64).reshape(-1, 2)
-    tree = target_tree if target_tree is not None else cKDTree(target)
-    normals = target_normals if target_normals is not None else line_normals(target, tree)
-    return icp_2d_multistart_targets(source, [(target, tree, normals)], start_angles, **options)[0]
+    targets = [icp_target(target, target_tree, target_normals)]
+    return icp_2d_multistart_targets(source, targets, start_angles, **options)[0]
 
 
 def icp_2d_multistart_targets(
     source: np.ndarray,
-    targets: Sequence[tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]],
+    targets: Sequence[IcpTarget],
     start_angles: Sequence[float],
     **options,
 ) -> list[IcpResult]:

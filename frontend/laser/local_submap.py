@@ -29,15 +29,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from loopgraph.frontend.geometry import relative
-from loopgraph.frontend.scan_matching import line_normals, scan_points
+from loopgraph.frontend.scan_matching import IcpTarget, icp_target, scan_points
 
 __all__ = ["IcpTargets", "merge_scans", "submap_slots"]
-
-# an ICP target: end points (N, 2) [m], their tree, their line normals (line_normals' pair)
-Target = tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]
 
 
 def submap_slots(
@@ -102,11 +98,6 @@ def merge_scans(
     return np.concatenate(merged, axis=0)
 
 
-def _target(points: np.ndarray) -> Target:
-    tree = cKDTree(points)
-    return points, tree, line_normals(points, tree)
-
-
 @dataclass
 class IcpTargets:
     """ICP targets of the method's stored scans, cached (the same targets are tried again and again).
@@ -127,13 +118,13 @@ class IcpTargets:
     _single: dict = field(default_factory=dict, repr=False)
     _merged: dict = field(default_factory=dict, repr=False)
 
-    def scan(self, slot: int) -> Target:
+    def scan(self, slot: int) -> IcpTarget:
         """The target of one stored scan."""
         if slot not in self._single:
-            self._single[slot] = _target(scan_points(self.scans[slot]))
+            self._single[slot] = icp_target(scan_points(self.scans[slot]))
         return self._single[slot]
 
-    def around(self, slot: int, scans: int, n_mapped: int) -> Target:
+    def around(self, slot: int, scans: int, n_mapped: int) -> IcpTarget:
         """The local submap of ``slot`` (``submap_slots``, in its frame); the scan alone for 0."""
         slots = submap_slots(slot, scans, n_mapped, self.poses) if scans else (slot,)
         if len(slots) == 1:
@@ -141,5 +132,5 @@ class IcpTargets:
         if slots not in self._merged:
             if len(self._merged) >= self.submap_limit:
                 del self._merged[next(iter(self._merged))]  # the oldest
-            self._merged[slots] = _target(merge_scans(slots, slot, lambda k: self.scan(k)[0], self.poses))
+            self._merged[slots] = icp_target(merge_scans(slots, slot, lambda k: self.scan(k)[0], self.poses))
         return self._merged[slots]
