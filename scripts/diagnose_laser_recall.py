@@ -48,6 +48,7 @@ from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
 from loopgraph.frontend.datasets import load_sequence  # noqa: E402
 from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
 from loopgraph.frontend.geometry import relative  # noqa: E402
+from loopgraph.frontend.laser import alignment  # noqa: E402
 from loopgraph.frontend.laser.local_submap import merge_scans, submap_slots  # noqa: E402
 from loopgraph.frontend.laser.verification import icp_fit_accepted  # noqa: E402
 from loopgraph.frontend.methods.laser_bayes import LaserBayesMethod  # noqa: E402
@@ -83,19 +84,29 @@ class RecordingMethod(LaserBayesMethod):
         finally:
             self._kind = "appearance"
 
-    def _best_alignment(self, slot_query, attempts, min_inliers=None):
-        c, gate, seen = self.config, self.odometry.gate, []
+    def observe(self, frame):
+        # every alignment the method judges passes through laser.alignment.best_alignment
+        original = alignment.best_alignment
 
-        def recorded():
-            for slot, res in attempts:
-                fit = icp_fit_accepted(res, c, min_inliers)
-                odo = fit and not self.odometry.chi2(slot_query, slot, res.T_target_source) > gate
-                seen.append((self._kind, int(slot), fit, bool(odo)))
-                yield slot, res
+        def recording(config, odometry, slot_query, attempts, min_inliers=None):
+            seen = []
 
-        best = super()._best_alignment(slot_query, recorded(), min_inliers)
-        self.attempts.setdefault(slot_query, []).extend(seen)
-        return best
+            def recorded():
+                for slot, res in attempts:
+                    fit = icp_fit_accepted(res, config, min_inliers)
+                    odo = fit and not odometry.chi2(slot_query, slot, res.T_target_source) > odometry.gate
+                    seen.append((self._kind, int(slot), fit, bool(odo)))
+                    yield slot, res
+
+            best = original(config, odometry, slot_query, recorded(), min_inliers)
+            self.attempts.setdefault(slot_query, []).extend(seen)
+            return best
+
+        alignment.best_alignment = recording
+        try:
+            return super().observe(frame)
+        finally:
+            alignment.best_alignment = original
 
 
 def classify(method: RecordingMethod, sequence, run, window: int) -> tuple[dict[int, str], list[int]]:

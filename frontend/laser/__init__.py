@@ -6,5 +6,7 @@ space, eqs. 1-4), ``submap_model`` (Gaussian submap models and the observation l
 eqs. 6-9) and ``markov`` (the two-level Markov inference, eqs. 11-22); beyond the paper,
 ``verification`` (the ICP fitness bounds and the odometry gate), ``odometry_record`` (the stored
 scans' odometry and the gate's checks between them), ``revisits`` (sequence check, partners and
-tracking of a confirmed revisit) and ``config`` (every parameter).
+tracking of a confirmed revisit), ``local_submap`` (neighbouring scans merged into one ICP
+target), ``alignment`` (the batched ICP checks that make a match) and ``config`` (every
+parameter).
 """

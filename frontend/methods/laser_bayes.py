@@ -188,6 +188,7 @@ import numpy as np
 
 from loopgraph.frontend.evidence.ds_filter import BELIEF_KEY
 from loopgraph.frontend.geometry import se3_to_se2
+from loopgraph.frontend.laser.alignment import tracked_alignment, verify_groups
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.local_submap import IcpTargets
 from loopgraph.frontend.laser.markov import (
@@ -214,14 +215,8 @@ from loopgraph.frontend.laser.revisits import (
 )
 from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
-from loopgraph.frontend.laser.verification import icp_fit_accepted
 from loopgraph.frontend.laser.wavelet import haar_approximation
-from loopgraph.frontend.scan_matching import (
-    IcpResult,
-    icp_2d_multistart_targets,
-    icp_2d_targets,
-    scan_points,
-)
+from loopgraph.frontend.scan_matching import IcpResult, scan_points
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["LaserBayesConfig", "LaserBayesMethod"]
@@ -361,52 +356,6 @@ class LaserBayesMethod:
         """``verification.cycle_chi2`` of two matches ``(query slot, match slot, T_match_query)``."""
         return self.odometry.cycle_chi2(first, second)
 
-    def _best_alignment(self, slot_query: int, attempts, min_inliers: float | None = None):
-        """Of ICP ``attempts`` ``(slot, IcpResult)`` of the query slot, the one with the most inliers
-        among those that pass the fitness bounds and the odometry gate; None when none does."""
-        c, gate = self.config, self.odometry.gate
-        started = time.perf_counter()
-        best: tuple[int, IcpResult] | None = None
-        for slot, res in attempts:
-            ok = icp_fit_accepted(res, c, min_inliers)
-            if ok and np.isfinite(gate):
-                ok = not self.odometry.chi2(slot_query, slot, res.T_target_source) > gate
-            if ok and (best is None or res.inlier_fraction > best[1].inlier_fraction):
-                best = (slot, res)
-        self._verify_seconds += time.perf_counter() - started
-        return best
-
-    def _verify(
-        self, query_points, groups: list, slot_query: int, n_mapped: int
-    ) -> list[tuple[int, IcpResult] | None]:
-        """Best ICP alignment of the query onto one of each group's slots (None: all fail), in one batch.
-
-        A group is a node's candidate scans (each aligned onto as its local submap with
-        ``icp_submap_scans``). All nodes go into one ``scan_matching.icp_2d_targets``
-        batch, also those after the node whose match is accepted: the first node is rarely it (10
-        of the 96 loops the appearance search accepted on the four logs and the synthetic world,
-        seed 0), and one batch costs less than two.
-        """
-        c = self.config
-        coarse_stride = max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1
-        started = time.perf_counter()  # the prefilter and the targets' trees count as verification
-        tried = [
-            [int(s) for s in slots if not (c.icp_prefilter and self.odometry.excludes(slot_query, int(s)))]
-            for slots in groups
-        ]
-        flat = [slot for slots in tried for slot in slots]
-        results = icp_2d_multistart_targets(
-            query_points,
-            [self._targets.around(slot, c.icp_submap_scans, n_mapped) for slot in flat],
-            np.radians(c.icp_start_degrees),
-            inlier_distance=c.icp_inlier_distance,
-            screen=c.icp_screen,
-            coarse_stride=coarse_stride,
-        )
-        self._verify_seconds += time.perf_counter() - started
-        attempts = iter(zip(flat, results, strict=True))
-        return [self._best_alignment(slot_query, [next(attempts) for _ in slots]) for slots in tried]
-
     def observe(self, frame: Frame) -> LoopDetection:
         """Answer ``frame`` against the mapped scans, then add it to the map."""
         if frame.scan is None:
@@ -535,7 +484,10 @@ class LaserBayesMethod:
             for node in order[: c.icp_nodes]:
                 members = np.flatnonzero(nodes == node)
                 groups.append(members[np.argsort(distances[members], kind="stable")[: c.icp_candidates]])
-            for rank, found in enumerate(self._verify(q_pts, groups, slot_now, n_mapped)):
+            started = time.perf_counter()  # the prefilter and the targets' trees count too
+            found_per_node = verify_groups(c, self.odometry, self._targets, q_pts, groups, slot_now, n_mapped)
+            self._verify_seconds += time.perf_counter() - started
+            for rank, found in enumerate(found_per_node):
                 if found is None:
                     continue
                 slot, res = found
@@ -651,32 +603,17 @@ class LaserBayesMethod:
         )
         if not predicted:
             return None
-        slots = [slot for slot, _ in predicted]
         started = time.perf_counter()
-        results = icp_2d_targets(
-            scan_points(self._scans[slot_query]),
-            [self._targets.around(slot, c.track_submap_scans, n_mapped) for slot in slots],
-            np.stack([T_init for _, T_init in predicted]),
-            np.arange(len(slots)),
-            inlier_distance=c.icp_inlier_distance,
+        query_points = scan_points(self._scans[slot_query])
+        best = tracked_alignment(
+            c, self.odometry, self._targets, query_points, predicted, slot_query, n_mapped
         )
         self._verify_seconds += time.perf_counter() - started
-        # distance of each alignment from its prediction [m]
-        shifts = {
-            slot: float(np.linalg.norm(res.T_target_source[:2, 2] - T_init[:2, 2]))
-            for (slot, T_init), res in zip(predicted, results, strict=True)
-        }
-        near = [
-            (slot, res)
-            for slot, res in zip(slots, results, strict=True)
-            if not c.track_max_shift or shifts[slot] <= c.track_max_shift
-        ]
-        best = self._best_alignment(slot_query, near, c.track_min_inliers)
         if best is None:
             return None
-        slot, res = best
+        slot, res, shift = best
         query = self._indices[slot_query]
-        evidence = {"tracked": float(direction), "track_shift": shifts[slot]}
+        evidence = {"tracked": float(direction), "track_shift": shift}
         hyp = self._hypothesis(query, slot_query, slot, res, anchor.hypothesis.score, evidence)
         return Match(slot_query, slot, res.T_target_source, hyp)
 
