@@ -12,12 +12,12 @@ import logging
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from loopgraph.backend.config import BackendConfig
-from loopgraph.backend.heading_bias import debiased_odometry
+from loopgraph.backend.heading_bias import HeadingBias, debiased_odometry
 from loopgraph.backend.observer import PipelineObserver
 from loopgraph.backend.odometry_covariance import odometry_noise
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph, build_pose_graph, loop_constraints
@@ -31,6 +31,7 @@ from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Seque
 # BackendConfig: from backend.config, re-exported for the pipeline's callers
 __all__ = [
     "BackendConfig",
+    "BackendSolution",
     "FrontendResult",
     "PipelineResult",
     "build_and_solve",
@@ -74,6 +75,9 @@ class PipelineResult:
         The method's final hypotheses before the filter; None when no filter ran.
     filtered : DsFilterResult or None
         The filter's masses before and after for every proposed hypothesis; None without one.
+    heading_bias : HeadingBias or None
+        The odometry heading bias the back end estimated and took out (``[backend]
+        heading_bias``); None when it did not.
     """
 
     stamps: np.ndarray
@@ -88,6 +92,7 @@ class PipelineResult:
     timing: dict[str, float] = field(default_factory=dict)
     proposed: list[LoopHypothesis] | None = None
     filtered: DsFilterResult | None = None
+    heading_bias: HeadingBias | None = None
 
     @property
     def appearance_only(self) -> bool:
@@ -177,9 +182,27 @@ def run_frontend(
     )
 
 
+class BackendSolution(NamedTuple):
+    """What ``build_and_solve`` returns.
+
+    Attributes
+    ----------
+    graph : PoseGraph
+        The pose graph solved (from the corrected odometry when the heading bias was taken out).
+    result : OptimizationResult
+    heading_bias : HeadingBias or None
+        The estimate taken out of the odometry; None when ``heading_bias`` is off or the run is
+        not SE(2).
+    """
+
+    graph: PoseGraph
+    result: OptimizationResult
+    heading_bias: HeadingBias | None
+
+
 def build_and_solve(
     odometry: np.ndarray, hypotheses: Iterable[LoopHypothesis], stamps: np.ndarray, config: BackendConfig
-) -> tuple[PoseGraph, OptimizationResult]:
+) -> BackendSolution:
     """The back end of a run: the pose graph of the odometry and the loops, solved as configured.
 
     Parameters
@@ -196,6 +219,7 @@ def build_and_solve(
         ``backend.heading_bias``; the graph then starts from the corrected odometry) and the solve.
     """
     odometry, hypotheses = np.asarray(odometry, dtype=np.float64), list(hypotheses)
+    estimate = None
     if config.heading_bias and odometry.shape[1:] == (3, 3):
         odometry, noise, estimate = debiased_odometry(odometry, tuple(loop_constraints(hypotheses)), config)
         log.info("heading bias %.5f +- %.5f rad/m (%d of %d loops fit it)", estimate.bias, estimate.sigma,
@@ -204,7 +228,7 @@ def build_and_solve(
         noise = odometry_noise(odometry, config)
     graph = build_pose_graph(odometry, noise, hypotheses, stamps)
     log.info("pose graph: %d nodes, %d loop candidates", len(graph), len(graph.loops))
-    return graph, solve(graph, config)
+    return BackendSolution(graph, solve(graph, config), estimate)
 
 
 def run_pipeline(
@@ -274,7 +298,7 @@ def run_pipeline(
     frontend_done = time.perf_counter()
 
     stamps_arr = front.stamps
-    graph, result = build_and_solve(odometry_arr, hypotheses, stamps_arr, config)
+    graph, result, heading_bias = build_and_solve(odometry_arr, hypotheses, stamps_arr, config)
     _notify(observers, "on_optimized", graph, result)
     backend_done = time.perf_counter()
 
@@ -292,7 +316,7 @@ def run_pipeline(
     }
     run = PipelineResult(
         stamps_arr, odometry_arr, result.poses, ground_truth, detections, hypotheses, graph, result,
-        topology, timing, proposed, filtered,
+        topology, timing, proposed, filtered, heading_bias,
     )  # fmt: skip
     outputs = dict(finish(run)) if finish is not None else {}
     _notify(observers, "on_finished", outputs)

@@ -120,6 +120,10 @@ def run_metrics(sequence: Sequence, run: PipelineResult, loop_tolerance: int = 0
         metrics["frontend_loop_precision"] = frontend["precision"]
         metrics["frontend_loop_recall"] = frontend["recall"]
         metrics["loop_tolerance_frames"] = loop_tolerance
+    if run.heading_bias is not None:  # the back end took an odometry heading bias out
+        metrics["heading_bias_rad_per_m"] = run.heading_bias.bias
+        metrics["heading_bias_sigma_rad_per_m"] = run.heading_bias.sigma
+        metrics["heading_bias_loops_fit"] = int(run.heading_bias.inliers.sum())
     if run.proposed is not None:  # a filter ran: what the method proposed, before it
         metrics["filter_loops_proposed"] = len(run.proposed)
         metrics["filter_loops_kept"] = len(run.hypotheses)

@@ -168,7 +168,7 @@ def solve_cell(cell: dict, fields: dict, robust: str) -> dict:
     config = BackendConfig(robust=robust, **fields)
     hypotheses = [LoopHypothesis(**h) for h in cell["hypotheses"]]
     tick = time.perf_counter()
-    graph, result = build_and_solve(cell["odometry"], hypotheses, cell["stamps"], config)
+    graph, result, _ = build_and_solve(cell["odometry"], hypotheses, cell["stamps"], config)
     seconds = time.perf_counter() - tick
     accepted = [(c.i, c.j) for c, ok in zip(graph.loops, result.loop_accepted, strict=True) if ok]
     topology = build_topology(result.poses, accepted, config.place_radius)

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
+import loopgraph
 from loopgraph.backend.config import BackendConfig
 from loopgraph.backend.heading_bias import (
     correct_heading_bias,
@@ -79,8 +82,8 @@ def test_staged_with_the_bias_estimated_ends_closer_to_the_truth():
     for seed in range(3):
         truth, odometry, loops = _laps(seed, bias=0.006)
         for on in errors:
-            _, result = build_and_solve(odometry, loops, np.arange(len(truth), dtype=float),
-                                        BackendConfig(heading_bias=on))  # fmt: skip
+            _, result, _ = build_and_solve(odometry, loops, np.arange(len(truth), dtype=float),
+                                           BackendConfig(heading_bias=on))  # fmt: skip
             assert not result.loop_accepted[-10:].any()  # no wrong loop kept either way
             errors[on].append(np.sqrt(np.mean(np.sum((result.poses[:, :2, 2] - truth[:, :2, 2]) ** 2, 1))))
     # measured (seeds 0-2): RMS 0.336, 0.481, 0.200 m off; 0.174, 0.083, 0.174 m on
@@ -91,7 +94,8 @@ def test_off_is_bit_identical_to_the_pose_graph_without_the_option():
     truth, odometry, loops = _laps(0)
     stamps = np.arange(len(truth), dtype=float)
     config = BackendConfig(heading_bias=False)
-    graph, result = build_and_solve(odometry, loops, stamps, config)
+    graph, result, estimate = build_and_solve(odometry, loops, stamps, config)
+    assert estimate is None
     plain = build_pose_graph(odometry, odometry_noise(odometry, config), loops, stamps)
     expected = solve(plain, config)
     np.testing.assert_array_equal(graph.poses, odometry)
@@ -103,8 +107,9 @@ def test_off_is_bit_identical_to_the_pose_graph_without_the_option():
 def test_on_starts_from_the_corrected_odometry_with_the_estimate_folded_in():
     truth, odometry, loops = _laps(1)
     config = BackendConfig(heading_bias=True)
-    graph, _ = build_and_solve(odometry, loops, np.arange(len(truth), dtype=float), config)
+    graph, _, reported = build_and_solve(odometry, loops, np.arange(len(truth), dtype=float), config)
     corrected, noise, estimate = debiased_odometry(odometry, tuple(loop_constraints(loops)), config)
+    assert (reported.bias, reported.sigma) == (estimate.bias, estimate.sigma)
     np.testing.assert_array_equal(graph.poses, corrected)
     np.testing.assert_array_equal(graph.poses, correct_heading_bias(odometry, estimate.bias))
     # the drift term (0.003 rad/m over 50 m) is replaced by the estimate's sigma over the whole path
@@ -122,9 +127,10 @@ def test_se3_odometry_is_left_as_it_is():
         for h in loops
     ]
     stamps = np.arange(len(truth), dtype=float)
-    on = build_and_solve(spatial, loops3, stamps, BackendConfig(heading_bias=True))[1]
-    off = build_and_solve(spatial, loops3, stamps, BackendConfig(heading_bias=False))[1]
-    np.testing.assert_array_equal(on.poses, off.poses)
+    on = build_and_solve(spatial, loops3, stamps, BackendConfig(heading_bias=True))
+    off = build_and_solve(spatial, loops3, stamps, BackendConfig(heading_bias=False))
+    np.testing.assert_array_equal(on.result.poses, off.result.poses)
+    assert on.heading_bias is None  # nothing was estimated
 
 
 @pytest.mark.parametrize(
@@ -139,3 +145,18 @@ def test_a_bad_heading_bias_value_is_a_clear_config_error(backend, message):
     with pytest.raises(ConfigError, match="backend") as raised:
         run_config_from_mapping({"backend": backend})
     assert message in str(raised.value)
+
+
+def test_process_reports_the_estimate_it_took_out_in_metrics_json(tmp_path):
+    config = {"method": {"name": "fs"}, "backend": {"heading_bias": True}}
+    on = loopgraph.process("synthetic", config=config, dataset_options={"frames": 250}, out=tmp_path / "on")
+    written = json.loads((on.out / "metrics.json").read_text())
+    estimate = on.run.heading_bias
+    assert estimate is not None and estimate.sigma > 0
+    assert written["heading_bias_rad_per_m"] == estimate.bias
+    assert written["heading_bias_sigma_rad_per_m"] == estimate.sigma
+    fit = written["heading_bias_loops_fit"]
+    assert 0 < fit == int(estimate.inliers.sum()) <= on.metrics["loops_proposed"]
+    config["backend"]["heading_bias"] = False
+    off = loopgraph.process("synthetic", config=config, dataset_options={"frames": 250})
+    assert off.run.heading_bias is None and not any(k.startswith("heading_bias") for k in off.metrics)

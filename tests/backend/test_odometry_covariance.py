@@ -151,7 +151,7 @@ def test_staged_keeps_long_loops_over_biased_odometry_that_fixed_sigmas_reject()
         truth, odometry, loops = _biased_laps(seed)
         for noise in dcs_kept:
             config = BackendConfig(odometry_noise=noise)
-            graph, result = build_and_solve(odometry, loops, np.arange(len(truth), dtype=float), config)
+            graph, result, _ = build_and_solve(odometry, loops, np.arange(len(truth), dtype=float), config)
             assert result.loop_accepted.all(), (seed, noise)  # staged keeps them either way (step 3a)
             rms = [
                 np.sqrt(np.mean(np.sum((p[:, :2, 2] - truth[:, :2, 2]) ** 2, 1)))
