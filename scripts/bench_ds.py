@@ -22,6 +22,10 @@ Experiments (default synthetic world, seed 0, 692 frames; BLAS on one thread):
    (laser-bayes) with ``belief = "icp_inlier_fraction"``, with and without the heading source
    (``heading_drift = 0.012``): correct / wrong (truth radius) and
    wrong-pose loops proposed and reaching the back end, back-end figures, ATE.
+8. With ``--heading-seeds``: ``ds_filter`` on ``fs``'s default hypotheses of each seed at each
+   ``--heading-rates`` value of ``heading_drift`` (other settings the defaults): correct kept,
+   wrong reaching the back end, and kept loops whose heading is more than 1 rad off the
+   reference's (a reversed revisit matched the same way round).
 
 Writes ``DIR/bench_ds.json``, ``DIR/ds_cluster_hypotheses.csv`` and ``DIR/bench_ds.md``.
 
@@ -30,6 +34,7 @@ Usage::
     python scripts/bench_ds.py --out results/bench_ds [--short-frames 300] \
         [--lip6 /work/shared/data/lip6_outdoor] [--seeds 0 1 2 3 4 5 --skip table shortlist fs process]
         [--process-seeds 0 1 2 --skip table shortlist fs process]
+        [--heading-seeds 0 3 4 5 --heading-rates 0 0.03 0.05 --skip table shortlist fs process]
 """
 
 from __future__ import annotations
@@ -249,6 +254,32 @@ def seed_table(seeds: list[int], tolerances=(0.5, 0.75), offsets=(None, 1.0)) ->
     return rows
 
 
+def heading_table(seeds: list[int], rates: list[float]) -> list[dict]:
+    """``ds_filter`` on ``fs``'s default hypotheses of each seed at each ``heading_drift`` [rad/m]."""
+    from loopgraph.frontend.datasets.synthetic import odometry_poses
+    from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, ds_filter
+    from loopgraph.frontend.geometry import relative, se2_params
+
+    rows = []
+    for seed in seeds:
+        config = SyntheticConfig(seed=seed)
+        sequence = generate(config)
+        hypotheses = run_frontend(sequence, make_method("fs")).hypotheses
+        pairs = np.array([(h.query, h.match) for h in hypotheses], dtype=int).reshape(-1, 2)
+        truth = np.array([sequence.loop_truth[q, m] for q, m in pairs], dtype=bool)
+        reference = np.asarray([f.ground_truth for f in sequence.frames])
+        measured = se2_params(np.stack([h.T_match_query for h in hypotheses]))[:, 2]
+        true_heading = se2_params(relative(reference[pairs[:, 1]], reference[pairs[:, 0]]))[:, 2]
+        flipped = np.abs(np.angle(np.exp(1j * (measured - true_heading)))) > 1.0
+        for rate in rates:
+            passed = ds_filter(hypotheses, DsFilterConfig(heading_drift=rate), odometry_poses(config)).passed
+            rows.append({"seed": seed, "heading_drift": rate, "correct_kept": int((passed & truth).sum()),
+                         "correct": int(truth.sum()), "wrong_kept": int((passed & ~truth).sum()),
+                         "heading_off_kept": int((passed & flipped).sum())})  # fmt: skip
+            print("heading", rows[-1], flush=True)
+    return rows
+
+
 def lip6(path: str) -> dict:
     tick = time.perf_counter()
     result = loopgraph.detect(path, method="ds-cluster", tolerance=10, min_gap=40)
@@ -303,6 +334,12 @@ def _markdown(report: dict) -> str:
             lines.append(
                 f"| {r['seed']} | {method} | {name} | " + " | ".join(str(r[c]) for c in cells) + f" | {ate} |"
             )
+    if report.get("heading"):
+        lines += ["", "| seed | heading_drift | correct kept | wrong to back end | heading off > 1 rad |",
+                  "|---|---|---|---|---|"]  # fmt: skip
+        for r in report["heading"]:
+            lines.append(f"| {r['seed']} | {r['heading_drift']} | {r['correct_kept']}/{r['correct']} | "
+                         f"{r['wrong_kept']} | {r['heading_off_kept']} |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -317,6 +354,8 @@ def main() -> None:
     parser.add_argument(
         "--process-seeds", type=int, nargs="*", default=[], help="seeds of the end-to-end table"
     )
+    parser.add_argument("--heading-seeds", type=int, nargs="*", default=[], help="seeds of the heading table")
+    parser.add_argument("--heading-rates", type=float, nargs="*", default=[0.0, 0.05], help="[rad/m]")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     sequence = generate(SyntheticConfig())
@@ -352,6 +391,8 @@ def main() -> None:
         report["seeds"] = seed_table(args.seeds)
     if args.process_seeds:
         report["process"] = process_table(args.process_seeds)
+    if args.heading_seeds:
+        report["heading"] = heading_table(args.heading_seeds, args.heading_rates)
     (args.out / "bench_ds.json").write_text(json.dumps(report, indent=2) + "\n")
     (args.out / "bench_ds.md").write_text(_markdown(report))
 

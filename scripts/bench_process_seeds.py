@@ -9,6 +9,7 @@ Usage::
 
     python scripts/bench_process_seeds.py --methods appearance sphere-tsidf appearance+fs --seeds 0 1 2
     python scripts/bench_process_seeds.py --methods laser-bayes fs --filter ds --seeds 0 1 2
+    python scripts/bench_process_seeds.py --methods fs --filter ds --filter-options '{"heading_drift": 0.05}'
 """
 
 from __future__ import annotations
@@ -21,19 +22,22 @@ import loopgraph
 from loopgraph.eval.loop_metrics import wrong_pose_count
 
 
-def run_row(method: str, seed: int, loop_filter: str) -> dict:
-    """The figures of one ``process`` run of ``method`` on the synthetic world at ``seed``."""
+def run_row(method: str, seed: int, loop_filter: str, filter_options: dict | None = None) -> dict:
+    """The figures of one ``process`` run of ``method`` on the synthetic world at ``seed``.
+
+    ``filter_options``: ``[filter]`` settings beside its name (e.g. ``{"heading_drift": 0.05}``).
+    """
     tick = time.process_time()
     config = {"dataset": {"seed": seed}}
     if loop_filter != "none":
-        config["filter"] = {"name": loop_filter}
+        config["filter"] = {"name": loop_filter, **(filter_options or {})}
     result = loopgraph.process("synthetic", method=method, config=config)
     m = result.metrics
     run = result.run
     handed = sum(h.T_match_query is not None for h in run.hypotheses)
     wrong = wrong_pose_count(run.hypotheses, run.ground_truth)
     return {
-        "method": method, "filter": loop_filter, "seed": seed,
+        "method": method, "filter": loop_filter, "filter_options": filter_options or {}, "seed": seed,
         "ate_odometry": round(m["ate_rmse_odometry"], 4), "ate": round(m["ate_rmse_optimized"], 4),
         "precision": m["loop_precision"], "recall": m["loop_recall"],
         "to_backend": handed, "to_backend_wrong_pose": wrong,
@@ -47,10 +51,11 @@ def main(argv=None) -> int:
     parser.add_argument("--methods", nargs="+", required=True, help="registered names or compositions (a+b)")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--filter", default="none", help='the [filter] stage: "none" or "ds"')
+    parser.add_argument("--filter-options", type=json.loads, default={}, help="[filter] settings (JSON)")
     args = parser.parse_args(argv)
     for seed in args.seeds:
         for method in args.methods:
-            print(json.dumps(run_row(method, seed, args.filter)), flush=True)
+            print(json.dumps(run_row(method, seed, args.filter, args.filter_options)), flush=True)
     return 0
 
 

@@ -96,7 +96,11 @@ class DsFilterConfig:
         (``frontend.evidence.odometry``, not in the paper); 0 compares positions only. 0.012
         removed the 90 deg junction matches of ``laser-bayes`` with its wider gate (12-13 wrong
         poses per seed, none left) but costs ``fs`` (coarse Fourier-phase headings) up to 11 % of
-        its correct loops, hence off by default.
+        its correct loops. 0.05 (the default) is the smallest of 0.03-0.06 that costs ``fs`` none
+        of its correct loops on synthetic seeds 0 and 3-5; it catches gross errors only: on seeds
+        1, 2 and 6 it removed the 3, 6 and 2 ``fs`` loops whose heading was off by pi (a reversed
+        revisit matched the same way round), with them seed 2's one wrong loop, and changed no
+        ``laser-bayes`` result (seeds 0-2).
     heading_min_sigma : float
         Smallest heading allowance [rad].
     cycle_tolerance : float or None
@@ -142,7 +146,7 @@ class DsFilterConfig:
     odometry_min_sigma: float = 1.0
     cycle_tolerance: float | None = 0.75
     belief: str = "auto"
-    heading_drift: float = 0.0
+    heading_drift: float = 0.05
     heading_min_sigma: float = 0.2
     group_selection: bool = True
     offset_tolerance: float | None = 1.0

@@ -181,7 +181,29 @@ def test_heading_source_rejects_a_loop_rotated_against_the_odometry():
     mass = odometry_mass(0.0, 18.0, heading_gap=np.pi / 2, heading_rate=0.012)
     assert mass[{"notH"}] == pytest.approx(1.0 - np.exp(-0.5 * (np.pi / 2 / 0.216) ** 2))
     assert odometry_mass(0.0, 18.0, heading_gap=np.pi / 2)[{"notH"}] == 0.0  # heading_rate 0: positions only
-    off = ds_filter(true + rotated, DsFilterConfig(), poses).passed
+    off = ds_filter(true + rotated, DsFilterConfig(heading_drift=0.0), poses).passed
     on = ds_filter(true + rotated, DsFilterConfig(heading_drift=0.012), poses).passed
     assert off[len(true) :].sum() >= 10 and not on[len(true) :].any()
+    np.testing.assert_array_equal(on[: len(true)], off[: len(true)])
+
+
+def test_the_default_heading_source_rejects_a_reversed_revisit_matched_the_same_way_round():
+    # 60 frames out along x, 60 back (heading pi), then the robot stands 15 frames at frame 85's
+    # place. The true loops of the way back carry the odometry's half turn; the standing frames
+    # were all matched to frame 34 "same place, same heading" (a Fourier-signature phase that
+    # flips on a symmetric corridor: synthetic seed 2's frames 548-555). They agree with each
+    # other and with the odometry's positions: only the heading contradicts them, by pi over
+    # ~15 m of path (sigma_theta = 0.05 rad/m x 15 m).
+    poses = np.tile(np.eye(3), (135, 1, 1))
+    poses[:60, 0, 2] = np.arange(60) * 0.3
+    poses[60:120, 0, 2] = (59 - np.arange(60)) * 0.3
+    poses[60:, :2, :2] = [[-1.0, 0.0], [0.0, -1.0]]
+    poses[120:, 0, 2] = poses[85, 0, 2]
+    half_turn = np.diag([-1.0, -1.0, 1.0])
+    true = [LoopHypothesis(60 + i, 59 - i, 0.99, "test", T_match_query=half_turn) for i in range(20)]
+    flipped = [identity_loop(120 + k, 34) for k in range(15)]
+    off = ds_filter(true + flipped, DsFilterConfig(heading_drift=0.0), poses).passed
+    on = ds_filter(true + flipped, DsFilterConfig(), poses).passed
+    assert off[len(true) :].sum() >= 10 and not on[len(true) :].any()
+    assert on[: len(true)].sum() >= 15
     np.testing.assert_array_equal(on[: len(true)], off[: len(true)])
