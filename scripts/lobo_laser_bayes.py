@@ -57,6 +57,14 @@ _TRACK = {"accept_partners": True, "track_window": 10, **_NO_BACK, **_NO_SUBMAP}
 _NO_TRACK = {"accept_partners": False, "track_window": 0, **_NO_BACK, **_NO_SUBMAP}
 # the third session's default
 _FIRST = {**_TRACK, **_BIAS, "track_back": True, "track_targets": 3, "track_first": True}
+# the fourth session's best recall entry (its LOBO row "track30, ..., shift 0.5, near")
+_BEST = {
+    **_FIRST,
+    "track_window": 30,
+    "track_submap_scans": 2,
+    "track_max_shift": 0.5,
+    "track_span_from_anchor": True,
+}
 GRID = {
     "today": {**_NO_TRACK, **_QUADRATIC},
     "track10": {**_TRACK, **_QUADRATIC},
@@ -105,6 +113,22 @@ GRID = {
         "track_submap_scans": 2,
         "track_max_shift": 0.3,
         "track_span_from_anchor": True,
+    },
+    # issue 20, fifth session: the uniqueness test of the appearance check's alignments
+    # (frontend.laser.ambiguity), and the tracking's fitness bound lowered to 0.5 (measured in
+    # the fourth session's diagnostic), on the best recall entry above
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique": {
+        **_BEST,
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+    },
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, inliers 0.5": {
+        **_BEST,
+        "track_min_inliers": 0.5,
+    },
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, inliers 0.5": {
+        **_BEST,
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        "track_min_inliers": 0.5,
     },
     "track20, bias gate, back, 3 targets": {
         **_TRACK,

@@ -15,6 +15,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from loopgraph.frontend.laser.ambiguity import ambiguous_alignments
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.local_submap import IcpTargets
 from loopgraph.frontend.laser.odometry_record import OdometryRecord
@@ -59,7 +60,9 @@ def verify_groups(
     ``icp_submap_scans``; slots the odometry excludes (``icp_prefilter``) are not tried. All
     groups go into one batch, also those after the one whose match is accepted: the first node
     is rarely it (10 of the 96 loops the appearance search accepted on the four logs and the
-    synthetic world, seed 0), and one batch costs less than two.
+    synthetic world, seed 0), and one batch costs less than two. With
+    ``icp_ambiguity_offsets`` a group's alignment that another pose onto the same target fits
+    about as well is dropped (``frontend.laser.ambiguity``; one more batch for all groups).
 
     Parameters
     ----------
@@ -86,7 +89,40 @@ def verify_groups(
         coarse_stride=coarse_stride,
     )
     attempts = iter(zip(flat, results, strict=True))
-    return [best_alignment(c, odometry, slot_query, [next(attempts) for _ in slots]) for slots in tried]
+    found = [best_alignment(c, odometry, slot_query, [next(attempts) for _ in slots]) for slots in tried]
+    return _unique(c, targets, query_points, found, n_mapped, coarse_stride)
+
+
+def _unique(
+    config: LaserBayesConfig,
+    targets: IcpTargets,
+    query_points: np.ndarray,
+    found: list[tuple[int, IcpResult] | None],
+    n_mapped: int,
+    coarse_stride: int,
+) -> list[tuple[int, IcpResult] | None]:
+    """``found`` with the ambiguous alignments (``ambiguity.ambiguous_alignments``) set to None;
+    unchanged when ``icp_ambiguity_offsets`` is empty."""
+    c = config
+    kept = [k for k, f in enumerate(found) if f is not None]
+    if not c.icp_ambiguity_offsets or not kept:
+        return found
+    flags = ambiguous_alignments(
+        query_points,
+        [(targets.around(found[k][0], c.icp_submap_scans, n_mapped), found[k][1]) for k in kept],
+        c.icp_ambiguity_offsets,
+        c.icp_ambiguity_distance,
+        c.icp_ambiguity_ratio,
+        c.icp_max_rmse,
+        inlier_distance=c.icp_inlier_distance,
+        screen=c.icp_screen,
+        coarse_stride=coarse_stride,
+    )
+    out = list(found)
+    for k, flag in zip(kept, flags, strict=True):
+        if flag:
+            out[k] = None
+    return out
 
 
 def tracked_alignment(

@@ -145,6 +145,16 @@ class LaserBayesConfig:
         more precise than across a loop); 0 does not bound it.
     icp_submap_scans : int
         The same for the appearance search's ICP check (its candidate scans); 0 the scan alone.
+    icp_ambiguity_offsets : tuple of float
+        Uniqueness test of the appearance search's alignments (``frontend.laser.ambiguity``):
+        ICP is run again onto the same target from starts displaced by +-each offset [m] along
+        the alignment's weakest translation direction, and the alignment is rejected when one
+        of them converges farther than ``icp_ambiguity_distance`` from it with at least
+        ``icp_ambiguity_ratio`` of its inliers (an alias along a corridor); empty: no test.
+    icp_ambiguity_distance : float
+        Distance from the alignment beyond which a converged run is another solution [m].
+    icp_ambiguity_ratio : float
+        Inlier fraction of another solution, relative to the alignment's, that makes it ambiguous.
     track_first : bool
         Track a followed revisit before the appearance search's ICP check, and skip that check
         when the tracking aligns (one ICP run instead of up to ``icp_nodes x icp_candidates x
@@ -203,6 +213,9 @@ class LaserBayesConfig:
     track_span_from_anchor: bool = False
     track_max_shift: float = 0.0
     icp_submap_scans: int = 0
+    icp_ambiguity_offsets: tuple = ()
+    icp_ambiguity_distance: float = 0.5
+    icp_ambiguity_ratio: float = 0.9
     track_first: bool = True
     track_back: bool = True
     record_posteriors: bool = True
@@ -239,6 +252,7 @@ class LaserBayesConfig:
             "min_posterior",
             "icp_min_inliers",
             "track_min_inliers",
+            "icp_ambiguity_ratio",
             "odometry_gate",
         ):
             if not 0.0 <= getattr(self, name) <= 1.0:
@@ -252,6 +266,7 @@ class LaserBayesConfig:
             "icp_max_translation",
             "icp_inlier_distance",
             "information_scale",
+            "icp_ambiguity_distance",
         ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
@@ -272,6 +287,10 @@ class LaserBayesConfig:
         sigma = tuple(self.consistency_sigma)
         if len(sigma) != 4 or not all(float(v) >= 0 for v in sigma) or not (sigma[0] > 0 and sigma[2] > 0):
             raise ValueError(f"consistency_sigma must be (a > 0, b >= 0, c > 0, d >= 0), got {sigma}")
+        offsets = tuple(float(v) for v in self.icp_ambiguity_offsets)
+        if not all(v > 0 for v in offsets):
+            raise ValueError(f"icp_ambiguity_offsets must be positive distances [m], got {offsets}")
+        object.__setattr__(self, "icp_ambiguity_offsets", offsets)
         if len(tuple(self.icp_start_degrees)) == 0:
             raise ValueError("icp_start_degrees needs at least one angle")
         floor = tuple(self.odometry_sigma_floor)

@@ -1,0 +1,131 @@
+"""Uniqueness test of laser-bayes alignments (frontend.laser.ambiguity) on synthetic scenes."""
+
+import numpy as np
+import pytest
+
+from loopgraph.frontend.geometry import se2, se2_inverse
+from loopgraph.frontend.laser.ambiguity import (
+    alternative_starts,
+    ambiguous_alignments,
+    weakest_direction,
+)
+from loopgraph.frontend.laser.config import LaserBayesConfig
+from loopgraph.frontend.scan_matching import icp_2d, icp_target
+
+SPACING = 0.05  # [m] between sampled wall points
+RANGE = 10.0  # [m] the simulated scanner's reach
+
+
+def _polyline(corners):
+    """Points every SPACING along the segments between consecutive corners, (N, 2) [m]."""
+    out = []
+    for a, b in zip(corners[:-1], corners[1:], strict=True):
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / SPACING)))
+        out.append(a + np.linspace(0.0, 1.0, n, endpoint=False)[:, None] * (b - a))
+    return np.concatenate(out)
+
+
+def _corridor(period=1.0, length=60.0):
+    """Two walls 2 m apart along x; the upper one has a 0.4 m wide, 0.2 m deep recess every period."""
+    corners = []
+    for x in np.arange(-length / 2, length / 2, period):
+        corners += [(x, 1.0), (x + period - 0.4, 1.0), (x + period - 0.4, 1.2), (x + period, 1.2)]
+    upper = _polyline(corners)
+    lower = _polyline([(-length / 2, -1.0), (length / 2, -1.0)])
+    return np.concatenate([upper, lower])
+
+
+def _room_corner():
+    """Two walls meeting at (4, 3) and a 1 m box in front of them, (N, 2) [m]."""
+    walls = _polyline([(4.0, -4.0), (4.0, 3.0), (-4.0, 3.0)])
+    box = _polyline([(1.0, 0.0), (2.0, 0.0), (2.0, 1.0), (1.0, 1.0), (1.0, 0.0)])
+    return np.concatenate([walls, box])
+
+
+def _scan(world, pose, rng):
+    """The world points within RANGE of ``pose`` in its frame, with 1 cm seeded noise."""
+    local = world @ pose[:2, :2] - pose[:2, 2] @ pose[:2, :2]
+    local = local[np.linalg.norm(local, axis=1) < RANGE]
+    return local + rng.normal(0.0, 0.01, local.shape)
+
+
+def _aligned(world, rng):
+    """Target and query scans of ``world`` and the ICP alignment of the query from near the truth."""
+    T_world_target, T_world_query = se2(0.0, 0.0, 0.0), se2(0.3, 0.1, 0.05)
+    target, query = _scan(world, T_world_target, rng), _scan(world, T_world_query, rng)
+    truth = se2_inverse(T_world_target) @ T_world_query
+    res = icp_2d(query, target, se2(0.35, 0.05, 0.04))
+    return icp_target(target), query, res, truth
+
+
+def _unique_test(target, query, res):
+    return ambiguous_alignments(
+        query,
+        [(target, res)],
+        (1.0, 2.0, 3.0, 4.0),
+        0.5,
+        0.9,
+        0.04,
+        inlier_distance=0.1,
+        screen=((3, 0.3), (8, 0.4)),
+        coarse_stride=max(1, len(query) // 60),
+    )
+
+
+def test_corridor_with_periodic_recesses_is_ambiguous():
+    target, query, res, truth = _aligned(_corridor(), np.random.default_rng(0))
+    # the alignment itself is right and passes the method's fitness bounds
+    assert res.converged and res.inlier_fraction > 0.9 and res.rmse < 0.02
+    assert np.linalg.norm(res.T_target_source[:2, 2] - truth[:2, 2]) < 0.05
+    # the weakest direction is the corridor's axis (x of the target, seen from the query frame)
+    v = res.T_target_source[:2, :2] @ weakest_direction(res.information)
+    assert abs(v[0]) > 0.99
+    # a start one period along the axis converges to the alias a period away, as good
+    alias = icp_2d(query, target[0], alternative_starts(res.T_target_source, res.information, [1.0])[0])
+    assert alias.converged
+    assert 0.9 < np.linalg.norm(alias.T_target_source[:2, 2] - res.T_target_source[:2, 2]) < 1.1
+    assert alias.inlier_fraction > 0.9 * res.inlier_fraction
+    assert _unique_test(target, query, res) == [True]
+
+
+def test_room_corner_is_unique():
+    target, query, res, truth = _aligned(_room_corner(), np.random.default_rng(0))
+    assert res.converged and res.inlier_fraction > 0.9 and res.rmse < 0.02
+    assert np.linalg.norm(res.T_target_source[:2, 2] - truth[:2, 2]) < 0.05
+    assert _unique_test(target, query, res) == [False]
+
+
+def test_both_scenes_batched_keep_their_own_answers():
+    rng = np.random.default_rng(1)
+    corridor, room = _aligned(_corridor(), rng), _aligned(_room_corner(), rng)
+    # one query only per call: the corridor's query onto both is not the test; each on its own
+    flags = [_unique_test(t, q, r)[0] for t, q, r, _ in (corridor, room)]
+    assert flags == [True, False]
+
+
+def test_no_offsets_tests_nothing():
+    target, query, res, _ = _aligned(_corridor(), np.random.default_rng(0))
+    assert ambiguous_alignments(query, [(target, res)], (), 0.5, 0.9, 0.04, inlier_distance=0.1) == [False]
+
+
+def test_alternative_starts_are_displaced_both_ways_along_the_weakest_direction():
+    information = np.diag([1.0, 9.0, 4.0])  # weakest along x of the query frame
+    T = se2(1.0, 2.0, np.pi / 2)
+    starts = alternative_starts(T, information, [1.5, 3.0])
+    assert starts.shape == (4, 3, 3)
+    # in the target frame the query's x axis is the target's y axis (heading 90 deg)
+    shifts = starts[:, :2, 2] - T[:2, 2]
+    assert np.allclose(np.abs(shifts[:, 1]), [1.5, 3.0, 1.5, 3.0]) and np.allclose(shifts[:, 0], 0.0)
+    assert np.allclose(np.sign(shifts[:, 1]), [1, 1, -1, -1])
+    assert np.allclose(starts[:, :2, :2], T[:2, :2])  # the heading is not changed
+
+
+def test_config_checks_the_ambiguity_options():
+    assert LaserBayesConfig(icp_ambiguity_offsets=[1, 2]).icp_ambiguity_offsets == (1.0, 2.0)
+    with pytest.raises(ValueError, match="icp_ambiguity_offsets"):
+        LaserBayesConfig(icp_ambiguity_offsets=(1.0, -1.0))
+    with pytest.raises(ValueError, match="icp_ambiguity_ratio"):
+        LaserBayesConfig(icp_ambiguity_ratio=1.5)
+    with pytest.raises(ValueError, match="icp_ambiguity_distance"):
+        LaserBayesConfig(icp_ambiguity_distance=0.0)
