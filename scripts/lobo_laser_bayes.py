@@ -130,6 +130,20 @@ GRID = {
         "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
         "track_min_inliers": 0.5,
     },
+    # Lowe's ratio test on the candidate places (frontend.laser.alignment._aliased), with the
+    # uniqueness test
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, places 0.8": {
+        **_BEST,
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        "icp_place_ratio": 0.8,
+    },
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, places 0.8, "
+    "inliers 0.5": {
+        **_BEST,
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        "icp_place_ratio": 0.8,
+        "track_min_inliers": 0.5,
+    },
     "track20, bias gate, back, 3 targets": {
         **_TRACK,
         **_BIAS,

@@ -62,7 +62,10 @@ def verify_groups(
     is rarely it (10 of the 96 loops the appearance search accepted on the four logs and the
     synthetic world, seed 0), and one batch costs less than two. With
     ``icp_ambiguity_offsets`` a group's alignment that another pose onto the same target fits
-    about as well is dropped (``frontend.laser.ambiguity``; one more batch for all groups).
+    about as well is dropped (``frontend.laser.ambiguity``; one more batch for all groups), and
+    with ``icp_place_ratio`` one whose query fits another node's scan about as well at a pose
+    the odometry gate excludes (``_aliased``; the candidates the prefilter skipped are aligned
+    for it, in one more batch, only when a group passed).
 
     Parameters
     ----------
@@ -79,7 +82,40 @@ def verify_groups(
         [int(s) for s in slots if not (c.icp_prefilter and odometry.excludes(slot_query, int(s)))]
         for slots in groups
     ]
-    flat = [slot for slots in tried for slot in slots]
+    per_group = _align_groups(c, targets, query_points, tried, n_mapped, coarse_stride)
+    found = [best_alignment(c, odometry, slot_query, group) for group in per_group]
+    found = _unique(c, targets, query_points, found, n_mapped, coarse_stride)
+    if not c.icp_place_ratio or not np.isfinite(odometry.gate) or all(f is None for f in found):
+        return found
+    # the place test needs every candidate's alignment, also those the prefilter skipped
+    skipped = [
+        [int(s) for s in slots if int(s) not in set(kept)] for slots, kept in zip(groups, tried, strict=True)
+    ]
+    every = [
+        group + more
+        for group, more in zip(
+            per_group, _align_groups(c, targets, query_points, skipped, n_mapped, coarse_stride), strict=True
+        )
+    ]
+    return [
+        None if f is not None and _aliased(c, odometry, slot_query, f[1], every[:k] + every[k + 1 :]) else f
+        for k, f in enumerate(found)
+    ]
+
+
+def _align_groups(
+    config: LaserBayesConfig,
+    targets: IcpTargets,
+    query_points: np.ndarray,
+    groups: Sequence[Sequence[int]],
+    n_mapped: int,
+    coarse_stride: int,
+) -> list[list[tuple[int, IcpResult]]]:
+    """``(slot, IcpResult)`` of the multi-start alignment onto each slot of each group, one batch."""
+    c = config
+    flat = [slot for slots in groups for slot in slots]
+    if not flat:
+        return [[] for _ in groups]
     results = icp_2d_multistart_targets(
         query_points,
         [targets.around(slot, c.icp_submap_scans, n_mapped) for slot in flat],
@@ -89,8 +125,36 @@ def verify_groups(
         coarse_stride=coarse_stride,
     )
     attempts = iter(zip(flat, results, strict=True))
-    found = [best_alignment(c, odometry, slot_query, [next(attempts) for _ in slots]) for slots in tried]
-    return _unique(c, targets, query_points, found, n_mapped, coarse_stride)
+    return [[next(attempts) for _ in slots] for slots in groups]
+
+
+def _aliased(
+    config: LaserBayesConfig,
+    odometry: OdometryRecord,
+    slot_query: int,
+    best: IcpResult,
+    others: Sequence[Sequence[tuple[int, IcpResult]]],
+) -> bool:
+    """Whether the query fits a place the odometry excludes about as well as its match: an
+    alignment onto another node's scan (``others``, per node) passes the fitness bounds with at
+    least ``icp_place_ratio`` of ``best``'s inliers and fails the odometry gate.
+
+    Lowe's ratio test (the best match must be clearly better than the second best at another
+    place; 0.8 in "Distinctive image features from scale-invariant keypoints", 2004) on the ICP
+    fitness of the candidate places: when two places fit the scan about as well, neither the
+    appearance nor the geometry tells them apart and only the odometry gate chose, whose sigma
+    (2 % of the path) cannot separate twins a few metres apart (Freiburg 079, seed 0: scan 2031
+    fits scan 655 with 0.80 of its points, 3.4 m off the truth and inside the gate, and scan
+    1158, 17 m away, with 0.70).
+    """
+    c = config
+    bound = c.icp_place_ratio * best.inlier_fraction
+    return any(
+        icp_fit_accepted(res, c, bound)
+        and odometry.chi2(slot_query, slot, res.T_target_source) > odometry.gate
+        for group in others
+        for slot, res in group
+    )
 
 
 def _unique(

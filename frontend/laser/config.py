@@ -155,6 +155,11 @@ class LaserBayesConfig:
         Distance from the alignment beyond which a converged run is another solution [m].
     icp_ambiguity_ratio : float
         Inlier fraction of another solution, relative to the alignment's, that makes it ambiguous.
+    icp_place_ratio : float
+        Distinctiveness test of the appearance search's alignments (Lowe's ratio test on the
+        candidate places, ``frontend.laser.alignment``): an alignment is rejected when the
+        query's alignment onto another node's scan passes the fitness bounds with at least this
+        fraction of its inliers at a pose the odometry gate excludes; 0: no test.
     track_first : bool
         Track a followed revisit before the appearance search's ICP check, and skip that check
         when the tracking aligns (one ICP run instead of up to ``icp_nodes x icp_candidates x
@@ -216,6 +221,7 @@ class LaserBayesConfig:
     icp_ambiguity_offsets: tuple = ()
     icp_ambiguity_distance: float = 0.5
     icp_ambiguity_ratio: float = 0.9
+    icp_place_ratio: float = 0.0
     track_first: bool = True
     track_back: bool = True
     record_posteriors: bool = True
@@ -253,6 +259,7 @@ class LaserBayesConfig:
             "icp_min_inliers",
             "track_min_inliers",
             "icp_ambiguity_ratio",
+            "icp_place_ratio",
             "odometry_gate",
         ):
             if not 0.0 <= getattr(self, name) <= 1.0:

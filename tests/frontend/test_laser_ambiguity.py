@@ -4,13 +4,17 @@ import numpy as np
 import pytest
 
 from loopgraph.frontend.geometry import se2, se2_inverse
+from loopgraph.frontend.laser.alignment import verify_groups
 from loopgraph.frontend.laser.ambiguity import (
     alternative_starts,
     ambiguous_alignments,
     weakest_direction,
 )
 from loopgraph.frontend.laser.config import LaserBayesConfig
-from loopgraph.frontend.scan_matching import icp_2d, icp_target
+from loopgraph.frontend.laser.local_submap import IcpTargets
+from loopgraph.frontend.laser.odometry_record import OdometryRecord
+from loopgraph.frontend.scan_matching import icp_2d, icp_target, scan_points
+from loopgraph.frontend.types import LaserScan
 
 SPACING = 0.05  # [m] between sampled wall points
 RANGE = 10.0  # [m] the simulated scanner's reach
@@ -129,3 +133,38 @@ def test_config_checks_the_ambiguity_options():
         LaserBayesConfig(icp_ambiguity_ratio=1.5)
     with pytest.raises(ValueError, match="icp_ambiguity_distance"):
         LaserBayesConfig(icp_ambiguity_distance=0.0)
+
+
+def _as_scan(points):
+    """A LaserScan whose end points are ``points`` (N, 2) [m]."""
+    order = np.argsort(np.arctan2(points[:, 1], points[:, 0]))
+    p = points[order]
+    return LaserScan(np.linalg.norm(p, axis=1), np.arctan2(p[:, 1], p[:, 0]), 30.0)
+
+
+def _twin_rooms(place_ratio):
+    """verify_groups of a query in a room onto that room (slot 0) and its twin 20 m away (slot 1)."""
+    rng = np.random.default_rng(2)
+    room = _room_corner()
+    poses = [se2(0.0, 0.0, 0.0), se2(20.0, 0.0, 0.0), se2(0.3, 0.1, 0.05)]
+    # the twin is the same room 20 m along x: seen from 20 m along x, it is the same scan
+    scans = [_as_scan(_scan(room, se2(0.0, 0.0, 0.0), rng)) for _ in range(2)]
+    scans.append(_as_scan(_scan(room, poses[2], rng)))
+    config = LaserBayesConfig(icp_place_ratio=place_ratio)
+    odometry = OdometryRecord(config)
+    previous = None
+    for pose in poses:  # driven 0 -> 20 m -> back to the room
+        moved = np.zeros(2) if previous is None else pose[:2, 2] - previous[:2, 2]
+        odometry.add(pose, moved, float(np.linalg.norm(moved)))
+        previous = pose
+    targets = IcpTargets(scans, poses)
+    return verify_groups(config, odometry, targets, scan_points(scans[2]), [[0], [1]], 2, 2)
+
+
+def test_place_test_rejects_a_match_whose_twin_elsewhere_fits_as_well():
+    found = _twin_rooms(0.0)
+    # without the test: the room aligns, its twin is excluded by the odometry (20 m off)
+    assert found[1] is None and found[0] is not None and found[0][0] == 0
+    assert np.allclose(found[0][1].T_target_source[:2, 2], [0.3, 0.1], atol=0.05)
+    # with it: the twin fits as well at a pose the odometry excludes, so the room is not unique
+    assert _twin_rooms(0.8) == [None, None]
