@@ -152,6 +152,10 @@ Deviations from the paper, and why:
   the paper): ``track_submap_scans``, ``track_max_shift`` and ``track_span_from_anchor``, why
   and measured in ``frontend.laser.local_submap``; on by default as the leave-one-building-out
   table of ``docs/benchmarks/laser_bayes.md`` chooses.
+- Uniqueness and place tests of the appearance check's alignments (issue 20, fifth session, not
+  in the paper): ``icp_ambiguity_offsets`` (another pose onto the same target fits as well,
+  ``frontend.laser.ambiguity``) and ``icp_place_ratio`` (another place the odometry excludes
+  fits as well, ``frontend.laser.alignment``); off, as the leave-one-building-out table chose.
 - Revisits driven the other way are not matched: a 180 deg scanner turned around sees the
   half-plane it had behind it. Measured on the reference poses (``scripts/measure_laser_opposite.py``,
   seed 0): of the revisiting scans whose every true match was seen with a heading more than
