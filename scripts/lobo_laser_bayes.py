@@ -144,6 +144,11 @@ GRID = {
         "icp_place_ratio": 0.8,
         "track_min_inliers": 0.5,
     },
+    # the uniqueness test on the default (the third session's entry)
+    "track10, bias gate, back, 3 targets, first, unique": {
+        **_FIRST,
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+    },
     "track20, bias gate, back, 3 targets": {
         **_TRACK,
         **_BIAS,
