@@ -5,8 +5,11 @@ inference ranks first, from ``icp_start_degrees`` rotations, ``verify_groups``) 
 (from the pose an accepted loop and the odometry predict, ``tracked_alignment``). Both batch
 their ICP runs (``scan_matching.icp_2d_multistart_targets`` / ``icp_2d_targets``) and keep, of
 the alignments that pass the fitness and degeneracy bounds and the odometry gate, the one with
-the most inliers (``best_alignment``). Pure functions of the method's configuration, its
-``OdometryRecord`` and its ``IcpTargets``; the method times them and makes the hypotheses.
+the most inliers (``best_alignment``). The appearance check can also drop an alignment that
+is not unique (another pose onto the same target, or another place, fits about as well: the
+options ``icp_ambiguity_offsets`` and ``icp_place_ratio``, issue 20, fifth session). Pure
+functions of the method's configuration, its ``OdometryRecord`` and its ``IcpTargets``; the
+method times them and makes the hypotheses.
 """
 
 from __future__ import annotations
@@ -89,7 +92,8 @@ def verify_groups(
         return found
     # the place test needs every candidate's alignment, also those the prefilter skipped
     skipped = [
-        [int(s) for s in slots if int(s) not in set(kept)] for slots, kept in zip(groups, tried, strict=True)
+        [int(s) for s in slots if int(s) not in kept]
+        for slots, kept in zip(groups, map(set, tried), strict=True)
     ]
     every = [
         group + more
