@@ -121,6 +121,11 @@ GRID = {
         **_BEST,
         "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
     },
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique 0.8": {
+        **_BEST,
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        "icp_ambiguity_ratio": 0.8,
+    },
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, inliers 0.5": {
         **_BEST,
         "track_min_inliers": 0.5,
