@@ -72,10 +72,10 @@ def verify_groups(
     """
     c = config
     coarse_stride = max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1
-    tried = [
-        [int(s) for s in slots if not (c.icp_prefilter and odometry.excludes(slot_query, int(s)))]
-        for slots in groups
-    ]
+    tried = [[int(s) for s in slots] for slots in groups]
+    if c.icp_prefilter:
+        excluded = iter(odometry.excludes(slot_query, [s for slots in tried for s in slots]).tolist())
+        tried = [[s for s, out in zip(slots, excluded) if not out] for slots in tried]
     flat = [slot for slots in tried for slot in slots]
     results = icp_2d_multistart_targets(
         query_points,

@@ -87,13 +87,31 @@ class OdometryRecord:
         path, levers = abs(self.path_between(slot_query, slot_match)), self._levers(slot_query, slot_match)
         return odometry_chi2(odo_q, odo_m, path, T_match_query, self.config, levers)
 
-    def excludes(self, slot_query: int, slot_match: int) -> bool:
-        """``verification.odometry_excludes`` at ``gate`` between two slots (False without odometry)."""
-        odo_q, odo_m = self.poses[slot_query], self.poses[slot_match]
-        if odo_q is None or odo_m is None:
-            return False
-        path, levers = abs(self.path_between(slot_query, slot_match)), self._levers(slot_query, slot_match)
-        return odometry_excludes(odo_q, odo_m, path, self.config, self.gate, levers)
+    def excludes(self, slot_query: int, slots) -> np.ndarray:
+        """``verification.odometry_excludes`` at ``gate`` of the query against each of ``slots``.
+
+        One vectorised check for all (bit for bit each pair's own); False for a slot without
+        odometry (all False when the query has none). Returns ndarray of bool, shape (N,).
+        """
+        slots = np.asarray(slots, dtype=int).reshape(-1)
+        out = np.zeros(len(slots), dtype=bool)
+        odo_q = self.poses[slot_query]
+        known = np.array([self.poses[s] is not None for s in slots.tolist()], dtype=bool)
+        if odo_q is None or not known.any() or not np.isfinite(self.gate):
+            return out
+        slots = slots[known]
+        path = np.array([self.path[slot_query] - self.path[s] for s in slots.tolist()])
+        path = np.abs(path)
+        levers = heading_bias_levers(
+            np.stack([self.poses[s] for s in slots.tolist()]),
+            odo_q,
+            np.array([self.path[s] for s in slots.tolist()]),
+            np.stack([self.moments[s] for s in slots.tolist()]),
+            self.moments[slot_query],
+        )
+        poses = np.stack([self.poses[s] for s in slots.tolist()])
+        out[known] = odometry_excludes(odo_q, poses, path, self.config, self.gate, levers)
+        return out
 
     def cycle_chi2(self, first: tuple[int, int, np.ndarray], second: tuple[int, int, np.ndarray]) -> float:
         """``verification.cycle_chi2`` of two matches ``(query slot, match slot, T_match_query)``."""

@@ -99,11 +99,11 @@ def odometry_chi2(
 def odometry_excludes(
     T_odom_query: np.ndarray,
     T_odom_match: np.ndarray,
-    path: float,
+    path,
     config: LaserBayesConfig,
     gate: float,
     levers: np.ndarray | None = None,
-) -> bool:
+):
     """Whether no alignment ICP may accept can pass the odometry gate (then ICP is skipped).
 
     An accepted alignment moves at most ``icp_max_translation``, so its translation error
@@ -114,23 +114,68 @@ def odometry_excludes(
     ``|b| <= sqrt(gate) s_theta / path``, each cell taken at its most favourable point (the
     corrected translation moves at most ``h / 2 (|levers[0]| + |b|max |levers[1]|)`` within a
     cell of width ``h``), so the test is exact: it never excludes a pose the gate would pass.
+
+    Parameters
+    ----------
+    T_odom_query : ndarray, shape (3, 3)
+    T_odom_match : ndarray, shape (3, 3) or (N, 3, 3)
+        One match scan's odometry pose, or a stack of them (one query against N matches, the
+        arithmetic of each the one of a single call).
+    path : float or ndarray, shape (N,)
+        Distance driven between the query and each match [m].
+    levers : ndarray, shape (2, 2) or (N, 2, 2), optional
+        ``heading_bias_levers`` of each pair.
+
+    Returns
+    -------
+    bool, or ndarray of bool, shape (N,), for a stack.
     """
     c = config
+    T_m = np.asarray(T_odom_match, dtype=np.float64)
+    if T_m.ndim == 3:
+        path = np.asarray(path, dtype=np.float64)
+        out = np.zeros(len(T_m), dtype=bool)
+        if not np.isfinite(gate) or len(T_m) == 0:
+            return out
+        if levers is None or not c.odometry_bias_correction:
+            return np.array([odometry_excludes(T_odom_query, T, d, c, gate) for T, d in zip(T_m, path)], bool)
+        moving = path > 0
+        out[moving] = _bias_grid_excludes(T_odom_query, T_m[moving], path[moving], c, gate, levers[moving])
+        for k in np.flatnonzero(~moving):
+            out[k] = odometry_excludes(T_odom_query, T_m[k], float(path[k]), c, gate, levers[k])
+        return out
     if not np.isfinite(gate):
         return False
-    s_xy, s_th = odometry_sigmas(path, c)
-    t = relative(T_odom_match, T_odom_query)[:2, 2]
     if levers is None or not c.odometry_bias_correction or path <= 0:
+        s_xy, _ = odometry_sigmas(path, c)
+        t = relative(T_m, T_odom_query)[:2, 2]
         return max(0.0, float(np.linalg.norm(t)) - c.icp_max_translation) ** 2 / s_xy**2 > gate
-    b_max = min(np.pi, np.sqrt(gate) * s_th) / path
-    b = np.linspace(-b_max, b_max, 65)
-    h = b[1] - b[0]
-    corrected = t - b[:, None] * levers[0] - 0.5 * (b**2)[:, None] * levers[1]
-    lengths = np.linalg.norm(levers, axis=1)
-    slack = c.icp_max_translation + 0.5 * h * (lengths[0] + b_max * lengths[1])
-    distance = np.maximum(0.0, np.linalg.norm(corrected, axis=1) - slack)
-    heading = (np.maximum(0.0, np.abs(b) - 0.5 * h) * path) ** 2 / s_th**2
-    return bool(np.min(distance**2 / s_xy**2 + heading) > gate)
+    return bool(_bias_grid_excludes(T_odom_query, T_m[None], np.array([path]), c, gate, levers[None])[0])
+
+
+def _float_squares(values: np.ndarray) -> np.ndarray:
+    """``v ** 2`` of each entry as a Python float squares it (libm ``pow``, which differs from
+    ``v * v`` in the last bit for about 0.1 % of values): a stack then rounds as single calls do."""
+    values = np.asarray(values, dtype=np.float64)
+    return np.array([v**2 for v in values.ravel().tolist()]).reshape(values.shape)
+
+
+def _bias_grid_excludes(T_odom_query, T_odom_match, path, config, gate, levers) -> np.ndarray:
+    """The bias-grid bound of ``odometry_excludes`` for N matches, all with ``path`` > 0, (N,) bool."""
+    c = config
+    quadratic = c.odometry_sigma_xy_quadratic * _float_squares(path)
+    s_xy = np.maximum(float(c.odometry_sigma_floor[0]), c.odometry_sigma_xy * path + quadratic)
+    s_th = np.maximum(float(c.odometry_sigma_floor[1]), c.odometry_sigma_theta * path)
+    t = relative(T_odom_match, T_odom_query)[:, :2, 2]
+    b_max = np.minimum(np.pi, np.sqrt(gate) * s_th) / path
+    b = np.linspace(-b_max, b_max, 65, axis=1)  # (N, 65)
+    h = b[:, 1] - b[:, 0]
+    corrected = t[:, None] - b[..., None] * levers[:, None, 0] - 0.5 * (b**2)[..., None] * levers[:, None, 1]
+    lengths = np.linalg.norm(levers, axis=2)
+    slack = c.icp_max_translation + 0.5 * h * (lengths[:, 0] + b_max * lengths[:, 1])
+    distance = np.maximum(0.0, np.linalg.norm(corrected, axis=2) - slack[:, None])
+    heading = (np.maximum(0.0, np.abs(b) - 0.5 * h[:, None]) * path[:, None]) ** 2 / _float_squares(s_th)[:, None]
+    return np.min(distance**2 / _float_squares(s_xy)[:, None] + heading, axis=1) > gate
 
 
 def heading_bias_moments(moments: np.ndarray, path: float, step: np.ndarray, length: float) -> np.ndarray:
@@ -175,12 +220,13 @@ def heading_bias_levers(
     """
     T_m, T_q = np.asarray(T_odom_match, dtype=np.float64), np.asarray(T_odom_query, dtype=np.float64)
     dm = np.asarray(moments_query, dtype=np.float64) - np.asarray(moments_match, dtype=np.float64)
-    dp = T_q[:2, 2] - T_m[:2, 2]
-    s = float(path_match)
-    first = dm[0] - s * dp
-    second = dm[1] - 2 * s * dm[0] + s**2 * dp
-    R = T_m[:2, :2]
-    return np.stack([R.T @ (_J @ first), R.T @ second])
+    dp = T_q[:2, 2] - T_m[..., :2, 2]
+    s = np.asarray(path_match, dtype=np.float64)[..., None]
+    first = dm[..., 0, :] - s * dp
+    second = dm[..., 1, :] - 2 * s * dm[..., 0, :] + _float_squares(s) * dp
+    R_t = np.swapaxes(T_m[..., :2, :2], -1, -2)
+    # stacked matmuls: each pair's product rounds as a single pair's would
+    return np.stack([(R_t @ (_J @ first[..., None]))[..., 0], (R_t @ second[..., None])[..., 0]], axis=-2)
 
 
 def odometry_sigmas(path: float, config: LaserBayesConfig) -> tuple[float, float]:

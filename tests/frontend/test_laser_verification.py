@@ -108,3 +108,28 @@ def test_prefilter_never_excludes_a_pose_the_gate_passes():
         poses = se2(t[:, 0], t[:, 1], np.arctan2(T_odo[1, 0], T_odo[0, 0]) - b * L)
         assert min(odometry_chi2(odo[q], odo[m], L, T, config, levers) for T in poses) > gate
     assert excluded > 20  # the check was exercised
+
+
+def test_stacked_levers_and_prefilter_equal_each_pair_bit_for_bit():
+    from scipy.stats import chi2
+
+    truth, odo, path, moments = _drive(bias=0.003, seed=3)
+    config = LaserBayesConfig()
+    gate = float(chi2.ppf(config.odometry_gate, 3))
+    rng = np.random.default_rng(4)
+    q = 450
+    slots = np.concatenate([rng.integers(0, q, size=60), [q, q - 1]])  # path 0 at the query itself
+    levers = heading_bias_levers(odo[slots], odo[q], path[slots], moments[slots], moments[q])
+    single = np.stack([heading_bias_levers(odo[m], odo[q], path[m], moments[m], moments[q]) for m in slots])
+    assert np.array_equal(levers, single)
+    L = np.abs(path[q] - path[slots])
+    stacked = odometry_excludes(odo[q], odo[slots], L, config, gate, levers)
+    each = [odometry_excludes(odo[q], odo[m], float(d), config, gate, lv) for m, d, lv in zip(slots, L, single)]
+    assert stacked.dtype == bool and stacked.tolist() == each
+    assert 10 < sum(each) < len(each) - 10  # both outcomes occur
+    # the quadratic sigma's squares round as a single call's (Python float) squares
+    quadratic = LaserBayesConfig(odometry_sigma_xy_quadratic=3e-4)
+    stacked = odometry_excludes(odo[q], odo[slots], L, quadratic, gate, levers)
+    assert stacked.tolist() == [
+        odometry_excludes(odo[q], odo[m], float(d), quadratic, gate, lv) for m, d, lv in zip(slots, L, single)
+    ]
