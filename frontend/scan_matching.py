@@ -226,6 +226,7 @@ def icp_2d_batch(
     target_normals: tuple[np.ndarray, np.ndarray] | None = None,
     screen: Sequence[tuple[int, float]] = (),
     coarse_stride: int = 1,
+    fraction_screen: Sequence[tuple[int, float]] = (),
 ) -> list[IcpResult]:
     """``icp_2d`` from several initial poses at once: one tree query per iteration for all of them.
 
@@ -251,6 +252,10 @@ def icp_2d_batch(
         Up to the first screening iteration only every ``coarse_stride``-th source point is matched
         (coarse to fine: the wide early gates need few points to find the basin, and the
         tree queries are most of the cost); 1 uses every point throughout.
+    fraction_screen : sequence of (int, float)
+        Like ``screen``, the inlier test alone (no test against the other runs' poses): at the
+        final gate, runs of one target that come near each other often part again, and the
+        one stopped would have been kept. Empty screens nothing.
 
     Returns
     -------
@@ -275,6 +280,7 @@ def icp_2d_batch(
         min_matches=min_matches,
         screen=screen,
         coarse_stride=coarse_stride,
+        fraction_screen=fraction_screen,
     )
 
 
@@ -292,6 +298,7 @@ def icp_2d_targets(
     min_matches: int = 20,
     screen: Sequence[tuple[int, float]] = (),
     coarse_stride: int = 1,
+    fraction_screen: Sequence[tuple[int, float]] = (),
 ) -> list[IcpResult]:
     """``icp_2d_batch`` of one source onto several targets at once, each run onto its own target.
 
@@ -313,7 +320,7 @@ def icp_2d_targets(
     target_of : ndarray, shape (K,), int
         Index into ``targets`` of each run's target.
     max_iterations, initial_gate, final_gate, inlier_distance, tolerance, min_matches, screen,
-    coarse_stride
+    coarse_stride, fraction_screen
         As for ``icp_2d_batch``; a screen's duplicate test compares runs onto the same target only.
 
     Returns
@@ -344,6 +351,7 @@ def icp_2d_targets(
     failed = ~active
     iterations = np.zeros(K, dtype=int)
     screens = {int(i): float(f) for i, f in screen if int(i) > 0}
+    fraction_screens = {int(i): float(f) for i, f in fraction_screen if int(i) > 0}
     screen_at = min(screens, default=0)
     coarse = source[:: max(1, int(coarse_stride))] if screen_at else source
     for iteration in range(1, max_iterations + 1):
@@ -367,13 +375,15 @@ def icp_2d_targets(
         lines = lines_or_none[idx]  # (k, P, 4); rows that are not ok get zero weight below
         n = lines[..., :2]
         r = np.where(ok, (n * (moved - lines[..., 2:])).sum(axis=2), 0.0)
-        if iteration in screens:
+        if iteration in screens or iteration in fraction_screens:
             # counted as _finish counts inliers: point-to-line where the target is line-like,
             # point-to-point elsewhere
             point_close = ~ok & (dist <= inlier_distance)
             close = (ok & (np.abs(r) <= inlier_distance)).sum(axis=1) + point_close.sum(axis=1)
-            weak = ~short & (close < screens[iteration] * P)
-            weak |= ~short & ~weak & _duplicates(T[run], close, ~short & ~weak, target_of[run])
+            fraction = max(screens.get(iteration, 0.0), fraction_screens.get(iteration, 0.0))
+            weak = ~short & (close < fraction * P)
+            if iteration in screens:
+                weak |= ~short & ~weak & _duplicates(T[run], close, ~short & ~weak, target_of[run])
             failed[run[weak]] = True
             active[run[weak]] = False
             short |= weak

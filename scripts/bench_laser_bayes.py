@@ -71,6 +71,9 @@ VARIANTS = {
     # the appearance search's ICP on the 5 most probable nodes, not 8: no loop it accepted on the
     # four logs and the synthetic world (seed 0) came from node rank 5, 6 or 7
     "5 nodes": {"icp_nodes": 5},
+    # issue 20, fifth session: inlier screens alone at iterations 12, 16 and 20 (see
+    # scripts/lobo_laser_bayes.py)
+    "late screen": {"icp_fraction_screen": ((12, 0.45), (16, 0.45), (20, 0.5))},
 }
 
 

@@ -113,6 +113,13 @@ GRID = {
         "track_back": True,
         "track_targets": 3,
     },
+    # issue 20, fifth session (speed): the default with the inlier screens alone at iterations
+    # 12, 16 (the final gate) and 20, ramping from icp_screen's 0.3 / 0.4 towards the 0.6 an
+    # accepted loop needs
+    "track10, bias gate, back, 3 targets, first, late screen": {
+        **_FIRST,
+        "icp_fraction_screen": ((12, 0.45), (16, 0.45), (20, 0.5)),
+    },
 }
 
 

@@ -84,6 +84,7 @@ def verify_groups(
         inlier_distance=c.icp_inlier_distance,
         screen=c.icp_screen,
         coarse_stride=coarse_stride,
+        fraction_screen=c.icp_fraction_screen,
     )
     attempts = iter(zip(flat, results, strict=True))
     return [best_alignment(c, odometry, slot_query, [next(attempts) for _ in slots]) for slots in tried]

@@ -70,6 +70,11 @@ class LaserBayesConfig:
         ``fraction`` of the query's points at that iteration, or at the pose of a better run, is
         stopped as failed (``frontend.scan_matching.icp_2d_batch``); empty runs every start to
         the end.
+    icp_fraction_screen : tuple of (int, float)
+        ``(iteration, fraction)`` pairs of the inlier test of ``icp_screen`` alone, without the
+        test against a better run's pose (``frontend.scan_matching.icp_2d_batch``'s
+        ``fraction_screen``): stops the runs that stall at the final gate far from the fitness
+        an accepted loop needs (speed, issue 20); empty (the default) screens nothing more.
     icp_coarse_points : int
         Until the first screening iteration ICP matches only about this many query points,
         evenly spaced (coarse to fine; the stride is the query's point count over this);
@@ -179,6 +184,7 @@ class LaserBayesConfig:
     icp_candidates: int = 3
     icp_start_degrees: tuple = (0.0, 20.0, -20.0, 40.0, -40.0)
     icp_screen: tuple = ((3, 0.3), (8, 0.4))
+    icp_fraction_screen: tuple = ()
     icp_coarse_points: int = 60
     icp_prefilter: bool = True
     icp_min_inliers: float = 0.6
@@ -209,13 +215,14 @@ class LaserBayesConfig:
 
     def __post_init__(self) -> None:
         # a TOML / JSON round trip gives lists: the screens are pairs, kept as tuples
-        try:
-            screens = tuple((int(i), float(f)) for i, f in self.icp_screen)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"icp_screen must be (iteration, fraction) pairs, got {self.icp_screen!r}"
-            ) from None
-        object.__setattr__(self, "icp_screen", screens)
+        for name in ("icp_screen", "icp_fraction_screen"):
+            try:
+                screens = tuple((int(i), float(f)) for i, f in getattr(self, name))
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"{name} must be (iteration, fraction) pairs, got {getattr(self, name)!r}"
+                ) from None
+            object.__setattr__(self, name, screens)
         ints = (
             "dimension",
             "min_submap_frames",
