@@ -227,6 +227,20 @@ def _planar(pose: np.ndarray) -> np.ndarray:
     return pose if pose.shape == (3, 3) else se3_to_se2(pose)
 
 
+def _grown(buffer: np.ndarray, count: int, row) -> np.ndarray:
+    """``buffer`` with ``row`` written at ``count``, its capacity doubled when full.
+
+    The per-scan arrays (frame indices, submap and node labels, ranges, eigenframes) grow by
+    one row a scan: amortised O(1) a scan, where rebuilding them from lists costs O(N).
+    """
+    if count == len(buffer):
+        grown = np.zeros((max(256, 2 * len(buffer)), *buffer.shape[1:]), dtype=buffer.dtype)
+        grown[:count] = buffer[:count]
+        buffer = grown
+    buffer[count] = row
+    return buffer
+
+
 def _heading_and_position(pose: np.ndarray | None) -> tuple[float, np.ndarray]:
     if pose is None:
         return 0.0, np.zeros(2)
@@ -253,11 +267,16 @@ class LaserBayesMethod:
         self._scatter: ScanScatter | None = None
         self._space: MapSpace | None = None
         self._indices: list[int] = []
-        self._ranges: list[np.ndarray] = []
         self._scans: list = []
         self._eigen = np.zeros((0, 0))
         self._submap_of: list[int] = []
         self._node_of: list[int] = []
+        # the same per slot as arrays (``_grown``; the first len(self._indices) rows hold them)
+        self._index_rows = np.zeros(0, dtype=np.int64)
+        self._submap_rows = np.zeros(0, dtype=np.intp)
+        self._node_rows = np.zeros(0, dtype=np.intp)
+        self._range_rows = np.zeros((0, 0))
+        self._eigen_rows = np.zeros((0, 0))
         self._previous_position: np.ndarray | None = None
         self.odometry = OdometryRecord(c)  # per scan: pose, path driven, heading-bias moments
         self._targets = IcpTargets(self._scans, self.odometry.poses)  # ICP targets, cached
@@ -307,18 +326,27 @@ class LaserBayesMethod:
                 f"{len(ranges)} (frame {frame.index})"
             )
         self._scatter.add(ranges)
+        slot = len(self._indices)
+        if slot == 0:
+            self._range_rows = np.zeros((0, len(ranges)))
         self._indices.append(frame.index)
-        self._ranges.append(ranges)
         self._scans.append(frame.scan)
         self._submap_of.append(step.submap)
         self._node_of.append(step.node)
+        self._index_rows = _grown(self._index_rows, slot, frame.index)
+        self._submap_rows = _grown(self._submap_rows, slot, step.submap)
+        self._node_rows = _grown(self._node_rows, slot, step.node)
+        self._range_rows = _grown(self._range_rows, slot, ranges)
         if step.new_submap or self._space is None:
             start = time.perf_counter()
             self._space = self._scatter.space(c.dimension)
-            self._eigen = project(np.asarray(self._ranges), self._space)
+            eigen = project(self._range_rows[: slot + 1], self._space)
+            self._eigen_rows = np.zeros((len(self._range_rows), eigen.shape[1]))
+            self._eigen_rows[: slot + 1] = eigen
             self.timing["pca_rebuild"].append(time.perf_counter() - start)
         else:
-            self._eigen = np.vstack([self._eigen, project(ranges, self._space)[None, :]])
+            self._eigen_rows = _grown(self._eigen_rows, slot, project(ranges, self._space))
+        self._eigen = self._eigen_rows[: slot + 1]
         return step.new_submap and len(self._indices) > 1, travel
 
     # ----------------------------------------------------------------------------- inference
@@ -368,7 +396,8 @@ class LaserBayesMethod:
             ranges = np.minimum(ranges, c.range_clip)
         shifted, travel = self._insert(frame, ranges)
         slot_now = len(self._indices) - 1
-        n_mapped = int(np.searchsorted(np.asarray(self._indices), frame.index - c.exclusion_window, "right"))
+        indices = self._index_rows[: slot_now + 1]
+        n_mapped = int(np.searchsorted(indices, frame.index - c.exclusion_window, "right"))
         n_mapped = min(n_mapped, slot_now)
         diagnostics: dict[str, float] = {
             "submap": float(self._submap_of[-1]),
@@ -410,8 +439,8 @@ class LaserBayesMethod:
         """Inference step and candidates; with ``verify`` the ICP check of a ready decision."""
         c = self.config
         W = self._eigen[:n_mapped]
-        submaps = np.asarray(self._submap_of[:n_mapped])
-        nodes = np.asarray(self._node_of[:n_mapped])
+        submaps = self._submap_rows[:n_mapped]
+        nodes = self._node_rows[:n_mapped]  # non-decreasing: a node's slots are consecutive
         m, n = int(submaps[-1]) + 1, int(nodes[-1]) + 1
         centres, spreads, _ = submap_models(W, submaps, m)
         w_query = self._eigen[slot_now]
@@ -456,7 +485,7 @@ class LaserBayesMethod:
         order = np.argsort(-node_post, kind="stable")[: c.candidates]
         candidates = []
         for node in order:
-            members = np.flatnonzero(nodes == node)
+            members = np.arange(*np.searchsorted(nodes, [node, node + 1]))
             best = members[np.argmin(distances[members])]
             sub = int(node_submap[node])
             evidence = {
@@ -482,7 +511,7 @@ class LaserBayesMethod:
             q_pts = scan_points(frame.scan)
             groups = []
             for node in order[: c.icp_nodes]:
-                members = np.flatnonzero(nodes == node)
+                members = np.arange(*np.searchsorted(nodes, [node, node + 1]))
                 groups.append(members[np.argsort(distances[members], kind="stable")[: c.icp_candidates]])
             started = time.perf_counter()  # the prefilter and the targets' trees count too
             found_per_node = verify_groups(c, self.odometry, self._targets, q_pts, groups, slot_now, n_mapped)
@@ -571,7 +600,7 @@ class LaserBayesMethod:
         c = self.config
         if not c.track_back or not accepted:
             return
-        indices = np.asarray(self._indices)
+        indices = self._index_rows[: len(self._indices)]
         for slot in back_queries(self._revisits, slot_now, c.track_window):
             self._revisits.tried_back.add(slot)
             anchor = back_anchor(self._revisits, slot)
