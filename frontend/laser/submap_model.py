@@ -2,9 +2,68 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
-__all__ = ["log_observation_likelihood", "observation_likelihood", "submap_models"]
+__all__ = [
+    "SubmapSums",
+    "add_frames",
+    "log_observation_likelihood",
+    "observation_likelihood",
+    "submap_models",
+    "submap_models_of",
+    "submap_sums",
+]
+
+
+class SubmapSums(NamedTuple):
+    """Per submap: frames ``counts`` (m,), summed eigenframes ``sums`` (m, K) and summed squared
+    norms ``squares`` (m,), each summed in frame order."""
+
+    counts: np.ndarray
+    sums: np.ndarray
+    squares: np.ndarray
+
+
+def submap_sums(eigenframes: np.ndarray, labels: np.ndarray, submaps: int) -> SubmapSums:
+    """``SubmapSums`` of the frames ``eigenframes`` (N, K) with submap ids ``labels`` (N,) in ``[0, submaps)``."""
+    W = np.asarray(eigenframes, dtype=np.float64)
+    labels = np.asarray(labels, dtype=np.intp)
+    if W.ndim != 2 or labels.shape != (len(W),):
+        raise ValueError(f"eigenframes (N, K) and labels (N,) expected, got {W.shape} and {labels.shape}")
+    counts = np.bincount(labels, minlength=submaps)[:submaps]
+    # per axis, the frames' coordinates summed in frame order (what np.add.at does, 2-3x faster)
+    sums = np.zeros((submaps, W.shape[1]))
+    for axis in range(W.shape[1]):
+        sums[:, axis] = np.bincount(labels, weights=W[:, axis], minlength=submaps)[:submaps]
+    squares = np.bincount(labels, weights=np.einsum("ij,ij->i", W, W), minlength=submaps)[:submaps]
+    return SubmapSums(counts, sums, squares)
+
+
+def add_frames(totals: SubmapSums, eigenframes: np.ndarray, labels: np.ndarray, submaps: int) -> SubmapSums:
+    """``totals`` with more frames added one by one, in order: bit for bit the ``submap_sums`` of
+    all frames (the same additions in the same order), at O(new frames) instead of O(all).
+
+    Parameters
+    ----------
+    totals : SubmapSums
+        Of the earlier frames, over at most ``submaps`` submaps.
+    eigenframes : ndarray, shape (n, K)
+    labels : ndarray, shape (n,), int
+        Submap ids of the new frames, in ``[0, submaps)``.
+    """
+    W = np.asarray(eigenframes, dtype=np.float64)
+    grow = submaps - len(totals.counts)
+    counts = np.concatenate([totals.counts, np.zeros(grow, dtype=totals.counts.dtype)])
+    sums = np.concatenate([totals.sums, np.zeros((grow, W.shape[1]))])
+    squares = np.concatenate([totals.squares, np.zeros(grow)])
+    norms = np.einsum("ij,ij->i", W, W)
+    for row, label, norm in zip(W, np.asarray(labels, dtype=np.intp).tolist(), norms.tolist()):
+        counts[label] += 1
+        sums[label] += row
+        squares[label] += norm
+    return SubmapSums(counts, sums, squares)
 
 
 def submap_models(
@@ -36,16 +95,12 @@ def submap_models(
     counts : ndarray, shape (m,), int
         ``n(i)``.
     """
-    W = np.asarray(eigenframes, dtype=np.float64)
-    labels = np.asarray(labels, dtype=np.intp)
-    if W.ndim != 2 or labels.shape != (len(W),):
-        raise ValueError(f"eigenframes (N, K) and labels (N,) expected, got {W.shape} and {labels.shape}")
-    counts = np.bincount(labels, minlength=submaps)[:submaps]
-    # per axis, the frames' coordinates summed in frame order (what np.add.at does, 2-3x faster)
-    sums = np.zeros((submaps, W.shape[1]))
-    for axis in range(W.shape[1]):
-        sums[:, axis] = np.bincount(labels, weights=W[:, axis], minlength=submaps)[:submaps]
-    squares = np.bincount(labels, weights=np.einsum("ij,ij->i", W, W), minlength=submaps)[:submaps]
+    return submap_models_of(submap_sums(eigenframes, labels, submaps), min_spread)
+
+
+def submap_models_of(totals: SubmapSums, min_spread: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``submap_models`` from the frames' ``SubmapSums``."""
+    counts, sums, squares = totals
     with np.errstate(invalid="ignore", divide="ignore"):
         centres = sums / counts[:, None]
         # sum_j ||W_j - c||^2 = sum_j ||W_j||^2 - n ||c||^2

@@ -214,7 +214,13 @@ from loopgraph.frontend.laser.revisits import (
     track_prediction,
 )
 from loopgraph.frontend.laser.segmentation import Segmenter
-from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
+from loopgraph.frontend.laser.submap_model import (
+    SubmapSums,
+    add_frames,
+    log_observation_likelihood,
+    submap_models_of,
+    submap_sums,
+)
 from loopgraph.frontend.laser.wavelet import haar_approximation
 from loopgraph.frontend.scan_matching import IcpResult, scan_points
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
@@ -277,6 +283,8 @@ class LaserBayesMethod:
         self._node_rows = np.zeros(0, dtype=np.intp)
         self._range_rows = np.zeros((0, 0))
         self._eigen_rows = np.zeros((0, 0))
+        # the mapped frames' submap sums: (frames summed, the map space of their eigenframes, sums)
+        self._sums: tuple[int, MapSpace | None, SubmapSums | None] = (0, None, None)
         self._previous_position: np.ndarray | None = None
         self.odometry = OdometryRecord(c)  # per scan: pose, path driven, heading-bias moments
         self._targets = IcpTargets(self._scans, self.odometry.poses)  # ICP targets, cached
@@ -435,6 +443,18 @@ class LaserBayesMethod:
         diagnostics["late_accepted"] = float(len(accepted) - len(own))
         return LoopDetection(frame.index, tuple(candidates), own, diagnostics, distributions)
 
+    def _mapped_sums(self, W: np.ndarray, submaps: np.ndarray, m: int) -> SubmapSums:
+        """``submap_sums`` of the mapped frames (eigenframes ``W``, labels ``submaps``), kept
+        between scans: the frames mapped since are added (``add_frames``, bit for bit the same
+        sums); after a PCA rebuild (new eigenframes) all are summed anew."""
+        rows, space, totals = self._sums
+        if totals is None or space is not self._space or rows > len(W):
+            totals = submap_sums(W, submaps, m)
+        else:
+            totals = add_frames(totals, W[rows:], submaps[rows:], m)
+        self._sums = (len(W), self._space, totals)
+        return totals
+
     def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics, verify=True):
         """Inference step and candidates; with ``verify`` the ICP check of a ready decision."""
         c = self.config
@@ -442,7 +462,7 @@ class LaserBayesMethod:
         submaps = self._submap_rows[:n_mapped]
         nodes = self._node_rows[:n_mapped]  # non-decreasing: a node's slots are consecutive
         m, n = int(submaps[-1]) + 1, int(nodes[-1]) + 1
-        centres, spreads, _ = submap_models(W, submaps, m)
+        centres, spreads, _ = submap_models_of(self._mapped_sums(W, submaps, m))
         w_query = self._eigen[slot_now]
         log_lik = log_observation_likelihood(w_query, centres, spreads)
         lik = np.exp(log_lik)  # eq. 9, in [0, 1]: the trigger and conflict tests use it as is

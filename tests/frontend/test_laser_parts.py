@@ -16,9 +16,12 @@ from loopgraph.frontend.laser.markov import (
 from loopgraph.frontend.laser.pca_space import ScanScatter, project
 from loopgraph.frontend.laser.segmentation import Segmenter, heading_change
 from loopgraph.frontend.laser.submap_model import (
+    add_frames,
     log_observation_likelihood,
     observation_likelihood,
     submap_models,
+    submap_models_of,
+    submap_sums,
 )
 from loopgraph.frontend.laser.wavelet import haar_approximation
 
@@ -99,6 +102,25 @@ def test_submap_centres_are_the_frames_summed_in_order_bit_for_bit():
     used = counts > 0
     assert np.array_equal(centres[used], sums[used] / counts[used, None])
     assert not used.all() and np.all(centres[~used] == 0.0)
+
+
+def test_submap_sums_grown_frame_by_frame_equal_the_batch_bit_for_bit():
+    """What laser-bayes keeps between scans (frames added as they are mapped, 1-3 at a time)
+    equals the sums and models of all frames at once, to the last bit."""
+    rng = np.random.default_rng(5)
+    W = rng.normal(size=(400, 30)) * 10 ** rng.uniform(-2, 2, size=(400, 1))
+    labels = np.sort(rng.integers(0, 25, 400))
+    totals, done = submap_sums(W[:7], labels[:7], int(labels[6]) + 1), 7
+    while done < len(W):
+        step = int(rng.integers(1, 4))
+        new = slice(done, min(done + step, len(W)))
+        totals, done = add_frames(totals, W[new], labels[new], int(labels[new.stop - 1]) + 1), new.stop
+    batch = submap_sums(W, labels, int(labels[-1]) + 1)
+    for grown, whole in zip(totals, batch, strict=True):
+        assert np.array_equal(grown, whole)
+    models, reference = submap_models_of(totals), submap_models(W, labels, int(labels[-1]) + 1)
+    for grown, whole in zip(models, reference, strict=True):
+        assert np.array_equal(grown, whole, equal_nan=True)
 
 
 def test_shift_model_moves_gamma_forward_and_wraps():
