@@ -190,3 +190,20 @@ def test_multistart_onto_several_targets_keeps_what_multistart_keeps():
         np.testing.assert_allclose(se2_params(res.T_target_source), se2_params(T_true), atol=0.02)
     with pytest.raises(ValueError, match="start angle"):
         icp_2d_multistart_targets(source, targets, [])
+
+
+def test_fraction_screen_stops_only_runs_below_the_fraction_not_duplicates():
+    """The inlier screen alone: runs that fit go on exactly as unscreened (two of them at one pose
+    both: no duplicate test), a run far from a fit stops at the screen's iteration."""
+    target = _room()
+    T_true = se2(0.2, 0.1, np.radians(30))
+    source = (_room(seed=1) - T_true[:2, 2]) @ T_true[:2, :2]
+    starts = se2(np.zeros(3), np.zeros(3), np.radians([30.0, 32.0, 150.0]))
+    free = icp_2d_batch(source, target, starts)
+    screened = icp_2d_batch(source, target, starts, fraction_screen=((5, 0.4),))
+    assert _same(screened[0], free[0]) and _same(screened[1], free[1])
+    assert screened[0].converged and screened[1].converged and screened[1].inlier_fraction > 0.95
+    assert free[2].iterations > 5 and not screened[2].converged and screened[2].iterations == 5
+    # with the duplicate test (screen) the 32 deg run stops at the 30 deg run's pose
+    both = icp_2d_batch(source, target, starts, screen=((5, 0.4),))
+    assert sum(r.converged for r in both[:2]) == 1
