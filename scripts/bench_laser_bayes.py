@@ -55,12 +55,19 @@ TODAY_RECALL = {
     "odometry_sigma_xy_quadratic": 3e-4,
     "odometry_bias_correction": False,
 }
-TODAY = {**TODAY_RECALL, "icp_prefilter": False, "icp_screen": (), "icp_coarse_points": 0}
+_UNSCREENED = {"icp_screen": (), "icp_fraction_screen": (), "icp_coarse_points": 0}
+TODAY = {**TODAY_RECALL, "icp_prefilter": False, **_UNSCREENED}
 # the exact speed-ups alone: odometry prefilter and batched starts, no screening
-EXACT = {**TODAY_RECALL, "icp_screen": (), "icp_coarse_points": 0}
+EXACT = {**TODAY_RECALL, **_UNSCREENED}
 # the default of the second session of issue 20 (before tracking back, several tracking targets
 # and tracking first)
-SECOND = {"track_back": False, "track_targets": 1, "track_min_inliers": 0.6, "track_first": False}
+SECOND = {
+    "track_back": False,
+    "track_targets": 1,
+    "track_min_inliers": 0.6,
+    "track_first": False,
+    "icp_fraction_screen": (),
+}
 VARIANTS = {
     "today": TODAY,
     "exact": EXACT,
@@ -71,9 +78,9 @@ VARIANTS = {
     # the appearance search's ICP on the 5 most probable nodes, not 8: no loop it accepted on the
     # four logs and the synthetic world (seed 0) came from node rank 5, 6 or 7
     "5 nodes": {"icp_nodes": 5},
-    # issue 20, fifth session: inlier screens alone at iterations 12, 16 and 20 (see
-    # scripts/lobo_laser_bayes.py)
-    "late screen": {"icp_fraction_screen": ((12, 0.45), (16, 0.45), (20, 0.5))},
+    # issue 20, fifth session: the default without its inlier screens at iterations 12, 16 and
+    # 20 (the default before them; see scripts/lobo_laser_bayes.py)
+    "no late screen": {"icp_fraction_screen": ()},
 }
 
 

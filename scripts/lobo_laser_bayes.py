@@ -53,8 +53,10 @@ _BIAS = {"odometry_sigma_xy_quadratic": 0.0, "odometry_bias_correction": True}
 _NO_BACK = {"track_back": False, "track_targets": 1, "track_first": False}
 # the fourth session's knobs, off in the entries before it
 _NO_SUBMAP = {"track_submap_scans": 0, "track_max_shift": 0.0, "track_span_from_anchor": False}
-_TRACK = {"accept_partners": True, "track_window": 10, **_NO_BACK, **_NO_SUBMAP}
-_NO_TRACK = {"accept_partners": False, "track_window": 0, **_NO_BACK, **_NO_SUBMAP}
+# the fifth session's inlier screens (speed), off in the entries before it
+_NO_LATE = {"icp_fraction_screen": ()}
+_TRACK = {"accept_partners": True, "track_window": 10, **_NO_BACK, **_NO_SUBMAP, **_NO_LATE}
+_NO_TRACK = {"accept_partners": False, "track_window": 0, **_NO_BACK, **_NO_SUBMAP, **_NO_LATE}
 # the third session's default
 _FIRST = {**_TRACK, **_BIAS, "track_back": True, "track_targets": 3, "track_first": True}
 GRID = {

@@ -73,8 +73,11 @@ class LaserBayesConfig:
     icp_fraction_screen : tuple of (int, float)
         ``(iteration, fraction)`` pairs of the inlier test of ``icp_screen`` alone, without the
         test against a better run's pose (``frontend.scan_matching.icp_2d_batch``'s
-        ``fraction_screen``): stops the runs that stall at the final gate far from the fitness
-        an accepted loop needs (speed, issue 20); empty (the default) screens nothing more.
+        ``fraction_screen``), for the appearance search's runs: stops the runs that stall at
+        the final gate far from the fitness an accepted loop needs (speed, issue 20, fifth
+        session: the default, 0.45 at iterations 12 and 16 and 0.5 at 20, ramping from
+        ``icp_screen``'s towards ``icp_min_inliers``, was chosen by the leave-one-building-out
+        table of ``docs/benchmarks/laser_bayes.md``); empty screens nothing more.
     icp_coarse_points : int
         Until the first screening iteration ICP matches only about this many query points,
         evenly spaced (coarse to fine; the stride is the query's point count over this);
@@ -184,7 +187,7 @@ class LaserBayesConfig:
     icp_candidates: int = 3
     icp_start_degrees: tuple = (0.0, 20.0, -20.0, 40.0, -40.0)
     icp_screen: tuple = ((3, 0.3), (8, 0.4))
-    icp_fraction_screen: tuple = ()
+    icp_fraction_screen: tuple = ((12, 0.45), (16, 0.45), (20, 0.5))
     icp_coarse_points: int = 60
     icp_prefilter: bool = True
     icp_min_inliers: float = 0.6
