@@ -75,7 +75,8 @@ def verify_groups(
     tried = [[int(s) for s in slots] for slots in groups]
     if c.icp_prefilter:
         excluded = iter(odometry.excludes(slot_query, [s for slots in tried for s in slots]).tolist())
-        tried = [[s for s, out in zip(slots, excluded) if not out] for slots in tried]
+        # excluded is shared: each group takes its own slots' flags from it
+        tried = [[s for s, out in zip(slots, excluded, strict=False) if not out] for slots in tried]
     flat = [slot for slots in tried for slot in slots]
     results = icp_2d_multistart_targets(
         query_points,

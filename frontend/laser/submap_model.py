@@ -27,7 +27,8 @@ class SubmapSums(NamedTuple):
 
 
 def submap_sums(eigenframes: np.ndarray, labels: np.ndarray, submaps: int) -> SubmapSums:
-    """``SubmapSums`` of the frames ``eigenframes`` (N, K) with submap ids ``labels`` (N,) in ``[0, submaps)``."""
+    """``SubmapSums`` of the frames ``eigenframes`` (N, K) with submap ids ``labels`` (N,), in
+    ``[0, submaps)``."""
     W = np.asarray(eigenframes, dtype=np.float64)
     labels = np.asarray(labels, dtype=np.intp)
     if W.ndim != 2 or labels.shape != (len(W),):
@@ -59,7 +60,7 @@ def add_frames(totals: SubmapSums, eigenframes: np.ndarray, labels: np.ndarray, 
     sums = np.concatenate([totals.sums, np.zeros((grow, W.shape[1]))])
     squares = np.concatenate([totals.squares, np.zeros(grow)])
     norms = np.einsum("ij,ij->i", W, W)
-    for row, label, norm in zip(W, np.asarray(labels, dtype=np.intp).tolist(), norms.tolist()):
+    for row, label, norm in zip(W, np.asarray(labels, dtype=np.intp).tolist(), norms.tolist(), strict=True):
         counts[label] += 1
         sums[label] += row
         squares[label] += norm
@@ -98,7 +99,9 @@ def submap_models(
     return submap_models_of(submap_sums(eigenframes, labels, submaps), min_spread)
 
 
-def submap_models_of(totals: SubmapSums, min_spread: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def submap_models_of(
+    totals: SubmapSums, min_spread: float = 1e-9
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``submap_models`` from the frames' ``SubmapSums``."""
     counts, sums, squares = totals
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -138,7 +138,9 @@ def odometry_excludes(
         if not np.isfinite(gate) or len(T_m) == 0:
             return out
         if levers is None or not c.odometry_bias_correction:
-            return np.array([odometry_excludes(T_odom_query, T, d, c, gate) for T, d in zip(T_m, path)], bool)
+            return np.array(
+                [odometry_excludes(T_odom_query, T, d, c, gate) for T, d in zip(T_m, path, strict=True)], bool
+            )
         moving = path > 0
         out[moving] = _bias_grid_excludes(T_odom_query, T_m[moving], path[moving], c, gate, levers[moving])
         for k in np.flatnonzero(~moving):
@@ -174,7 +176,9 @@ def _bias_grid_excludes(T_odom_query, T_odom_match, path, config, gate, levers) 
     lengths = np.linalg.norm(levers, axis=2)
     slack = c.icp_max_translation + 0.5 * h * (lengths[:, 0] + b_max * lengths[:, 1])
     distance = np.maximum(0.0, np.linalg.norm(corrected, axis=2) - slack[:, None])
-    heading = (np.maximum(0.0, np.abs(b) - 0.5 * h[:, None]) * path[:, None]) ** 2 / _float_squares(s_th)[:, None]
+    heading = (np.maximum(0.0, np.abs(b) - 0.5 * h[:, None]) * path[:, None]) ** 2 / _float_squares(s_th)[
+        :, None
+    ]
     return np.min(distance**2 / _float_squares(s_xy)[:, None] + heading, axis=1) > gate
 
 

@@ -124,12 +124,16 @@ def test_stacked_levers_and_prefilter_equal_each_pair_bit_for_bit():
     assert np.array_equal(levers, single)
     L = np.abs(path[q] - path[slots])
     stacked = odometry_excludes(odo[q], odo[slots], L, config, gate, levers)
-    each = [odometry_excludes(odo[q], odo[m], float(d), config, gate, lv) for m, d, lv in zip(slots, L, single)]
+    each = [
+        odometry_excludes(odo[q], odo[m], float(d), config, gate, lv)
+        for m, d, lv in zip(slots, L, single, strict=True)
+    ]
     assert stacked.dtype == bool and stacked.tolist() == each
     assert 10 < sum(each) < len(each) - 10  # both outcomes occur
     # the quadratic sigma's squares round as a single call's (Python float) squares
     quadratic = LaserBayesConfig(odometry_sigma_xy_quadratic=3e-4)
     stacked = odometry_excludes(odo[q], odo[slots], L, quadratic, gate, levers)
     assert stacked.tolist() == [
-        odometry_excludes(odo[q], odo[m], float(d), quadratic, gate, lv) for m, d, lv in zip(slots, L, single)
+        odometry_excludes(odo[q], odo[m], float(d), quadratic, gate, lv)
+        for m, d, lv in zip(slots, L, single, strict=True)
     ]
