@@ -171,9 +171,10 @@ Deviations from the paper, and why:
   3 only about 60 query points are matched; a run with fewer than 30 % of its points within the
   inlier distance at iteration 3, or 40 % at iteration 8, or at the pose of a better run, stops;
   so does one below 45 % at iterations 12 and 16 or 50 % at 20 (``icp_fraction_screen``, fifth
-  session: about half the runs that pass iteration 8 stall at the final gate until the iteration
-  limit, far from the 60 % an accepted loop needs; the leave-one-building-out table gave the
-  same figures everywhere but Freiburg, where 11 fewer wrong-pose proposals).
+  session: in a Freiburg replay 448 of the 772 runs that passed iteration 8 stalled at the final
+  gate until the iteration limit, far from the 60 % an accepted loop needs; the
+  leave-one-building-out table gave the same figures everywhere but Freiburg, where the front
+  end proposed 11 fewer wrong-pose loops and the back end kept the same).
   The prefilter and the batch alone gave the same loops as before on ACES (25 of 25, identical
   poses) at 5.7x less time; the screening is not exact (one ACES sequential pair that the full
   run aligns is lost) and is judged by the loops of whole runs
