@@ -99,17 +99,12 @@ class OdometryRecord:
         known = np.array([self.poses[s] is not None for s in slots.tolist()], dtype=bool)
         if odo_q is None or not known.any() or not np.isfinite(self.gate):
             return out
-        slots = slots[known]
-        path = np.array([self.path[slot_query] - self.path[s] for s in slots.tolist()])
-        path = np.abs(path)
-        levers = heading_bias_levers(
-            np.stack([self.poses[s] for s in slots.tolist()]),
-            odo_q,
-            np.array([self.path[s] for s in slots.tolist()]),
-            np.stack([self.moments[s] for s in slots.tolist()]),
-            self.moments[slot_query],
-        )
-        poses = np.stack([self.poses[s] for s in slots.tolist()])
+        slots = slots[known].tolist()
+        poses = np.stack([self.poses[s] for s in slots])
+        path_match = np.array([self.path[s] for s in slots])
+        moments = np.stack([self.moments[s] for s in slots])
+        levers = heading_bias_levers(poses, odo_q, path_match, moments, self.moments[slot_query])
+        path = np.abs(np.array([self.path[slot_query] - self.path[s] for s in slots]))
         out[known] = odometry_excludes(odo_q, poses, path, self.config, self.gate, levers)
         return out
 

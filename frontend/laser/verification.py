@@ -176,9 +176,8 @@ def _bias_grid_excludes(T_odom_query, T_odom_match, path, config, gate, levers) 
     lengths = np.linalg.norm(levers, axis=2)
     slack = c.icp_max_translation + 0.5 * h * (lengths[:, 0] + b_max * lengths[:, 1])
     distance = np.maximum(0.0, np.linalg.norm(corrected, axis=2) - slack[:, None])
-    heading = (np.maximum(0.0, np.abs(b) - 0.5 * h[:, None]) * path[:, None]) ** 2 / _float_squares(s_th)[
-        :, None
-    ]
+    heading = (np.maximum(0.0, np.abs(b) - 0.5 * h[:, None]) * path[:, None]) ** 2
+    heading = heading / _float_squares(s_th)[:, None]
     return np.min(distance**2 / _float_squares(s_xy)[:, None] + heading, axis=1) > gate
 
 
@@ -221,6 +220,10 @@ def heading_bias_levers(
     heading bias (unequal wheel diameters, Borenstein & Feng's UMBmark; a gyro bias) makes the
     position error of odometry grow with the square of the path; this is that error in its
     own direction and size, where a quadratic sigma allows it in every direction.
+
+    The match side may be a stack (``T_odom_match`` (N, 3, 3), ``path_match`` (N,),
+    ``moments_match`` (N, 2, 2); the result (N, 2, 2)), each pair's levers bit for bit those of
+    a single call.
     """
     T_m, T_q = np.asarray(T_odom_match, dtype=np.float64), np.asarray(T_odom_query, dtype=np.float64)
     dm = np.asarray(moments_query, dtype=np.float64) - np.asarray(moments_match, dtype=np.float64)
