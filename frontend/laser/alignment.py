@@ -81,10 +81,11 @@ def verify_groups(
     """
     c = config
     coarse_stride = max(1, len(query_points) // c.icp_coarse_points) if c.icp_coarse_points else 1
-    tried = [
-        [int(s) for s in slots if not (c.icp_prefilter and odometry.excludes(slot_query, int(s)))]
-        for slots in groups
-    ]
+    tried = [[int(s) for s in slots] for slots in groups]
+    if c.icp_prefilter:
+        excluded = iter(odometry.excludes(slot_query, [s for slots in tried for s in slots]).tolist())
+        # excluded is shared: each group takes its own slots' flags from it
+        tried = [[s for s, out in zip(slots, excluded, strict=False) if not out] for slots in tried]
     per_group = _align_groups(c, targets, query_points, tried, n_mapped, coarse_stride)
     found = [best_alignment(c, odometry, slot_query, group) for group in per_group]
     found = _unique(c, targets, query_points, found, n_mapped, coarse_stride)
@@ -127,6 +128,7 @@ def _align_groups(
         inlier_distance=c.icp_inlier_distance,
         screen=c.icp_screen,
         coarse_stride=coarse_stride,
+        fraction_screen=c.icp_fraction_screen,
     )
     attempts = iter(zip(flat, results, strict=True))
     return [[next(attempts) for _ in slots] for slots in groups]

@@ -173,7 +173,12 @@ Deviations from the paper, and why:
   is skipped (``icp_prefilter``, exact), and
   the runs are screened coarse to fine (``icp_screen``, ``icp_coarse_points``): until iteration
   3 only about 60 query points are matched; a run with fewer than 30 % of its points within the
-  inlier distance at iteration 3, or 40 % at iteration 8, or at the pose of a better run, stops.
+  inlier distance at iteration 3, or 40 % at iteration 8, or at the pose of a better run, stops;
+  so does one below 45 % at iterations 12 and 16 or 50 % at 20 (``icp_fraction_screen``, fifth
+  session: in a Freiburg replay 448 of the 772 runs that passed iteration 8 stalled at the final
+  gate until the iteration limit, far from the 60 % an accepted loop needs; the
+  leave-one-building-out table gave the same figures everywhere but Freiburg, where the front
+  end proposed 11 fewer wrong-pose loops and the back end kept the same).
   The prefilter and the batch alone gave the same loops as before on ACES (25 of 25, identical
   poses) at 5.7x less time; the screening is not exact (one ACES sequential pair that the full
   run aligns is lost) and is judged by the loops of whole runs
@@ -218,7 +223,13 @@ from loopgraph.frontend.laser.revisits import (
     track_prediction,
 )
 from loopgraph.frontend.laser.segmentation import Segmenter
-from loopgraph.frontend.laser.submap_model import log_observation_likelihood, submap_models
+from loopgraph.frontend.laser.submap_model import (
+    SubmapSums,
+    add_frames,
+    log_observation_likelihood,
+    submap_models_of,
+    submap_sums,
+)
 from loopgraph.frontend.laser.wavelet import haar_approximation
 from loopgraph.frontend.scan_matching import IcpResult, scan_points
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
@@ -229,6 +240,20 @@ __all__ = ["LaserBayesConfig", "LaserBayesMethod"]
 def _planar(pose: np.ndarray) -> np.ndarray:
     pose = np.asarray(pose, dtype=np.float64)
     return pose if pose.shape == (3, 3) else se3_to_se2(pose)
+
+
+def _grown(buffer: np.ndarray, count: int, row) -> np.ndarray:
+    """``buffer`` with ``row`` written at ``count``, its capacity doubled when full.
+
+    The per-scan arrays (frame indices, submap and node labels, ranges, eigenframes) grow by
+    one row a scan: amortised O(1) a scan, where rebuilding them from lists costs O(N).
+    """
+    if count == len(buffer):
+        grown = np.zeros((max(256, 2 * len(buffer)), *buffer.shape[1:]), dtype=buffer.dtype)
+        grown[:count] = buffer[:count]
+        buffer = grown
+    buffer[count] = row
+    return buffer
 
 
 def _heading_and_position(pose: np.ndarray | None) -> tuple[float, np.ndarray]:
@@ -257,11 +282,18 @@ class LaserBayesMethod:
         self._scatter: ScanScatter | None = None
         self._space: MapSpace | None = None
         self._indices: list[int] = []
-        self._ranges: list[np.ndarray] = []
         self._scans: list = []
         self._eigen = np.zeros((0, 0))
         self._submap_of: list[int] = []
         self._node_of: list[int] = []
+        # the same per slot as arrays (``_grown``; the first len(self._indices) rows hold them)
+        self._index_rows = np.zeros(0, dtype=np.int64)
+        self._submap_rows = np.zeros(0, dtype=np.intp)
+        self._node_rows = np.zeros(0, dtype=np.intp)
+        self._range_rows = np.zeros((0, 0))
+        self._eigen_rows = np.zeros((0, 0))
+        # the mapped frames' submap sums: (frames summed, the map space of their eigenframes, sums)
+        self._sums: tuple[int, MapSpace | None, SubmapSums | None] = (0, None, None)
         self._previous_position: np.ndarray | None = None
         self.odometry = OdometryRecord(c)  # per scan: pose, path driven, heading-bias moments
         self._targets = IcpTargets(self._scans, self.odometry.poses)  # ICP targets, cached
@@ -311,18 +343,27 @@ class LaserBayesMethod:
                 f"{len(ranges)} (frame {frame.index})"
             )
         self._scatter.add(ranges)
+        slot = len(self._indices)
+        if slot == 0:
+            self._range_rows = np.zeros((0, len(ranges)))
         self._indices.append(frame.index)
-        self._ranges.append(ranges)
         self._scans.append(frame.scan)
         self._submap_of.append(step.submap)
         self._node_of.append(step.node)
+        self._index_rows = _grown(self._index_rows, slot, frame.index)
+        self._submap_rows = _grown(self._submap_rows, slot, step.submap)
+        self._node_rows = _grown(self._node_rows, slot, step.node)
+        self._range_rows = _grown(self._range_rows, slot, ranges)
         if step.new_submap or self._space is None:
             start = time.perf_counter()
             self._space = self._scatter.space(c.dimension)
-            self._eigen = project(np.asarray(self._ranges), self._space)
+            eigen = project(self._range_rows[: slot + 1], self._space)
+            self._eigen_rows = np.zeros((len(self._range_rows), eigen.shape[1]))
+            self._eigen_rows[: slot + 1] = eigen
             self.timing["pca_rebuild"].append(time.perf_counter() - start)
         else:
-            self._eigen = np.vstack([self._eigen, project(ranges, self._space)[None, :]])
+            self._eigen_rows = _grown(self._eigen_rows, slot, project(ranges, self._space))
+        self._eigen = self._eigen_rows[: slot + 1]
         return step.new_submap and len(self._indices) > 1, travel
 
     # ----------------------------------------------------------------------------- inference
@@ -372,7 +413,8 @@ class LaserBayesMethod:
             ranges = np.minimum(ranges, c.range_clip)
         shifted, travel = self._insert(frame, ranges)
         slot_now = len(self._indices) - 1
-        n_mapped = int(np.searchsorted(np.asarray(self._indices), frame.index - c.exclusion_window, "right"))
+        indices = self._index_rows[: slot_now + 1]
+        n_mapped = int(np.searchsorted(indices, frame.index - c.exclusion_window, "right"))
         n_mapped = min(n_mapped, slot_now)
         diagnostics: dict[str, float] = {
             "submap": float(self._submap_of[-1]),
@@ -410,14 +452,26 @@ class LaserBayesMethod:
         diagnostics["late_accepted"] = float(len(accepted) - len(own))
         return LoopDetection(frame.index, tuple(candidates), own, diagnostics, distributions)
 
+    def _mapped_sums(self, W: np.ndarray, submaps: np.ndarray, m: int) -> SubmapSums:
+        """``submap_sums`` of the mapped frames (eigenframes ``W``, labels ``submaps``), kept
+        between scans: the frames mapped since are added (``add_frames``, bit for bit the same
+        sums); after a PCA rebuild (new eigenframes) all are summed anew."""
+        rows, space, totals = self._sums
+        if totals is None or space is not self._space or rows > len(W):
+            totals = submap_sums(W, submaps, m)
+        else:
+            totals = add_frames(totals, W[rows:], submaps[rows:], m)
+        self._sums = (len(W), self._space, totals)
+        return totals
+
     def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics, verify=True):
         """Inference step and candidates; with ``verify`` the ICP check of a ready decision."""
         c = self.config
         W = self._eigen[:n_mapped]
-        submaps = np.asarray(self._submap_of[:n_mapped])
-        nodes = np.asarray(self._node_of[:n_mapped])
+        submaps = self._submap_rows[:n_mapped]
+        nodes = self._node_rows[:n_mapped]  # non-decreasing: a node's slots are consecutive
         m, n = int(submaps[-1]) + 1, int(nodes[-1]) + 1
-        centres, spreads, _ = submap_models(W, submaps, m)
+        centres, spreads, _ = submap_models_of(self._mapped_sums(W, submaps, m))
         w_query = self._eigen[slot_now]
         log_lik = log_observation_likelihood(w_query, centres, spreads)
         lik = np.exp(log_lik)  # eq. 9, in [0, 1]: the trigger and conflict tests use it as is
@@ -460,7 +514,7 @@ class LaserBayesMethod:
         order = np.argsort(-node_post, kind="stable")[: c.candidates]
         candidates = []
         for node in order:
-            members = np.flatnonzero(nodes == node)
+            members = np.arange(*np.searchsorted(nodes, [node, node + 1]))
             best = members[np.argmin(distances[members])]
             sub = int(node_submap[node])
             evidence = {
@@ -486,7 +540,7 @@ class LaserBayesMethod:
             q_pts = scan_points(frame.scan)
             groups = []
             for node in order[: c.icp_nodes]:
-                members = np.flatnonzero(nodes == node)
+                members = np.arange(*np.searchsorted(nodes, [node, node + 1]))
                 groups.append(members[np.argsort(distances[members], kind="stable")[: c.icp_candidates]])
             started = time.perf_counter()  # the prefilter and the targets' trees count too
             found_per_node = verify_groups(c, self.odometry, self._targets, q_pts, groups, slot_now, n_mapped)
@@ -575,7 +629,7 @@ class LaserBayesMethod:
         c = self.config
         if not c.track_back or not accepted:
             return
-        indices = np.asarray(self._indices)
+        indices = self._index_rows[: len(self._indices)]
         for slot in back_queries(self._revisits, slot_now, c.track_window):
             self._revisits.tried_back.add(slot)
             anchor = back_anchor(self._revisits, slot)
