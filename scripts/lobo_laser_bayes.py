@@ -156,6 +156,15 @@ GRID = {
         **_FIRST,
         "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
     },
+    # the lead, fifth session: a bound on the sigma an alignment states (the wrong-pose
+    # tolerance, 0.5 m), with the uniqueness test, on the best recall entry and with the late
+    # screens of today's default
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, sigma 0.5, late screen": {
+        **_BEST,
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        "icp_max_sigma": 0.5,
+        "icp_fraction_screen": ((12, 0.45), (16, 0.45), (20, 0.5)),
+    },
     "track20, bias gate, back, 3 targets": {
         **_TRACK,
         **_BIAS,

@@ -120,6 +120,11 @@ class LaserBayesConfig:
     icp_max_condition : float
         Largest condition number of the translation block of the ICP information: a larger one
         is a degenerate alignment (a corridor lets the scan slide along its axis) and is rejected.
+    icp_max_sigma : float
+        Largest position standard deviation [m] an alignment may state (its information times
+        ``information_scale``, ``verification.stated_sigma``); 0: no bound. 0.5 m is the
+        wrong-pose tolerance: a loop that cannot place itself within it cannot claim a right pose
+        (Freiburg 079: the one wrong-pose loop ``staged`` keeps states 1.3 m, issue 20).
     consistency_window : int
         A verified match is accepted only when it agrees with another verified match of the last
         ``consistency_window`` queries (see the deviations); 0 disables the check.
@@ -217,6 +222,7 @@ class LaserBayesConfig:
     odometry_sigma_floor: tuple = (0.5, 0.1)
     information_scale: float = 1e-4
     icp_max_condition: float = 50.0
+    icp_max_sigma: float = 0.0
     consistency_window: int = 10
     consistency_sigma: tuple = (0.1, 0.05, 0.02, 0.01)
     accept_partners: bool = True
@@ -289,7 +295,7 @@ class LaserBayesConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.likelihood not in ("paper", "gaussian"):
             raise ValueError(f"likelihood must be 'paper' or 'gaussian', got {self.likelihood!r}")
-        for name in ("range_clip", "track_max_shift"):
+        for name in ("range_clip", "track_max_shift", "icp_max_sigma"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if min(self.odometry_sigma_xy, self.odometry_sigma_xy_quadratic, self.odometry_sigma_theta) < 0:

@@ -36,6 +36,14 @@ def translation_condition(information: np.ndarray) -> float:
     return float(w[1] / w[0]) if w[0] > 0 else float("inf")
 
 
+def stated_sigma(information: np.ndarray, scale: float) -> float:
+    """Largest position standard deviation [m] a loop states: the square root of the largest
+    eigenvalue of the (x, y) block of ``inv(information * scale)`` (inf when singular)."""
+    covariance = np.linalg.pinv(np.asarray(information, dtype=np.float64) * scale)[:2, :2]
+    w = np.linalg.eigvalsh(covariance)
+    return float(np.sqrt(w[1])) if np.all(np.isfinite(w)) and w[0] > 0 else float("inf")
+
+
 def planar_chi2(T_error: np.ndarray, sigma_xy: float, sigma_theta: float) -> float:
     """Squared Mahalanobis norm of an SE(2) error pose, shape (3, 3), with isotropic sigmas [m, rad]."""
     err = se2_params(T_error)
@@ -56,7 +64,7 @@ def icp_fit_accepted(res, config: LaserBayesConfig, min_inliers: float | None = 
 
     Converged, inlier fraction at least ``min_inliers`` (``icp_min_inliers`` when None), RMSE at
     most ``icp_max_rmse``, translation at most ``icp_max_translation`` and translation condition
-    at most ``icp_max_condition``.
+    at most ``icp_max_condition``; with ``icp_max_sigma``, a stated position sigma at most that.
     """
     c = config
     return bool(
@@ -65,6 +73,7 @@ def icp_fit_accepted(res, config: LaserBayesConfig, min_inliers: float | None = 
         and res.rmse <= c.icp_max_rmse
         and np.linalg.norm(res.T_target_source[:2, 2]) <= c.icp_max_translation
         and translation_condition(res.information) <= c.icp_max_condition
+        and (not c.icp_max_sigma or stated_sigma(res.information, c.information_scale) <= c.icp_max_sigma)
     )
 
 

@@ -137,3 +137,21 @@ def test_stacked_levers_and_prefilter_equal_each_pair_bit_for_bit():
         odometry_excludes(odo[q], odo[m], float(d), quadratic, gate, lv)
         for m, d, lv in zip(slots, L, single, strict=True)
     ]
+
+
+def test_stated_sigma_bounds_the_loops_that_cannot_place_themselves():
+    from loopgraph.frontend.laser.verification import icp_fit_accepted, stated_sigma
+    from loopgraph.frontend.scan_matching import IcpResult
+
+    # information 1e4 / m^2 along y, 2.5e3 along x, times the method's 1e-4: sigmas 1 m and 2 m
+    information = np.diag([2.5e3, 1e4, 1e6])
+    assert np.isclose(stated_sigma(information, 1e-4), 2.0, rtol=1e-12)
+    assert stated_sigma(np.diag([0.0, 1.0, 1.0]), 1.0) == float("inf")  # singular: no position
+    config = LaserBayesConfig(icp_max_condition=50.0)
+    # the same fit, well and weakly constrained: stated sigmas 0.045 m and 1.41 m
+    sharp = IcpResult(se2(0.1, 0.0, 0.0), np.diag([5e6, 5e6, 1e6]), 0.9, 0.02, True, 12)
+    weak = IcpResult(se2(0.1, 0.0, 0.0), np.diag([5e3, 5e3, 1e3]), 0.9, 0.02, True, 12)
+    assert icp_fit_accepted(sharp, config) and icp_fit_accepted(weak, config)  # no bound by default
+    bounded = LaserBayesConfig(icp_max_sigma=0.5)
+    assert stated_sigma(sharp.information, 1e-4) < 0.5 < stated_sigma(weak.information, 1e-4)
+    assert icp_fit_accepted(sharp, bounded) and not icp_fit_accepted(weak, bounded)
