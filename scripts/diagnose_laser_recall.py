@@ -119,7 +119,7 @@ def classify(method: RecordingMethod, sequence, run, window: int) -> tuple[dict[
     proposed_true = {q for q, m in proposed if truth[q, m]}
     proposed_any = {q for q, _ in proposed}
     kept_any = np.asarray(sorted({int(q) for q, _ in kept}), dtype=int)
-    slot_of = {f: s for s, f in enumerate(method._indices)}
+    slot_of = {int(f): s for s, f in enumerate(method.frame_indices)}
     out = {}
     for q in (int(q) for q in has if q not in kept_true):
         tries = method.attempts.get(slot_of.get(q, -1), [])
@@ -134,7 +134,7 @@ def classify(method: RecordingMethod, sequence, run, window: int) -> tuple[dict[
         elif any(kind == "tracked" for kind, *_ in tries):
             out[q] = CLASSES[4]
         elif tries:
-            true_target = any(truth[q, method._indices[slot]] for _, slot, _, _ in tries)
+            true_target = any(truth[q, method.frame_indices[slot]] for _, slot, _, _ in tries)
             out[q] = CLASSES[5] if true_target else CLASSES[6]
         elif len(kept_any) and np.min(np.abs(kept_any - q)) <= window:
             out[q] = CLASSES[7]
@@ -159,7 +159,7 @@ def ceiling(method: RecordingMethod, sequence, queries: list[int], submap_scans:
         m = int(matches[np.argmin(d)])
         T_true = relative(reference[m], reference[q])
         src = scan_points(sequence.frames[q].scan)
-        n_mapped = int(np.searchsorted(np.asarray(method._indices), q - c.exclusion_window, "right"))
+        n_mapped = int(np.searchsorted(method.frame_indices, q - c.exclusion_window, "right"))
         counts["queries"] += 1
         for label, slots in (("scan", (m,)), ("submap", submap_slots(m, submap_scans, n_mapped, poses))):
             target = merge_scans(slots, m, lambda k: scan_points(sequence.frames[k].scan), poses)

@@ -82,8 +82,8 @@ def run_case(case: dict) -> dict:
         "ms_per_scan": 1000 * float(observe.mean()),
         "cpu_ms_per_scan": 1000 * float(np.mean(method.timing["observe_cpu"])),
         "ms_pca_rebuild": 1000 * float(rebuild.mean()),
-        "submaps": int(method._submap_of[-1] + 1),
-        "nodes": int(method._node_of[-1] + 1),
+        "submaps": int(method.submap_labels[-1] + 1),
+        "nodes": int(method.node_labels[-1] + 1),
     }
 
 

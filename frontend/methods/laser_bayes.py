@@ -256,6 +256,13 @@ def _grown(buffer: np.ndarray, count: int, row) -> np.ndarray:
     return buffer
 
 
+def _view(rows: np.ndarray) -> np.ndarray:
+    """``rows`` as a read-only view."""
+    view = rows.view()
+    view.flags.writeable = False
+    return view
+
+
 def _heading_and_position(pose: np.ndarray | None) -> tuple[float, np.ndarray]:
     if pose is None:
         return 0.0, np.zeros(2)
@@ -273,6 +280,21 @@ class LaserBayesMethod:
         self.reset()
 
     # ---------------------------------------------------------------------------------- state
+    @property
+    def frame_indices(self) -> np.ndarray:
+        """Frame index of each scan inserted so far, shape (S,), int (a read-only view)."""
+        return _view(self._index_rows[: self._slots])
+
+    @property
+    def submap_labels(self) -> np.ndarray:
+        """Submap of each scan inserted so far, shape (S,), int (a read-only view)."""
+        return _view(self._submap_rows[: self._slots])
+
+    @property
+    def node_labels(self) -> np.ndarray:
+        """Node of each scan inserted so far, shape (S,), int (a read-only view)."""
+        return _view(self._node_rows[: self._slots])
+
     def reset(self) -> None:
         """Forget every scan, the map and the inference."""
         c = self.config
@@ -281,12 +303,10 @@ class LaserBayesMethod:
         )
         self._scatter: ScanScatter | None = None
         self._space: MapSpace | None = None
-        self._indices: list[int] = []
+        self._slots = 0  # scans inserted; the first _slots rows of the per-slot arrays hold them
         self._scans: list = []
         self._eigen = np.zeros((0, 0))
-        self._submap_of: list[int] = []
-        self._node_of: list[int] = []
-        # the same per slot as arrays (``_grown``; the first len(self._indices) rows hold them)
+        # per slot (``_grown``): frame index, submap and node labels, ranges, eigenframe
         self._index_rows = np.zeros(0, dtype=np.int64)
         self._submap_rows = np.zeros(0, dtype=np.intp)
         self._node_rows = np.zeros(0, dtype=np.intp)
@@ -343,13 +363,11 @@ class LaserBayesMethod:
                 f"{len(ranges)} (frame {frame.index})"
             )
         self._scatter.add(ranges)
-        slot = len(self._indices)
+        slot = self._slots
         if slot == 0:
             self._range_rows = np.zeros((0, len(ranges)))
-        self._indices.append(frame.index)
+        self._slots += 1
         self._scans.append(frame.scan)
-        self._submap_of.append(step.submap)
-        self._node_of.append(step.node)
         self._index_rows = _grown(self._index_rows, slot, frame.index)
         self._submap_rows = _grown(self._submap_rows, slot, step.submap)
         self._node_rows = _grown(self._node_rows, slot, step.node)
@@ -364,7 +382,7 @@ class LaserBayesMethod:
         else:
             self._eigen_rows = _grown(self._eigen_rows, slot, project(ranges, self._space))
         self._eigen = self._eigen_rows[: slot + 1]
-        return step.new_submap and len(self._indices) > 1, travel
+        return step.new_submap and self._slots > 1, travel
 
     # ----------------------------------------------------------------------------- inference
     def _grow(self, belief: np.ndarray, size: int) -> np.ndarray:
@@ -412,13 +430,13 @@ class LaserBayesMethod:
         if c.range_clip > 0:
             ranges = np.minimum(ranges, c.range_clip)
         shifted, travel = self._insert(frame, ranges)
-        slot_now = len(self._indices) - 1
+        slot_now = self._slots - 1
         indices = self._index_rows[: slot_now + 1]
         n_mapped = int(np.searchsorted(indices, frame.index - c.exclusion_window, "right"))
         n_mapped = min(n_mapped, slot_now)
         diagnostics: dict[str, float] = {
-            "submap": float(self._submap_of[-1]),
-            "node": float(self._node_of[-1]),
+            "submap": float(self._submap_rows[slot_now]),
+            "node": float(self._node_rows[slot_now]),
             "shift": float(shifted),
             "pca_explained": float(self._space.explained),
         }
@@ -528,7 +546,7 @@ class LaserBayesMethod:
             candidates.append(
                 LoopHypothesis(
                     frame.index,
-                    self._indices[best],
+                    int(self._index_rows[best]),
                     float(np.clip(node_post[node], 0, 1)),
                     self.name,
                     evidence,
@@ -583,7 +601,7 @@ class LaserBayesMethod:
         )
         return LoopHypothesis(
             query,
-            self._indices[slot],
+            int(self._index_rows[slot]),
             float(np.clip(score, 0.0, 1.0)),
             self.name,
             evidence,
@@ -629,7 +647,7 @@ class LaserBayesMethod:
         c = self.config
         if not c.track_back or not accepted:
             return
-        indices = self._index_rows[: len(self._indices)]
+        indices = self.frame_indices
         for slot in back_queries(self._revisits, slot_now, c.track_window):
             self._revisits.tried_back.add(slot)
             anchor = back_anchor(self._revisits, slot)
@@ -670,7 +688,7 @@ class LaserBayesMethod:
         if best is None:
             return None
         slot, res, shift = best
-        query = self._indices[slot_query]
+        query = int(self._index_rows[slot_query])
         evidence = {"tracked": float(direction), "track_shift": shift}
         hyp = self._hypothesis(query, slot_query, slot, res, anchor.hypothesis.score, evidence)
         return Match(slot_query, slot, res.T_target_source, hyp)
