@@ -35,15 +35,14 @@ from bench_odometry_noise import (  # noqa: E402
     CASES,
     _carmen,
     _synthetic,
-    choose,
+    fold_choices,
     load_rows,
     report,
     row_key,
     run_frontend_cell,
     solve_rows,
+    write_table,
 )
-
-from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
 
 TODAY = "heading bias off (today)"
 EXTRA = [
@@ -142,9 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     names = list(grid)
     rows = load_rows(args.cache)
     solve_rows(cells, names, "staged", args.cache, rows, grid)
-    groups = {c["group"] for c in cases if c["group"] != "extra"}
-    default = choose(rows, cases, names, groups, TODAY)
-    chosen = {choose(rows, cases, names, groups - {held}, TODAY) for held in groups} | {default}
+    _, chosen = fold_choices(rows, cases, names, TODAY)
     solve_rows(cells, [TODAY, *sorted(chosen)], "gnc", args.cache, rows, grid)
     table = report(cases, rows, names, TODAY).split("\n| variant | score |")[0]  # its wide grid: ratio_grid
     table += "\n" + ratio_grid(cases, rows, names)
@@ -154,9 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     table += "\nThe estimate and correction alone on freiburg-079-s0 (4791 poses): " + ", ".join(
         f"{n}: {s * 1000:.0f} ms" for n, s in seconds.items()
     ) + ".\n"  # fmt: skip
-    print(table)
-    if args.table is not None:
-        atomic_write_text(args.table, table)
+    write_table(table, args.table)
     return 0
 
 

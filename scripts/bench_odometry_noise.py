@@ -327,6 +327,23 @@ def choose(rows: dict, cases: list[dict], names: list[str], groups: set[str], ba
     return min(feasible, key=lambda n: _group_score(rows, cases, n, groups))
 
 
+def fold_choices(
+    rows: dict, cases: list[dict], names: list[str], baseline: str = TODAY
+) -> tuple[str, set[str]]:
+    """The variant ``choose`` picks on every group (the default), and the set of those it picks
+    with each group held out, the default among them."""
+    groups = {c["group"] for c in cases if c["group"] != "extra"}
+    default = choose(rows, cases, names, groups, baseline)
+    return default, {choose(rows, cases, names, groups - {held}, baseline) for held in groups} | {default}
+
+
+def write_table(table: str, path: Path | None) -> None:
+    """Print the markdown ``table`` and, with ``path``, write it there (atomically)."""
+    print(table)
+    if path is not None:
+        atomic_write_text(path, table)
+
+
 def _cell(row: dict) -> str:
     kept = f"{row['loops_accepted']}/{row['loops_proposed']}"
     return f"{row['ate_ratio']:.4f} ({kept}, {row['loop_wrong_pose']} wrong)"
@@ -389,19 +406,14 @@ def main(argv: list[str] | None = None) -> int:
     names = list(variants())
     solve_rows(cells, names, "staged", args.cache, rows)
     # gnc only where the report compares with it: today's sigmas and every variant a fold chooses
-    groups = {c["group"] for c in cases if c["group"] != "extra"}
-    chosen = {choose(rows, cases, names, groups - {held}) for held in groups}
-    chosen.add(choose(rows, cases, names, groups))
+    default, chosen = fold_choices(rows, cases, names)
     solve_rows(cells, ["fixed 0.02/0.01", *sorted(chosen)], "gnc", args.cache, rows)
     table = report(cases, rows, names)
     # the motion model at the scale the simulator's alphas are close to (x1), and the chosen one
     calibrated = _with_and_without_drift("motion x1, drift 0.003 rad/m over 50 m")
-    default = _with_and_without_drift(choose(rows, cases, names, groups))
     fixed = ["fixed 0.02/0.01", "fixed 0.05/0.03"]
-    table += calibration_table(cells, [*fixed, *calibrated, *default], args.cache)
-    print(table)
-    if args.table is not None:
-        atomic_write_text(args.table, table)
+    table += calibration_table(cells, [*fixed, *calibrated, *_with_and_without_drift(default)], args.cache)
+    write_table(table, args.table)
     return 0
 
 
