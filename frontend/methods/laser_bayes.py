@@ -150,8 +150,8 @@ Deviations from the paper, and why:
   varied: it went through no protocol.
 - Local submaps, prediction bound, targets near the anchor (issue 20, fourth session, not in
   the paper): ``track_submap_scans``, ``track_max_shift`` and ``track_span_from_anchor``, why
-  and measured in ``frontend.laser.local_submap``; on by default as the leave-one-building-out
-  table of ``docs/benchmarks/laser_bayes.md`` chooses.
+  and measured in ``frontend.laser.local_submap``; off, as the leave-one-building-out table of
+  ``docs/benchmarks/laser_bayes.md`` chose (each kept a wrong-pose loop on Freiburg 079).
 - Uniqueness and place tests of the appearance check's alignments (issue 20, fifth session, not
   in the paper): ``icp_ambiguity_offsets`` (another pose onto the same target fits as well,
   ``frontend.laser.ambiguity``) and ``icp_place_ratio`` (another place the odometry excludes
@@ -305,7 +305,6 @@ class LaserBayesMethod:
         self._space: MapSpace | None = None
         self._slots = 0  # scans inserted; the first _slots rows of the per-slot arrays hold them
         self._scans: list = []
-        self._eigen = np.zeros((0, 0))
         # per slot (``_grown``): frame index, submap and node labels, ranges, eigenframe
         self._index_rows = np.zeros(0, dtype=np.int64)
         self._submap_rows = np.zeros(0, dtype=np.intp)
@@ -381,7 +380,6 @@ class LaserBayesMethod:
             self.timing["pca_rebuild"].append(time.perf_counter() - start)
         else:
             self._eigen_rows = _grown(self._eigen_rows, slot, project(ranges, self._space))
-        self._eigen = self._eigen_rows[: slot + 1]
         return step.new_submap and self._slots > 1, travel
 
     # ----------------------------------------------------------------------------- inference
@@ -485,12 +483,12 @@ class LaserBayesMethod:
     def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics, verify=True):
         """Inference step and candidates; with ``verify`` the ICP check of a ready decision."""
         c = self.config
-        W = self._eigen[:n_mapped]
+        W = self._eigen_rows[:n_mapped]
         submaps = self._submap_rows[:n_mapped]
         nodes = self._node_rows[:n_mapped]  # non-decreasing: a node's slots are consecutive
         m, n = int(submaps[-1]) + 1, int(nodes[-1]) + 1
         centres, spreads, _ = submap_models_of(self._mapped_sums(W, submaps, m))
-        w_query = self._eigen[slot_now]
+        w_query = self._eigen_rows[slot_now]
         log_lik = log_observation_likelihood(w_query, centres, spreads)
         lik = np.exp(log_lik)  # eq. 9, in [0, 1]: the trigger and conflict tests use it as is
         if c.likelihood == "gaussian":
