@@ -28,9 +28,10 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from laser_bayes_loops import from_exact, laser_sequence  # noqa: E402
+
 from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose  # noqa: E402
-from loopgraph.frontend.datasets import load_sequence  # noqa: E402
-from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
 from loopgraph.frontend.laser.ambiguity import ambiguous_alignments  # noqa: E402
 from loopgraph.frontend.laser.config import LaserBayesConfig  # noqa: E402
 from loopgraph.frontend.scan_matching import IcpResult, icp_target, scan_points  # noqa: E402
@@ -38,25 +39,17 @@ from loopgraph.frontend.scan_matching import IcpResult, icp_target, scan_points 
 SETTINGS = (((1.0, 2.0, 3.0, 4.0), 0.9), ((1.0, 2.0, 3.0, 4.0), 0.8), ((1.0, 2.0, 3.0), 0.9))
 
 
-def _value(v):
-    return float.fromhex(v) if isinstance(v, str) else v
-
-
 def flags(dump: dict) -> list[str]:
     """Report lines: per setting, the wrong-pose and right appearance loops the test flags."""
-    if dump["log"] == "synthetic":
-        sequence, _ = load_sequence("synthetic", {"seed": dump["seed"]})
-    else:
-        path = data_root() / "carmen" / f"{dump['log']}-corrected.log.gz"
-        sequence, _ = load_sequence(path, {"odometry": "reference+noise", "seed": dump["seed"]})
+    sequence = laser_sequence(dump["log"], dump["seed"])
     frames = {f.index: f for f in sequence.frames}
     reference = np.asarray([f.ground_truth for f in sequence.frames])
     loops = [loop for loop in dump["loops"] if "tracked" not in loop["evidence"]]
     if not loops:
         return [f"{dump['log']} seed {dump['seed']}: no appearance-verified loop"]
     pairs = np.array([(loop["query"], loop["match"]) for loop in loops])
-    poses = np.array([[[_value(x) for x in row] for row in loop["T_match_query"]] for loop in loops])
-    info = np.array([[[_value(x) for x in row] for row in loop["information"]] for loop in loops])
+    poses = np.array([[[from_exact(x) for x in row] for row in loop["T_match_query"]] for loop in loops])
+    info = np.array([[[from_exact(x) for x in row] for row in loop["information"]] for loop in loops])
     wrong = wrong_pose(loop_pose_errors(pairs, poses, reference))
     c = LaserBayesConfig()
     name = f"{dump['log']} seed {dump['seed']}"
@@ -65,7 +58,7 @@ def flags(dump: dict) -> list[str]:
         flagged = []
         for loop, T, information in zip(loops, poses, info, strict=True):
             query = scan_points(frames[loop["query"]].scan)
-            evidence = {k: _value(v) for k, v in loop["evidence"].items()}
+            evidence = {k: from_exact(v) for k, v in loop["evidence"].items()}
             res = IcpResult(T, information, evidence["icp_inlier_fraction"], evidence["icp_rmse"], True, 0)
             target = icp_target(scan_points(frames[loop["match"]].scan))
             flagged += ambiguous_alignments(

@@ -46,15 +46,25 @@ def _exact(value):
     return [_exact(v) for v in array]
 
 
+def from_exact(value):
+    """The float a dump holds as ``float.hex`` (other values as they are)."""
+    return float.fromhex(value) if isinstance(value, str) else value
+
+
+def laser_sequence(log: str, seed: int):
+    """The sequence a dump is of: ``synthetic`` at ``seed``, or a shared CARMEN log with its
+    ``reference+noise`` odometry at ``seed``."""
+    if log == "synthetic":
+        return load_sequence("synthetic", {"seed": seed})[0]
+    path = data_root() / "carmen" / f"{log}-corrected.log.gz"
+    return load_sequence(path, {"odometry": "reference+noise", "seed": seed})[0]
+
+
 def dump(log: str, seed: int, overrides: dict) -> dict:
     """Accepted loops and per-frame candidates of one method run, exactly, and its CPU ms per scan."""
     from loopgraph.frontend.methods import make_method
 
-    if log == "synthetic":
-        sequence, _ = load_sequence("synthetic", {"seed": seed})
-    else:
-        path = data_root() / "carmen" / f"{log}-corrected.log.gz"
-        sequence, _ = load_sequence(path, {"odometry": "reference+noise", "seed": seed})
+    sequence = laser_sequence(log, seed)
     method = make_method("laser-bayes", overrides)
     candidates = []
     cpu = time.process_time()
