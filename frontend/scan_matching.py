@@ -10,6 +10,8 @@ indoor scans of the CARMEN logs.
 Conventions: ``T_target_source`` maps source points into the target frame (for a loop,
 ``T_match_query`` with the query scan as source). Information is in GTSAM's Pose2 tangent
 ``(x, y, theta)`` with the perturbation on the right, ``T exp(xi)``, as the back end expects.
+What ICP aligns onto (end points, line normals, the target triple) is ``frontend.scan_geometry``;
+the best of several starts is ``frontend.icp_multistart``.
 """
 
 from __future__ import annotations
@@ -20,20 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from loopgraph.frontend.geometry import se2
-from loopgraph.frontend.types import LaserScan
+from loopgraph.frontend.scan_geometry import IcpTarget, icp_target
 
-__all__ = [
-    "IcpResult",
-    "icp_2d",
-    "icp_2d_batch",
-    "icp_2d_multistart",
-    "icp_2d_multistart_targets",
-    "icp_2d_targets",
-    "icp_target",
-    "line_normals",
-    "scan_points",
-]
+__all__ = ["IcpResult", "icp_2d", "icp_2d_batch", "icp_2d_targets"]
 
 
 @dataclass(frozen=True)
@@ -63,54 +54,6 @@ class IcpResult:
     rmse: float
     converged: bool
     iterations: int
-
-
-def scan_points(scan: LaserScan, min_range: float = 0.05) -> np.ndarray:
-    """End points of the beams that returned (``min_range < r < max_range``), shape (P, 2) [m]."""
-    ok = (scan.ranges > min_range) & (scan.ranges < scan.max_range * 0.999)
-    r, a = scan.ranges[ok], scan.angles[ok]
-    return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
-
-
-def line_normals(points: np.ndarray, tree: cKDTree, neighbours: int = 5) -> tuple[np.ndarray, np.ndarray]:
-    """Unit normals of the local line through each point and a validity mask.
-
-    Parameters
-    ----------
-    points : ndarray, shape (P, 2)
-    tree : cKDTree
-        Tree over ``points``.
-    neighbours : int
-        Points (itself included) of each local fit.
-
-    Returns
-    -------
-    normals : ndarray, shape (P, 2)
-    valid : ndarray, shape (P,), bool
-        False where the neighbourhood is not line-like (smallest/largest spread > 0.3).
-    """
-    k = min(neighbours, len(points))
-    _, idx = tree.query(points, k=k)
-    idx = idx.reshape(len(points), k)
-    local = points[idx] - points[idx].mean(axis=1, keepdims=True)
-    cov = np.einsum("pki,pkj->pij", local, local)
-    values, vectors = np.linalg.eigh(cov)
-    normals = vectors[:, :, 0]
-    valid = (values[:, 0] <= 0.09 * np.maximum(values[:, 1], 1e-12)) & (k >= 3)
-    return normals, valid
-
-
-IcpTarget = tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]
-"""An ICP target: end points (Q, 2) [m], their tree, and their ``line_normals`` (normals, valid)."""
-
-
-def icp_target(
-    points: np.ndarray, tree: cKDTree | None = None, normals: tuple[np.ndarray, np.ndarray] | None = None
-) -> IcpTarget:
-    """The ICP target of ``points`` (Q, 2) [m]: the tree and the normals built where not given."""
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    tree = tree if tree is not None else cKDTree(points)
-    return points, tree, normals if normals is not None else line_normals(points, tree)
 
 
 def _right_jacobian(T: np.ndarray, source: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -481,79 +424,3 @@ def _finish(
     return IcpResult(
         T, 0.5 * (info + info.T), fraction, float(np.sqrt(np.mean(r_in**2))), converged, iterations
     )
-
-
-def icp_2d_multistart(
-    source: np.ndarray,
-    target: np.ndarray,
-    start_angles: Sequence[float],
-    *,
-    target_tree: cKDTree | None = None,
-    target_normals: tuple[np.ndarray, np.ndarray] | None = None,
-    **options,
-) -> IcpResult:
-    """Best of ``icp_2d`` runs started at the rotations ``start_angles`` (zero translation).
-
-    ICP from one start converges only within about 15 deg and 1 m; a revisit seen from a
-    different heading needs a start near its rotation. The result kept is the converged run with
-    the largest inlier fraction (then the smallest RMSE); when none converged, the first run.
-
-    Parameters
-    ----------
-    source, target : ndarray, shape (P, 2) and (Q, 2)
-        Scan end points in their own frames [m].
-    start_angles : sequence of float
-        Initial rotations of ``T_target_source`` [rad]; at least one.
-    target_tree, target_normals
-        As for ``icp_2d``; computed once for every start when not given.
-    **options
-        Passed to ``icp_2d``.
-    """
-    targets = [icp_target(target, target_tree, target_normals)]
-    return icp_2d_multistart_targets(source, targets, start_angles, **options)[0]
-
-
-def icp_2d_multistart_targets(
-    source: np.ndarray,
-    targets: Sequence[IcpTarget],
-    start_angles: Sequence[float],
-    **options,
-) -> list[IcpResult]:
-    """``icp_2d_multistart`` of one source onto each of several targets, all in one batch.
-
-    Parameters
-    ----------
-    source : ndarray, shape (P, 2)
-        Scan end points in the source frame [m].
-    targets : sequence of (points (Q, 2), cKDTree, (normals (Q, 2), valid (Q,)))
-        As for ``icp_2d_targets``.
-    start_angles : sequence of float
-        Initial rotations of ``T_target_source`` [rad]; at least one.
-    **options
-        Passed to ``icp_2d_targets``.
-
-    Returns
-    -------
-    list of IcpResult
-        Per target, in order, the result ``icp_2d_multistart`` keeps (bit-identical to it).
-    """
-    if len(start_angles) == 0:
-        raise ValueError("icp_2d_multistart needs at least one start angle")
-    starts = se2(0.0, 0.0, np.asarray(start_angles, dtype=np.float64)).reshape(-1, 3, 3)
-    S = len(starts)
-    results = icp_2d_targets(
-        source,
-        targets,
-        np.tile(starts, (len(targets), 1, 1)),
-        np.repeat(np.arange(len(targets)), S),
-        **options,
-    )
-    return [_best_start(results[j * S : (j + 1) * S]) for j in range(len(targets))]
-
-
-def _best_start(results: list[IcpResult]) -> IcpResult:
-    """The converged result with the most inliers (then the smallest RMSE); else the first."""
-    converged = [r for r in results if r.converged]
-    if not converged:
-        return results[0]
-    return max(converged, key=lambda r: (r.inlier_fraction, -r.rmse))

@@ -1,7 +1,8 @@
-"""Two versions of ``scan_matching.icp_2d_multistart`` side by side: CPU time and identical results.
+"""Two versions of ``icp_multistart.icp_2d_multistart`` side by side: CPU time and identical results.
 
-The other version is a copy of ``frontend/scan_matching.py`` from another commit, e.g.
-``git show main:frontend/scan_matching.py > /tmp/scan_matching_main.py``. Both run, alternating
+The other version is a file that defines ``icp_2d_multistart``: ``frontend/scan_matching.py`` of a
+commit before ``icp_multistart`` was split off (it was defined there), e.g.
+``git show ea99f16:frontend/scan_matching.py > /tmp/scan_matching_main.py``. Both run, alternating
 in one process (so the load of a shared machine hits both alike), on the same Intel scan pairs
 (``reference+noise`` seed 0; 150 pairs 1, 3, 10 or 200 scans apart, seeded), with the method's
 five starts, screening and coarse stride; every field of every result is compared bit for bit.
@@ -27,9 +28,10 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
-from loopgraph.frontend import scan_matching  # noqa: E402
+from loopgraph.frontend import icp_multistart  # noqa: E402
 from loopgraph.frontend.datasets import load_sequence  # noqa: E402
 from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
+from loopgraph.frontend.scan_geometry import line_normals, scan_points  # noqa: E402
 
 
 def _load(path: Path):
@@ -43,7 +45,7 @@ def _load(path: Path):
 def main(argv: list[str] | None = None) -> int:
     """Print the CPU seconds of both versions, their ratio and whether the results are identical."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--other", type=Path, required=True, help="the other version's scan_matching.py")
+    parser.add_argument("--other", type=Path, required=True, help="a file defining icp_2d_multistart")
     parser.add_argument("--rounds", type=int, default=6)
     args = parser.parse_args(argv)
     logging.disable(logging.WARNING)
@@ -55,9 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     pairs = [(int(i), int(min(n - 1, i + rng.choice([1, 3, 10, 200])))) for i in rng.integers(0, n - 1, 150)]
     points = {}
     for k in sorted({k for pair in pairs for k in pair}):
-        p = scan_matching.scan_points(sequence.frames[k].scan)
+        p = scan_points(sequence.frames[k].scan)
         tree = cKDTree(p)
-        points[k] = (p, tree, scan_matching.line_normals(p, tree))
+        points[k] = (p, tree, line_normals(p, tree))
     starts = np.radians((0.0, 20.0, -20.0, 40.0, -40.0))
 
     def run(module) -> list:
@@ -82,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     seconds = {"this": 0.0, "other": 0.0}
     results = {}
     for k in range(args.rounds):
-        order = (("this", scan_matching), ("other", other))
+        order = (("this", icp_multistart), ("other", other))
         for name, module in order if k % 2 == 0 else order[::-1]:
             start = time.process_time()
             results[name] = run(module)

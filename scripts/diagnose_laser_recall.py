@@ -52,7 +52,8 @@ from loopgraph.frontend.laser import alignment  # noqa: E402
 from loopgraph.frontend.laser.local_submap import merge_scans, submap_slots  # noqa: E402
 from loopgraph.frontend.laser.verification import icp_fit_accepted  # noqa: E402
 from loopgraph.frontend.methods.laser_bayes import LaserBayesMethod  # noqa: E402
-from loopgraph.frontend.scan_matching import icp_2d_batch, line_normals, scan_points  # noqa: E402
+from loopgraph.frontend.scan_geometry import line_normals, scan_points  # noqa: E402
+from loopgraph.frontend.scan_matching import icp_2d_batch  # noqa: E402
 
 LOGS = ("aces", "csail", "intel", "freiburg-079")
 CLASSES = (

@@ -34,7 +34,8 @@ from laser_bayes_loops import from_exact, laser_sequence  # noqa: E402
 from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose  # noqa: E402
 from loopgraph.frontend.laser.ambiguity import ambiguous_alignments  # noqa: E402
 from loopgraph.frontend.laser.config import LaserBayesConfig  # noqa: E402
-from loopgraph.frontend.scan_matching import IcpResult, icp_target, scan_points  # noqa: E402
+from loopgraph.frontend.scan_geometry import icp_target, scan_points  # noqa: E402
+from loopgraph.frontend.scan_matching import IcpResult  # noqa: E402
 
 SETTINGS = (((1.0, 2.0, 3.0, 4.0), 0.9), ((1.0, 2.0, 3.0, 4.0), 0.8), ((1.0, 2.0, 3.0), 0.9))
 

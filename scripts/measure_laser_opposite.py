@@ -40,9 +40,11 @@ def measure(name: str, limit: int) -> dict:
     from loopgraph.eval.loop_metrics import loop_pose_errors, wrong_pose
     from loopgraph.frontend.datasets.carmen_sequence import carmen_sequence, with_loop_truth
     from loopgraph.frontend.geometry import relative, se2_params
+    from loopgraph.frontend.icp_multistart import icp_2d_multistart
     from loopgraph.frontend.laser.config import LaserBayesConfig
     from loopgraph.frontend.laser.verification import icp_fit_accepted
-    from loopgraph.frontend.scan_matching import icp_2d_batch, icp_2d_multistart, scan_points
+    from loopgraph.frontend.scan_geometry import scan_points
+    from loopgraph.frontend.scan_matching import icp_2d_batch
 
     config = LaserBayesConfig()
     sequence = with_loop_truth(

@@ -38,7 +38,7 @@ from loopgraph.eval.recording_layout import (
     threshold_of,
 )
 from loopgraph.frontend.errors import DataError
-from loopgraph.frontend.scan_matching import scan_points
+from loopgraph.frontend.scan_geometry import scan_points
 from loopgraph.frontend.types import Frame, LoopDetection, Sequence
 
 _FLUSH_FRAMES = 256  # frames buffered between two sends (see RerunRecorder._flush)

@@ -3,7 +3,7 @@
 Two searches align a query onto stored scans: the appearance check (the scans of the nodes the
 inference ranks first, from ``icp_start_degrees`` rotations, ``verify_groups``) and the tracking
 (from the pose an accepted loop and the odometry predict, ``tracked_alignment``). Both batch
-their ICP runs (``scan_matching.icp_2d_multistart_targets`` / ``icp_2d_targets``) and keep, of
+their ICP runs (``icp_multistart.icp_2d_multistart_targets`` / ``scan_matching.icp_2d_targets``) and keep, of
 the alignments that pass the fitness and degeneracy bounds and the odometry gate, the one with
 the most inliers (``best_alignment``). The appearance check can also drop an alignment that
 is not unique (another pose onto the same target, or another place, fits about as well: the
@@ -18,12 +18,13 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from loopgraph.frontend.icp_multistart import icp_2d_multistart_targets
 from loopgraph.frontend.laser.ambiguity import ambiguous_alignments
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.local_submap import IcpTargets
 from loopgraph.frontend.laser.odometry_record import OdometryRecord
 from loopgraph.frontend.laser.verification import icp_fit_accepted
-from loopgraph.frontend.scan_matching import IcpResult, icp_2d_multistart_targets, icp_2d_targets
+from loopgraph.frontend.scan_matching import IcpResult, icp_2d_targets
 
 __all__ = ["best_alignment", "tracked_alignment", "verify_groups"]
 

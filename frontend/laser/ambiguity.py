@@ -36,7 +36,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from loopgraph.frontend.geometry import se2
-from loopgraph.frontend.scan_matching import IcpResult, IcpTarget, icp_2d_targets
+from loopgraph.frontend.scan_geometry import IcpTarget
+from loopgraph.frontend.scan_matching import IcpResult, icp_2d_targets
 
 __all__ = ["alternative_starts", "ambiguous", "ambiguous_alignments", "weakest_direction"]
 

@@ -64,7 +64,7 @@ class LaserBayesConfig:
         Scans per tried node (nearest to the query in the map space) tried by ICP.
     icp_start_degrees : tuple of float
         Initial rotations of the ICP runs on each candidate scan [deg]; the converged run with the
-        most inliers is kept (``frontend.scan_matching.icp_2d_multistart``).
+        most inliers is kept (``frontend.icp_multistart.icp_2d_multistart``).
     icp_screen : tuple of (int, float)
         ``(iteration, fraction)`` pairs: an ICP run with fewer point-to-line inliers than
         ``fraction`` of the query's points at that iteration, or at the pose of a better run, is

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from loopgraph.frontend.geometry import relative
-from loopgraph.frontend.scan_matching import IcpTarget, icp_target, scan_points
+from loopgraph.frontend.scan_geometry import IcpTarget, icp_target, scan_points
 
 __all__ = ["IcpTargets", "merge_scans", "submap_slots"]
 

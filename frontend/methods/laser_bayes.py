@@ -231,7 +231,8 @@ from loopgraph.frontend.laser.submap_model import (
     submap_sums,
 )
 from loopgraph.frontend.laser.wavelet import haar_approximation
-from loopgraph.frontend.scan_matching import IcpResult, scan_points
+from loopgraph.frontend.scan_geometry import scan_points
+from loopgraph.frontend.scan_matching import IcpResult
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["LaserBayesConfig", "LaserBayesMethod"]

@@ -13,7 +13,8 @@ from loopgraph.frontend.laser.ambiguity import (
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.local_submap import IcpTargets
 from loopgraph.frontend.laser.odometry_record import OdometryRecord
-from loopgraph.frontend.scan_matching import icp_2d, icp_target, scan_points
+from loopgraph.frontend.scan_geometry import icp_target, scan_points
+from loopgraph.frontend.scan_matching import icp_2d
 from loopgraph.frontend.types import LaserScan
 
 SPACING = 0.05  # [m] between sampled wall points

@@ -248,7 +248,8 @@ def test_tracking_follows_a_real_revisit_with_correct_poses(shared_data):
 def test_a_half_scan_driven_the_other_way_does_not_pass_the_fitness_bounds():
     """A 180 deg scanner turned around at the same place sees what it had behind it."""
     from loopgraph.frontend.laser.verification import icp_fit_accepted
-    from loopgraph.frontend.scan_matching import icp_2d_batch, scan_points
+    from loopgraph.frontend.scan_geometry import scan_points
+    from loopgraph.frontend.scan_matching import icp_2d_batch
 
     config = LaserBayesConfig()
     half = np.linspace(-np.pi / 2, np.pi / 2, 181)

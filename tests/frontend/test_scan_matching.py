@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 from loopgraph.frontend.geometry import relative, se2, se2_params
+from loopgraph.frontend.icp_multistart import icp_2d_multistart
 from loopgraph.frontend.laser.verification import translation_condition
-from loopgraph.frontend.scan_matching import icp_2d, icp_2d_batch, icp_2d_multistart, scan_points
+from loopgraph.frontend.scan_geometry import scan_points
+from loopgraph.frontend.scan_matching import icp_2d, icp_2d_batch
 from loopgraph.frontend.types import LaserScan
 
 
@@ -143,7 +145,7 @@ def _same(a, b) -> bool:
 def _prepared(points):
     from scipy.spatial import cKDTree
 
-    from loopgraph.frontend.scan_matching import line_normals
+    from loopgraph.frontend.scan_geometry import line_normals
 
     tree = cKDTree(points)
     return points, tree, line_normals(points, tree)
@@ -175,7 +177,7 @@ def test_runs_onto_several_targets_equal_each_target_alone_bit_for_bit():
 
 
 def test_multistart_onto_several_targets_keeps_what_multistart_keeps():
-    from loopgraph.frontend.scan_matching import icp_2d_multistart_targets
+    from loopgraph.frontend.icp_multistart import icp_2d_multistart_targets
 
     T_true = se2(0.4, -0.3, np.radians(25))
     source = (_room(seed=2) - T_true[:2, 2]) @ T_true[:2, :2]
