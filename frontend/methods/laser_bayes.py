@@ -211,7 +211,6 @@ from loopgraph.frontend.laser.markov import (
     submap_update,
 )
 from loopgraph.frontend.laser.odometry_record import OdometryRecord
-from loopgraph.frontend.laser.pca_space import MapSpace, ScanScatter, project
 from loopgraph.frontend.laser.revisits import (
     Match,
     Revisits,
@@ -222,13 +221,11 @@ from loopgraph.frontend.laser.revisits import (
     keep_tracked,
     track_prediction,
 )
+from loopgraph.frontend.laser.scan_map import ScanMap
 from loopgraph.frontend.laser.segmentation import Segmenter
 from loopgraph.frontend.laser.submap_model import (
-    SubmapSums,
-    add_frames,
     log_observation_likelihood,
     submap_models_of,
-    submap_sums,
 )
 from loopgraph.frontend.laser.wavelet import haar_approximation
 from loopgraph.frontend.scan_geometry import scan_points
@@ -241,27 +238,6 @@ __all__ = ["LaserBayesConfig", "LaserBayesMethod"]
 def _planar(pose: np.ndarray) -> np.ndarray:
     pose = np.asarray(pose, dtype=np.float64)
     return pose if pose.shape == (3, 3) else se3_to_se2(pose)
-
-
-def _grown(buffer: np.ndarray, count: int, row) -> np.ndarray:
-    """``buffer`` with ``row`` written at ``count``, its capacity doubled when full.
-
-    The per-scan arrays (frame indices, submap and node labels, ranges, eigenframes) grow by
-    one row a scan: amortised O(1) a scan, where rebuilding them from lists costs O(N).
-    """
-    if count == len(buffer):
-        grown = np.zeros((max(256, 2 * len(buffer)), *buffer.shape[1:]), dtype=buffer.dtype)
-        grown[:count] = buffer[:count]
-        buffer = grown
-    buffer[count] = row
-    return buffer
-
-
-def _view(rows: np.ndarray) -> np.ndarray:
-    """``rows`` as a read-only view."""
-    view = rows.view()
-    view.flags.writeable = False
-    return view
 
 
 def _heading_and_position(pose: np.ndarray | None) -> tuple[float, np.ndarray]:
@@ -284,17 +260,17 @@ class LaserBayesMethod:
     @property
     def frame_indices(self) -> np.ndarray:
         """Frame index of each scan inserted so far, shape (S,), int (a read-only view)."""
-        return _view(self._index_rows[: self._slots])
+        return self._map.frame_indices
 
     @property
     def submap_labels(self) -> np.ndarray:
         """Submap of each scan inserted so far, shape (S,), int (a read-only view)."""
-        return _view(self._submap_rows[: self._slots])
+        return self._map.submap_labels
 
     @property
     def node_labels(self) -> np.ndarray:
         """Node of each scan inserted so far, shape (S,), int (a read-only view)."""
-        return _view(self._node_rows[: self._slots])
+        return self._map.node_labels
 
     def reset(self) -> None:
         """Forget every scan, the map and the inference."""
@@ -302,18 +278,8 @@ class LaserBayesMethod:
         self._segmenter = Segmenter(
             c.heading_threshold, c.dissimilarity_factor, c.min_submap_frames, c.node_length
         )
-        self._scatter: ScanScatter | None = None
-        self._space: MapSpace | None = None
-        self._slots = 0  # scans inserted; the first _slots rows of the per-slot arrays hold them
+        self._map = ScanMap(c.dimension)  # per slot: frame index, labels, ranges, eigenframe
         self._scans: list = []
-        # per slot (``_grown``): frame index, submap and node labels, ranges, eigenframe
-        self._index_rows = np.zeros(0, dtype=np.int64)
-        self._submap_rows = np.zeros(0, dtype=np.intp)
-        self._node_rows = np.zeros(0, dtype=np.intp)
-        self._range_rows = np.zeros((0, 0))
-        self._eigen_rows = np.zeros((0, 0))
-        # the mapped frames' submap sums: (frames summed, the map space of their eigenframes, sums)
-        self._sums: tuple[int, MapSpace | None, SubmapSums | None] = (0, None, None)
         self._previous_position: np.ndarray | None = None
         self.odometry = OdometryRecord(c)  # per scan: pose, path driven, heading-bias moments
         self._targets = IcpTargets(self._scans, self.odometry.poses)  # ICP targets, cached
@@ -355,33 +321,11 @@ class LaserBayesMethod:
         self._previous_position = position
         self.odometry.add(None if frame.odometry is None else _planar(frame.odometry), moved, travel)
         step = self._segmenter.update(haar_approximation(ranges, c.wavelet_levels), heading, travel)
-        if self._scatter is None:
-            self._scatter = ScanScatter(len(ranges))
-        elif len(ranges) != self._scatter.beams:
-            raise ValueError(
-                f"method laser-bayes needs a fixed beam count: {self._scatter.beams} then "
-                f"{len(ranges)} (frame {frame.index})"
-            )
-        self._scatter.add(ranges)
-        slot = self._slots
-        if slot == 0:
-            self._range_rows = np.zeros((0, len(ranges)))
-        self._slots += 1
+        rebuild = self._map.add(frame.index, step.submap, step.node, ranges, step.new_submap)
         self._scans.append(frame.scan)
-        self._index_rows = _grown(self._index_rows, slot, frame.index)
-        self._submap_rows = _grown(self._submap_rows, slot, step.submap)
-        self._node_rows = _grown(self._node_rows, slot, step.node)
-        self._range_rows = _grown(self._range_rows, slot, ranges)
-        if step.new_submap or self._space is None:
-            start = time.perf_counter()
-            self._space = self._scatter.space(c.dimension)
-            eigen = project(self._range_rows[: slot + 1], self._space)
-            self._eigen_rows = np.zeros((len(self._range_rows), eigen.shape[1]))
-            self._eigen_rows[: slot + 1] = eigen
-            self.timing["pca_rebuild"].append(time.perf_counter() - start)
-        else:
-            self._eigen_rows = _grown(self._eigen_rows, slot, project(ranges, self._space))
-        return step.new_submap and self._slots > 1, travel
+        if rebuild is not None:
+            self.timing["pca_rebuild"].append(rebuild)
+        return step.new_submap and self._map.slots > 1, travel
 
     # ----------------------------------------------------------------------------- inference
     def _grow(self, belief: np.ndarray, size: int) -> np.ndarray:
@@ -429,15 +373,14 @@ class LaserBayesMethod:
         if c.range_clip > 0:
             ranges = np.minimum(ranges, c.range_clip)
         shifted, travel = self._insert(frame, ranges)
-        slot_now = self._slots - 1
-        indices = self._index_rows[: slot_now + 1]
-        n_mapped = int(np.searchsorted(indices, frame.index - c.exclusion_window, "right"))
+        slot_now = self._map.slots - 1
+        n_mapped = int(np.searchsorted(self.frame_indices, frame.index - c.exclusion_window, "right"))
         n_mapped = min(n_mapped, slot_now)
         diagnostics: dict[str, float] = {
-            "submap": float(self._submap_rows[slot_now]),
-            "node": float(self._node_rows[slot_now]),
+            "submap": float(self.submap_labels[slot_now]),
+            "node": float(self.node_labels[slot_now]),
             "shift": float(shifted),
-            "pca_explained": float(self._space.explained),
+            "pca_explained": float(self._map.space.explained),
         }
         candidates: list[LoopHypothesis] = []
         accepted: list[LoopHypothesis] = []
@@ -469,27 +412,15 @@ class LaserBayesMethod:
         diagnostics["late_accepted"] = float(len(accepted) - len(own))
         return LoopDetection(frame.index, tuple(candidates), own, diagnostics, distributions)
 
-    def _mapped_sums(self, W: np.ndarray, submaps: np.ndarray, m: int) -> SubmapSums:
-        """``submap_sums`` of the mapped frames (eigenframes ``W``, labels ``submaps``), kept
-        between scans: the frames mapped since are added (``add_frames``, bit for bit the same
-        sums); after a PCA rebuild (new eigenframes) all are summed anew."""
-        rows, space, totals = self._sums
-        if totals is None or space is not self._space or rows > len(W):
-            totals = submap_sums(W, submaps, m)
-        else:
-            totals = add_frames(totals, W[rows:], submaps[rows:], m)
-        self._sums = (len(W), self._space, totals)
-        return totals
-
     def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics, verify=True):
         """Inference step and candidates; with ``verify`` the ICP check of a ready decision."""
         c = self.config
-        W = self._eigen_rows[:n_mapped]
-        submaps = self._submap_rows[:n_mapped]
-        nodes = self._node_rows[:n_mapped]  # non-decreasing: a node's slots are consecutive
+        W = self._map.eigenframes[:n_mapped]
+        submaps = self.submap_labels[:n_mapped]
+        nodes = self.node_labels[:n_mapped]  # non-decreasing: a node's slots are consecutive
         m, n = int(submaps[-1]) + 1, int(nodes[-1]) + 1
-        centres, spreads, _ = submap_models_of(self._mapped_sums(W, submaps, m))
-        w_query = self._eigen_rows[slot_now]
+        centres, spreads, _ = submap_models_of(self._map.submap_sums(n_mapped, m))
+        w_query = self._map.eigenframes[slot_now]
         log_lik = log_observation_likelihood(w_query, centres, spreads)
         lik = np.exp(log_lik)  # eq. 9, in [0, 1]: the trigger and conflict tests use it as is
         if c.likelihood == "gaussian":
@@ -545,7 +476,7 @@ class LaserBayesMethod:
             candidates.append(
                 LoopHypothesis(
                     frame.index,
-                    int(self._index_rows[best]),
+                    self._map.frame_index(best),
                     float(np.clip(node_post[node], 0, 1)),
                     self.name,
                     evidence,
@@ -600,7 +531,7 @@ class LaserBayesMethod:
         )
         return LoopHypothesis(
             query,
-            int(self._index_rows[slot]),
+            self._map.frame_index(slot),
             float(np.clip(score, 0.0, 1.0)),
             self.name,
             evidence,
@@ -687,7 +618,7 @@ class LaserBayesMethod:
         if best is None:
             return None
         slot, res, shift = best
-        query = int(self._index_rows[slot_query])
+        query = self._map.frame_index(slot_query)
         evidence = {"tracked": float(direction), "track_shift": shift}
         hyp = self._hypothesis(query, slot_query, slot, res, anchor.hypothesis.score, evidence)
         return Match(slot_query, slot, res.T_target_source, hyp)
