@@ -156,3 +156,25 @@ def test_combine_levels_and_helpers():
 def test_haar_rejects_negative_levels(bad):
     with pytest.raises(ValueError):
         haar_approximation(np.ones(8), bad)
+
+
+def test_scan_map_keeps_its_submap_sums_equal_to_summing_anew_across_rebuilds():
+    from loopgraph.frontend.laser.scan_map import ScanMap
+
+    rng = np.random.default_rng(5)
+    scans = rng.uniform(0.5, 8.0, size=(300, 36))
+    labels = np.repeat(np.arange(6), 50)  # a new submap (and a rebuild of the space) every 50 scans
+    grown = ScanMap(dimension=4)
+    rebuilds = 0
+    for k, ranges in enumerate(scans):
+        new = k > 0 and labels[k] != labels[k - 1]
+        rebuilds += grown.add(1000 + k, int(labels[k]), k // 10, ranges, new) is not None
+        n = k + 1
+        kept = grown.submap_sums(n, int(labels[k]) + 1)
+        fresh = submap_sums(grown.eigenframes[:n], grown.submap_labels[:n], int(labels[k]) + 1)
+        for a, b in zip(kept, fresh, strict=True):
+            assert np.array_equal(a, b)
+    assert rebuilds == 6 and grown.slots == 300 and grown.frame_index(299) == 1299
+    np.testing.assert_array_equal(grown.node_labels, np.arange(300) // 10)
+    with pytest.raises(ValueError, match="fixed beam count: 36 then 35"):
+        grown.add(1300, 5, 30, scans[0][:35], False)
