@@ -43,7 +43,12 @@ stage hands the next fewer wrong loops or a better estimate:
    ``SETTLE_ROUNDS`` solves). Loops that nearly fit are tried once (``NEAR``): without its 37
    unsupported loops the clean Manhattan solve lands at 1.6x the ATE, and 2 of them miss the
    gate there; a trial that makes a fitting loop miss is undone. A loop left out in step 2a
-   rejoins here only if it fits (or nearly fits) a solution it did not shape.
+   rejoins here only if it fits (or nearly fits) a solution it did not shape. Step 2a's rule
+   holds in every round: a supported loop is kept only beside an agreeing neighbour that is
+   kept too. A loop that states a loose pose fits nearly any solution, so its fit is no
+   evidence when the neighbours it agrees with all miss (Freiburg 079 with ``laser-bayes``'s
+   tracking: of a chain of 20 loops all 3.4-3.5 m off, 19 miss the gate and the one that
+   states 1.3 m sigmas fits at r = 2.2; issue 20).
 
 The answer is a least-squares solve of the kept loops, the same kind of solve as the
 outlier-free reference: warm from the DCS solution after step 2, from the initial guess in
@@ -94,21 +99,49 @@ def _fits(result: OptimizationResult, gate: float) -> np.ndarray:
     return result.loop_residuals**2 <= gate
 
 
-def _next_keep(result: OptimizationResult, allowed: np.ndarray, tried: np.ndarray,
-               gate: float) -> np.ndarray | None:  # fmt: skip
+@dataclasses.dataclass(frozen=True)
+class _Backing:
+    """Local support as the stages ask it: ``agreement`` of the graph's loops (None without an
+    odometry chain: every loop stands alone) and the loops it ``supported`` before any solve."""
+
+    agreement: LocalAgreement | None
+    supported: np.ndarray
+
+    def backed(self, loops: np.ndarray) -> np.ndarray:
+        """``loops`` less the supported ones without an agreeing neighbour among ``loops`` (a
+        short loop's support is the odometry; an unsupported loop was judged alone)."""
+        if self.agreement is None:
+            return loops
+        return loops & (supported_within(self.agreement, loops) | ~self.supported)
+
+
+def _backing(graph: PoseGraph, allowed: np.ndarray, probability: float) -> _Backing:
+    try:
+        agreement = local_agreement(graph, SUPPORT_WINDOW, probability)
+    except ValueError:  # no complete odometry chain: nothing to judge locally against
+        return _Backing(None, allowed.copy())
+    return _Backing(agreement, supported_within(agreement, np.ones(len(allowed), dtype=bool)) & allowed)
+
+
+def _next_keep(result: OptimizationResult, allowed: np.ndarray, tried: np.ndarray, gate: float,
+               backing: _Backing) -> np.ndarray | None:  # fmt: skip
     """The settle's rule: the loops that fit ``result``, plus those that nearly fit and were not
-    tried yet (marked in ``tried``); None when that is what ``result`` already holds."""
+    tried yet (marked in ``tried``), each supported one beside an agreeing neighbour of that set
+    (``_Backing.backed``); None when that is what ``result`` already holds."""
     r2 = result.loop_residuals**2
     fits = (r2 <= gate) & allowed
     near = (r2 <= NEAR * gate) & allowed & ~tried & ~fits
-    if np.array_equal(fits, result.loop_accepted) and not near.any():
+    keep = backing.backed(fits | near)
+    near &= keep
+    if np.array_equal(keep, result.loop_accepted) and not near.any():
         return None
     tried |= near
-    return fits | near
+    return keep
 
 
 def _settle(graph: PoseGraph, poses: np.ndarray, keep: np.ndarray, allowed: np.ndarray, gate: float,
-            solve, fitted: np.ndarray | None = None) -> tuple[OptimizationResult, int]:  # fmt: skip
+            backing: _Backing, solve,
+            fitted: np.ndarray | None = None) -> tuple[OptimizationResult, int]:  # fmt: skip
     """Step 4: least squares on ``keep`` from ``poses``, then re-solve (warm) on the loops that
     fit until stable.
 
@@ -129,7 +162,7 @@ def _settle(graph: PoseGraph, poses: np.ndarray, keep: np.ndarray, allowed: np.n
         iterations += result.iterations
     for _ in range(SETTLE_ROUNDS):
         before = _fits(result, gate) & allowed
-        keep = _next_keep(result, allowed, tried, gate)
+        keep = _next_keep(result, allowed, tried, gate, backing)
         if keep is None:
             break
         trial = solve(graph.with_poses(result.poses), "none", keep=keep)
@@ -140,23 +173,19 @@ def _settle(graph: PoseGraph, poses: np.ndarray, keep: np.ndarray, allowed: np.n
     return result, iterations
 
 
-def _confirmed(hypothesis: OptimizationResult, allowed: np.ndarray, supported: np.ndarray,
-               agreement: LocalAgreement | None, gate: float) -> np.ndarray:  # fmt: skip
-    """The loops a hypothesis (a DCS solve of the ``supported`` loops) confirms (step 2a of the
+def _confirmed(hypothesis: OptimizationResult, allowed: np.ndarray, backing: _Backing,
+               gate: float) -> np.ndarray:  # fmt: skip
+    """The loops a hypothesis (a DCS solve of the supported loops) confirms (step 2a of the
     module docstring): those that fit it, less the supported ones without an agreeing neighbour
-    that fits too (``supported_within``; a short loop's support is the odometry). The
-    unsupported loops were not in the DCS solve, so their fit stands. Without local evidence
-    (``agreement`` None) every fit counts.
+    that fits too (``_Backing.backed``). The unsupported loops were not in the DCS solve, so
+    their fit stands. Without local evidence every fit counts.
 
     Why: measured on ringCity + 1000 grouped wrong loops (seed 2), least squares with the one
     wrong loop that fitted costs only 2.3 more than without it (the gate's cost of dropping it
     is 5.7), so no per-loop cost test refutes it; its nine neighbours of the same group, which
     the solution refutes, are the only evidence against it.
     """
-    fits = _fits(hypothesis, gate) & allowed
-    if agreement is None:
-        return fits
-    return fits & (supported_within(agreement, fits) | ~supported)
+    return backing.backed(_fits(hypothesis, gate) & allowed)
 
 
 def solve_staged(
@@ -197,24 +226,23 @@ def solve_staged(
     n_loops = len(graph.loops)
     allowed = np.ones(n_loops, dtype=bool) if keep is None else np.asarray(keep, dtype=bool).reshape(n_loops)
     gate = float(chi2.ppf(inlier_probability, graph.dim))
-    try:
-        agreement = local_agreement(graph, SUPPORT_WINDOW, inlier_probability)
-        supported = supported_within(agreement, np.ones(n_loops, dtype=bool)) & allowed
-    except ValueError:  # no complete odometry chain: nothing to judge locally against
-        agreement, supported = None, allowed.copy()
+    backing = _backing(graph, allowed, inlier_probability)
+    supported = backing.supported
     first = solve(graph, "dcs", dcs_phi=gate, keep=supported)
     iterations = first.iterations
     if _as_expected(
         first.loop_residuals[supported] ** 2, gate, inlier_probability
     ):  # nothing contradicts the loops: settle warm from the DCS solution, its near loops on trial
-        confirmed = _confirmed(first, allowed, supported, agreement, gate)
+        confirmed = _confirmed(first, allowed, backing, gate)
         near = (first.loop_residuals**2 <= NEAR * gate) & allowed & ~_fits(first, gate)
-        result, more = _settle(graph, first.poses, confirmed | near, allowed, gate, solve, fitted=confirmed)
+        result, more = _settle(graph, first.poses, confirmed | near, allowed, gate, backing, solve,
+                               fitted=confirmed)  # fmt: skip
         return _finished(result, iterations + more, tick)
     best = None
     for hypothesis in (first, solve(graph, "dcs", dcs_phi=PAPER_PHI, keep=supported)):
-        confirmed = _confirmed(hypothesis, allowed, supported, agreement, gate)
-        result, more = _settle(graph, graph.poses, confirmed, allowed, gate, solve)  # from the initial guess
+        confirmed = _confirmed(hypothesis, allowed, backing, gate)
+        # from the initial guess
+        result, more = _settle(graph, graph.poses, confirmed, allowed, gate, backing, solve)
         iterations += (hypothesis.iterations if hypothesis is not first else 0) + more
         cost = _tls_cost(result, allowed, gate)
         if best is None or cost < best[0]:
@@ -226,8 +254,8 @@ def solve_staged(
         # from all of them, DCS switches each off from the start (CSAIL, laser-bayes with its
         # tracking: 12 correct loops at r^2 1300-6500 under DCS, 0.0-0.2 at this solve).
         hypothesis = solve(graph, "none", keep=supported)
-        confirmed = _confirmed(hypothesis, allowed, supported, agreement, gate)
-        result, more = _settle(graph, hypothesis.poses, confirmed, allowed, gate, solve)
+        confirmed = _confirmed(hypothesis, allowed, backing, gate)
+        result, more = _settle(graph, hypothesis.poses, confirmed, allowed, gate, backing, solve)
         iterations += hypothesis.iterations + more
         if _tls_cost(result, allowed, gate) < best[0]:
             best = (_tls_cost(result, allowed, gate), result)
@@ -300,6 +328,7 @@ def solve_staged_incremental(
     gate = float(chi2.ppf(inlier_probability, graph.dim))
     allowed = np.ones(len(graph.loops), dtype=bool)
     tried = np.ones(len(graph.loops), dtype=bool)  # the batch decision already tried the near loops
+    backing = _backing(graph, allowed, inlier_probability)
     rounds = [0]
 
     def revise(result: OptimizationResult) -> np.ndarray | None:
@@ -308,7 +337,7 @@ def solve_staged_incremental(
             return None
         if rounds[0] == 1:  # the whole run's decision; the kernel factors become Gaussian ones
             return solve_staged(graph, inlier_probability=inlier_probability).loop_accepted
-        return _next_keep(result, allowed, tried, gate)
+        return _next_keep(result, allowed, tried, gate, backing)
 
     entry = support_times(graph, SUPPORT_WINDOW, inlier_probability)
     result, steps = optimize_incremental(

@@ -15,7 +15,7 @@ from loopgraph.backend.local_support import (
 )
 from loopgraph.backend.pose_graph import Constraint, OptimizationResult, PoseGraph
 from loopgraph.backend.solve import solve, solve_incremental, solve_robust
-from loopgraph.backend.staged import _confirmed, _settle
+from loopgraph.backend.staged import _Backing, _confirmed, _settle
 from loopgraph.frontend.geometry import relative, se2, se2_exp
 from tests.backend.square_world import square_truth
 
@@ -157,10 +157,11 @@ def test_a_fit_counts_only_with_its_support_fitting_too() -> None:
     supported = np.array([True, True, True, True, False, True])
     hypothesis = _result([1.0, 2.0, 0.1, 9.0, 1.0, 5.0], [True, True, True, False, False, False])
     allowed = np.ones(6, dtype=bool)
-    confirmed = _confirmed(hypothesis, allowed, supported, agreement, gate=11.3)
+    confirmed = _confirmed(hypothesis, allowed, _Backing(agreement, supported), gate=11.3)
     np.testing.assert_array_equal(confirmed, [True, True, False, False, True, False])
     # without an odometry chain there is no local evidence: every fit counts
-    np.testing.assert_array_equal(_confirmed(hypothesis, allowed, allowed, None, 11.3), [1, 1, 1, 0, 1, 0])
+    alone = _Backing(None, allowed)
+    np.testing.assert_array_equal(_confirmed(hypothesis, allowed, alone, 11.3), [1, 1, 1, 0, 1, 0])
 
 
 def test_settle_undoes_near_loops_on_trial_that_push_a_fit_out() -> None:
@@ -174,9 +175,33 @@ def test_settle_undoes_near_loops_on_trial_that_push_a_fit_out() -> None:
 
     fitted = np.array([True, True, False, False])
     keep = fitted | np.array([False, False, True, False])
-    result, _ = _settle(graph, graph.poses, keep, np.ones(4, bool), 11.3, solve, fitted=fitted)
+    alone = _Backing(None, np.ones(4, bool))
+    result, _ = _settle(graph, graph.poses, keep, np.ones(4, bool), 11.3, alone, solve, fitted=fitted)
     assert [c.tolist() for c in calls] == [keep.tolist(), fitted.tolist()]  # loop 2 stays tried
     np.testing.assert_array_equal(result.loop_accepted, fitted)
+
+
+def test_settle_keeps_a_supported_loop_only_beside_an_agreeing_neighbour_kept_too() -> None:
+    # loops 0-1 agree, 2-3 agree; all four were supported. The first solve keeps 0, 1 and 2
+    # (2 was confirmed with 3, which then misses); 2 still fits (a loose loop fits nearly any
+    # solution) but its only agreeing neighbour is out, so the next round drops it
+    graph = PoseGraph(np.stack([np.eye(3)] * 2), ())
+    agreement = LocalAgreement(np.array([0, 2]), np.array([1, 3]), np.zeros(4, bool), np.zeros(4, bool),
+                               np.arange(4) + 30)  # fmt: skip
+    backing = _Backing(agreement, np.ones(4, bool))
+    calls = []
+
+    def solve(_, robust, keep):
+        calls.append(keep.copy())
+        return _result([1.0, 1.0, 1.5, 60.0], keep)
+
+    keep = np.array([True, True, True, False])
+    result, _ = _settle(graph, graph.poses, keep, np.ones(4, bool), 11.3, backing, solve)
+    np.testing.assert_array_equal(result.loop_accepted, [True, True, False, False])
+    # judged alone (no odometry chain), the same fits all stand
+    alone = _Backing(None, np.ones(4, bool))
+    result, _ = _settle(graph, graph.poses, keep, np.ones(4, bool), 11.3, alone, solve)
+    np.testing.assert_array_equal(result.loop_accepted, keep)
 
 
 def test_a_wrong_loop_that_bends_an_unconstrained_stretch_is_refused(shared_data) -> None:
