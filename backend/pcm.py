@@ -41,6 +41,7 @@ __all__ = [
     "LoopDiscrepancies",
     "odometry_chain",
     "loop_discrepancies",
+    "world_discrepancies",
     "pair_distances",
     "odometry_distances",
     "pairwise_consistency",
@@ -109,8 +110,10 @@ def odometry_chain(graph: PoseGraph) -> tuple[np.ndarray, np.ndarray]:
     return np.stack(poses), step_cov.reshape(max(n - 1, 0), dim, dim)
 
 
-def _loop_arrays(graph: PoseGraph, poses: np.ndarray):
-    """Per loop (i < j): start, end, world discrepancy ``D`` and world-frame loop covariance."""
+def world_discrepancies(graph: PoseGraph, poses: np.ndarray):
+    """Per loop at ``poses``: start and end ``i < j`` (shape (L,) each; a loop stated the other
+    way round is inverted), world-frame discrepancy ``D = T_j Z^-1 T_i^-1`` (L, 3, 3) or (L, 4, 4),
+    identity for a loop that fits, and world-frame loop covariance ``W`` (L, d, d)."""
     loops = graph.loops
     ends = np.array([(c.i, c.j) for c in loops], dtype=int).reshape(-1, 2)
     i, j, flipped = ends.min(1), ends.max(1), ends[:, 0] > ends[:, 1]
@@ -156,7 +159,7 @@ def loop_discrepancies(graph: PoseGraph) -> LoopDiscrepancies:
     if not graph.loops:
         none = np.zeros(0, dtype=int)
         return LoopDiscrepancies(none, none, np.zeros((0, *poses.shape[1:])), np.zeros((0, *C.shape[1:])), C)
-    return LoopDiscrepancies(*_loop_arrays(graph, poses), C)
+    return LoopDiscrepancies(*world_discrepancies(graph, poses), C)
 
 
 def pair_distances(loops: LoopDiscrepancies, a: np.ndarray, b: np.ndarray) -> np.ndarray:

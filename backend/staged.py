@@ -44,11 +44,16 @@ stage hands the next fewer wrong loops or a better estimate:
    unsupported loops the clean Manhattan solve lands at 1.6x the ATE, and 2 of them miss the
    gate there; a trial that makes a fitting loop miss is undone. A loop left out in step 2a
    rejoins here only if it fits (or nearly fits) a solution it did not shape. Step 2a's rule
-   holds in every round: a supported loop is kept only beside an agreeing neighbour that is
-   kept too. A loop that states a loose pose fits nearly any solution, so its fit is no
-   evidence when the neighbours it agrees with all miss (Freiburg 079 with ``laser-bayes``'s
-   tracking: of a chain of 20 loops all 3.4-3.5 m off, 19 miss the gate and the one that
-   states 1.3 m sigmas fits at r = 2.2; issue 20).
+   holds in every round, with one exception: a supported loop whose agreeing neighbours all
+   miss still stays if its fit refutes them, i.e. it would miss the gate had one of them been
+   right (a neighbour's discrepancy seen through this loop's own covariance exceeds the gate;
+   ``_Backing.refutes_support``). A loop that states a loose pose fits whichever of the two
+   holds, so its fit is no evidence (Freiburg 079 with ``laser-bayes``'s tracking: of a chain of
+   20 loops all 3.4-3.5 m off, 19 miss the gate and the one that states 1.3 m sigmas fits at
+   r^2 5.0; its neighbours' discrepancies through its covariance are r^2 4.9-5.3, so it goes,
+   issue 20). Without the exception the rule also dropped isolated correct loops whose only
+   agreeing neighbours were wrong ones (Manhattan + 1000 random, seed 2: one such loop, ATE
+   1.22x the clean solve); theirs are r^2 147 and more.
 
 The answer is a least-squares solve of the kept loops, the same kind of solve as the
 outlier-free reference: warm from the DCS solution after step 2, from the initial guess in
@@ -68,7 +73,9 @@ from scipy.stats import chi2
 
 from loopgraph.backend.config import STAGED
 from loopgraph.backend.local_support import LocalAgreement, local_agreement, support_times, supported_within
+from loopgraph.backend.pcm import world_discrepancies
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
+from loopgraph.frontend.geometry import se2_log, se3_log
 
 __all__ = [
     "NEAR",
@@ -101,37 +108,65 @@ def _fits(result: OptimizationResult, gate: float) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True)
 class _Backing:
-    """Local support as the stages ask it: ``agreement`` of the graph's loops (None without an
+    """Local support as the stages ask it: ``agreement`` of the ``graph``'s loops (None without an
     odometry chain: every loop stands alone) and the loops it ``supported`` before any solve."""
 
+    graph: PoseGraph
     agreement: LocalAgreement | None
     supported: np.ndarray
 
-    def backed(self, loops: np.ndarray) -> np.ndarray:
+    def backed(self, loops: np.ndarray, poses: np.ndarray | None = None, gate: float = 0.0) -> np.ndarray:
         """``loops`` less the supported ones without an agreeing neighbour among ``loops`` (a
-        short loop's support is the odometry; an unsupported loop was judged alone)."""
+        short loop's support is the odometry; an unsupported loop was judged alone). Given the
+        solution ``poses`` (the settle), such a loop stays if its fit refutes its support
+        (``refutes_support``)."""
         if self.agreement is None:
             return loops
-        return loops & (supported_within(self.agreement, loops) | ~self.supported)
+        kept = loops & (supported_within(self.agreement, loops) | ~self.supported)
+        alone = np.flatnonzero(loops & ~kept)
+        if poses is not None and alone.size:
+            kept[alone[self.refutes_support(alone, poses, gate)]] = True
+        return kept
+
+    def refutes_support(self, loops: np.ndarray, poses: np.ndarray, gate: float) -> np.ndarray:
+        """Whether each loop of ``loops`` (positions, shape (K,)) would miss the gate had one of
+        its agreeing neighbours been right, shape (K,) bool: some neighbour's discrepancy at
+        ``poses``, seen through this loop's own covariance (both in the world frame,
+        ``pcm.world_discrepancies``), exceeds ``gate``. Such a loop's fit is evidence against
+        that neighbour, not one a loose loop gives whatever the solution."""
+        a, b = self.agreement.a, self.agreement.b
+        own = np.concatenate([a, b])
+        other = np.concatenate([b, a])
+        mine = np.isin(own, loops)
+        own, other = own[mine], other[mine]
+        _, _, D, W = world_discrepancies(self.graph, poses)
+        log = se2_log if D.shape[-1] == 3 else se3_log
+        e = log(D[other])
+        r2 = np.einsum("ki,ki->k", e, np.linalg.solve(W[own], e[..., None])[..., 0])
+        refuted = np.zeros(len(self.graph.loops), dtype=bool)
+        refuted[own[r2 > gate]] = True
+        return refuted[loops]
 
 
 def _backing(graph: PoseGraph, allowed: np.ndarray, probability: float) -> _Backing:
     try:
         agreement = local_agreement(graph, SUPPORT_WINDOW, probability)
     except ValueError:  # no complete odometry chain: nothing to judge locally against
-        return _Backing(None, allowed.copy())
-    return _Backing(agreement, supported_within(agreement, np.ones(len(allowed), dtype=bool)) & allowed)
+        return _Backing(graph, None, allowed.copy())
+    supported = supported_within(agreement, np.ones(len(allowed), dtype=bool)) & allowed
+    return _Backing(graph, agreement, supported)
 
 
 def _next_keep(result: OptimizationResult, allowed: np.ndarray, tried: np.ndarray, gate: float,
                backing: _Backing) -> np.ndarray | None:  # fmt: skip
     """The settle's rule: the loops that fit ``result``, plus those that nearly fit and were not
     tried yet (marked in ``tried``), each supported one beside an agreeing neighbour of that set
-    (``_Backing.backed``); None when that is what ``result`` already holds."""
+    or with a fit that refutes its support (``_Backing.backed``); None when that is what
+    ``result`` already holds."""
     r2 = result.loop_residuals**2
     fits = (r2 <= gate) & allowed
     near = (r2 <= NEAR * gate) & allowed & ~tried & ~fits
-    keep = backing.backed(fits | near)
+    keep = backing.backed(fits | near, result.poses, gate)
     near &= keep
     if np.array_equal(keep, result.loop_accepted) and not near.any():
         return None

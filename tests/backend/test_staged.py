@@ -157,10 +157,11 @@ def test_a_fit_counts_only_with_its_support_fitting_too() -> None:
     supported = np.array([True, True, True, True, False, True])
     hypothesis = _result([1.0, 2.0, 0.1, 9.0, 1.0, 5.0], [True, True, True, False, False, False])
     allowed = np.ones(6, dtype=bool)
-    confirmed = _confirmed(hypothesis, allowed, _Backing(agreement, supported), gate=11.3)
+    graph = PoseGraph(np.stack([np.eye(3)] * 2), ())  # no poses are looked at before the settle
+    confirmed = _confirmed(hypothesis, allowed, _Backing(graph, agreement, supported), gate=11.3)
     np.testing.assert_array_equal(confirmed, [True, True, False, False, True, False])
     # without an odometry chain there is no local evidence: every fit counts
-    alone = _Backing(None, allowed)
+    alone = _Backing(graph, None, allowed)
     np.testing.assert_array_equal(_confirmed(hypothesis, allowed, alone, 11.3), [1, 1, 1, 0, 1, 0])
 
 
@@ -175,31 +176,42 @@ def test_settle_undoes_near_loops_on_trial_that_push_a_fit_out() -> None:
 
     fitted = np.array([True, True, False, False])
     keep = fitted | np.array([False, False, True, False])
-    alone = _Backing(None, np.ones(4, bool))
+    alone = _Backing(graph, None, np.ones(4, bool))
     result, _ = _settle(graph, graph.poses, keep, np.ones(4, bool), 11.3, alone, solve, fitted=fitted)
     assert [c.tolist() for c in calls] == [keep.tolist(), fitted.tolist()]  # loop 2 stays tried
     np.testing.assert_array_equal(result.loop_accepted, fitted)
 
 
-def test_settle_keeps_a_supported_loop_only_beside_an_agreeing_neighbour_kept_too() -> None:
+def _four_loops(sigma_of_loop_2: float) -> PoseGraph:
+    # nodes at the origin; loops 0, 1, 2 fit it exactly, loop 3 is 3 m off
+    tight = np.eye(3) / 0.1**2
+    loops = [Constraint(0, k + 4, se2(3.0 if k == 3 else 0.0, 0.0, 0.0), tight) for k in range(4)]
+    loops[2] = Constraint(0, 6, np.eye(3), np.diag([1.0, 1.0, 100.0]) / sigma_of_loop_2**2)
+    return PoseGraph(np.stack([np.eye(3)] * 8), tuple(loops))
+
+
+@pytest.mark.parametrize("sigma, kept", [(1.3, False), (0.3, True)])
+def test_settle_keeps_a_supported_loop_beside_a_kept_neighbour_or_when_its_fit_refutes_its_support(
+    sigma: float, kept: bool
+) -> None:
     # loops 0-1 agree, 2-3 agree; all four were supported. The first solve keeps 0, 1 and 2
-    # (2 was confirmed with 3, which then misses); 2 still fits (a loose loop fits nearly any
-    # solution) but its only agreeing neighbour is out, so the next round drops it
-    graph = PoseGraph(np.stack([np.eye(3)] * 2), ())
+    # (2 was confirmed with 3, which then misses by 3 m); 2 still fits. Loose (1.3 m), it would
+    # fit had 3 been right too (r^2 5.3 < 11.3): its fit is no evidence, and it is dropped.
+    # Tight (0.3 m), it would have missed (r^2 100): its fit refutes 3, and it stays
+    graph = _four_loops(sigma)
     agreement = LocalAgreement(np.array([0, 2]), np.array([1, 3]), np.zeros(4, bool), np.zeros(4, bool),
                                np.arange(4) + 30)  # fmt: skip
-    backing = _Backing(agreement, np.ones(4, bool))
-    calls = []
+    backing = _Backing(graph, agreement, np.ones(4, bool))
 
-    def solve(_, robust, keep):
-        calls.append(keep.copy())
-        return _result([1.0, 1.0, 1.5, 60.0], keep)
+    def solve(g, robust, keep):
+        return OptimizationResult(g.poses, np.ones(4), keep.copy(), np.array([1.0, 1.0, 1.5, 60.0]), 1, 0.0,
+                                  0.0, 0.0, "none")  # fmt: skip
 
     keep = np.array([True, True, True, False])
     result, _ = _settle(graph, graph.poses, keep, np.ones(4, bool), 11.3, backing, solve)
-    np.testing.assert_array_equal(result.loop_accepted, [True, True, False, False])
+    np.testing.assert_array_equal(result.loop_accepted, [True, True, kept, False])
     # judged alone (no odometry chain), the same fits all stand
-    alone = _Backing(None, np.ones(4, bool))
+    alone = _Backing(graph, None, np.ones(4, bool))
     result, _ = _settle(graph, graph.poses, keep, np.ones(4, bool), 11.3, alone, solve)
     np.testing.assert_array_equal(result.loop_accepted, keep)
 
