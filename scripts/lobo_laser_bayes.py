@@ -55,6 +55,7 @@ _NO_BACK = {"track_back": False, "track_targets": 1, "track_first": False}
 _NO_SUBMAP = {"track_submap_scans": 0, "track_max_shift": 0.0, "track_span_from_anchor": False}
 # the fifth session's inlier screens (speed), off in the entries before it
 _NO_LATE = {"icp_fraction_screen": ()}
+_LATE = {"icp_fraction_screen": ((12, 0.45), (16, 0.45), (20, 0.5))}
 _TRACK = {"accept_partners": True, "track_window": 10, **_NO_BACK, **_NO_SUBMAP, **_NO_LATE}
 _NO_TRACK = {"accept_partners": False, "track_window": 0, **_NO_BACK, **_NO_SUBMAP, **_NO_LATE}
 # the third session's default
@@ -163,7 +164,7 @@ GRID = {
         **_BEST,
         "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
         "icp_max_sigma": 0.5,
-        "icp_fraction_screen": ((12, 0.45), (16, 0.45), (20, 0.5)),
+        **_LATE,
     },
     "track20, bias gate, back, 3 targets": {
         **_TRACK,
@@ -175,9 +176,26 @@ GRID = {
     # issue 20, fifth session (speed): the default with the inlier screens alone at iterations
     # 12, 16 (the final gate) and 20, ramping from icp_screen's 0.3 / 0.4 towards the 0.6 an
     # accepted loop needs
-    "track10, bias gate, back, 3 targets, first, late screen": {
+    "track10, bias gate, back, 3 targets, first, late screen": {**_FIRST, **_LATE},
+    # issue 20, sixth session: the entries above with the late screens of today's default, for the
+    # back end whose settle keeps a supported loop only beside an agreeing neighbour kept too
+    "track10, bias gate, back, 3 targets, first, unique, late screen": {
         **_FIRST,
-        "icp_fraction_screen": ((12, 0.45), (16, 0.45), (20, 0.5)),
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_LATE,
+    },
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, late screen": {**_BEST, **_LATE},
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, late screen": {
+        **_BEST,
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_LATE,
+    },
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, inliers 0.5, "
+    "late screen": {
+        **_BEST,
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        "track_min_inliers": 0.5,
+        **_LATE,
     },
 }
 
