@@ -7,8 +7,10 @@ the default back end; ``experiment_laser_bayes.run_case``) on the four shared CA
 chosen on the other three logs and the synthetic world, and reported on the held-out log:
 
 1. feasible: no accepted loop with a wrong pose (> 0.5 m or 0.1 rad off the reference) on the
-   three tuning logs, and the synthetic world never ends worse than its odometry (ATE ratio
-   <= 1 at every seed);
+   three tuning logs nor on the synthetic world, and the synthetic world never ends worse than
+   its odometry (ATE ratio <= 1 at every seed). (Until the sixth session the synthetic world's
+   wrong-pose loops did not count: an entry that kept one there, ending seed 0 at ratio 0.9997,
+   was feasible, and the rule chose it by one more loop on Intel.)
 2. among the feasible ones the largest mean loop recall (3 m truth) on the tuning logs, then the
    smallest mean ATE ratio; when none is feasible, the fewest wrong-pose loops first.
 
@@ -246,7 +248,7 @@ def choose(rows: dict, tuning: tuple[str, ...]) -> str:
     def key(name: str):
         logs = [rows[name][log] for log in tuning]
         synthetic = [rows[name][f"synthetic/{s}"] for s in SYNTHETIC_SEEDS]
-        wrong = sum(r["wrong_pose_loops"] for r in logs)
+        wrong = sum(r["wrong_pose_loops"] for r in [*logs, *synthetic])
         feasible = wrong == 0 and all((r["ate_ratio"] or 0) <= 1.0 for r in synthetic)
         recall = np.mean([r["loop_recall"] or 0.0 for r in logs])
         ratio = np.mean([r["ate_ratio"] for r in logs])

@@ -148,14 +148,23 @@ Deviations from the paper, and why:
   345 -> 80 of 480.
   ``track_min_inliers`` (default 0.6, the value of ``icp_min_inliers``) was added but not
   varied: it went through no protocol.
-- Local submaps, prediction bound, targets near the anchor (issue 20, fourth session, not in
-  the paper): ``track_submap_scans``, ``track_max_shift`` and ``track_span_from_anchor``, why
-  and measured in ``frontend.laser.local_submap``; off, as the leave-one-building-out table of
-  ``docs/benchmarks/laser_bayes.md`` chose (each kept a wrong-pose loop on Freiburg 079).
+- Local submaps, prediction bound, targets near the anchor, a reach of 30 scans (issue 20,
+  fourth session, not in the paper): ``track_submap_scans``, ``track_max_shift`` and
+  ``track_span_from_anchor``, why and measured in ``frontend.laser.local_submap``.
 - Uniqueness and place tests of the appearance check's alignments (issue 20, fifth session, not
   in the paper): ``icp_ambiguity_offsets`` (another pose onto the same target fits as well,
   ``frontend.laser.ambiguity``) and ``icp_place_ratio`` (another place the odometry excludes
-  fits as well, ``frontend.laser.alignment``); off, as the leave-one-building-out table chose.
+  fits as well, ``frontend.laser.alignment``).
+- Which of these are on by default is the leave-one-building-out table's choice
+  (``docs/benchmarks/laser_bayes.md``, sixth session): the tracking's reach of 30 scans onto
+  local submaps of 2 scans either side, within 0.5 m of the prediction, with targets near the
+  anchor, and the uniqueness test at 1-4 m; the place test stays off (it rejects the synthetic
+  world's twin rooms wholesale). With the sixth session's back end (``backend.staged``, a loose
+  loop's fit no longer keeps it when its agreeing neighbours all miss) they keep no wrong-pose
+  loop on the four shared logs: recall (3 m truth) 0.452 -> 0.607 on ACES, 0.143 -> 0.167 on
+  CSAIL, 0.187 -> 0.524 on Intel, 0.023 -> 0.037 on Freiburg 079 (mean 0.201 -> 0.334), ATE
+  ratios 0.081 -> 0.079, 0.079, 0.139 -> 0.110, 0.990 -> 0.987; the synthetic world 0.910 ->
+  0.900, 0.832 -> 0.834, 0.832 -> 0.835 (seeds 0-2).
 - Revisits driven the other way are not matched: a 180 deg scanner turned around sees the
   half-plane it had behind it. Measured on the reference poses (``scripts/measure_laser_opposite.py``,
   seed 0): of the revisiting scans whose every true match was seen with a heading more than
