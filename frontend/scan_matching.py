@@ -315,9 +315,13 @@ def icp_2d_targets(
         if short.any():
             failed[run[short]] = True
             active[run[short]] = False
-        lines = lines_or_none[idx]  # (k, P, 4); rows that are not ok get zero weight below
+        # (k, P, 4); rows that are not ok get zero weight below (take: the same rows as
+        # lines_or_none[idx], gathered several times faster)
+        lines = np.take(lines_or_none, idx, axis=0)
         n = lines[..., :2]
-        r = np.where(ok, (n * (moved - lines[..., 2:])).sum(axis=2), 0.0)
+        # n . (moved - q) term by term, as summing the product over its last axis adds them
+        r = n[..., 0] * (moved[..., 0] - lines[..., 2]) + n[..., 1] * (moved[..., 1] - lines[..., 3])
+        r = np.where(ok, r, 0.0)
         if iteration in screens or iteration in fraction_screens:
             # counted as _finish counts inliers: point-to-line where the target is line-like,
             # point-to-point elsewhere
@@ -336,7 +340,8 @@ def icp_2d_targets(
             keep = ~short
             run, ok, n, r, moved, counts = run[keep], ok[keep], n[keep], r[keep], moved[keep], counts[keep]
         # left perturbation exp(delta) T: d q / d theta = J q
-        J = np.concatenate([n, (n[..., 0] * -moved[..., 1] + n[..., 1] * moved[..., 0])[..., None]], axis=2)
+        J = np.empty((*n.shape[:2], 3))
+        J[..., :2], J[..., 2] = n, n[..., 0] * -moved[..., 1] + n[..., 1] * moved[..., 0]
         absr = np.abs(r)
         ordered = np.where(ok, absr, np.inf)
         ordered.sort(axis=1)
