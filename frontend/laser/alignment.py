@@ -207,7 +207,8 @@ def tracked_alignment(
 ) -> tuple[int, IcpResult, float] | None:
     """The tracking's check: one ICP run per predicted target, from its predicted pose.
 
-    Each target is aligned onto as its local submap with ``track_submap_scans``; an alignment
+    Each target is aligned onto as its local submap with ``track_submap_scans`` (runs screened by
+    ``track_fraction_screen``); an alignment
     that ends farther than ``track_max_shift`` from its prediction is dropped (0: none is), the
     rest go to ``best_alignment`` with ``track_min_inliers``.
 
@@ -229,6 +230,7 @@ def tracked_alignment(
         np.stack([T_init for _, T_init in predicted]),
         np.arange(len(slots)),
         inlier_distance=c.icp_inlier_distance,
+        fraction_screen=c.track_fraction_screen,
     )
     shifts = {
         slot: float(np.linalg.norm(res.T_target_source[:2, 2] - T_init[:2, 2]))

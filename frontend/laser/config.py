@@ -152,6 +152,9 @@ class LaserBayesConfig:
         The tracking's targets are searched around the anchor's match within 4 mapped scans per
         scan between the query and its anchor loop, at least 40 (True), or within 4 per scan of
         ``track_window`` (False, the third session's reach); see ``revisits.track_prediction``.
+    track_fraction_screen : tuple of (int, float)
+        ``icp_fraction_screen`` for the tracking's runs (speed, issue 20, sixth session: off by
+        default; measured in ``docs/benchmarks/laser_bayes.md``); empty screens nothing.
     track_max_shift : float
         Largest distance of a tracked alignment from the pose the anchor and the odometry
         predicted, its ICP start [m] (the tracking's prior is the odometry of a few scans, far
@@ -232,6 +235,7 @@ class LaserBayesConfig:
     track_submap_scans: int = 0
     track_span_from_anchor: bool = False
     track_max_shift: float = 0.0
+    track_fraction_screen: tuple = ()
     icp_submap_scans: int = 0
     icp_ambiguity_offsets: tuple = ()
     icp_ambiguity_distance: float = 0.5
@@ -243,7 +247,7 @@ class LaserBayesConfig:
 
     def __post_init__(self) -> None:
         # a TOML / JSON round trip gives lists: the screens are pairs, kept as tuples
-        for name in ("icp_screen", "icp_fraction_screen"):
+        for name in ("icp_screen", "icp_fraction_screen", "track_fraction_screen"):
             try:
                 screens = tuple((int(i), float(f)) for i, f in getattr(self, name))
             except (TypeError, ValueError):
