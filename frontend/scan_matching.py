@@ -305,7 +305,7 @@ def icp_2d_targets(
         gate = max(final_gate, initial_gate * decay ** (iteration - 1))
         points = coarse if iteration <= screen_at else source
         P = len(points)
-        R, t = T[run, :2, :2], T[run, :2, 2]
+        R, t = np.take(T, run, axis=0)[:, :2, :2], np.take(T, run, axis=0)[:, :2, 2]
         moved = points @ np.swapaxes(R, 1, 2) + t[:, None, :]  # (k, P, 2)
         dist, idx = _nearest(targets, target_of[run], offsets, moved, gate)
         ok = valid_or_none[idx]  # a neighbour within the gate, on a line-like stretch
@@ -350,7 +350,7 @@ def icp_2d_targets(
         Jt = np.swapaxes(J, 1, 2)
         H = Jt @ (J * w[..., None]) + _DAMPING
         delta = -np.linalg.solve(H, Jt @ (w * r)[..., None])[..., 0]
-        T[run] = _se2_stack(delta) @ T[run]
+        T[run] = _se2_stack(delta) @ np.take(T, run, axis=0)
         if gate <= final_gate:  # converged: a small update at the final gate
             done = run[np.linalg.norm(delta, axis=1) < tolerance]
             converged[done] = True
@@ -416,8 +416,9 @@ def _finish(
     point_inliers = int(np.sum(near & ~ok & (dist <= inlier_distance)))
     if ok.sum() < min_matches:
         return IcpResult(T, np.zeros((3, 3)), point_inliers / len(source), float("inf"), False, iterations)
-    n = normals[idx[ok]]
-    r = np.einsum("pi,pi->p", n, moved[ok] - target[idx[ok]])
+    matched = idx[ok]
+    n = np.take(normals, matched, axis=0)
+    r = np.einsum("pi,pi->p", n, moved[ok] - np.take(target, matched, axis=0))
     inl = np.abs(r) <= inlier_distance
     fraction = float((inl.sum() + point_inliers) / len(source))
     if inl.sum() < min_matches:
