@@ -169,3 +169,44 @@ def test_place_test_rejects_a_match_whose_twin_elsewhere_fits_as_well():
     assert np.allclose(found[0][1].T_target_source[:2, 2], [0.3, 0.1], atol=0.05)
     # with it: the twin fits as well at a pose the odometry excludes, so the room is not unique
     assert _twin_rooms(0.8) == [None, None]
+
+
+def _tracked(**options):
+    """tracked_alignment of a query in the room corner onto the scan 0.3 m behind it, from 5 cm off
+    the truth, and the unscreened run onto the same target; the target scan keeps only x > 0,
+    so a fifth of the query has no match."""
+    from loopgraph.frontend.laser.alignment import tracked_alignment
+    from loopgraph.frontend.scan_matching import icp_2d_targets
+
+    rng = np.random.default_rng(4)
+    poses = [se2(0.0, 0.0, 0.0), se2(0.3, 0.1, 0.05)]
+    seen = [_scan(_room_corner(), pose, rng) for pose in poses]
+    scans = [_as_scan(seen[0][seen[0][:, 0] > 0.0]), _as_scan(seen[1])]
+    config = LaserBayesConfig(**options)
+    odometry = OdometryRecord(config)
+    for pose in poses:
+        odometry.add(pose, np.zeros(2), 0.0)
+    targets = IcpTargets(scans, poses)
+    start = se2(0.35, 0.05, 0.04)
+    query = scan_points(scans[1])
+    found = tracked_alignment(config, odometry, targets, query, [(0, start)], 1, 1)
+    alone = icp_2d_targets(
+        query, [targets.scan(0)], start[None], [0], inlier_distance=config.icp_inlier_distance
+    )
+    return found, alone[0]
+
+
+def _same(a, b):
+    """IcpResults equal bit for bit."""
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in a.__dataclass_fields__)
+
+
+def test_track_fraction_screen_stops_only_runs_below_it():
+    found, alone = _tracked()  # off by default: the run as the batch alone runs it
+    assert found is not None and found[0] == 0 and _same(found[1], alone)
+    assert found[1].iterations > 12 and 0.7 < found[1].inlier_fraction < 0.9
+    screened = _tracked(track_fraction_screen=[[12, 0.45], [16, 0.45], [20, 0.5]])[0]  # passes it
+    assert screened[0] == 0 and screened[2] == found[2] and _same(screened[1], found[1])
+    assert _tracked(track_fraction_screen=[[12, 0.95]])[0] is None  # stopped at iteration 12
+    with pytest.raises(ValueError, match="track_fraction_screen"):
+        LaserBayesConfig(track_fraction_screen=[[12]])
