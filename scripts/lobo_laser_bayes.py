@@ -180,7 +180,12 @@ GRID = {
         "icp_fraction_screen": ((12, 0.45), (16, 0.45), (20, 0.5)),
     },
     # issue 20, sixth session (speed): the candidate default (the "unique" entry with the late
-    # screens) and inlier screens for the tracking's runs too (they change tracked loops)
+    # screens), and with inlier screens for the tracking's runs too (they change tracked loops)
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, late": {
+        **_BEST,
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        "icp_fraction_screen": ((12, 0.45), (16, 0.45), (20, 0.5)),
+    },
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, late, track screen": {
         **_BEST,
         "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
