@@ -305,7 +305,8 @@ def icp_2d_targets(
         gate = max(final_gate, initial_gate * decay ** (iteration - 1))
         points = coarse if iteration <= screen_at else source
         P = len(points)
-        R, t = T[run, :2, :2], T[run, :2, 2]
+        T_run = np.take(T, run, axis=0)
+        R, t = T_run[:, :2, :2], T_run[:, :2, 2]
         moved = points @ np.swapaxes(R, 1, 2) + t[:, None, :]  # (k, P, 2)
         dist, idx = _nearest(targets, target_of[run], offsets, moved, gate)
         ok = valid_or_none[idx]  # a neighbour within the gate, on a line-like stretch
@@ -315,9 +316,13 @@ def icp_2d_targets(
         if short.any():
             failed[run[short]] = True
             active[run[short]] = False
-        lines = lines_or_none[idx]  # (k, P, 4); rows that are not ok get zero weight below
+        # (k, P, 4); rows that are not ok get zero weight below (take: the same rows as
+        # lines_or_none[idx], gathered several times faster)
+        lines = np.take(lines_or_none, idx, axis=0)
         n = lines[..., :2]
-        r = np.where(ok, (n * (moved - lines[..., 2:])).sum(axis=2), 0.0)
+        # n . (moved - q) term by term, as summing the product over its last axis adds them
+        r = n[..., 0] * (moved[..., 0] - lines[..., 2]) + n[..., 1] * (moved[..., 1] - lines[..., 3])
+        r = np.where(ok, r, 0.0)
         if iteration in screens or iteration in fraction_screens:
             # counted as _finish counts inliers: point-to-line where the target is line-like,
             # point-to-point elsewhere
@@ -336,7 +341,8 @@ def icp_2d_targets(
             keep = ~short
             run, ok, n, r, moved, counts = run[keep], ok[keep], n[keep], r[keep], moved[keep], counts[keep]
         # left perturbation exp(delta) T: d q / d theta = J q
-        J = np.concatenate([n, (n[..., 0] * -moved[..., 1] + n[..., 1] * moved[..., 0])[..., None]], axis=2)
+        J = np.empty((*n.shape[:2], 3))
+        J[..., :2], J[..., 2] = n, n[..., 0] * -moved[..., 1] + n[..., 1] * moved[..., 0]
         absr = np.abs(r)
         ordered = np.where(ok, absr, np.inf)
         ordered.sort(axis=1)
@@ -345,7 +351,7 @@ def icp_2d_targets(
         Jt = np.swapaxes(J, 1, 2)
         H = Jt @ (J * w[..., None]) + _DAMPING
         delta = -np.linalg.solve(H, Jt @ (w * r)[..., None])[..., 0]
-        T[run] = _se2_stack(delta) @ T[run]
+        T[run] = _se2_stack(delta) @ np.take(T, run, axis=0)
         if gate <= final_gate:  # converged: a small update at the final gate
             done = run[np.linalg.norm(delta, axis=1) < tolerance]
             converged[done] = True
@@ -411,8 +417,9 @@ def _finish(
     point_inliers = int(np.sum(near & ~ok & (dist <= inlier_distance)))
     if ok.sum() < min_matches:
         return IcpResult(T, np.zeros((3, 3)), point_inliers / len(source), float("inf"), False, iterations)
-    n = normals[idx[ok]]
-    r = np.einsum("pi,pi->p", n, moved[ok] - target[idx[ok]])
+    matched = idx[ok]
+    n = np.take(normals, matched, axis=0)
+    r = np.einsum("pi,pi->p", n, moved[ok] - np.take(target, matched, axis=0))
     inl = np.abs(r) <= inlier_distance
     fraction = float((inl.sum() + point_inliers) / len(source))
     if inl.sum() < min_matches:

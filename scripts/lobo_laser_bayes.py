@@ -199,6 +199,15 @@ GRID = {
         "track_min_inliers": 0.5,
         **_LATE,
     },
+    # issue 20, sixth session (speed): the entry above with inlier screens for the tracking's runs
+    # too (they change tracked loops; measured with the fifth session's back end)
+    "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, late screen, "
+    "track screen": {
+        **_BEST,
+        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_LATE,
+        "track_fraction_screen": ((16, 0.45), (20, 0.5)),
+    },
 }
 
 
