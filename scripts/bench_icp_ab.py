@@ -20,7 +20,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import logging
 import os
@@ -34,6 +33,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_icp_versions import load_module  # noqa: E402
 from laser_bayes_loops import laser_sequence  # noqa: E402
 
 _CALLERS = (
@@ -41,15 +41,6 @@ _CALLERS = (
     "loopgraph.frontend.laser.alignment",
     "loopgraph.frontend.laser.ambiguity",
 )
-
-
-def _load(path: Path):
-    """The module of an older ``scan_matching.py`` (its own name, beside this tree's)."""
-    spec = importlib.util.spec_from_file_location("old_scan_matching", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
 
 
 def _same(a, b) -> bool:
@@ -70,7 +61,7 @@ def run(log: str, seed: int, overrides: dict, old_path: Path) -> dict:
     from loopgraph.frontend import scan_matching
     from loopgraph.frontend.methods import make_method
 
-    old = _load(old_path).icp_2d_targets
+    old = load_module(old_path, "old_scan_matching").icp_2d_targets
     new = scan_matching.icp_2d_targets
     cpu = {"old": 0.0, "new": 0.0}
     calls = [0]

@@ -34,8 +34,9 @@ from loopgraph.frontend.datasets.data_root import data_root  # noqa: E402
 from loopgraph.frontend.scan_geometry import line_normals, scan_points  # noqa: E402
 
 
-def _load(path: Path):
-    spec = importlib.util.spec_from_file_location("other_scan_matching", path)
+def load_module(path: Path, name: str = "other_scan_matching"):
+    """The module in the file ``path``, under ``name`` (beside this tree's own modules)."""
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # dataclasses look their module up
     spec.loader.exec_module(module)
@@ -49,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rounds", type=int, default=6)
     args = parser.parse_args(argv)
     logging.disable(logging.WARNING)
-    other = _load(args.other)
+    other = load_module(args.other)
     path = data_root() / "carmen" / "intel-corrected.log.gz"
     sequence, _ = load_sequence(path, {"odometry": "reference+noise", "seed": 0})
     rng = np.random.default_rng(0)
