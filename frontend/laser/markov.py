@@ -10,16 +10,22 @@ nodes (eq. 20); node ``j`` moves to node ``i`` with weight ``exp(-(u - (i - j))^
 (eq. 21). Nodes carry no appearance (eq. 15: ``p(z | T) = c``), so the node posterior is the
 predicted node belief times the posterior of each node's submap (eqs. 11-13).
 
-All functions are pure and work on arrays indexed by the *eligible* submaps / nodes in map order.
+All functions are pure and work on arrays indexed by the *eligible* submaps / nodes in map order;
+``inference_step`` composes them into one step of the whole inference (``Inference``, its state).
 """
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass, field
+
 import numpy as np
 
 __all__ = [
+    "Inference",
     "combine_levels",
     "entropy",
+    "inference_step",
     "mix_uniform",
     "node_prediction",
     "node_steps",
@@ -145,3 +151,94 @@ def combine_levels(
         return post / post.sum()
     per_submap = np.bincount(node_submap, minlength=len(submap_posterior))
     return normalise(sub / np.maximum(per_submap[node_submap], 1))
+
+
+@dataclass(frozen=True)
+class Inference:
+    """The two-level inference between two scans.
+
+    Attributes
+    ----------
+    tracking : bool
+        Whether an inference runs (its beliefs below mean something).
+    steps : int
+        Steps since it started.
+    conflicts : int
+        Consecutive steps whose best submap had a likelihood below the conflict threshold.
+    travel : float
+        Distance driven [m] not yet turned into node steps (eq. 20).
+    submap_belief, node_belief : ndarray, shape (m,) and (n,)
+        Posteriors over the eligible submaps and nodes.
+    """
+
+    tracking: bool = False
+    steps: int = 0
+    conflicts: int = 0
+    travel: float = 0.0
+    submap_belief: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    node_belief: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def _grown(belief: np.ndarray, size: int) -> np.ndarray:
+    """``belief`` cut or padded with zeros to ``size`` (submaps and nodes join the map)."""
+    if len(belief) >= size:
+        return belief[:size]
+    return np.concatenate([belief, np.zeros(size - len(belief))])
+
+
+def inference_step(
+    state: Inference,
+    log_lik: np.ndarray,
+    node_submap: np.ndarray,
+    shifted: bool,
+    travel: float,
+    *,
+    gamma: float,
+    epsilon: float,
+    node_length: float,
+    sigma_nodes: float,
+) -> Inference:
+    """One step of the two-level inference, or its start from uniform priors when none runs.
+
+    Parameters
+    ----------
+    state : Inference
+    log_lik : ndarray, shape (m,)
+        Log observation likelihood of each eligible submap (eq. 9, or its density form).
+    node_submap : ndarray, shape (n,), int
+        Submap of each eligible node.
+    shifted : bool
+        A submap shift was reported (eq. 17).
+    travel : float
+        Distance driven since the last scan [m].
+    gamma, epsilon, node_length, sigma_nodes
+        The shift probability, the uniform mixture weight, the node length [m] and eq. 21's
+        sigma (``LaserBayesConfig``).
+
+    Returns
+    -------
+    Inference
+        Tracking, one step further, its conflicts unchanged.
+    """
+    m, n = len(log_lik), len(node_submap)
+    lik = np.exp(log_lik - log_lik.max()) if np.isfinite(log_lik.max()) else np.ones(m)
+    if not state.tracking:
+        state = Inference(tracking=True)
+        submap_prior = np.full(m, 1.0 / m)
+        node_prior = np.full(n, 1.0 / n)
+        left = 0.0
+    else:
+        submap_prior = shift_prediction(
+            mix_uniform(normalise(_grown(state.submap_belief, m)), epsilon), gamma, shifted
+        )
+        left = state.travel + travel
+        u = node_steps(left, node_length)
+        node_prior = normalise(_grown(state.node_belief, n))
+        if u != 0:
+            node_prior = node_prediction(node_prior, u, sigma_nodes)
+            left -= u * node_length
+        node_prior = mix_uniform(normalise(node_prior), epsilon)
+    submap_belief = submap_update(submap_prior, lik)
+    node_belief = combine_levels(node_prior, submap_belief, node_submap)
+    return dataclasses.replace(state, steps=state.steps + 1, travel=left, submap_belief=submap_belief,
+                               node_belief=node_belief)  # fmt: skip

@@ -199,6 +199,7 @@ Deviations from the paper, and why:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import ClassVar
 
@@ -209,16 +210,7 @@ from loopgraph.frontend.geometry import se3_to_se2
 from loopgraph.frontend.laser.alignment import tracked_alignment, verify_groups
 from loopgraph.frontend.laser.config import LaserBayesConfig
 from loopgraph.frontend.laser.local_submap import IcpTargets
-from loopgraph.frontend.laser.markov import (
-    combine_levels,
-    entropy,
-    mix_uniform,
-    node_prediction,
-    node_steps,
-    normalise,
-    shift_prediction,
-    submap_update,
-)
+from loopgraph.frontend.laser.markov import Inference, entropy, inference_step
 from loopgraph.frontend.laser.odometry_record import OdometryRecord
 from loopgraph.frontend.laser.revisits import (
     Match,
@@ -309,16 +301,11 @@ class LaserBayesMethod:
         self._stop_inference()
 
     def _stop_inference(self) -> None:
-        self._tracking = False
-        self._steps = 0
-        self._conflicts = 0
-        self._travel = 0.0
-        self._submap_belief = np.zeros(0)
-        self._node_belief = np.zeros(0)
+        self._inference = Inference()
 
     def posterior(self) -> dict[str, np.ndarray]:
         """The current posteriors over mapped submaps and nodes (empty when no inference runs)."""
-        return {"submaps": self._submap_belief.copy(), "nodes": self._node_belief.copy()}
+        return {"submaps": self._inference.submap_belief.copy(), "nodes": self._inference.node_belief.copy()}
 
     # ------------------------------------------------------------------------------- mapping
     def _insert(self, frame: Frame, ranges: np.ndarray) -> tuple[bool, float]:
@@ -335,36 +322,6 @@ class LaserBayesMethod:
         if rebuild is not None:
             self.timing["pca_rebuild"].append(rebuild)
         return step.new_submap and self._map.slots > 1, travel
-
-    # ----------------------------------------------------------------------------- inference
-    def _grow(self, belief: np.ndarray, size: int) -> np.ndarray:
-        if len(belief) >= size:
-            return belief[:size]
-        return np.concatenate([belief, np.zeros(size - len(belief))])
-
-    def _infer(self, log_lik: np.ndarray, node_submap: np.ndarray, shifted: bool, travel: float) -> None:
-        """One step of the two-level inference (or its initialisation)."""
-        c = self.config
-        m, n = len(log_lik), len(node_submap)
-        lik = np.exp(log_lik - log_lik.max()) if np.isfinite(log_lik.max()) else np.ones(m)
-        if not self._tracking:
-            self._tracking, self._steps, self._conflicts, self._travel = True, 0, 0, 0.0
-            submap_prior = np.full(m, 1.0 / m)
-            node_prior = np.full(n, 1.0 / n)
-        else:
-            submap_prior = shift_prediction(
-                mix_uniform(normalise(self._grow(self._submap_belief, m)), c.epsilon), c.gamma, shifted
-            )
-            self._travel += travel
-            u = node_steps(self._travel, c.node_length)
-            node_prior = normalise(self._grow(self._node_belief, n))
-            if u != 0:
-                node_prior = node_prediction(node_prior, u, c.sigma_nodes)
-                self._travel -= u * c.node_length
-            node_prior = mix_uniform(normalise(node_prior), c.epsilon)
-        self._submap_belief = submap_update(submap_prior, lik)
-        self._node_belief = combine_levels(node_prior, self._submap_belief, node_submap)
-        self._steps += 1
 
     # ------------------------------------------------------------------------------ decision
     def cycle_chi2(self, first: tuple[int, int, np.ndarray], second: tuple[int, int, np.ndarray]) -> float:
@@ -415,7 +372,7 @@ class LaserBayesMethod:
         diagnostics["verify_seconds"] = self._verify_seconds
         if c.record_posteriors:
             self.history.append({"query": frame.index, **diagnostics, **self.posterior()})
-        distributions = self.posterior() if self._tracking else {}
+        distributions = self.posterior() if self._inference.tracking else {}
         # a partner accepted late belongs to an earlier query: it reaches the back end by finish()
         own = tuple(h for h in accepted if h.query == frame.index)
         diagnostics["late_accepted"] = float(len(accepted) - len(own))
@@ -440,32 +397,36 @@ class LaserBayesMethod:
             log_lik = np.where(np.isnan(log_lik), -np.inf, log_lik)
         node_submap = np.zeros(n, dtype=np.intp)
         node_submap[nodes] = submaps
-        if not self._tracking and lik.max() < c.trigger_likelihood:
-            self._stop_inference()
+        state = self._inference
+        if not state.tracking and lik.max() < c.trigger_likelihood:
+            state = Inference()
         else:
-            self._infer(log_lik, node_submap, shifted and self._tracking, travel)
-        if self._tracking:
-            best_submap = int(np.argmax(self._submap_belief))
-            self._conflicts = self._conflicts + 1 if lik[best_submap] < c.conflict_likelihood else 0
+            state = inference_step(state, log_lik, node_submap, shifted and state.tracking, travel,
+                                   gamma=c.gamma, epsilon=c.epsilon, node_length=c.node_length,
+                                   sigma_nodes=c.sigma_nodes)  # fmt: skip
+            best_submap = int(np.argmax(state.submap_belief))
+            conflicts = state.conflicts + 1 if lik[best_submap] < c.conflict_likelihood else 0
+            state = dataclasses.replace(state, conflicts=conflicts)
+        self._inference = state
         diagnostics.update(
             max_likelihood=float(lik.max()),
             best_likelihood_submap=float(np.argmax(lik)),
-            tracking=float(self._tracking),
-            tracking_steps=float(self._steps),
+            tracking=float(state.tracking),
+            tracking_steps=float(state.steps),
             mapped_submaps=float(m),
             mapped_nodes=float(n),
         )
-        if not self._tracking:
+        if not state.tracking:
             return [], []
-        node_post = self._node_belief
+        node_post, submap_post = state.node_belief, state.submap_belief
         diagnostics.update(
             max_node_posterior=float(node_post.max()),
             map_node=float(np.argmax(node_post)),
             node_entropy=entropy(node_post),
-            max_submap_posterior=float(self._submap_belief.max()),
-            map_submap=float(np.argmax(self._submap_belief)),
-            submap_entropy=entropy(self._submap_belief),
-            conflicts=float(self._conflicts),
+            max_submap_posterior=float(submap_post.max()),
+            map_submap=float(np.argmax(submap_post)),
+            submap_entropy=entropy(submap_post),
+            conflicts=float(state.conflicts),
         )
         distances = np.linalg.norm(W - w_query, axis=1)
         order = np.argsort(-node_post, kind="stable")[: c.candidates]
@@ -476,7 +437,7 @@ class LaserBayesMethod:
             sub = int(node_submap[node])
             evidence = {
                 "node_posterior": float(node_post[node]),
-                "submap_posterior": float(self._submap_belief[sub]),
+                "submap_posterior": float(submap_post[sub]),
                 "likelihood": float(lik[sub]),
                 "node": float(node),
                 "submap": float(sub),
@@ -492,7 +453,7 @@ class LaserBayesMethod:
                 )
             )
         accepted = []
-        ready = self._steps >= c.confirm_frames and node_post[order[0]] >= c.min_posterior
+        ready = state.steps >= c.confirm_frames and node_post[order[0]] >= c.min_posterior
         if verify and ready and lik[node_submap[order[0]]] >= c.conflict_likelihood:
             q_pts = scan_points(frame.scan)
             groups = []
@@ -522,7 +483,7 @@ class LaserBayesMethod:
                     candidates[rank] = hyp
                     diagnostics["icp_inlier_fraction"] = res.inlier_fraction
                     break
-        if self._conflicts >= c.conflict_frames:
+        if state.conflicts >= c.conflict_frames:
             self._stop_inference()
         return candidates, accepted
 

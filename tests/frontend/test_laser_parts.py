@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 from loopgraph.frontend.laser.markov import (
+    Inference,
     combine_levels,
     entropy,
+    inference_step,
     mix_uniform,
     node_prediction,
     node_steps,
@@ -150,6 +152,23 @@ def test_combine_levels_and_helpers():
     np.testing.assert_allclose(normalise([0, 0]), [0.5, 0.5])
     np.testing.assert_allclose(mix_uniform(np.array([1.0, 0.0]), 0.1), [0.95, 0.05])
     assert np.isclose(entropy(np.full(4, 0.25)), np.log(4))
+
+
+def test_an_inference_starts_uniform_and_carries_the_distance_short_of_a_node():
+    options = dict(gamma=0.1, epsilon=0.05, node_length=1.0, sigma_nodes=1.0)
+    log_lik = np.log(np.array([0.2, 0.8]))
+    node_submap = np.array([0, 0, 1])
+    first = inference_step(Inference(), log_lik, node_submap, False, 5.0, **options)
+    # from uniform priors; the distance before the start is not a step
+    np.testing.assert_allclose(first.submap_belief, [0.2, 0.8])
+    uniform = np.full(3, 1 / 3)
+    np.testing.assert_allclose(first.node_belief, combine_levels(uniform, first.submap_belief, node_submap))
+    assert (first.tracking, first.steps, first.travel) == (True, 1, 0.0)
+    second = inference_step(first, log_lik, node_submap, False, 0.4, **options)
+    assert second.steps == 2 and second.travel == pytest.approx(0.4)  # short of a node: carried
+    third = inference_step(second, log_lik, node_submap, False, 0.7, **options)
+    assert third.travel == pytest.approx(0.1)  # one node step taken, 0.1 m carried
+    np.testing.assert_allclose(third.node_belief.sum(), 1.0)
 
 
 @pytest.mark.parametrize("bad", [-1])
