@@ -4,7 +4,7 @@ Datasets: Lip6 Outdoor (images only; Angeli's truth, +-10 frames, matches more t
 back) and the synthetic world at seeds 0, 1, 2 (+-0 frames, more than 40 back); the calibration
 used seeds 10-12 (``scripts/calibrate_methods.py``), never these.
 
-1. Front end. Single methods (``fs``, ``sphere-tsidf``, ``laser-bayes``) are scored as
+1. Front end. Single methods (``fs``, ``sphere-tsidf``, ``laser-bayes``, ``ds-cluster``) are scored as
    ``loopgraph detect`` scores them (every query's best online candidate). The compositions
    (``appearance``, ``appearance+fs``, ...) are scored on what they hand over: every fused
    hypothesis with its fused support (``FusionMethod.fused``). "Wrong to back end" counts the
@@ -46,10 +46,16 @@ from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
 from loopgraph.frontend.evidence.ds_filter import DsFilterConfig  # noqa: E402
 from loopgraph.frontend.types import Sequence  # noqa: E402
 
-SINGLES = ("fs", "sphere-tsidf", "laser-bayes")
+SINGLES = ("fs", "sphere-tsidf", "laser-bayes", "ds-cluster")
 COMPOSITIONS = {
     "lip6": ("appearance", "appearance+fs"),
-    "synthetic": ("appearance", "appearance+fs", "appearance+laser-bayes", "appearance+fs+laser-bayes"),
+    "synthetic": (
+        "appearance",
+        "appearance+fs",
+        "appearance+laser-bayes",
+        "appearance+fs+laser-bayes",
+        "appearance+ds-cluster",
+    ),
 }
 FILTERED = ("fs|ds", "sphere-tsidf|ds", "laser-bayes|ds")  # a single method + the [filter] ds stage
 TWIN_FRAMES = 3

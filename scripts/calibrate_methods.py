@@ -34,7 +34,7 @@ from loopgraph.frontend.evidence.dempster_shafer import NOT_H  # noqa: E402
 from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, odometry_evidence  # noqa: E402
 from loopgraph.frontend.evidence.fusion import source_hypotheses  # noqa: E402
 
-METHODS = ("sphere-tsidf", "fs", "laser-bayes")
+METHODS = ("sphere-tsidf", "fs", "laser-bayes", "ds-cluster")
 COMMAND = ".venv/bin/python scripts/calibrate_methods.py --cache results/fusion"
 
 

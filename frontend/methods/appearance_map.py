@@ -42,6 +42,7 @@ from loopgraph.frontend.appearance_map import AppearanceMap, MapSnapshot
 from loopgraph.frontend.descriptors.fourier_signature import squared_distances
 from loopgraph.frontend.descriptors.global_appearance import DESCRIPTORS, Description, make_descriptor
 from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.methods.base import warn_outside_panoramas
 from loopgraph.frontend.methods.fourier_signature import grown, top_candidates
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
@@ -149,14 +150,9 @@ class AppearanceMapMethod:
     def _check_frame(self, frame: Frame) -> None:
         if frame.image is None:
             raise ValueError(f"method {self.name} needs a panorama, frame {frame.index} has no image")
-        if frame.camera != "equirectangular" and not self._warned_camera:
-            self._warned_camera = True
-            _log.warning(
-                "method %s assumes 360-degree equirectangular panoramas; frame %d is %r: its descriptor "
-                "is not heading-invariant and the heading it reports is meaningless",
-                self.name,
-                frame.index,
-                frame.camera,
+        if not self._warned_camera:
+            self._warned_camera = warn_outside_panoramas(
+                _log, self, frame, "its descriptor is not heading-invariant and its heading is meaningless"
             )
 
     def observe(self, frame: Frame) -> LoopDetection:

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 from loopgraph.frontend.config import config_from_mapping
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
-__all__ = ["LoopClosureMethod", "config_from_mapping"]
+__all__ = ["LoopClosureMethod", "config_from_mapping", "warn_outside_panoramas"]
 
 
 @runtime_checkable
@@ -31,3 +32,36 @@ class LoopClosureMethod(Protocol):
     def finish(self) -> list[LoopHypothesis]: ...
 
     def reset(self) -> None: ...
+
+
+def warn_outside_panoramas(
+    log: logging.Logger, method, frame: Frame, consequence: str, why: str = ""
+) -> bool:
+    """Warn that ``method`` (a panorama-only model) got a frame of another camera; True when it did.
+
+    A method calls this until it returns True, so that a run warns once.
+
+    Parameters
+    ----------
+    log : logging.Logger
+        The method module's logger.
+    method : LoopClosureMethod
+        Its ``name`` is in the message.
+    frame : Frame
+        The frame; no warning when its camera is ``equirectangular``.
+    consequence : str
+        What goes wrong on such a frame (the message's last part).
+    why : str, optional
+        Which part of the model needs the panorama, in parentheses after the assumption.
+    """
+    if frame.camera == "equirectangular":
+        return False
+    log.warning(
+        "method %s assumes 360-degree equirectangular panoramas%s; frame %d is %r: %s",
+        method.name,
+        f" ({why})" if why else "",
+        frame.index,
+        frame.camera,
+        consequence,
+    )
+    return True

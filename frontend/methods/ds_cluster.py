@@ -28,6 +28,13 @@ angular alignment of the two prototypes, translation zero with a place-radius co
 Score of a hypothesis: its support after evidence collection (``finish``); of a per-query
 candidate: the similarity ``s_V = 1 / (1 + d_V / similarity_scale)``.
 
+The model needs 360-degree panoramas (``cameras``), as the paper's omnidirectional camera gives:
+only there is a feature's column its bearing, so that the global angular alignment is a rotation
+of the robot. On other frames the method still runs, warns once, and its alignment is a
+horizontal shift; ``fusion`` does not run it there (on Lip6 Outdoor's pinhole frames, as a member
+of ``appearance+ds-cluster`` calibrated on the synthetic panoramas, it took ``appearance``'s R@100P
+from 96.4 % to 88.7 %, ``docs/benchmarks/fusion.md``).
+
 Deviations from the paper, and why:
 
 - Eq. 6 divides the prototypes' similarity by the standard deviation of the intra-subcluster
@@ -52,6 +59,7 @@ Deviations from the paper, and why:
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -69,10 +77,12 @@ from loopgraph.frontend.evidence.ds_filter import mass_columns
 from loopgraph.frontend.evidence.neighbours import RULES, collect_evidence
 from loopgraph.frontend.evidence.odometry import odometry_mass, path_lengths
 from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.methods.base import warn_outside_panoramas
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["DsClusterConfig", "DsClusterMethod", "subclusters", "medoid"]
 
+_log = logging.getLogger(__name__)
 _FAR = 1e9  # d_V of an unmeasured or unmatched pair: never joins a cluster under complete linkage
 
 
@@ -190,6 +200,7 @@ class DsClusterMethod:
     """Clustering and Dempster-Shafer evidence on SIFT visual distances; see the module docstring."""
 
     name: ClassVar[str] = "ds-cluster"
+    cameras: ClassVar[tuple[str, ...]] = ("equirectangular",)  # a column is a bearing (eq. 4's alignment)
     Config: ClassVar[type] = DsClusterConfig
 
     def __init__(self, config: DsClusterConfig | None = None) -> None:
@@ -207,6 +218,7 @@ class DsClusterMethod:
         self.hypotheses: list[LoopHypothesis] = []  # every batch hypothesis of the last finish
         self.accepted: np.ndarray = np.zeros(0, dtype=bool)
         self.pairs_measured = 0
+        self._warned_camera = False
 
     def _similarity(self, distance: float) -> float:
         return 1.0 / (1.0 + distance / self.config.similarity_scale)
@@ -231,6 +243,10 @@ class DsClusterMethod:
         """Measure ``frame`` against its shortlist, answer provisionally, then insert it."""
         if frame.image is None:
             raise ValueError(f"method ds-cluster needs an image, frame {frame.index} has none")
+        if not self._warned_camera:
+            self._warned_camera = warn_outside_panoramas(
+                _log, self, frame, "its angular alignment is a shift, not a rotation", "eq. 4's alignment"
+            )
         c = self.config
         features = sift_features(frame.image, c.max_features)
         magnitudes = signature_magnitudes(fourier_signature(frame.image, c.fs_components, c.fs_rows))

@@ -47,11 +47,13 @@ from loopgraph.frontend.descriptors.fourier_signature import (
     squared_distances,
 )
 from loopgraph.frontend.geometry import se2
+from loopgraph.frontend.methods.base import warn_outside_panoramas
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["FourierSignatureConfig", "FourierSignatureMethod", "grown", "top_candidates"]
 
 _log = logging.getLogger(__name__)
+_PINHOLE_CONSEQUENCE = "its magnitudes are not heading-invariant and the heading from phase is meaningless"
 
 
 @dataclass(frozen=True)
@@ -132,13 +134,9 @@ class FourierSignatureMethod:
         return np.diag([c.translation_sigma**-2, c.translation_sigma**-2, c.heading_sigma**-2])
 
     def _check_camera(self, frame: Frame) -> None:
-        if frame.camera != "equirectangular" and not self._warned_camera:
-            self._warned_camera = True
-            _log.warning(
-                "method fs assumes 360-degree equirectangular panoramas (each row periodic); frame %d "
-                "is %r: its magnitudes are not heading-invariant and the heading from phase is meaningless",
-                frame.index,
-                frame.camera,
+        if not self._warned_camera:
+            self._warned_camera = warn_outside_panoramas(
+                _log, self, frame, _PINHOLE_CONSEQUENCE, "each row periodic"
             )
 
     def _rank(self, magnitudes: np.ndarray, sq_norm: float, index: int):

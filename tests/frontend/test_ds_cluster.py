@@ -1,5 +1,8 @@
 """Method ds-cluster and its parts: eq. 4 on real panoramas, subclusters, odometry evidence, twins."""
 
+import dataclasses
+import logging
+
 import numpy as np
 import pytest
 
@@ -61,3 +64,24 @@ def test_revisit_is_accepted_and_a_twin_far_away_by_odometry_is_not():
     twins = [h for h in method.hypotheses if h.query >= 120]
     assert twins and all(h.score < method.config.support_threshold for h in twins)
     assert all(h.evidence["ds_before_h"] > 0.5 for h in twins)  # they look alike: images say H
+
+
+def test_a_pinhole_frame_gets_one_warning_and_fusion_does_not_run_the_method_on_it(caplog):
+    from loopgraph.frontend.methods.fusion import member_models_frame
+
+    logger = "loopgraph.frontend.methods.ds_cluster"
+    method = make_method("ds-cluster", {"max_features": 100})
+    panoramas = [_frame(i, i % 3, 0.3 * i) for i in range(4)]
+    with caplog.at_level(logging.WARNING, logger=logger):
+        for f in panoramas:
+            method.observe(f)
+    assert [r for r in caplog.records if r.name == logger] == []
+    assert all(member_models_frame(method, f) for f in panoramas)
+    method.reset()
+    pinhole = [dataclasses.replace(f, camera="pinhole") for f in panoramas]
+    with caplog.at_level(logging.WARNING, logger=logger):
+        for f in pinhole:
+            method.observe(f)  # it still answers
+    warnings = [r.getMessage() for r in caplog.records if r.name == logger]
+    assert len(warnings) == 1 and "equirectangular" in warnings[0] and "'pinhole'" in warnings[0]
+    assert not any(member_models_frame(method, f) for f in pinhole)
