@@ -1,12 +1,13 @@
 """The geometry 2D ICP aligns onto: a scan's end points, their local line normals, and the target
-triple (points, tree, normals) that ``frontend.scan_matching`` queries (built once per scan and
-cached by its users: the same targets are tried again and again)."""
+triple (points, nearest-neighbour index, normals) that ``frontend.scan_matching`` queries (built
+once per scan and cached by its users: the same targets are tried again and again)."""
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.spatial import cKDTree
 
+from loopgraph.frontend.nearest_grid import NearestGrid
 from loopgraph.frontend.types import LaserScan
 
 __all__ = ["IcpTarget", "icp_target", "line_normals", "scan_points"]
@@ -47,14 +48,18 @@ def line_normals(points: np.ndarray, tree: cKDTree, neighbours: int = 5) -> tupl
     return normals, valid
 
 
-IcpTarget = tuple[np.ndarray, cKDTree, tuple[np.ndarray, np.ndarray]]
-"""An ICP target: end points (Q, 2) [m], their tree, and their ``line_normals`` (normals, valid)."""
+IcpTarget = tuple[np.ndarray, NearestGrid | cKDTree, tuple[np.ndarray, np.ndarray]]
+"""An ICP target: end points (Q, 2) [m], their nearest-neighbour index (anything answering
+``cKDTree.query(x, distance_upper_bound=gate)``), and their ``line_normals`` (normals, valid)."""
 
 
 def icp_target(
     points: np.ndarray, tree: cKDTree | None = None, normals: tuple[np.ndarray, np.ndarray] | None = None
 ) -> IcpTarget:
-    """The ICP target of ``points`` (Q, 2) [m]: the tree and the normals built where not given."""
+    """The ICP target of ``points`` (Q, 2) [m]: the normals built where not given, and as index
+    ``tree`` where given, else a ``NearestGrid`` (the same answers as a tree's, in about half the
+    time, ``frontend.nearest_grid``)."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    tree = tree if tree is not None else cKDTree(points)
-    return points, tree, normals if normals is not None else line_normals(points, tree)
+    if normals is None:
+        normals = line_normals(points, tree if tree is not None else cKDTree(points))
+    return points, tree if tree is not None else NearestGrid(points), normals

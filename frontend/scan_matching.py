@@ -2,7 +2,7 @@
 
 Written here rather than taken from a library: the well-kept ICP implementations (Open3D,
 KISS-ICP, libpointmatcher) are 3-D, bring large binary dependencies for what is ~100 lines with
-``scipy.spatial.cKDTree``, and none returns the 2-D information matrix in the back end's
+a nearest-neighbour index, and none returns the 2-D information matrix in the back end's
 tangent convention. Point-to-line (Censi's PLICP objective, solved by Gauss-Newton on the
 linearised error) converges in far fewer iterations than point-to-point on the piecewise-planar
 indoor scans of the CARMEN logs.
@@ -11,7 +11,8 @@ Conventions: ``T_target_source`` maps source points into the target frame (for a
 ``T_match_query`` with the query scan as source). Information is in GTSAM's Pose2 tangent
 ``(x, y, theta)`` with the perturbation on the right, ``T exp(xi)``, as the back end expects.
 What ICP aligns onto (end points, line normals, the target triple) is ``frontend.scan_geometry``;
-the best of several starts is ``frontend.icp_multistart``.
+its correspondence search, ``frontend.nearest_grid`` (or a ``cKDTree`` given by the caller: the
+same answers); the best of several starts is ``frontend.icp_multistart``.
 """
 
 from __future__ import annotations
@@ -96,8 +97,8 @@ def icp_2d(
         Convergence threshold on the norm of the update [m, rad].
     min_matches : int
         Fewer correspondences than this is a failure (not converged).
-    target_tree : cKDTree, optional
-        Prebuilt tree over ``target``.
+    target_tree : cKDTree or NearestGrid, optional
+        Prebuilt nearest-neighbour index over ``target`` (a ``NearestGrid`` is built if not given).
     target_normals : (ndarray (Q, 2), ndarray (Q,) bool), optional
         Prebuilt ``line_normals(target, target_tree)``.
 
@@ -255,9 +256,9 @@ def icp_2d_targets(
     ----------
     source : ndarray, shape (P, 2)
         Scan end points in the source frame [m].
-    targets : sequence of (points (Q, 2), cKDTree, (normals (Q, 2), valid (Q,)))
-        Each target's end points, their tree and ``line_normals``; the tree is not used (may
-        be None) for a target of fewer than ``max(3, min_matches // 2)`` points, whose runs fail.
+    targets : sequence of (points (Q, 2), NearestGrid or cKDTree, (normals (Q, 2), valid (Q,)))
+        Each target's end points, their index (``scan_geometry.icp_target``) and
+        ``line_normals``; the index is not used (may be None) for a target of fewer than ``max(3, min_matches // 2)`` points, whose runs fail.
     T_inits : ndarray, shape (K, 3, 3)
         Initial ``T_target_source`` of each run.
     target_of : ndarray, shape (K,), int
