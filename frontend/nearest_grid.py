@@ -1,4 +1,4 @@
-"""Exact gated nearest neighbour of 2-D points by a hashed uniform grid, compiled with numba.
+"""Exact gated nearest neighbour of 2-D points by sorted strips, compiled with numba.
 
 ICP's correspondence search (``frontend.scan_matching``) asks, a few thousand times a call, for
 the nearest target point within a gate of 0.3-2 m; ``scipy.spatial.cKDTree.query`` costs
@@ -11,11 +11,12 @@ query with no point within the gate gets ``inf`` and the index ``len(points)``. 
 ties between two target points may the index differ from the tree's (this one returns the
 smaller index; the tree whichever it meets first).
 
-The grid's cells (``cell`` metres wide) are kept in an open-addressing hash table over the
-occupied cells only, so its memory grows with the points, not with the scan's 80 m extent
-(the method keeps a target for every stored scan). A query visits square rings of cells around
-its own, nearest first, and stops when the next ring cannot hold a point closer than the best so
-far or than the gate.
+The points are cut into vertical strips ``strip`` metres wide, each sorted by y. A query
+searches its own strip, then the strips to either side, nearest first, each outwards from the
+query's y, and stops on each side as soon as the next strip (or point) cannot be closer than
+the best so far or than the gate. Strips rather than square cells: an empty neighbourhood (a
+query far from every point, common at ICP's wide first gates) costs one binary search a strip
+instead of one look-up a cell, and the memory grows with the points and the scan's width only.
 """
 
 from __future__ import annotations
@@ -25,100 +26,77 @@ import numpy as np
 
 __all__ = ["NearestGrid"]
 
-_EMPTY = -1
-_HASH = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing of the cell key
-_SLACK = 1e-9  # [m] ring bounds are lowered by this: rounding can never skip a closer point
+_SLACK = 1e-9  # [m] bounds are lowered by this: rounding can never skip a closer point
 
 
 @numba.njit(cache=True, nogil=True)
-def _slot(key: int, keys: np.ndarray, shift: int) -> int:
-    """Slot of ``key`` in the hash table ``keys`` (linear probing), or of the empty slot ending it."""
-    mask = len(keys) - 1
-    h = int((np.uint64(key) * _HASH) >> np.uint64(shift)) & mask
-    while keys[h] != key and keys[h] != _EMPTY:
-        h = (h + 1) & mask
-    return h
+def _scan_strip(qx, qy, xs, ys, ids, lo, hi, best2, best, missing):
+    """Best ``(d2, id)`` after the points ``lo:hi`` of one y-sorted strip, searched outwards
+    from ``qy``: stops in each direction at the first point whose y alone is too far."""
+    start = np.searchsorted(ys[lo:hi], qy) + lo
+    for i in range(start, hi):  # upwards
+        dy = qy - ys[i]
+        if dy < 0.0 and (-dy - _SLACK) > 0.0 and (-dy - _SLACK) * (-dy - _SLACK) >= best2:
+            break
+        dx = qx - xs[i]
+        d2 = dx * dx + dy * dy
+        if d2 < best2 or (d2 == best2 and best != missing and ids[i] < best):
+            best2, best = d2, ids[i]
+    for i in range(start - 1, lo - 1, -1):  # downwards
+        dy = qy - ys[i]
+        if dy > 0.0 and (dy - _SLACK) > 0.0 and (dy - _SLACK) * (dy - _SLACK) >= best2:
+            break
+        dx = qx - xs[i]
+        d2 = dx * dx + dy * dy
+        if d2 < best2 or (d2 == best2 and best != missing and ids[i] < best):
+            best2, best = d2, ids[i]
+    return best2, best
 
 
 @numba.njit(cache=True, nogil=True)
-def _build(cell_x: np.ndarray, cell_y: np.ndarray, rows: int, size: int):
-    """Hash table of the occupied cells of points sorted by cell key ``cell_x * rows + cell_y``.
-
-    Returns the table's keys, (size,) int64 (``_EMPTY`` where free), and each slot's first and
-    one-past-last point, (size,) int64 each.
-    """
-    shift = 64 - int(np.log2(size))
-    keys = np.full(size, _EMPTY, dtype=np.int64)
-    first = np.zeros(size, dtype=np.int64)
-    last = np.zeros(size, dtype=np.int64)
-    for i in range(len(cell_x)):
-        key = cell_x[i] * rows + cell_y[i]
-        h = _slot(key, keys, shift)
-        if keys[h] == _EMPTY:
-            keys[h], first[h] = key, i
-        last[h] = i + 1
-    return keys, first, last
-
-
-@numba.njit(cache=True, nogil=True)
-def _query(
-    queries: np.ndarray,
-    gate: float,
-    xs: np.ndarray,
-    ys: np.ndarray,
-    ids: np.ndarray,
-    keys: np.ndarray,
-    first: np.ndarray,
-    last: np.ndarray,
-    origin_x: float,
-    origin_y: float,
-    cell: float,
-    columns: int,
-    rows: int,
-    missing: int,
-):
+def _query(queries, gate, xs, ys, ids, starts, origin_x, strip, y_min, y_max, missing):
     """Nearest point within ``gate`` of each query row; see ``NearestGrid.query``."""
     n = queries.shape[0]
+    strips = len(starts) - 1
     dist = np.full(n, np.inf)
     idx = np.full(n, missing, dtype=np.int64)
     if len(xs) == 0:
         return dist, idx
-    shift = 64 - int(np.log2(len(keys)))
     gate2 = gate * gate
-    max_ring = int(gate / cell) + 2  # ring r > gate / cell + 1 lies wholly beyond the gate
     for q in range(n):
         qx, qy = queries[q, 0], queries[q, 1]
-        fx, fy = (qx - origin_x) / cell, (qy - origin_y) / cell
-        if not (fx > -max_ring and fx < columns + max_ring and fy > -max_ring and fy < rows + max_ring):
-            continue  # farther than the gate from every cell (and not NaN)
-        ix, iy = int(np.floor(fx)), int(np.floor(fy))
-        # distance from the query to its own cell's nearest side: ring r is at least
-        # (r - 1) * cell + edge away
-        ex, ey = fx - ix, fy - iy
-        edge = min(min(ex, 1.0 - ex), min(ey, 1.0 - ey)) * cell
+        fx = (qx - origin_x) / strip
+        reach = gate / strip + 2.0
+        if not (fx > -reach and fx < strips + reach and qy > y_min - gate - 1.0 and qy < y_max + gate + 1.0):
+            continue  # farther than the gate from every point (and not NaN)
+        ix = int(np.floor(fx))
+        ex = (fx - ix) * strip  # [m] to the own strip's left side; strip - ex to its right
         best2, best = gate2, missing
-        for r in range(max_ring + 1):
-            if r > 0:
-                bound = (r - 1) * cell + edge - _SLACK
-                if bound > 0.0 and bound * bound >= best2:
-                    break
-            y_lo, y_hi = max(iy - r, 0), min(iy + r, rows - 1)
-            x_lo, x_hi = max(ix - r, 0), min(ix + r, columns - 1)
-            for cx in range(x_lo, x_hi + 1):
-                on_side = cx == ix - r or cx == ix + r
-                step = 1 if on_side or r == 0 else 2 * r
-                cy = iy - r if on_side or r == 0 else iy - r
-                while cy <= iy + r:
-                    if cy >= y_lo and cy <= y_hi:
-                        h = _slot(cx * rows + cy, keys, shift)
-                        if keys[h] != _EMPTY:
-                            for i in range(first[h], last[h]):
-                                dx = qx - xs[i]
-                                dy = qy - ys[i]
-                                d2 = dx * dx + dy * dy
-                                if d2 < best2 or (d2 == best2 and best != missing and ids[i] < best):
-                                    best2, best = d2, ids[i]
-                    cy += step
+        if ix >= 0 and ix < strips:
+            best2, best = _scan_strip(qx, qy, xs, ys, ids, starts[ix], starts[ix + 1], best2, best, missing)
+        right, left = True, True
+        c = 1
+        while right or left:
+            bound = (c - 1) * strip - _SLACK
+            if right:
+                b = bound + (strip - ex)
+                if b > 0.0 and b * b >= best2:
+                    right = False
+                elif ix + c >= strips:
+                    right = False
+                elif ix + c >= 0:
+                    k = ix + c
+                    best2, best = _scan_strip(qx, qy, xs, ys, ids, starts[k], starts[k + 1], best2, best, missing)
+            if left:
+                b = bound + ex
+                if b > 0.0 and b * b >= best2:
+                    left = False
+                elif ix - c < 0:
+                    left = False
+                elif ix - c < strips:
+                    k = ix - c
+                    best2, best = _scan_strip(qx, qy, xs, ys, ids, starts[k], starts[k + 1], best2, best, missing)
+            c += 1
         if best != missing:
             dist[q], idx[q] = np.sqrt(best2), best
     return dist, idx
@@ -131,26 +109,26 @@ class NearestGrid:
     ----------
     points : ndarray, shape (Q, 2)
         The points searched [m]; Q may be 0.
-    cell : float
-        Cell width [m]. Small cells scan fewer points a query, large ones fewer cells.
+    strip : float
+        Width of the strips [m]: narrow strips scan fewer points a query, wide ones fewer strips.
     """
 
-    def __init__(self, points: np.ndarray, cell: float = 0.15):
+    def __init__(self, points: np.ndarray, strip: float = 0.3):
         points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if not np.isfinite(points).all():
             raise ValueError("NearestGrid: points must be finite")
         self.n = len(points)
-        self.cell = float(cell)
-        origin = points.min(axis=0) if self.n else np.zeros(2)
-        cells = np.floor((points - origin) / self.cell).astype(np.int64)
-        self.columns, self.rows = (int(v) + 1 for v in (cells.max(axis=0) if self.n else (0, 0)))
-        order = np.argsort(cells[:, 0] * self.rows + cells[:, 1], kind="stable")
-        self.origin_x, self.origin_y = (float(v) for v in origin)
+        self.strip = float(strip)
+        self.origin_x = float(points[:, 0].min()) if self.n else 0.0
+        self.y_min = float(points[:, 1].min()) if self.n else 0.0
+        self.y_max = float(points[:, 1].max()) if self.n else 0.0
+        column = np.floor((points[:, 0] - self.origin_x) / self.strip).astype(np.int64)
+        order = np.lexsort((points[:, 1], column))  # by strip, then y
+        strips = int(column.max()) + 1 if self.n else 0
+        self.starts = np.searchsorted(column[order], np.arange(strips + 1)).astype(np.int64)
         self.xs = np.ascontiguousarray(points[order, 0])
         self.ys = np.ascontiguousarray(points[order, 1])
         self.ids = order.astype(np.int64)
-        size = 1 << max(3, int(2 * max(self.n, 1) - 1).bit_length())  # at least 2x the cells
-        self.keys, self.first, self.last = _build(cells[order, 0], cells[order, 1], self.rows, size)
 
     def query(self, x: np.ndarray, distance_upper_bound: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
         """Nearest point within ``distance_upper_bound`` of each row of ``x``, as ``cKDTree.query``.
@@ -160,13 +138,13 @@ class NearestGrid:
         x : ndarray, shape (N, 2)
             Query points [m].
         distance_upper_bound : float
-            The gate [m]: only points whose distance is below it count; finite.
+            The gate [m]: only points closer than it count; finite.
 
         Returns
         -------
         dist : ndarray, shape (N,)
             Distance to the nearest point [m], ``inf`` where none is within the gate.
-        idx : ndarray, shape (N,), intp
+        idx : ndarray, shape (N,), int64
             Its index into ``points``, ``len(points)`` where none.
         """
         gate = float(distance_upper_bound)
@@ -174,18 +152,5 @@ class NearestGrid:
             raise ValueError("NearestGrid.query: distance_upper_bound must be finite")
         x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 2)
         return _query(
-            x,
-            gate,
-            self.xs,
-            self.ys,
-            self.ids,
-            self.keys,
-            self.first,
-            self.last,
-            self.origin_x,
-            self.origin_y,
-            self.cell,
-            self.columns,
-            self.rows,
-            self.n,
+            x, gate, self.xs, self.ys, self.ids, self.starts, self.origin_x, self.strip, self.y_min, self.y_max, self.n
         )
