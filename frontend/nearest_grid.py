@@ -3,13 +3,14 @@
 ICP's correspondence search (``frontend.scan_matching``) asks, a few thousand times a call, for
 the nearest target point within a gate of 0.3-2 m; ``scipy.spatial.cKDTree.query`` costs
 0.4-0.6 us a point there plus 12 us a call, and was 55 % of method ``laser-bayes``'s time
-(``docs/benchmarks/laser_bayes.md``, issue 20). ``NearestGrid.query`` answers the same question
-as ``cKDTree.query(x, distance_upper_bound=gate)`` (k = 1), exactly: a point counts when its
-squared distance ``dx * dx + dy * dy`` is below ``gate * gate`` (strictly, as scipy), the
+(``docs/benchmarks/laser_bayes.md``, issue 20). This answers the same question as
+``cKDTree.query(x, distance_upper_bound=gate)`` (k = 1), exactly: a point counts when its
+squared distance ``dx * dx + dy * dy`` is below ``gate * gate`` (strictly, as scipy's), the
 distance returned is the square root of that sum, as scipy computes it (bit-identical), and a
-query with no point within the gate gets ``inf`` and the index ``len(points)``. Only on exact
-ties between two target points may the index differ from the tree's (this one returns the
-smaller index; the tree whichever it meets first).
+query with no point within the gate gets ``inf`` and the index ``len(points)``. On an exact tie
+(two points at the same squared distance, which happens: ACES, seed 0, its 26th ICP call) the
+tree returns whichever it meets first, so those queries are put to the grid's ``cKDTree``
+(built anyway for the line normals): the answers are the tree's in every case.
 
 The points are cut into vertical strips ``strip`` metres wide, each sorted by y. A query
 searches its own strip, then the strips to either side, nearest first, each outwards from the
@@ -17,120 +18,59 @@ query's y, and stops on each side as soon as the next strip (or point) cannot be
 the best so far or than the gate. Strips rather than square cells: an empty neighbourhood (a
 query far from every point, common at ICP's wide first gates) costs one binary search a strip
 instead of one look-up a cell, and the memory grows with the points and the scan's width only.
+
+``stack`` puts several indexes into one, so that ICP's batch onto several targets makes one
+compiled call an iteration whatever the number of targets (a call costs about 5 us, a tree
+query 12 us besides its points).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import NamedTuple
+
 import numba
 import numpy as np
+from scipy.spatial import cKDTree
 
-__all__ = ["NearestGrid"]
+__all__ = ["NearestGrid", "StackedGrids", "query_stacked", "stack"]
 
 _SLACK = 1e-9  # [m] bounds are lowered by this: rounding can never skip a closer point
+STRIP = 0.3  # [m] default strip width: the fastest of 0.1-0.5 on CARMEN scans and submaps
 
 
-@numba.njit(cache=True, nogil=True)
-def _scan_strip(qx, qy, xs, ys, ids, lo, hi, best2, best, missing):
-    """Best ``(d2, id)`` after the points ``lo:hi`` of one y-sorted strip, searched outwards
-    from ``qy``: stops in each direction at the first point whose y alone is too far."""
-    start = np.searchsorted(ys[lo:hi], qy) + lo
-    for i in range(start, hi):  # upwards
-        dy = qy - ys[i]
-        if dy < 0.0 and (-dy - _SLACK) > 0.0 and (-dy - _SLACK) * (-dy - _SLACK) >= best2:
-            break
-        dx = qx - xs[i]
-        d2 = dx * dx + dy * dy
-        if d2 < best2 or (d2 == best2 and best != missing and ids[i] < best):
-            best2, best = d2, ids[i]
-    for i in range(start - 1, lo - 1, -1):  # downwards
-        dy = qy - ys[i]
-        if dy > 0.0 and (dy - _SLACK) > 0.0 and (dy - _SLACK) * (dy - _SLACK) >= best2:
-            break
-        dx = qx - xs[i]
-        d2 = dx * dx + dy * dy
-        if d2 < best2 or (d2 == best2 and best != missing and ids[i] < best):
-            best2, best = d2, ids[i]
-    return best2, best
+class NearestGrid(NamedTuple):
+    """The strips of one point set (``grid``); fields in the order of their sort.
 
-
-@numba.njit(cache=True, nogil=True)
-def _query(queries, gate, xs, ys, ids, starts, origin_x, strip, y_min, y_max, missing):
-    """Nearest point within ``gate`` of each query row; see ``NearestGrid.query``."""
-    n = queries.shape[0]
-    strips = len(starts) - 1
-    dist = np.full(n, np.inf)
-    idx = np.full(n, missing, dtype=np.int64)
-    if len(xs) == 0:
-        return dist, idx
-    gate2 = gate * gate
-    for q in range(n):
-        qx, qy = queries[q, 0], queries[q, 1]
-        fx = (qx - origin_x) / strip
-        reach = gate / strip + 2.0
-        if not (fx > -reach and fx < strips + reach and qy > y_min - gate - 1.0 and qy < y_max + gate + 1.0):
-            continue  # farther than the gate from every point (and not NaN)
-        ix = int(np.floor(fx))
-        ex = (fx - ix) * strip  # [m] to the own strip's left side; strip - ex to its right
-        best2, best = gate2, missing
-        if ix >= 0 and ix < strips:
-            best2, best = _scan_strip(qx, qy, xs, ys, ids, starts[ix], starts[ix + 1], best2, best, missing)
-        right, left = True, True
-        c = 1
-        while right or left:
-            bound = (c - 1) * strip - _SLACK
-            if right:
-                b = bound + (strip - ex)
-                if b > 0.0 and b * b >= best2:
-                    right = False
-                elif ix + c >= strips:
-                    right = False
-                elif ix + c >= 0:
-                    k = ix + c
-                    best2, best = _scan_strip(qx, qy, xs, ys, ids, starts[k], starts[k + 1], best2, best, missing)
-            if left:
-                b = bound + ex
-                if b > 0.0 and b * b >= best2:
-                    left = False
-                elif ix - c < 0:
-                    left = False
-                elif ix - c < strips:
-                    k = ix - c
-                    best2, best = _scan_strip(qx, qy, xs, ys, ids, starts[k], starts[k + 1], best2, best, missing)
-            c += 1
-        if best != missing:
-            dist[q], idx[q] = np.sqrt(best2), best
-    return dist, idx
-
-
-class NearestGrid:
-    """Exact nearest neighbour within a gate over fixed 2-D points (``cKDTree.query`` with k=1).
-
-    Parameters
+    Attributes
     ----------
-    points : ndarray, shape (Q, 2)
-        The points searched [m]; Q may be 0.
+    xs, ys : ndarray, shape (Q,)
+        The points' coordinates [m], sorted by strip, then y.
+    ids : ndarray, shape (Q,), int64
+        Each sorted point's index into the points given.
+    starts : ndarray, shape (S + 1,), int64
+        First sorted point of each of the S strips, then Q.
+    origin_x : float
+        Left side of strip 0 (the smallest x) [m].
+    y_min, y_max : float
+        The points' y extent [m].
     strip : float
-        Width of the strips [m]: narrow strips scan fewer points a query, wide ones fewer strips.
+        Strip width [m].
+    tree : cKDTree
+        Tree over the points, asked where two points tie.
     """
 
-    def __init__(self, points: np.ndarray, strip: float = 0.3):
-        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        if not np.isfinite(points).all():
-            raise ValueError("NearestGrid: points must be finite")
-        self.n = len(points)
-        self.strip = float(strip)
-        self.origin_x = float(points[:, 0].min()) if self.n else 0.0
-        self.y_min = float(points[:, 1].min()) if self.n else 0.0
-        self.y_max = float(points[:, 1].max()) if self.n else 0.0
-        column = np.floor((points[:, 0] - self.origin_x) / self.strip).astype(np.int64)
-        order = np.lexsort((points[:, 1], column))  # by strip, then y
-        strips = int(column.max()) + 1 if self.n else 0
-        self.starts = np.searchsorted(column[order], np.arange(strips + 1)).astype(np.int64)
-        self.xs = np.ascontiguousarray(points[order, 0])
-        self.ys = np.ascontiguousarray(points[order, 1])
-        self.ids = order.astype(np.int64)
+    xs: np.ndarray
+    ys: np.ndarray
+    ids: np.ndarray
+    starts: np.ndarray
+    origin_x: float
+    y_min: float
+    y_max: float
+    strip: float
+    tree: cKDTree
 
-    def query(self, x: np.ndarray, distance_upper_bound: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    def query(self, x: np.ndarray, distance_upper_bound: float) -> tuple[np.ndarray, np.ndarray]:
         """Nearest point within ``distance_upper_bound`` of each row of ``x``, as ``cKDTree.query``.
 
         Parameters
@@ -145,12 +85,216 @@ class NearestGrid:
         dist : ndarray, shape (N,)
             Distance to the nearest point [m], ``inf`` where none is within the gate.
         idx : ndarray, shape (N,), int64
-            Its index into ``points``, ``len(points)`` where none.
+            Its index into the points, their number where none.
         """
-        gate = float(distance_upper_bound)
-        if not np.isfinite(gate):
-            raise ValueError("NearestGrid.query: distance_upper_bound must be finite")
-        x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 2)
-        return _query(
-            x, gate, self.xs, self.ys, self.ids, self.starts, self.origin_x, self.strip, self.y_min, self.y_max, self.n
-        )
+        x = np.asarray(x, dtype=np.float64).reshape(1, -1, 2)
+        dist, idx = query_stacked(stack([self]), x, np.zeros(1, dtype=np.int64), distance_upper_bound)
+        return dist[0], idx[0]
+
+
+def grid(points: np.ndarray, tree: cKDTree | None = None, strip: float = STRIP) -> NearestGrid:
+    """The ``NearestGrid`` of ``points`` (Q, 2) [m], Q >= 0, with strips ``strip`` metres wide;
+    ``tree`` is a ``cKDTree`` over ``points``, built where not given."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if not np.isfinite(points).all():
+        raise ValueError("NearestGrid: the points must be finite")
+    tree = tree if tree is not None else cKDTree(points)
+    if len(points) == 0:
+        empty, none = np.zeros(0), np.zeros(0, dtype=np.int64)
+        return NearestGrid(empty, empty, none, np.zeros(1, dtype=np.int64), 0.0, 0.0, 0.0, strip, tree)
+    origin_x = float(points[:, 0].min())
+    column = np.floor((points[:, 0] - origin_x) / strip).astype(np.int64)
+    order = np.lexsort((points[:, 1], column))  # by strip, then y
+    starts = np.searchsorted(column[order], np.arange(int(column.max()) + 2))
+    return NearestGrid(
+        np.ascontiguousarray(points[order, 0]),
+        np.ascontiguousarray(points[order, 1]),
+        order.astype(np.int64),
+        starts.astype(np.int64),
+        origin_x,
+        float(points[:, 1].min()),
+        float(points[:, 1].max()),
+        float(strip),
+        tree,
+    )
+
+
+class StackedGrids(NamedTuple):
+    """Several ``NearestGrid`` in one set of arrays (``stack``); T grids.
+
+    Attributes
+    ----------
+    xs, ys, ids : ndarray, shape (sum Q,)
+        The grids' sorted points, one after the other (``ids`` within their own grid).
+    starts : ndarray, shape (sum (S + 1),), int64
+        The grids' strip starts, as indexes into the stacked points.
+    first_strip : ndarray, shape (T + 1,), int64
+        Where each grid's strip starts begin in ``starts``.
+    sizes : ndarray, shape (T,), int64
+        Points of each grid (its "no neighbour" index).
+    bounds : ndarray, shape (T, 3)
+        Each grid's ``origin_x, y_min, y_max`` [m].
+    strip : float
+        The strip width of all of them [m].
+    trees : tuple of cKDTree
+        The grids' trees.
+    """
+
+    xs: np.ndarray
+    ys: np.ndarray
+    ids: np.ndarray
+    starts: np.ndarray
+    first_strip: np.ndarray
+    sizes: np.ndarray
+    bounds: np.ndarray
+    strip: float
+    trees: tuple
+
+
+def stack(grids: Sequence[NearestGrid]) -> StackedGrids:
+    """The ``StackedGrids`` of ``grids`` (at least one, all of one strip width)."""
+    strip = grids[0].strip
+    if any(g.strip != strip for g in grids):
+        raise ValueError("stack: the grids have different strip widths")
+    sizes = np.array([len(g.xs) for g in grids], dtype=np.int64)
+    point_at = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    return StackedGrids(
+        np.concatenate([g.xs for g in grids]),
+        np.concatenate([g.ys for g in grids]),
+        np.concatenate([g.ids for g in grids]),
+        np.concatenate([g.starts + at for g, at in zip(grids, point_at, strict=True)]),
+        np.concatenate([[0], np.cumsum([len(g.starts) for g in grids])]).astype(np.int64),
+        sizes,
+        np.array([[g.origin_x, g.y_min, g.y_max] for g in grids], dtype=np.float64).reshape(-1, 3),
+        float(strip),
+        tuple(g.tree for g in grids),
+    )
+
+
+def query_stacked(
+    grids: StackedGrids, queries: np.ndarray, grid_of: np.ndarray, gate: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest point within ``gate`` of each query, each row of queries in its own grid.
+
+    Parameters
+    ----------
+    grids : StackedGrids
+    queries : ndarray, shape (K, P, 2)
+        Query points [m], K rows of P.
+    grid_of : ndarray, shape (K,), int
+        Index into ``grids`` of each row's grid.
+    gate : float
+        Only points closer than this count [m]; finite.
+
+    Returns
+    -------
+    dist : ndarray, shape (K, P)
+        Distance to the nearest point [m], ``inf`` where none is within the gate.
+    idx : ndarray, shape (K, P), int64
+        Its index within its grid's points, that grid's point count where none.
+    """
+    gate = float(gate)
+    if not np.isfinite(gate):
+        raise ValueError("query_stacked: the gate must be finite")
+    queries = np.ascontiguousarray(queries, dtype=np.float64)
+    grid_of = np.ascontiguousarray(grid_of, dtype=np.int64)
+    dist, idx, tied = _query(queries, grid_of, gate, *grids[:-1])
+    for k, p in zip(*np.nonzero(tied), strict=True):  # rare: the tree's choice between the two
+        dist[k, p], idx[k, p] = grids.trees[grid_of[k]].query(queries[k, p], distance_upper_bound=gate)
+    return dist, idx
+
+
+@numba.njit(cache=True, nogil=True)
+def _in_strip(qx, qy, xs, ys, ids, lo, hi, best2, best, tie, none):
+    """Best ``(d2, id, tie)`` after the points ``lo:hi`` of one y-sorted strip, searched outwards
+    from ``qy``; stops in each direction at the first point whose y alone is too far. ``tie``:
+    another point is as near as the best."""
+    a, b = lo, hi  # binary search: the first point with y >= qy
+    while a < b:
+        m = (a + b) >> 1
+        if ys[m] < qy:
+            a = m + 1
+        else:
+            b = m
+    for i in range(a, hi):  # upwards
+        dy = qy - ys[i]
+        far = -dy - _SLACK
+        if far > 0.0 and far * far >= best2:
+            break
+        dx = qx - xs[i]
+        d2 = dx * dx + dy * dy
+        if d2 < best2:
+            best2, best, tie = d2, ids[i], False
+        elif d2 == best2 and best != none:
+            tie = True
+    for i in range(a - 1, lo - 1, -1):  # downwards
+        dy = qy - ys[i]
+        far = dy - _SLACK
+        if far > 0.0 and far * far >= best2:
+            break
+        dx = qx - xs[i]
+        d2 = dx * dx + dy * dy
+        if d2 < best2:
+            best2, best, tie = d2, ids[i], False
+        elif d2 == best2 and best != none:
+            tie = True
+    return best2, best, tie
+
+
+@numba.njit(cache=True, nogil=True)
+def _query(queries, grid_of, gate, xs, ys, ids, starts, first_strip, sizes, bounds, strip):
+    """``query_stacked``'s loop, arguments as there (``grids`` spread out, without the trees);
+    also returns where the nearest point ties with another, (K, P) bool."""
+    K, P = queries.shape[0], queries.shape[1]
+    dist = np.full((K, P), np.inf)
+    idx = np.empty((K, P), dtype=np.int64)
+    tied = np.zeros((K, P), dtype=np.bool_)
+    gate2 = gate * gate
+    reach = gate / strip + 2.0  # [strips] farther from every strip than this is beyond the gate
+    for k in range(K):
+        g = grid_of[k]
+        none = sizes[g]
+        s0 = first_strip[g]
+        strips = first_strip[g + 1] - s0 - 1
+        origin_x, y_min, y_max = bounds[g, 0], bounds[g, 1], bounds[g, 2]
+        for p in range(P):
+            idx[k, p] = none
+            qx, qy = queries[k, p, 0], queries[k, p, 1]
+            fx = (qx - origin_x) / strip
+            if not (
+                fx > -reach and fx < strips + reach and qy > y_min - gate - 1.0 and qy < y_max + gate + 1.0
+            ):
+                continue  # beyond the gate from every point (or NaN)
+            ix = int(np.floor(fx))
+            ex = (fx - ix) * strip  # [m] to the own strip's left side, strip - ex to its right
+            best2, best, tie = gate2, none, False
+            if ix >= 0 and ix < strips:
+                best2, best, tie = _in_strip(
+                    qx, qy, xs, ys, ids, starts[s0 + ix], starts[s0 + ix + 1], best2, best, tie, none
+                )
+            right, left = True, True
+            c = 1
+            while right or left:
+                bound = (c - 1) * strip - _SLACK  # [m] at least this far besides the side distance
+                if right:
+                    b = bound + (strip - ex)
+                    if (b > 0.0 and b * b >= best2) or ix + c >= strips:
+                        right = False
+                    elif ix + c >= 0:
+                        j = s0 + ix + c
+                        best2, best, tie = _in_strip(
+                            qx, qy, xs, ys, ids, starts[j], starts[j + 1], best2, best, tie, none
+                        )
+                if left:
+                    b = bound + ex
+                    if (b > 0.0 and b * b >= best2) or ix - c < 0:
+                        left = False
+                    elif ix - c < strips:
+                        j = s0 + ix - c
+                        best2, best, tie = _in_strip(
+                            qx, qy, xs, ys, ids, starts[j], starts[j + 1], best2, best, tie, none
+                        )
+                c += 1
+            if best != none:
+                dist[k, p], idx[k, p], tied[k, p] = np.sqrt(best2), best, tie
+    return dist, idx, tied

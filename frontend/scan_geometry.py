@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from loopgraph.frontend.nearest_grid import NearestGrid
+from loopgraph.frontend.nearest_grid import NearestGrid, grid
 from loopgraph.frontend.types import LaserScan
 
 __all__ = ["IcpTarget", "icp_target", "line_normals", "scan_points"]
@@ -48,18 +48,16 @@ def line_normals(points: np.ndarray, tree: cKDTree, neighbours: int = 5) -> tupl
     return normals, valid
 
 
-IcpTarget = tuple[np.ndarray, NearestGrid | cKDTree, tuple[np.ndarray, np.ndarray]]
-"""An ICP target: end points (Q, 2) [m], their nearest-neighbour index (anything answering
-``cKDTree.query(x, distance_upper_bound=gate)``), and their ``line_normals`` (normals, valid)."""
+IcpTarget = tuple[np.ndarray, NearestGrid, tuple[np.ndarray, np.ndarray]]
+"""An ICP target: end points (Q, 2) [m], their ``NearestGrid`` (ICP's correspondence search), and
+their ``line_normals`` (normals, valid)."""
 
 
 def icp_target(
     points: np.ndarray, tree: cKDTree | None = None, normals: tuple[np.ndarray, np.ndarray] | None = None
 ) -> IcpTarget:
-    """The ICP target of ``points`` (Q, 2) [m]: the normals built where not given, and as index
-    ``tree`` where given, else a ``NearestGrid`` (the same answers as a tree's, in about half the
-    time, ``frontend.nearest_grid``)."""
+    """The ICP target of ``points`` (Q, 2) [m]: the tree (for the normals and the grid's ties) and
+    the normals built where not given."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if normals is None:
-        normals = line_normals(points, tree if tree is not None else cKDTree(points))
-    return points, tree if tree is not None else NearestGrid(points), normals
+    tree = tree if tree is not None else cKDTree(points)
+    return points, grid(points, tree), normals if normals is not None else line_normals(points, tree)

@@ -11,8 +11,8 @@ Conventions: ``T_target_source`` maps source points into the target frame (for a
 ``T_match_query`` with the query scan as source). Information is in GTSAM's Pose2 tangent
 ``(x, y, theta)`` with the perturbation on the right, ``T exp(xi)``, as the back end expects.
 What ICP aligns onto (end points, line normals, the target triple) is ``frontend.scan_geometry``;
-its correspondence search, ``frontend.nearest_grid`` (or a ``cKDTree`` given by the caller: the
-same answers); the best of several starts is ``frontend.icp_multistart``.
+its correspondence search, exactly what ``cKDTree.query`` with a distance bound answers, is
+``frontend.nearest_grid``; the best of several starts is ``frontend.icp_multistart``.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from loopgraph.frontend.nearest_grid import NearestGrid, grid, query_stacked, stack
 from loopgraph.frontend.scan_geometry import IcpTarget, icp_target
 
 __all__ = ["IcpResult", "icp_2d", "icp_2d_batch", "icp_2d_targets"]
@@ -97,8 +98,8 @@ def icp_2d(
         Convergence threshold on the norm of the update [m, rad].
     min_matches : int
         Fewer correspondences than this is a failure (not converged).
-    target_tree : cKDTree or NearestGrid, optional
-        Prebuilt nearest-neighbour index over ``target`` (a ``NearestGrid`` is built if not given).
+    target_tree : cKDTree, optional
+        Prebuilt tree over ``target``, for its normals when they are not given.
     target_normals : (ndarray (Q, 2), ndarray (Q,) bool), optional
         Prebuilt ``line_normals(target, target_tree)``.
 
@@ -207,7 +208,7 @@ def icp_2d_batch(
     """
     target = np.asarray(target, dtype=np.float64).reshape(-1, 2)
     T = np.array(T_inits, dtype=np.float64).reshape(-1, 3, 3)
-    if len(target) < max(3, min_matches // 2):  # no tree needed: every run fails
+    if len(target) < max(3, min_matches // 2):  # no normals needed: every run fails
         one = (target, None, (np.zeros((len(target), 2)), np.zeros(len(target), dtype=bool)))
     else:
         one = icp_target(target, target_tree, target_normals)
@@ -247,18 +248,20 @@ def icp_2d_targets(
     """``icp_2d_batch`` of one source onto several targets at once, each run onto its own target.
 
     Every run does exactly the iterations ``icp_2d_batch`` does for it onto its target alone
-    (the results are bit-identical): each iteration queries each target's tree once for its
-    runs, and the rest of the iteration (residuals, weights, normal equations, updates, the
-    screens) is shared by all runs. A loop search aligns one query scan onto up to 24 candidate
-    scans, most of them for a few iterations: per call, not per point, is where the time went.
+    (the results are bit-identical): each iteration makes one nearest-neighbour query for all
+    runs onto all targets (``nearest_grid.query_stacked``), and the rest of the iteration
+    (residuals, weights, normal equations, updates, the screens) is shared by all runs. A loop
+    search aligns one query scan onto up to 24 candidate scans, most of them for a few
+    iterations: per call, not per point, is where the time went.
 
     Parameters
     ----------
     source : ndarray, shape (P, 2)
         Scan end points in the source frame [m].
-    targets : sequence of (points (Q, 2), NearestGrid or cKDTree, (normals (Q, 2), valid (Q,)))
-        Each target's end points, their index (``scan_geometry.icp_target``) and
-        ``line_normals``; the index is not used (may be None) for a target of fewer than ``max(3, min_matches // 2)`` points, whose runs fail.
+    targets : sequence of (points (Q, 2), NearestGrid, (normals (Q, 2), valid (Q,)))
+        Each target's end points, their ``NearestGrid`` (``scan_geometry.icp_target``; anything
+        else there, e.g. a ``cKDTree`` or None, is replaced by one built here) and
+        ``line_normals``.
     T_inits : ndarray, shape (K, 3, 3)
         Initial ``T_target_source`` of each run.
     target_of : ndarray, shape (K,), int
@@ -278,7 +281,14 @@ def icp_2d_targets(
     small = np.array([len(points) < max(3, min_matches // 2) for points, _, _ in targets], dtype=bool)
     if P < min_matches or small.all():
         return [IcpResult(T[k], np.zeros((3, 3)), 0.0, float("inf"), False, 0) for k in range(K)]
-    # the targets' rows stacked, each followed by a row for its tree's "no neighbour" index
+    grids = [
+        index
+        if isinstance(index, NearestGrid)
+        else grid(points, index if isinstance(index, cKDTree) else None)
+        for points, index, _ in targets
+    ]
+    stacked = stack(grids)
+    # the targets' rows stacked, each followed by a row for its grid's "no neighbour" index
     # len(points): not valid, zero normal; a row holds the normal and the point side by side,
     # fetched by one gather an iteration
     sizes = np.array([len(points) for points, _, _ in targets])
@@ -309,7 +319,8 @@ def icp_2d_targets(
         T_run = np.take(T, run, axis=0)
         R, t = T_run[:, :2, :2], T_run[:, :2, 2]
         moved = points @ np.swapaxes(R, 1, 2) + t[:, None, :]  # (k, P, 2)
-        dist, idx = _nearest(targets, target_of[run], offsets, moved, gate)
+        dist, idx = query_stacked(stacked, moved, target_of[run], gate)
+        idx += offsets[target_of[run]][:, None]  # rows of the stacked target table
         ok = valid_or_none[idx]  # a neighbour within the gate, on a line-like stretch
         counts = np.count_nonzero(ok, axis=1)
         # the coarse points must hold as large a share of matches as the full scan would
@@ -362,13 +373,13 @@ def icp_2d_targets(
         if failed[k]:
             results.append(IcpResult(T[k], np.zeros((3, 3)), 0.0, float("inf"), False, int(iterations[k])))
             continue
-        target, tree, (normals, valid) = targets[target_of[k]]
+        target, _, (normals, valid) = targets[target_of[k]]
         results.append(
             _finish(
                 T[k],
                 source,
                 target,
-                tree,
+                grids[target_of[k]],
                 normals,
                 valid,
                 final_gate,
@@ -381,36 +392,12 @@ def icp_2d_targets(
     return results
 
 
-def _nearest(targets, target_of: np.ndarray, offsets: np.ndarray, moved: np.ndarray, gate: float):
-    """Nearest target point within ``gate`` of each moved source point, each run in its own target.
-
-    Returns the distances, shape (k, P) (inf where none), and the rows of the stacked target
-    table of ``icp_2d_targets`` (its "no neighbour" row where none), shape (k, P). One tree
-    query per stretch of consecutive runs onto the same target (runs come grouped by target).
-    """
-    k, P = moved.shape[:2]
-    ends = [*(np.flatnonzero(target_of[1:] != target_of[:-1]) + 1).tolist(), k]
-    if len(ends) == 1:  # one target: the arrays the query returns
-        j = target_of[0]
-        dist, idx = targets[j][1].query(moved.reshape(-1, 2), distance_upper_bound=gate)
-        idx = idx.reshape(k, P)
-        return dist.reshape(k, P), idx + offsets[j] if offsets[j] else idx
-    dist, idx = np.empty((k, P)), np.empty((k, P), dtype=np.intp)
-    start = 0
-    for end in ends:
-        j = target_of[start]
-        d, i = targets[j][1].query(moved[start:end].reshape(-1, 2), distance_upper_bound=gate)
-        dist[start:end], idx[start:end] = d.reshape(-1, P), i.reshape(-1, P) + offsets[j]
-        start = end
-    return dist, idx
-
-
 def _finish(
-    T, source, target, tree, normals, valid, gate, inlier_distance, converged, iterations, min_matches
+    T, source, target, index, normals, valid, gate, inlier_distance, converged, iterations, min_matches
 ) -> IcpResult:
-    """Residuals, inlier fraction and information at the solution."""
+    """Residuals, inlier fraction and information at the solution (``index``: the target's grid)."""
     moved = source @ T[:2, :2].T + T[:2, 2]
-    dist, idx = tree.query(moved, distance_upper_bound=gate)
+    dist, idx = index.query(moved, distance_upper_bound=gate)
     near = np.isfinite(dist)
     ok = near.copy()
     ok[ok] &= valid[idx[ok]]
