@@ -36,7 +36,9 @@ from scipy.spatial import cKDTree
 __all__ = ["NearestGrid", "StackedGrids", "query_stacked", "stack"]
 
 _SLACK = 1e-9  # [m] bounds are lowered by this: rounding can never skip a closer point
-STRIP = 0.3  # [m] default strip width: the fastest of 0.1-0.5 on CARMEN scans and submaps
+# [m] default strip width: of 0.1-4 m the fastest (or within 3 % of it) on replayed queries of
+# all four CARMEN logs (docs/benchmarks/laser_bayes.md, seventh session)
+STRIP = 0.7
 
 
 class NearestGrid(NamedTuple):
