@@ -33,11 +33,12 @@ import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["NearestGrid", "StackedGrids", "query_stacked", "stack"]
+__all__ = ["NearestGrid", "StackedGrids", "grid", "query_stacked", "stack"]
 
 _SLACK = 1e-9  # [m] bounds are lowered by this: rounding can never skip a closer point
-# [m] default strip width: of 0.1-4 m the fastest (or within 3 % of it) on replayed queries of
-# all four CARMEN logs (docs/benchmarks/laser_bayes.md, seventh session)
+# [m] default strip width: 0.7 and 1.0 m were the fastest of 0.1-4 m on the method's queries of
+# the four CARMEN logs replayed (within 5 % of each other), 0.7 on the slowest log, Freiburg 079
+# (docs/benchmarks/laser_bayes.md, seventh session)
 STRIP = 0.7
 
 
