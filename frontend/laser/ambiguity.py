@@ -25,8 +25,8 @@ repeated one.
 
 Why only the weakest direction: across a corridor the walls bound the scan, and a displaced
 start there slides back; the extra starts cost an ICP run each. Why ICP rather than a grid: the
-target is already built (tree and normals), and the batch (``scan_matching.icp_2d_targets``)
-runs all alternatives of all tested alignments in one call.
+target is already built (nearest-neighbour index and normals), and the batch
+(``scan_matching.icp_2d_targets``) runs all alternatives of all tested alignments in one call.
 """
 
 from __future__ import annotations

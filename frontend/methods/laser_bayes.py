@@ -174,10 +174,12 @@ Deviations from the paper, and why:
   positions) is far below the inlier fraction an accepted loop needs, so no constraint can be
   made from it without accepting the wrong ones too.
 - Speed of the verification (issue 20): the five starts of a candidate run as one batch (one
-  tree query per iteration for all, ``scan_matching.icp_2d_batch``; each start does exactly
-  the iterations a single run would), and so do all candidates of a loop search and the
-  tracking's targets (``scan_matching.icp_2d_targets``: a tree query per target an iteration,
-  the rest of the iteration shared; bit-identical, 0.7-0.8 of the CPU time), a candidate
+  nearest-neighbour query per iteration for all, ``scan_matching.icp_2d_batch``; each start
+  does exactly the iterations a single run would), and so do all candidates of a loop search
+  and the tracking's targets (``scan_matching.icp_2d_targets``: one query an iteration for all
+  targets, the rest of the iteration shared; bit-identical, 0.7-0.8 of the CPU time); the
+  query is ``frontend.nearest_grid``'s compiled search, the same answers as ``cKDTree``'s in
+  about half its time (0.6-0.7 of the method's time on Freiburg 079 and CSAIL), a candidate
   whose odometry distance already fails the odometry gate for any translation ICP may accept
   is skipped (``icp_prefilter``, exact), and
   the runs are screened coarse to fine (``icp_screen``, ``icp_coarse_points``): until iteration
@@ -460,7 +462,7 @@ class LaserBayesMethod:
             for node in order[: c.icp_nodes]:
                 members = np.arange(*np.searchsorted(nodes, [node, node + 1]))
                 groups.append(members[np.argsort(distances[members], kind="stable")[: c.icp_candidates]])
-            started = time.perf_counter()  # the prefilter and the targets' trees count too
+            started = time.perf_counter()  # the prefilter and the targets' indexes count too
             found_per_node = verify_groups(c, self.odometry, self._targets, q_pts, groups, slot_now, n_mapped)
             self._verify_seconds += time.perf_counter() - started
             for rank, found in enumerate(found_per_node):
