@@ -179,7 +179,7 @@ Deviations from the paper, and why:
   and the tracking's targets (``scan_matching.icp_2d_targets``: one query an iteration for all
   targets, the rest of the iteration shared; bit-identical, 0.7-0.8 of the CPU time); the
   query is ``frontend.nearest_grid``'s compiled search, the same answers as ``cKDTree``'s in
-  about half its time (0.6-0.7 of the method's time on Freiburg 079 and CSAIL), a candidate
+  0.38-0.47 of its time (the method's time 0.69-0.78 of what it was with the tree), a candidate
   whose odometry distance already fails the odometry gate for any translation ICP may accept
   is skipped (``icp_prefilter``, exact), and
   the runs are screened coarse to fine (``icp_screen``, ``icp_coarse_points``): until iteration
