@@ -99,7 +99,8 @@ def icp_2d(
     min_matches : int
         Fewer correspondences than this is a failure (not converged).
     target_tree : cKDTree, optional
-        Prebuilt tree over ``target``, for its normals when they are not given.
+        Prebuilt tree over ``target`` (for its normals when they are not given, and for the exact
+        ties of its ``NearestGrid``).
     target_normals : (ndarray (Q, 2), ndarray (Q,) bool), optional
         Prebuilt ``line_normals(target, target_tree)``.
 
@@ -260,8 +261,8 @@ def icp_2d_targets(
         Scan end points in the source frame [m].
     targets : sequence of (points (Q, 2), NearestGrid, (normals (Q, 2), valid (Q,)))
         Each target's end points, their ``NearestGrid`` (``scan_geometry.icp_target``; anything
-        else there, e.g. a ``cKDTree`` or None, is replaced by one built here) and
-        ``line_normals``.
+        else there, e.g. a ``cKDTree`` or None, is replaced by a grid built here, over that tree
+        where it is one) and ``line_normals``.
     T_inits : ndarray, shape (K, 3, 3)
         Initial ``T_target_source`` of each run.
     target_of : ndarray, shape (K,), int
