@@ -6,9 +6,16 @@ Per source (``source_evidence``):
 1. its score becomes a belief through the source's calibration (``frontend.evidence.calibration``),
    and its own masses over ``{H, notH}`` are eq. 7 of seed 000 with that belief and the source's
    *measured* ignorance on ``Theta``;
-2. the source's other hypotheses within ``d_th`` along the path add their eq. 5-7 evidence
-   (``frontend.evidence.neighbours``), a neighbour whose loop cannot close a consistent cycle
-   with this one through odometry counting against it (``ds_filter.cycle_agreement``).
+2. the source's other hypotheses within ``d_th`` along the path *that it accepted* add their
+   eq. 5-7 evidence (``frontend.evidence.neighbours``), a neighbour whose loop cannot close a
+   consistent cycle with this one through odometry counting against it
+   (``ds_filter.cycle_agreement``). A candidate the source did not accept gets this evidence but
+   gives none: in the paper a hypothesis exists only for two places the images already put in one
+   cluster, so no neighbour is a pair the images reject; as the DS filter stage, which sees a
+   method's accepted hypotheses only. Counted as neighbours too, the candidates at the ends of a
+   revisit (low beliefs, a dozen within ``d_th``) compound their ``notH`` by Dempster's rule onto
+   the correct ones there (Lip6 Outdoor, ``appearance``: R@100P 96.35 % with them, 98.18 %
+   without; ``docs/benchmarks/fusion.md``).
 
 Across sources (``group_hypotheses``, ``fuse_groups``): hypotheses of different sources for the
 same or neighbouring frame pairs, ``d_H = |q - q'| + |m - m'| <= tolerance`` frames, form one
@@ -121,7 +128,8 @@ def source_evidence(
     ----------
     hypotheses : sequence of LoopHypothesis, length K
     accepted : ndarray, shape (K,), bool
-        Whether the source accepted each (``source_hypotheses``).
+        Whether the source accepted each (``source_hypotheses``): only those give neighbour
+        evidence.
     calibration : Calibration
         The source's score-to-belief maps and measured ignorance.
     config : DsFilterConfig
@@ -142,8 +150,16 @@ def source_evidence(
     consistent = None
     if odometry is not None:
         consistent = cycle_agreement(list(hypotheses), np.asarray(odometry, dtype=np.float64), config)
+    givers = np.flatnonzero(accepted)
+    agrees = None if consistent is None else (lambda k, near: consistent(k, givers[near]))
     evidence = collect_evidence(
-        pairs, beliefs, calibration.ignorance, config.d_th, config.rule, consistent=consistent
+        pairs,
+        beliefs,
+        calibration.ignorance,
+        config.d_th,
+        config.rule,
+        sources=(pairs[givers], beliefs[givers]),
+        consistent=agrees,
     )
     return beliefs, [e.after for e in evidence]
 

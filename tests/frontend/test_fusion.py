@@ -21,6 +21,7 @@ from loopgraph.frontend.evidence.fusion import (
     group_hypotheses,
     source_hypotheses,
 )
+from loopgraph.frontend.evidence.neighbours import neighbour_weight
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.types import LoopDetection, LoopHypothesis
 
@@ -61,7 +62,7 @@ def test_knots_reject_decreasing_beliefs():
 
 def test_shipped_table_covers_every_fusable_method():
     tables = load_calibrations()
-    for method in ("sphere-tsidf", "fs", "laser-bayes"):
+    for method in ("sphere-tsidf", "fs", "laser-bayes", "ds-cluster"):
         for variant in VARIANTS:
             cal = calibration_for(method, variant)
             assert 0.0 <= cal.ignorance <= 1.0 and cal.accepted.samples + cal.candidate.samples > 100
@@ -162,3 +163,23 @@ def test_sources_that_contradict_each_other_by_yager_leave_doubt():
     assert dempster.hypothesis.score == pytest.approx(h_agreed / (1 - k)) and dempster.hypothesis.score > 0.45
     assert yager.hypothesis.score == pytest.approx(h_agreed) and yager.hypothesis.score < 0.1
     assert yager.hypothesis.evidence["fused_theta"] == pytest.approx(k + a.ignorance * b.ignorance)
+
+
+def test_a_candidate_the_source_did_not_accept_gets_neighbour_evidence_but_gives_none():
+    config = DsFilterConfig(odometry_drift=0.0, cycle_tolerance=None, d_th=10.0)
+    sure_or_not = Calibration(Knots((0.0, 1.0), (0.9, 0.9)), Knots((0.0, 1.0), (0.1, 0.1)), 0.2)
+    hyps = {"a": [_hyp(100, 10), _hyp(101, 11), _hyp(102, 12)]}  # the end of a revisit
+    accepted = {"a": np.array([True, False, False])}
+    fused = {
+        f.hypothesis.query: f for f in fuse_sources(hyps, accepted, {"a": sure_or_not}, config, 0, "fusion")
+    }
+    own = binary_mass(0.9, 0.8)
+    # the two candidates' low beliefs do not count against the accepted loop: its own masses stand
+    assert fused[100].hypothesis.score == pytest.approx(own[{"H"}])
+    # each candidate is decided with the accepted neighbour's evidence (d_H 2 and 4 frames)
+    for query, d_h in ((101, 2.0), (102, 4.0)):
+        expected, _ = combine_dempster(
+            binary_mass(0.1, 0.8), binary_mass(0.9, float(neighbour_weight(d_h, 10.0)))
+        )
+        assert fused[query].hypothesis.score == pytest.approx(expected[{"H"}])
+        assert fused[query].hypothesis.score > binary_mass(0.1, 0.8)[{"H"}]
