@@ -20,7 +20,7 @@ every composition is computed by the method's own code without re-running the me
 cached as JSON under ``CACHE/rows``. Usage::
 
     .venv/bin/python scripts/bench_fusion.py --cache results/fusion [--seeds 0 1 2] [--lip6] \\
-        [--timing 1000] [--doc docs/benchmarks/fusion.md]
+        [--front-only] [--timing 1000] [--out FILE.md]
 """
 
 from __future__ import annotations
@@ -208,6 +208,7 @@ def main(argv=None) -> int:
     parser.add_argument("--timing", type=int, nargs="*", default=[])
     parser.add_argument("--out", type=Path, help="write the tables (markdown) here")
     parser.add_argument("--run", action="store_true", help="run missing member cells (else skip their rows)")
+    parser.add_argument("--front-only", action="store_true", help="the front-end table only (no back end)")
     args = parser.parse_args(argv)
     global RUN_MISSING
     RUN_MISSING = args.run
@@ -236,7 +237,7 @@ def main(argv=None) -> int:
               "| to back end (wrong) | accepted (wrong) | twin joins |",
               "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for dataset in datasets:
-        if dataset == "lip6":
+        if dataset == "lip6" or args.front_only:
             continue
         for front_end in (*SINGLES, *FILTERED, *COMPOSITIONS["synthetic"]):
             if not all(member_cached(m, dataset, args.cache) for m in _members(front_end.split("|")[0])):
