@@ -170,8 +170,15 @@ def group_hypotheses(
     """Groups of hypotheses of different sources within ``tolerance`` frames of each other.
 
     Greedy, from the highest support down: an ungrouped hypothesis opens a group, and each other
-    source adds its ungrouped hypothesis nearest to it (``d_H``, ties to the higher support) when
-    that one is within ``tolerance``.
+    source adds its ungrouped hypothesis of the same query frame when that one is within
+    ``tolerance``, else its ungrouped hypothesis nearest to it (``d_H``, ties to the higher
+    support) within ``tolerance``. Same query first: each source answers every query once, so its
+    answer for that frame is what it says about the opener's pair; a neighbouring query's answer,
+    nearer by ``d_H`` but another frame's, could otherwise take its place and bring that frame's
+    masses in (found on synthetic seed 0, where a sure loop was brought under the threshold by
+    another query's unaccepted candidate; chosen on the training seeds 10-12, where it was equal
+    or better in R@100P, in correct queries kept and in wrong ones kept for every composition,
+    ``docs/benchmarks/fusion.md``).
 
     Parameters
     ----------
@@ -207,6 +214,9 @@ def group_hypotheses(
             d = hypothesis_distances(both, 0)[1:].astype(np.float64)
             d[taken[other]] = np.inf
             d[d > tolerance] = np.inf
+            same = np.isfinite(d) & (pairs[other][:, 0] == pairs[s][k, 0])
+            if same.any():
+                d[~same] = np.inf
             if np.isfinite(d).any():
                 best = np.flatnonzero(d == d.min())
                 j = int(best[np.argmax(supports[other][best])])

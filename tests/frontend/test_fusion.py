@@ -110,6 +110,15 @@ def test_groups_join_neighbouring_pairs_of_different_sources_only():
     ]
 
 
+def test_a_group_takes_the_other_sources_answer_for_the_same_query_first():
+    pairs = {"a": np.array([[100, 10]]), "b": np.array([[101, 10], [100, 14], [120, 40]])}
+    supports = {"a": np.array([0.9]), "b": np.array([0.2, 0.5, 0.8])}
+    # b's answer for query 100 (d_H 4) beats its nearer answer for query 101 (d_H 1)
+    assert group_hypotheses(pairs, supports, tolerance=5) == [(("a", 0), ("b", 1)), (("b", 2),), (("b", 0),)]
+    # beyond the tolerance the same query does not count: the nearest within it is taken
+    assert group_hypotheses(pairs, supports, tolerance=3) == [(("a", 0), ("b", 0)), (("b", 2),), (("b", 1),)]
+
+
 def test_two_agreeing_sources_by_hand():
     config = DsFilterConfig(odometry_drift=0.0, cycle_tolerance=None)
     hyps = {"a": [_hyp(100, 10)], "b": [_hyp(102, 11, method="b", info=4.0)]}
