@@ -177,8 +177,8 @@ def group_hypotheses(
     nearer by ``d_H`` but another frame's, could otherwise take its place and bring that frame's
     masses in (found on synthetic seed 0, where a sure loop was brought under the threshold by
     another query's unaccepted candidate; chosen on the training seeds 10-12, where it was equal
-    or better in R@100P, in correct queries kept and in wrong ones kept for every composition,
-    ``docs/benchmarks/fusion.md``).
+    or better in R@100P, in correct queries kept and in wrong ones kept for the three
+    compositions it was checked on, ``docs/benchmarks/fusion.md``).
 
     Parameters
     ----------
