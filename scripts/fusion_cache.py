@@ -7,7 +7,9 @@ One cell = one loop-closure method on one dataset through ``loopgraph.detect``: 
 
 ``replay`` turns a cell back into a method whose ``observe`` returns the recorded detection, so
 that ``fusion`` and ``appearance`` are evaluated through their own code (``FusionMethod``) on the
-recorded member outputs, and ``frames`` into light frames (no images) for the pipeline.
+recorded member outputs, and ``frames`` into light frames (no images, but their camera model) for
+the pipeline; a replayed member keeps its method's ``cameras``, so that ``fusion`` does not run it
+on frames it does not model (``fs`` and ``ds-cluster`` on Lip6), as in a live run.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ DATASETS = {
     "synthetic-0-10k": ("synthetic", {"seed": 0, "frames": 10000}, 0, 40),
 }
 TRAINING = ("synthetic-10", "synthetic-11", "synthetic-12")
+CAMERAS = {"lip6": "pinhole"}  # the camera of a dataset's frames; the synthetic world's: panoramas
 NEEDS = {"laser-bayes": "scan"}
 
 
@@ -126,10 +129,14 @@ class Replay:
     name: ClassVar[str] = "replay"
 
     def __init__(self, cell: dict) -> None:
+        from loopgraph.frontend.methods import method_class
+
         self.config = None
         self._by_query = {d.query: d for d in cell["detections"]}
         self._accepted: list[LoopHypothesis] = []
         self.method = cell["method"]
+        # the recorded method's camera models, so that fusion leaves it out where it did live
+        self.cameras = getattr(method_class(self.method), "cameras", None)
 
     def observe(self, frame: Frame) -> LoopDetection:
         detection = self._by_query.get(frame.index, LoopDetection(frame.index))
@@ -144,9 +151,10 @@ class Replay:
 
 
 def replay_frames(cell: dict) -> list[Frame]:
-    """The cell's frames without images or scans (odometry, ground truth and stamps only)."""
+    """The cell's frames without images or scans (odometry, ground truth, stamps and camera model)."""
+    camera = CAMERAS.get(cell["dataset"], "equirectangular")
     return [
-        Frame(i, float(t), odometry=o, ground_truth=g)
+        Frame(i, float(t), odometry=o, ground_truth=g, camera=camera)
         for i, (t, o, g) in enumerate(
             zip(cell["stamps"], cell["odometry"], cell["ground_truth"], strict=True)
         )

@@ -171,8 +171,8 @@ def _planar_odometry(poses: list) -> np.ndarray | None:
 
 
 def member_models_frame(member, frame: Frame) -> bool:
-    """Whether ``member``'s model holds for ``frame``'s camera (its class's ``cameras``; any if absent)."""
-    cameras = getattr(type(member), "cameras", None)
+    """Whether ``member``'s model holds for ``frame``'s camera (its ``cameras``; any if absent)."""
+    cameras = getattr(member, "cameras", None)
     return cameras is None or frame.camera is None or frame.camera in cameras
 
 
