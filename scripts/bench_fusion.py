@@ -48,7 +48,7 @@ from loopgraph.frontend.types import Sequence  # noqa: E402
 
 SINGLES = ("fs", "sphere-tsidf", "laser-bayes", "ds-cluster")
 COMPOSITIONS = {
-    "lip6": ("appearance", "appearance+fs"),
+    "lip6": ("appearance", "appearance+fs", "appearance+ds-cluster"),
     "synthetic": (
         "appearance",
         "appearance+fs",
