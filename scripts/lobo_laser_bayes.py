@@ -58,6 +58,8 @@ _NO_SUBMAP = {"track_submap_scans": 0, "track_max_shift": 0.0, "track_span_from_
 # the fifth session's inlier screens (speed), off in the entries before it
 _NO_LATE = {"icp_fraction_screen": ()}
 _LATE = {"icp_fraction_screen": ((12, 0.45), (16, 0.45), (20, 0.5))}
+# the third session's uniqueness test of an alignment (frontend.laser.ambiguity)
+_UNIQUE = {"icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0]}
 _TRACK = {"accept_partners": True, "track_window": 10, **_NO_BACK, **_NO_SUBMAP, **_NO_LATE}
 _NO_TRACK = {"accept_partners": False, "track_window": 0, **_NO_BACK, **_NO_SUBMAP, **_NO_LATE}
 # the third session's default
@@ -124,11 +126,11 @@ GRID = {
     # the fourth session's diagnostic), on the best recall entry above
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique": {
         **_BEST,
-        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_UNIQUE,
     },
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique 0.8": {
         **_BEST,
-        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_UNIQUE,
         "icp_ambiguity_ratio": 0.8,
     },
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, inliers 0.5": {
@@ -137,34 +139,34 @@ GRID = {
     },
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, inliers 0.5": {
         **_BEST,
-        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_UNIQUE,
         "track_min_inliers": 0.5,
     },
     # Lowe's ratio test on the candidate places (frontend.laser.alignment._aliased), with the
     # uniqueness test
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, places 0.8": {
         **_BEST,
-        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_UNIQUE,
         "icp_place_ratio": 0.8,
     },
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, places 0.8, "
     "inliers 0.5": {
         **_BEST,
-        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_UNIQUE,
         "icp_place_ratio": 0.8,
         "track_min_inliers": 0.5,
     },
     # the uniqueness test on the default (the third session's entry)
     "track10, bias gate, back, 3 targets, first, unique": {
         **_FIRST,
-        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_UNIQUE,
     },
     # the lead, fifth session: a bound on the sigma an alignment states (the wrong-pose
     # tolerance, 0.5 m), with the uniqueness test, on the best recall entry and with the late
     # screens of today's default
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, sigma 0.5, late screen": {
         **_BEST,
-        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_UNIQUE,
         "icp_max_sigma": 0.5,
         **_LATE,
     },
@@ -183,19 +185,19 @@ GRID = {
     # back end whose settle keeps a supported loop only beside an agreeing neighbour kept too
     "track10, bias gate, back, 3 targets, first, unique, late screen": {
         **_FIRST,
-        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_UNIQUE,
         **_LATE,
     },
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, late screen": {**_BEST, **_LATE},
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, late screen": {
         **_BEST,
-        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_UNIQUE,
         **_LATE,
     },
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, inliers 0.5, "
     "late screen": {
         **_BEST,
-        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_UNIQUE,
         "track_min_inliers": 0.5,
         **_LATE,
     },
@@ -204,7 +206,7 @@ GRID = {
     "track30, bias gate, back, 3 targets, first, submap 2, shift 0.5, near, unique, late screen, "
     "track screen": {
         **_BEST,
-        "icp_ambiguity_offsets": [1.0, 2.0, 3.0, 4.0],
+        **_UNIQUE,
         **_LATE,
         "track_fraction_screen": ((16, 0.45), (20, 0.5)),
     },
