@@ -8,7 +8,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 from loopgraph.frontend.config import config_from_mapping
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
-__all__ = ["LoopClosureMethod", "config_from_mapping", "warn_outside_panoramas"]
+__all__ = ["LoopClosureMethod", "config_from_mapping", "models_frame", "warn_outside_panoramas"]
 
 
 @runtime_checkable
@@ -21,7 +21,7 @@ class LoopClosureMethod(Protocol):
 
     A method whose model holds for some camera models only says so in a class attribute
     ``cameras`` (a tuple of ``frontend.types.CAMERA_MODELS``; absent: any frame). It still runs on
-    other frames (with a warning); ``fusion`` gives it no say there (``member_models_frame``).
+    other frames (with a warning); ``fusion`` gives it no say there (``models_frame``).
     """
 
     name: ClassVar[str]
@@ -32,6 +32,13 @@ class LoopClosureMethod(Protocol):
     def finish(self) -> list[LoopHypothesis]: ...
 
     def reset(self) -> None: ...
+
+
+def models_frame(method, frame: Frame) -> bool:
+    """Whether ``method``'s model holds for ``frame``'s camera: its ``cameras`` (class attribute, or
+    an instance's) list it, or it has none, or the frame names no camera."""
+    cameras = getattr(method, "cameras", None)
+    return cameras is None or frame.camera is None or frame.camera in cameras
 
 
 def warn_outside_panoramas(
@@ -48,13 +55,13 @@ def warn_outside_panoramas(
     method : LoopClosureMethod
         Its ``name`` is in the message.
     frame : Frame
-        The frame; no warning when its camera is ``equirectangular``.
+        The frame; no warning when the method models it (``models_frame``).
     consequence : str
         What goes wrong on such a frame (the message's last part).
     why : str, optional
         Which part of the model needs the panorama, in parentheses after the assumption.
     """
-    if frame.camera == "equirectangular":
+    if models_frame(method, frame):
         return False
     log.warning(
         "method %s assumes 360-degree equirectangular panoramas%s; frame %d is %r: %s",

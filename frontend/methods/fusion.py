@@ -21,8 +21,8 @@ Every member's candidates younger than the largest exclusion window of the membe
 the frame are dropped, so that all members answer about the same pairs (a member that does not
 run does not widen it: on Lip6 ``fs``'s 50 frames would replace ``sphere-tsidf``'s 41, measured
 0.5 point of R@100P lost for nothing). A member whose model
-does not hold for a frame's camera (its class's ``cameras``: ``fs`` and the Payá descriptors
-need 360-degree panoramas) is not run on that frame and gives no evidence there, with one warning
+does not hold for a frame's camera (``methods.base.models_frame``: ``fs``, ``ds-cluster`` and the
+Payá descriptors need 360-degree panoramas) is not run on that frame and gives no evidence there, with one warning
 per member: its calibration was fitted where its model holds (on Lip6 Outdoor's pinhole frames
 ``appearance+fs`` fell from ``appearance``'s 96.5 % R@100P to 82.1 % with ``fs`` voting).
 
@@ -50,10 +50,11 @@ from loopgraph.frontend.evidence.calibration import VARIANTS, Calibration, calib
 from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, consistent_subset
 from loopgraph.frontend.evidence.fusion import FusedHypothesis, fuse_sources, source_hypotheses
 from loopgraph.frontend.evidence.neighbours import RULES
+from loopgraph.frontend.methods.base import models_frame
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = [
-    "FusionConfig", "AppearanceConfig", "FusionMethod", "AppearanceMethod", "member_models_frame",
+    "FusionConfig", "AppearanceConfig", "FusionMethod", "AppearanceMethod",
     "member_name",
 ]  # fmt: skip
 
@@ -170,12 +171,6 @@ def _planar_odometry(poses: list) -> np.ndarray | None:
     return np.asarray(poses, dtype=np.float64)
 
 
-def member_models_frame(member, frame: Frame) -> bool:
-    """Whether ``member``'s model holds for ``frame``'s camera (its ``cameras``; any if absent)."""
-    cameras = getattr(member, "cameras", None)
-    return cameras is None or frame.camera is None or frame.camera in cameras
-
-
 def _outside_window(detection: LoopDetection, window: int) -> LoopDetection:
     """``detection`` without the candidates (and decisions) younger than ``window`` frames."""
     limit = detection.query - window
@@ -241,7 +236,7 @@ class FusionMethod:
         distributions: dict[str, np.ndarray] = {}
         single = len(self.members) == 1
         variant = "odometry" if _planar_odometry([frame.odometry]) is not None else "images"
-        running = {name for name, member in self.members.items() if member_models_frame(member, frame)}
+        running = {name for name, member in self.members.items() if models_frame(member, frame)}
         window = max((self._windows[name] for name in running), default=0)
         for name, member in self.members.items():
             tick = time.perf_counter()

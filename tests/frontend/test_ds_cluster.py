@@ -11,6 +11,7 @@ from loopgraph.frontend.descriptors.visual_distance import sift_features, visual
 from loopgraph.frontend.evidence.odometry import odometry_mass, path_lengths
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.methods import make_method
+from loopgraph.frontend.methods.base import models_frame
 from loopgraph.frontend.methods.ds_cluster import medoid, subclusters
 from loopgraph.frontend.types import Frame
 
@@ -67,8 +68,6 @@ def test_revisit_is_accepted_and_a_twin_far_away_by_odometry_is_not():
 
 
 def test_a_pinhole_frame_gets_one_warning_and_fusion_does_not_run_the_method_on_it(caplog):
-    from loopgraph.frontend.methods.fusion import member_models_frame
-
     logger = "loopgraph.frontend.methods.ds_cluster"
     method = make_method("ds-cluster", {"max_features": 100})
     panoramas = [_frame(i, i % 3, 0.3 * i) for i in range(4)]
@@ -76,7 +75,7 @@ def test_a_pinhole_frame_gets_one_warning_and_fusion_does_not_run_the_method_on_
         for f in panoramas:
             method.observe(f)
     assert [r for r in caplog.records if r.name == logger] == []
-    assert all(member_models_frame(method, f) for f in panoramas)
+    assert all(models_frame(method, f) for f in panoramas)
     method.reset()
     pinhole = [dataclasses.replace(f, camera="pinhole") for f in panoramas]
     with caplog.at_level(logging.WARNING, logger=logger):
@@ -84,4 +83,4 @@ def test_a_pinhole_frame_gets_one_warning_and_fusion_does_not_run_the_method_on_
             method.observe(f)  # it still answers
     warnings = [r.getMessage() for r in caplog.records if r.name == logger]
     assert len(warnings) == 1 and "equirectangular" in warnings[0] and "'pinhole'" in warnings[0]
-    assert not any(member_models_frame(method, f) for f in pinhole)
+    assert not any(models_frame(method, f) for f in pinhole)
