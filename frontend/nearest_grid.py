@@ -219,28 +219,18 @@ def _in_strip(qx, qy, xs, ys, ids, lo, hi, best2, best, tie, none):
             a = m + 1
         else:
             b = m
-    for i in range(a, hi):  # upwards
-        dy = qy - ys[i]
-        far = -dy - _SLACK
-        if far > 0.0 and far * far >= best2:
-            break
-        dx = qx - xs[i]
-        d2 = dx * dx + dy * dy
-        if d2 < best2:
-            best2, best, tie = d2, ids[i], False
-        elif d2 == best2 and best != none:
-            tie = True
-    for i in range(a - 1, lo - 1, -1):  # downwards
-        dy = qy - ys[i]
-        far = dy - _SLACK
-        if far > 0.0 and far * far >= best2:
-            break
-        dx = qx - xs[i]
-        d2 = dx * dx + dy * dy
-        if d2 < best2:
-            best2, best, tie = d2, ids[i], False
-        elif d2 == best2 and best != none:
-            tie = True
+    for start, stop, step in ((a, hi, 1), (a - 1, lo - 1, -1)):  # upwards, then downwards
+        for i in range(start, stop, step):
+            dy = qy - ys[i]
+            far = abs(dy) - _SLACK  # y alone: every later point of this direction is farther
+            if far > 0.0 and far * far >= best2:
+                break
+            dx = qx - xs[i]
+            d2 = dx * dx + dy * dy
+            if d2 < best2:
+                best2, best, tie = d2, ids[i], False
+            elif d2 == best2 and best != none:
+                tie = True
     return best2, best, tie
 
 
