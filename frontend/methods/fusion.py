@@ -20,11 +20,11 @@ odometry decides. In a member list, ``appearance`` stands for its proposer ``sph
 Every member's candidates younger than the largest exclusion window of the members that run on
 the frame are dropped, so that all members answer about the same pairs (a member that does not
 run does not widen it: on Lip6 ``fs``'s 50 frames would replace ``sphere-tsidf``'s 41, measured
-0.5 point of R@100P lost for nothing). A member whose model
-does not hold for a frame's camera (``methods.base.models_frame``: ``fs``, ``ds-cluster`` and the
-Payá descriptors need 360-degree panoramas) is not run on that frame and gives no evidence there, with one warning
-per member: its calibration was fitted where its model holds (on Lip6 Outdoor's pinhole frames
-``appearance+fs`` fell from ``appearance``'s 96.5 % R@100P to 82.1 % with ``fs`` voting).
+0.5 point of R@100P lost for nothing). A member whose model does not hold for a frame's camera
+(``methods.base.models_frame``: ``fs``, ``ds-cluster`` and the Payá descriptors need 360-degree
+panoramas) is not run on that frame and gives no evidence there, with one warning per member: its
+calibration was fitted where its model holds (on Lip6 Outdoor's pinhole frames ``appearance+fs``
+fell from ``appearance``'s 96.5 % R@100P to 82.1 % with ``fs`` voting).
 
 Odometry is used when every frame carries a planar one (``(3, 3)``); otherwise (Lip6 Outdoor:
 images only) the evidence is the images' alone. Members run with their default configuration.
