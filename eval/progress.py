@@ -41,11 +41,11 @@ class ProgressBar:
         return f"[{bar}] {self.done}/{self.total} frames  {rate:5.1f} fps  {self.loops} loops"
 
     def on_detection(self, detection) -> None:
-        """Count the frame and its accepted loops, redraw."""
+        """Count the frame and its accepted loops (those accepted late for earlier frames too), redraw."""
         if self.total is None:
             self.total = 1
         self.done += 1
-        self.loops += len(detection.accepted)
+        self.loops += len(detection.accepted) + len(detection.late_accepted)
         if self._tty:
             self.stream.write("\r" + self._line())
             self.stream.flush()

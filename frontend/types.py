@@ -231,6 +231,12 @@ class LoopDetection:
         Every scored candidate, best first (needed for precision-recall curves).
     accepted : tuple of LoopHypothesis
         The candidates the method accepts as loop closures.
+    late_accepted : tuple of LoopHypothesis
+        Loops this frame led the method to accept for *earlier* queries (``query`` < this one):
+        ``laser-bayes`` decides them here when it tracks a revisit back from its first accepted
+        loop, or when this frame's match confirms an earlier one it had held back. They reach the
+        back end through ``finish`` like every other loop; a consumer of the online answers (the
+        fusion, its calibration) reads them here.
     diagnostics : mapping of str to float
         Per-query numbers worth plotting (posterior mass, best distance, ...).
     distributions : mapping of str to ndarray, shape (K,), float64
@@ -243,13 +249,20 @@ class LoopDetection:
     accepted: tuple[LoopHypothesis, ...] = ()
     diagnostics: Mapping[str, float] = field(default_factory=dict)
     distributions: Mapping[str, np.ndarray] = field(default_factory=dict)
+    late_accepted: tuple[LoopHypothesis, ...] = ()
 
     def __post_init__(self) -> None:
         for hyp in (*self.candidates, *self.accepted):
             if hyp.query != self.query:
                 raise ValueError(f"detection for query {self.query} holds a hypothesis for {hyp.query}")
+        for hyp in self.late_accepted:
+            if hyp.query >= self.query:
+                raise ValueError(
+                    f"detection for query {self.query} has a late loop for query {hyp.query}, not an earlier"
+                )
         object.__setattr__(self, "candidates", tuple(self.candidates))
         object.__setattr__(self, "accepted", tuple(self.accepted))
+        object.__setattr__(self, "late_accepted", tuple(self.late_accepted))
         object.__setattr__(self, "diagnostics", MappingProxyType(dict(self.diagnostics)))
         vectors = {}
         for name, values in self.distributions.items():

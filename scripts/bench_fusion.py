@@ -57,6 +57,7 @@ COMPOSITIONS = {
         "appearance+ds-cluster",
     ),
 }
+TIMED = ("appearance+fs", "appearance+ds-cluster")  # --timing's compositions
 FILTERED = ("fs|ds", "sphere-tsidf|ds", "laser-bayes|ds")  # a single method + the [filter] ds stage
 TWIN_FRAMES = 3
 
@@ -206,6 +207,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2])
     parser.add_argument("--lip6", action="store_true")
     parser.add_argument("--timing", type=int, nargs="*", default=[])
+    parser.add_argument(
+        "--timing-compositions", nargs="+", default=list(TIMED), help="compositions the --timing rows run"
+    )
     parser.add_argument("--out", type=Path, help="write the tables (markdown) here")
     parser.add_argument("--run", action="store_true", help="run missing member cells (else skip their rows)")
     parser.add_argument("--front-only", action="store_true", help="the front-end table only (no back end)")
@@ -257,7 +261,7 @@ def main(argv=None) -> int:
                   "| sum of parts | fusion's own (finish) ms / frame |",
                   "|---|---|---|---|---|---|"]  # fmt: skip
         for frames in args.timing:
-            for composition in ("appearance+fs",):
+            for composition in args.timing_compositions:
                 r = timing_row(composition, frames, args.cache)
                 parts = ", ".join(f"{k} {v:.1f}" for k, v in r["parts_ms"].items())
                 lines.append(f"| {composition} | {r['frames']} | {r['composition_ms']:.1f} | {parts} | "

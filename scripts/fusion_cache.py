@@ -51,10 +51,10 @@ def _pack(h: LoopHypothesis) -> tuple:
 
 
 def _unpack_detection(packed: tuple) -> LoopDetection:
-    query, candidates, accepted, diagnostics = packed
+    query, candidates, accepted, diagnostics, *late = packed  # cells before late loops have four fields
     return LoopDetection(
         query, tuple(LoopHypothesis(*c) for c in candidates), tuple(LoopHypothesis(*a) for a in accepted),
-        diagnostics,
+        diagnostics, late_accepted=tuple(LoopHypothesis(*a) for a in (late[0] if late else ())),
     )  # fmt: skip
 
 
@@ -100,7 +100,13 @@ def member_cell(method: str, dataset: str, cache: Path) -> dict:
         "method": method,
         "dataset": dataset,
         "detections": [
-            (d.query, [_pack(h) for h in d.candidates], [_pack(h) for h in d.accepted], dict(d.diagnostics))
+            (
+                d.query,
+                [_pack(h) for h in d.candidates],
+                [_pack(h) for h in d.accepted],
+                dict(d.diagnostics),
+                [_pack(h) for h in d.late_accepted],
+            )
             for d in result.frontend.detections
         ],
         "frame_seconds": np.asarray(result.frontend.frame_seconds),
@@ -140,7 +146,7 @@ class Replay:
 
     def observe(self, frame: Frame) -> LoopDetection:
         detection = self._by_query.get(frame.index, LoopDetection(frame.index))
-        self._accepted.extend(detection.accepted)
+        self._accepted.extend((*detection.accepted, *detection.late_accepted))
         return detection
 
     def finish(self) -> list[LoopHypothesis]:

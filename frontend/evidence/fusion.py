@@ -95,18 +95,30 @@ class FusedHypothesis:
 def source_hypotheses(detections: Iterable[LoopDetection]) -> tuple[list[LoopHypothesis], np.ndarray]:
     """One hypothesis per query of a source: the one it accepted, else its best-scoring candidate.
 
+    A loop accepted late, at a later frame (``LoopDetection.late_accepted``: ``laser-bayes``
+    tracking a revisit back), counts as accepted for its own query: it is the method's decision
+    about that frame, made when the method could make it.
+
     Returns the hypotheses in query order and whether the method accepted each, shape (K,), bool
     (its own decision is information the calibration keeps apart: ``calibration_key``).
     """
-    out, accepted = [], []
+    detections = list(detections)
+    decided: dict[int, list[LoopHypothesis]] = {d.query: list(d.accepted) for d in detections}
+    best: dict[int, LoopHypothesis] = {}
     for d in detections:
-        if d.accepted:
-            out.append(max(d.accepted, key=lambda h: h.score))
-        elif d.candidates:
-            out.append(max(d.candidates, key=lambda h: h.score))
+        if d.candidates:
+            best[d.query] = max(d.candidates, key=lambda h: h.score)
+        for h in d.late_accepted:
+            decided.setdefault(h.query, []).append(h)
+    out, accepted = [], []
+    for query in sorted(set(decided) | set(best)):
+        if decided.get(query):
+            out.append(max(decided[query], key=lambda h: h.score))
+        elif query in best:
+            out.append(best[query])
         else:
             continue
-        accepted.append(bool(d.accepted))
+        accepted.append(bool(decided.get(query)))
     return out, np.array(accepted, dtype=bool)
 
 

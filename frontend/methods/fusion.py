@@ -173,15 +173,16 @@ def _planar_odometry(poses: list) -> np.ndarray | None:
 
 def _outside_window(detection: LoopDetection, window: int) -> LoopDetection:
     """``detection`` without the candidates (and decisions) younger than ``window`` frames."""
-    limit = detection.query - window
-    if all(h.match <= limit for h in detection.candidates) and all(
-        h.match <= limit for h in detection.accepted
-    ):
+
+    def old_enough(h: LoopHypothesis) -> bool:
+        return h.match <= h.query - window
+
+    names = ("candidates", "accepted", "late_accepted")
+    fields = {name: getattr(detection, name) for name in names}
+    if all(old_enough(h) for hyps in fields.values() for h in hyps):
         return detection
     return dataclasses.replace(
-        detection,
-        candidates=tuple(h for h in detection.candidates if h.match <= limit),
-        accepted=tuple(h for h in detection.accepted if h.match <= limit),
+        detection, **{name: tuple(h for h in hyps if old_enough(h)) for name, hyps in fields.items()}
     )
 
 

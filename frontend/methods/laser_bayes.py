@@ -375,10 +375,11 @@ class LaserBayesMethod:
         if c.record_posteriors:
             self.history.append({"query": frame.index, **diagnostics, **self.posterior()})
         distributions = self.posterior() if self._inference.tracking else {}
-        # a partner accepted late belongs to an earlier query: it reaches the back end by finish()
+        # a loop tracked back belongs to an earlier query: the detection carries it as late
         own = tuple(h for h in accepted if h.query == frame.index)
-        diagnostics["late_accepted"] = float(len(accepted) - len(own))
-        return LoopDetection(frame.index, tuple(candidates), own, diagnostics, distributions)
+        late = tuple(h for h in accepted if h.query != frame.index)
+        diagnostics["late_accepted"] = float(len(late))
+        return LoopDetection(frame.index, tuple(candidates), own, diagnostics, distributions, late)
 
     def _decide(self, frame, slot_now, n_mapped, shifted, travel, diagnostics, verify=True):
         """Inference step and candidates; with ``verify`` the ICP check of a ready decision."""
@@ -543,8 +544,8 @@ class LaserBayesMethod:
         predict it, onto the scans mapped when it was observed, and kept when it passes the
         cycle test with that loop (``revisits.keep_back``). Each scan is tried once; a success
         is the anchor of the scans before it, so the walk follows the revisit back until
-        ``track_window`` scans in a row fail. The loops belong to earlier queries (reported by
-        ``finish``).
+        ``track_window`` scans in a row fail. The loops belong to earlier queries (the detection's
+        ``late_accepted``, and ``finish``).
         """
         c = self.config
         if not c.track_back or not accepted:

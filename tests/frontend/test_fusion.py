@@ -94,6 +94,22 @@ def test_source_hypotheses_prefer_the_accepted_one():
     assert hyps == [taken, other] and accepted.tolist() == [True, False]
 
 
+def test_source_hypotheses_count_a_loop_accepted_late_for_its_own_query():
+    first, tracked, own = _hyp(100, 10, 0.2), _hyp(100, 12, 0.6), _hyp(103, 14, 0.7)
+    detections = [
+        LoopDetection(100, (first,)),
+        LoopDetection(101),
+        LoopDetection(103, (own,), (own,), late_accepted=(tracked,)),
+    ]
+    hyps, accepted = source_hypotheses(detections)
+    assert hyps == [tracked, own] and accepted.tolist() == [True, True]
+
+
+def test_a_late_loop_must_belong_to_an_earlier_query():
+    with pytest.raises(ValueError, match="late loop for query 103"):
+        LoopDetection(103, late_accepted=(_hyp(103, 14),))
+
+
 def test_groups_join_neighbouring_pairs_of_different_sources_only():
     pairs = {"a": np.array([[100, 10], [101, 11]]), "b": np.array([[103, 12], [300, 200]])}
     supports = {"a": np.array([0.9, 0.8]), "b": np.array([0.5, 0.7])}

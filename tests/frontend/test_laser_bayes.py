@@ -286,6 +286,22 @@ def test_tracking_back_adds_correct_loops_before_a_revisits_first_one():
         assert h.query - h.match >= base["exclusion_window"]  # only scans mapped when it was seen
 
 
+def test_the_detections_carry_the_loops_tracked_back_as_late_for_their_earlier_queries():
+    frames = _corridor_run(odometry="truth")
+    method = LaserBayesMethod(
+        LaserBayesConfig(exclusion_window=30, node_length=3.0, epsilon=0.001, record_posteriors=False)
+    )
+    detections = [method.observe(f) for f in frames]
+    late = [(d.query, h) for d in detections for h in d.late_accepted]
+    assert all(h.query < query for query, h in late)
+    assert any(h.evidence.get("tracked") == -1.0 for _, h in late)  # tracked back
+    assert [d.diagnostics["late_accepted"] for d in detections if d.late_accepted] == [
+        float(len(d.late_accepted)) for d in detections if d.late_accepted
+    ]
+    online = {(h.query, h.match) for d in detections for h in (*d.accepted, *d.late_accepted)}
+    assert online == {(h.query, h.match) for h in method.finish()}
+
+
 def test_tracking_first_replaces_the_appearance_check_while_a_revisit_is_followed():
     frames = _corridor_run(odometry="truth")
     base = dict(
