@@ -55,6 +55,7 @@ COMPOSITIONS = {
         "appearance+laser-bayes",
         "appearance+fs+laser-bayes",
         "appearance+ds-cluster",
+        "appearance+ds-cluster+laser-bayes",
     ),
 }
 TIMED = ("appearance+fs", "appearance+ds-cluster")  # --timing's compositions

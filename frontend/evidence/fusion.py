@@ -60,6 +60,7 @@ __all__ = [
     "representative",
     "fuse_groups",
     "fuse_sources",
+    "group_loops",
 ]
 
 FUSION_KEYS = (
@@ -357,3 +358,47 @@ def fuse_sources(
         odometry_masses = odometry_evidence(pairs_of, positions, config)
     fused = fuse_groups(groups, hypotheses, beliefs, masses, name, odometry_masses, source_rule)
     return sorted(fused, key=lambda f: -f.hypothesis.score)
+
+
+def group_loops(fused: FusedHypothesis, hypotheses: Mapping[str, Sequence[LoopHypothesis]], threshold: float):
+    """The loops a decided group hands to the back end: its representative, and the loop of each
+    other query frame in it whose member is sure on its own.
+
+    A group joins hypotheses of neighbouring *pairs*: members of different sources may be about
+    different query frames (``laser-bayes`` tracks a revisit back to frames before the ones
+    ``sphere-tsidf`` recognises). The representative stands for its own query only; another
+    member whose own support (``support_<source>``, its source's evidence before the fusion)
+    reaches ``threshold`` is a loop the group's decision confirms for its frame, and is handed
+    over with the group's fused evidence. A member below the threshold only lends its masses.
+
+    Parameters
+    ----------
+    fused : FusedHypothesis
+        A group from ``fuse_groups``.
+    hypotheses : mapping of source to its hypotheses
+        Those ``fused.members`` index into.
+    threshold : float
+        Least own support of a member handed over besides the representative.
+
+    Returns
+    -------
+    list of LoopHypothesis
+        The representative first, then one per other query frame (its most informative sure
+        member), each with the group's ``score`` and fused evidence and a pose.
+    """
+    head = fused.hypothesis
+    fused_keys = {
+        k: v for k, v in head.evidence.items() if k in FUSION_KEYS or k.startswith(("belief_", "support_"))
+    }
+    by_query: dict[int, list[tuple[str, int]]] = {}
+    for s, k in fused.members:
+        h = hypotheses[s][k]
+        sure = head.evidence.get(f"support_{s}", 0.0) >= threshold
+        if h.query != head.query and sure and h.T_match_query is not None:
+            by_query.setdefault(h.query, []).append((s, k))
+    loops = [head]
+    for query in sorted(by_query):
+        h = representative(by_query[query], hypotheses)
+        evidence = {**h.evidence, **fused_keys}
+        loops.append(dataclasses.replace(h, score=head.score, method=head.method, evidence=evidence))
+    return loops

@@ -48,7 +48,7 @@ import numpy as np
 
 from loopgraph.frontend.evidence.calibration import VARIANTS, Calibration, calibration_for
 from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, consistent_subset
-from loopgraph.frontend.evidence.fusion import FusedHypothesis, fuse_sources, source_hypotheses
+from loopgraph.frontend.evidence.fusion import FusedHypothesis, fuse_sources, group_loops, source_hypotheses
 from loopgraph.frontend.evidence.neighbours import RULES
 from loopgraph.frontend.methods.base import models_frame
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
@@ -98,6 +98,13 @@ class FusionConfig:
     group_selection : bool
         Of two mutually inconsistent groups of decided hypotheses keep the larger
         (``DsFilterConfig.group_selection``).
+    member_loops : bool
+        A decided group also hands over the loops of its other query frames whose member is sure
+        on its own (``frontend.evidence.fusion.group_loops``); False (the default): its
+        representative only. Off because on the training seeds 10-12 it raised loop recall
+        (equal or higher in all 15 cells of five compositions) but cost the compositions with
+        ``fs`` 0.6-8.9 mm of ATE, whose extra loops carry zero translation
+        (``docs/benchmarks/fusion.md``, "Late loops").
     """
 
     methods: tuple[str, ...] = ("appearance", "fs")
@@ -111,6 +118,7 @@ class FusionConfig:
     cycle_tolerance: float | None = 0.75
     calibration: str = ""
     group_selection: bool = True
+    member_loops: bool = False
 
     def __post_init__(self) -> None:
         from loopgraph.frontend.methods import REGISTRY
@@ -280,11 +288,14 @@ class FusionMethod:
         self.fused = fuse_sources(
             hypotheses, accepted, calibrations, evidence, c.tolerance, self.name, odometry, c.source_rule
         )
-        kept = [
-            f.hypothesis
-            for f in self.fused
-            if f.hypothesis.score >= c.threshold and f.hypothesis.T_match_query is not None
-        ]
+        decided = [f for f in self.fused if f.hypothesis.score >= c.threshold]
+        decided = [f for f in decided if f.hypothesis.T_match_query is not None]
+        kept, seen = [], set()
+        for f in decided:  # best support first: a pair two groups hand over keeps the better one
+            for h in group_loops(f, hypotheses, c.threshold) if c.member_loops else [f.hypothesis]:
+                if (h.query, h.match) not in seen:
+                    seen.add((h.query, h.match))
+                    kept.append(h)
         survives = consistent_subset(kept, odometry, evidence)
         kept = [h for h, ok in zip(kept, survives, strict=True) if ok]
         self.timing["fusion"].append(time.perf_counter() - tick)

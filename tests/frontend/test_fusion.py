@@ -19,6 +19,7 @@ from loopgraph.frontend.evidence.fusion import (
     FUSION_KEYS,
     fuse_sources,
     group_hypotheses,
+    group_loops,
     source_hypotheses,
 )
 from loopgraph.frontend.evidence.neighbours import neighbour_weight
@@ -152,6 +153,22 @@ def test_two_agreeing_sources_by_hand():
     assert fused.hypothesis.method == "fusion"
     assert (fused.hypothesis.query, fused.hypothesis.match) == (102, 11)
     np.testing.assert_allclose(fused.hypothesis.information, np.eye(3) * 4.0)
+
+
+def test_a_decided_group_hands_over_the_sure_loop_of_each_of_its_query_frames():
+    config = DsFilterConfig(odometry_drift=0.0, cycle_tolerance=None)
+    # b tracked the revisit back to frame 98, a recognises it from 102 on with a better pose
+    hyps = {"a": [_hyp(102, 11, info=4.0)], "b": [_hyp(98, 9, method="b")]}
+    accepted = {"a": np.array([True]), "b": np.array([True])}
+    for b_belief, handed in ((0.95, [(102, 11), (98, 9)]), (0.5, [(102, 11)])):
+        cals = {"a": _flat(0.95, 0.05), "b": _flat(b_belief, 0.05)}
+        (fused,) = fuse_sources(hyps, accepted, cals, config, tolerance=10, name="fusion")
+        assert fused.hypothesis.score >= 0.9
+        loops = group_loops(fused, hyps, threshold=0.9)
+        assert [(h.query, h.match) for h in loops] == handed  # b's own support must reach 0.9
+        assert all(h.score == fused.hypothesis.score and h.method == "fusion" for h in loops)
+        assert all(h.evidence["fused_support"] == fused.hypothesis.score for h in loops)
+    np.testing.assert_allclose(loops[0].information, np.eye(3) * 4.0)
 
 
 def test_odometry_that_disagrees_leaves_doubt():

@@ -89,8 +89,9 @@ def _calibration(path: Path, belief: float, ignorance: float) -> Path:
     return path
 
 
-def _run(members: dict[str, list[LoopHypothesis]], calibration: Path):
-    method = FusionMethod(FusionConfig(methods=tuple(members), calibration=str(calibration), d_th=4.0))
+def _run(members: dict[str, list[LoopHypothesis]], calibration: Path, **options):
+    config = FusionConfig(methods=tuple(members), calibration=str(calibration), d_th=4.0, **options)
+    method = FusionMethod(config)
     method.members = {name: _Scripted(name, hyps) for name, hyps in members.items()}
     method.reset()
     return method, run_pipeline(_circle(), method)
@@ -115,6 +116,26 @@ def test_two_sources_agreeing_pass_where_one_alone_does_not(tmp_path: Path) -> N
     assert [(h.query, h.match) for h in run.hypotheses] == [(h.query, h.match) for h in revisit_fs]
     assert set(FUSION_KEYS) <= set(run.hypotheses[0].evidence)
     assert set(FUSION_KEYS) <= set(evidence_columns(run))
+
+
+def test_member_loops_hand_over_each_sure_members_own_frame_pair_too(tmp_path: Path) -> None:
+    revisit_fs = [_loop(100 + 3 * k, 3 * k, "fs") for k in range(8)]
+    revisit_laser = [_loop(101 + 3 * k, 1 + 3 * k, "laser-bayes") for k in range(8)]
+    members = {"fs": revisit_fs, "laser-bayes": revisit_laser}
+    pairs = {
+        "fs": {(h.query, h.match) for h in revisit_fs},
+        "laser-bayes": {(h.query, h.match) for h in revisit_laser},
+    }
+    # each alone sure (support 0.99 x 0.95 >= 0.9): both of a group's pairs; else its representative
+    for belief, ignorance, handed in (
+        (0.99, 0.05, pairs["fs"] | pairs["laser-bayes"]),
+        (0.98, 0.1, pairs["fs"]),
+    ):
+        calibration = _calibration(tmp_path / f"cal{belief}.toml", belief=belief, ignorance=ignorance)
+        _, representatives = _run(members, calibration)
+        _, both = _run(members, calibration, member_loops=True)
+        assert {(h.query, h.match) for h in representatives.hypotheses} == pairs["fs"]
+        assert {(h.query, h.match) for h in both.hypotheses} == handed
 
 
 def test_command_line_takes_the_plus_spelling(tmp_path: Path, capsys) -> None:
