@@ -2,10 +2,11 @@
 
 ``fusion`` runs its member methods (``methods``) on every frame, then decides in ``finish`` with
 ``frontend.evidence.fusion.fuse_sources``: each member's hypothesis per query (the one it
-accepted, else its best candidate), its score calibrated to a belief (the shipped table of
-``frontend.evidence.calibration``, fitted on the synthetic world's seeds 10-12), the member's
-measured ignorance, neighbour evidence and the odometry cycle test within the member, Dempster's
-rule across members for hypotheses within ``tolerance`` frames, the odometry source last (Yager).
+accepted, at that frame or later for it, else its best candidate), its score calibrated to a
+belief (the shipped table of ``frontend.evidence.calibration``, fitted on the synthetic world's
+seeds 10-12), the member's measured ignorance, neighbour evidence and the odometry cycle test
+within the member, Dempster's rule across members for hypotheses within ``tolerance`` frames, the
+odometry source last (Yager).
 With odometry the calibration's ``odometry`` variant is used, else its ``images`` one.
 Hypotheses whose fused support reaches ``threshold`` go to the back end; every fused hypothesis,
 kept or not, is in ``fused`` after ``finish``.
