@@ -194,7 +194,8 @@ def log_detections(
     detections : list of LoopDetection
         In query order.
     accepted_totals : array_like of int, shape (D,)
-        Loops the method accepted up to each detection, that one included (``plots/counts/accepted``).
+        Loops the method accepted up to each detection, that one included, late ones for earlier
+        queries too (``plots/counts/accepted``).
     positions : mapping of int to ndarray (2,), optional
         Odometry x, y [m] by frame index: the accepted candidates are drawn between them.
     stamps : array_like of float, shape (D,), optional
@@ -235,7 +236,11 @@ def log_detections(
             for name, vector in d.distributions.items():
                 _log(stream, f"{POSTERIORS}/{name}", rr.BarChart(vector))
     positions = positions or {}
-    known = [[h for h in d.accepted if h.query in positions and h.match in positions] for d in detections]
+    # a loop accepted late for an earlier query is drawn at the frame that decided it
+    known = [
+        [h for h in (*d.accepted, *d.late_accepted) if h.query in positions and h.match in positions]
+        for d in detections
+    ]
     strips = [np.stack([positions[h.query], positions[h.match]]) for row in known for h in row]
     labels = [f"{h.score:.2f}" for row in known for h in row]
     # A row for every detection, empty ones too, so the previous query's segments do not linger.

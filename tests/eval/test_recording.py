@@ -76,12 +76,14 @@ def _run(path, frames=None, **kwargs) -> None:
     recorder = recording.RerunRecorder(path, **kwargs)
     recorder.on_start(Sequence("fake-run", frames), {"seed": 0, "method": {"min_score": THRESHOLD}})
     loops = [_hypothesis(frames, q, m, s) for q, m, s in ((15, 1, 0.9), (17, 3, 0.4), (19, 8, 0.7))]
+    decided_at = {15: 15, 17: 18, 19: 19}  # the loop of query 17 is accepted late, at frame 18
     for frame in frames:
         recorder.on_frame(frame, frame.odometry)
-        accepted = tuple(h for h in loops if h.query == frame.index)
+        accepted = tuple(h for h in loops if h.query == frame.index == decided_at[h.query])
+        late = tuple(h for h in loops if h.query < frame.index == decided_at[h.query])
         if frame.index >= 10:
             candidates = (*accepted, LoopHypothesis(frame.index, 0, 0.1, "fake"))
-            recorder.on_detection(LoopDetection(frame.index, candidates, accepted))
+            recorder.on_detection(LoopDetection(frame.index, candidates, accepted, late_accepted=late))
     odometry = np.stack([f.odometry for f in frames])
     graph = build_pose_graph(odometry, np.array([0.1, 0.1, 0.01]), loops, np.array([f.stamp for f in frames]))
     result = OptimizationResult(
@@ -151,7 +153,7 @@ def test_strip_and_instance_counts(rrd):
     assert instances(recording_layout.TOPOLOGY_PLACES, "Points2D:positions") == [4]
     assert instances(recording_layout.TOPOLOGY, "GraphNodes:node_ids") == [4]
     assert instances(recording_layout.TOPOLOGY, "GraphEdges:edges") == [3]  # the loop link has its own
-    accepted_at = {15, 17, 19}
+    accepted_at = {15, 18, 19}  # 17's loop at the frame that decided it
     assert instances(recording_layout.CANDIDATES) == [int(k in accepted_at) for k in range(10, N_FRAMES)]
     assert instances(recording_layout.ODOMETRY) == [1] * N_FRAMES
     assert instances(recording_layout.PANORAMA, "EncodedImage:blob") == [1] * N_FRAMES
