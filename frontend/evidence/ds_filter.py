@@ -42,6 +42,7 @@ from loopgraph.frontend.evidence.dempster_shafer import NOT_H, H
 from loopgraph.frontend.evidence.groups import (
     consistency_edges,
     group_labels,
+    joined_groups,
     offset_deviations,
     select_groups,
 )
@@ -135,6 +136,14 @@ class DsFilterConfig:
         not in the paper). None: no such test. 1.0 m, chosen on ``fs``'s synthetic seeds 0 and
         3-5 (0 wrong left, at most one correct loop lost per seed); on seeds 1 and 2, held out,
         wrong loops reaching the back end fell from 1 and 5 to 0 and 1, correct kept 92 %.
+    join_groups : bool
+        With group selection: a hypothesis that missed ``threshold`` joins a kept group when it
+        agrees (cycle test, both ends) with kept members of that group only and opposes no kept
+        hypothesis, and then faces the offset consensus like every member
+        (``frontend.evidence.groups.joined_groups``; not in the paper, which leaves a
+        hypothesis with too little neighbour evidence undecided). Eq. 5 weighs neighbours by
+        frame distance, so a loop at the end of a revisit, with neighbours on one side only,
+        collects less support than one in the middle although all of them agree.
     """
 
     ignorance: float = 0.25
@@ -150,6 +159,7 @@ class DsFilterConfig:
     heading_min_sigma: float = 0.2
     group_selection: bool = True
     offset_tolerance: float | None = 1.0
+    join_groups: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.ignorance <= 1.0:
@@ -329,8 +339,7 @@ def ds_filter(
     )
     passed = np.array([e.support >= config.threshold for e in evidence], dtype=bool)
     if config.group_selection and consistent is not None:
-        decided = [h for h, ok in zip(hypotheses, passed, strict=True) if ok]
-        passed[passed] = consistent_subset(decided, odometry, config)
+        passed = consistent_subset(hypotheses, odometry, config, undecided=~passed)
     kept = tuple(
         dataclasses.replace(h, score=_unit(e.support), evidence={**h.evidence, **mass_columns(e)})
         for h, e, ok in zip(hypotheses, evidence, passed, strict=True)
@@ -340,28 +349,64 @@ def ds_filter(
 
 
 def consistent_subset(
-    hypotheses: list[LoopHypothesis], odometry: np.ndarray | None, config: DsFilterConfig
+    hypotheses: list[LoopHypothesis],
+    odometry: np.ndarray | None,
+    config: DsFilterConfig,
+    undecided: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Which decided hypotheses survive group selection (``frontend.evidence.groups``), shape (K,).
+    """Which hypotheses survive group selection (``frontend.evidence.groups``), shape (K,).
 
-    Of two opposed groups the larger is kept; then, with ``config.offset_tolerance``, a member
-    further than that from its group's consensus offset (``groups.offset_deviations``) is
-    dropped. All of them when ``config.group_selection`` is off or the cycle test cannot run (no
-    odometry poses (N, 3, 3), or a hypothesis without a 2-D relative pose).
+    Of two opposed groups of decided hypotheses the larger is kept; with ``config.join_groups``
+    an ``undecided`` one (it missed the threshold) joins a kept group it agrees with and
+    opposes no kept hypothesis (``groups.joined_groups``); then, with
+    ``config.offset_tolerance``, a member further than that from its group's consensus offset
+    (``groups.offset_deviations``) is dropped. Without ``undecided`` every hypothesis is decided;
+    an undecided one that joins no group is not kept. All decided ones are kept when
+    ``config.group_selection`` is off or the cycle test cannot run (no odometry poses (N, 3, 3),
+    or a hypothesis without a 2-D relative pose).
     """
-    everything = np.ones(len(hypotheses), dtype=bool)
+    undecided = np.zeros(len(hypotheses), dtype=bool) if undecided is None else np.asarray(undecided, bool)
     if not config.group_selection or odometry is None or not hypotheses:
-        return everything
+        return ~undecided
     poses = np.asarray(odometry, dtype=np.float64)
     consistent = cycle_agreement(hypotheses, poses, config)
     if consistent is None:
-        return everything
+        return ~undecided
+    if undecided.any() and not config.join_groups:  # they neither vote nor join: leave them out
+        decided = np.flatnonzero(~undecided)
+        out = np.zeros(len(hypotheses), dtype=bool)
+        if decided.size:
+            out[decided] = consistent_subset([hypotheses[k] for k in decided], poses, config)
+        return out
     pairs = np.array([(h.query, h.match) for h in hypotheses], dtype=np.int64)
     agree, oppose = consistency_edges(pairs, config.d_th, consistent)
-    kept = select_groups(len(pairs), agree, oppose)[0]
-    if config.offset_tolerance is not None:
-        relative = np.stack([np.asarray(h.T_match_query, dtype=np.float64) for h in hypotheses])
-        label = group_labels(len(pairs), agree)
-        # NaN (no voter: a group of one) compares False, so such a loop stays
-        kept &= ~(offset_deviations(pairs, relative, poses, label, config.d_th) > config.offset_tolerance)
-    return kept
+    decided = np.flatnonzero(~undecided)
+    position = np.full(len(pairs), -1)
+    position[decided] = np.arange(len(decided))
+
+    def among_decided(edges: np.ndarray) -> np.ndarray:
+        both = (position[edges[:, 0]] >= 0) & (position[edges[:, 1]] >= 0)
+        return position[edges[both]].reshape(-1, 2)
+
+    label = np.full(len(pairs), -1)
+    kept = np.zeros(len(pairs), dtype=bool)
+    kept[decided] = select_groups(len(decided), among_decided(agree), among_decided(oppose))[0]
+    label[decided] = group_labels(len(decided), among_decided(agree))
+    joined = joined_groups(kept, undecided, agree, oppose, label)
+    kept |= joined >= 0
+    label = np.where(joined >= 0, joined, label)
+    return _offset_consensus(kept, pairs, hypotheses, poses, label, config)
+
+
+def _offset_consensus(kept, pairs, hypotheses, poses, label, config: DsFilterConfig) -> np.ndarray:
+    """``kept`` (K,) less the members further than ``config.offset_tolerance`` from their group's
+    consensus offset (``groups.offset_deviations``; only kept hypotheses vote)."""
+    if config.offset_tolerance is None:
+        return kept
+    members = np.flatnonzero(kept)
+    relative = np.stack([np.asarray(hypotheses[k].T_match_query, dtype=np.float64) for k in members])
+    deviation = offset_deviations(pairs[members], relative, poses, label[members], config.d_th)
+    out = kept.copy()
+    # NaN (no voter: a group of one) compares False, so such a loop stays
+    out[members] = ~(deviation > config.offset_tolerance)
+    return out

@@ -30,6 +30,14 @@ is the group's consensus, robust to the member itself and to a few others being 
 member's own loop ``P_m T`` puts it somewhere: the distance between the two is the member's
 deviation. Only group neighbours inside eq. 5's ``d_th`` vote, so the drift between voter and
 member is that of a few metres driven, not of the whole revisit.
+
+**Joining a kept group** (``joined_groups``; not in the paper either). Eq. 5 weighs a neighbour
+by its frame distance, so a loop at either end of a revisit, or where the revisit is short, has
+neighbours on one side only and collects less support than one in the middle, although every
+neighbour agrees with it. The paper leaves such a hypothesis out as undecided. Once the groups
+are decided, a hypothesis that missed the threshold but agrees (the cycle test, from both ends)
+with kept neighbours of one group and opposes none of the kept hypotheses is the same revisit
+continued: it joins that group, and the offset consensus then judges it like every member.
 """
 
 from __future__ import annotations
@@ -42,7 +50,14 @@ from scipy.sparse.csgraph import connected_components
 
 from loopgraph.frontend.evidence.neighbours import hypothesis_distances
 
-__all__ = ["consistency_edges", "group_labels", "offset_deviations", "select_groups", "selected_groups"]
+__all__ = [
+    "consistency_edges",
+    "group_labels",
+    "joined_groups",
+    "offset_deviations",
+    "select_groups",
+    "selected_groups",
+]
 
 
 def consistency_edges(
@@ -125,6 +140,41 @@ def offset_deviations(
         if voters.size:
             predicted = (offsets[voters] @ poses[pairs[k, 0]])[:, :2, 2]
             out[k] = float(np.linalg.norm(claimed[k] - np.median(predicted, axis=0)))
+    return out
+
+
+def joined_groups(
+    kept: np.ndarray, candidates: np.ndarray, agree: np.ndarray, oppose: np.ndarray, label: np.ndarray
+) -> np.ndarray:
+    """The kept group each candidate joins, or -1: it agrees with kept members of one group only
+    and opposes no kept hypothesis.
+
+    Parameters
+    ----------
+    kept, candidates : ndarray, shape (K,), bool
+        Hypotheses kept by group selection, and those that may join (not kept).
+    agree, oppose : ndarray, shape (E, 2) and (F, 2), int
+        ``consistency_edges`` over all K hypotheses.
+    label : ndarray, shape (K,), int
+        Group of each kept hypothesis (ignored elsewhere).
+
+    Returns
+    -------
+    ndarray, shape (K,), int
+        The group joined; -1 for every hypothesis that joins none (kept ones included).
+    """
+    kept, candidates = np.asarray(kept, dtype=bool), np.asarray(candidates, dtype=bool) & ~np.asarray(kept)
+    friends: dict[int, set[int]] = {}
+    for a, b in np.asarray(agree, dtype=np.int64).reshape(-1, 2):
+        for c, k in ((a, b), (b, a)):
+            if candidates[c] and kept[k]:
+                friends.setdefault(int(c), set()).add(int(label[k]))
+    opposed = {int(c) for a, b in np.asarray(oppose, dtype=np.int64).reshape(-1, 2)
+               for c, k in ((a, b), (b, a)) if candidates[c] and kept[k]}  # fmt: skip
+    out = np.full(len(kept), -1, dtype=np.int64)
+    for c, groups in friends.items():
+        if len(groups) == 1 and c not in opposed:
+            out[c] = groups.pop()
     return out
 
 
