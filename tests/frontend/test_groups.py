@@ -6,6 +6,7 @@ import pytest
 from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, ds_filter
 from loopgraph.frontend.evidence.groups import (
     consistency_edges,
+    joined_groups,
     offset_deviations,
     select_groups,
     selected_groups,
@@ -96,3 +97,38 @@ def test_a_near_miss_the_cycle_test_lets_through_is_dropped_by_the_offset_consen
     assert ds_filter(hypotheses, DsFilterConfig(cycle_tolerance=1.5, offset_tolerance=1.3), poses).passed[-1]
     with pytest.raises(ValueError, match="offset_tolerance"):
         DsFilterConfig(offset_tolerance=0.0)
+
+
+def test_a_revisits_last_loop_with_little_evidence_joins_the_kept_group_it_agrees_with():
+    # The revisit (60 + i, i), i = 10..21, and its last loop (90, 30) after a gap of 9 frames: its
+    # neighbours are almost d_th away (eq. 5 weight 0.01), so its support stays near its own
+    # 0.75 x 0.99 and it misses the threshold, although every neighbour agrees with it.
+    poses = retraced_line()
+    true = [identity_loop(60 + i, i) for i in range(10, 22)]
+    last = identity_loop(90, 30)
+    alone = ds_filter(true + [last], DsFilterConfig(), poses)
+    assert alone.passed[:-1].all() and not alone.passed[-1]
+    assert alone.evidence[-1].support < 0.8
+    joined = ds_filter(true + [last], DsFilterConfig(join_groups=True), poses)
+    assert joined.passed.all()
+    assert joined.kept[-1].score == pytest.approx(alone.evidence[-1].support)  # its support, below 0.9
+    # 1.8 m short instead (frame 24): the cycle with (81, 21) misses by 1.8 m > 0.75 + 0.15 x 3.6 m
+    # driven, so it opposes the group and stays out
+    assert not ds_filter(true + [identity_loop(90, 24)], DsFilterConfig(join_groups=True), poses).passed[-1]
+    # 1.2 m short (frame 26): the cycles close within the allowance, so it joins, and the offset
+    # consensus (all members say 0 m, it says 1.2 m) drops it, as any member that far out
+    short = true + [identity_loop(90, 26)]
+    assert ds_filter(short, DsFilterConfig(join_groups=True, offset_tolerance=None), poses).passed[-1]
+    assert not ds_filter(short, DsFilterConfig(join_groups=True), poses).passed[-1]
+    # a hypothesis with no kept neighbour has no group to join
+    assert not ds_filter(true + [identity_loop(115, 55)], DsFilterConfig(join_groups=True), poses).passed[-1]
+
+
+def test_joined_groups_needs_one_group_and_no_opposition():
+    kept = np.array([True, True, True, False, False, False])
+    label = np.array([0, 0, 1, -1, -1, -1])
+    # 3 agrees with group 0 only; 4 with groups 0 and 1; 5 agrees with 0 but opposes 2
+    agree = np.array([[0, 3], [1, 3], [1, 4], [2, 4], [0, 5]])
+    oppose = np.array([[2, 5]])
+    joined = joined_groups(kept, ~kept, agree, oppose, label)
+    np.testing.assert_array_equal(joined, [-1, -1, -1, 0, -1, -1])
