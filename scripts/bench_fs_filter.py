@@ -11,19 +11,22 @@ default ``[backend]``, ``backend.pipeline.build_and_solve``), so only the loop s
 - ``ds -STAGE``: the defaults with one stage switched off (``heading``: ``heading_drift = 0``;
   ``offset``: ``offset_tolerance = None``; ``groups``: ``group_selection = false``; ``cycle``:
   ``cycle_tolerance = None``, which also turns the two after it off);
-- ``oracle - dropped``: the oracle minus the correct hypotheses ``ds`` drops (isolates what losing
+- ``oracle-dropped``: the oracle minus the correct hypotheses ``ds`` drops (isolates what losing
   them costs from what removing the wrong ones gains).
 
-Each line: correct kept / correct proposed, wrong reaching the back end (place truth), the back
+``--backend-options`` replaces the back end's defaults (e.g. ``{"robust": "none"}``: least squares
+on every loop handed over) to see whether a figure is the filter's or the back end's. Each line:
+correct kept / correct proposed, wrong reaching the back end (place truth), the back
 end's kept loops and place-false ones, ATE [m]. With ``--dropped`` also every correct hypothesis
 the default filter drops: the stage that dropped it, its support, neighbour count and the truth
-distance between its frames.
+distance between its frames; with ``--restore`` the ATE with all of them, each run of them
+(``--single``: each one) put back.
 
 Usage::
 
-    python scripts/bench_fs_filter.py --cache results/fs_cache --seeds 1 2 [--dropped]
+    python scripts/bench_fs_filter.py --cache results/fs_cache --seeds 1 2 [--dropped] [--restore]
     python scripts/bench_fs_filter.py --cache results/fs_cache --seeds 0 3 4 5 --variants none ds \
-        --filter-options '{"OPTION": VALUE}'
+        --filter-options '{"OPTION": VALUE}' [--backend-options '{"robust": "gnc"}']
 """
 
 from __future__ import annotations
@@ -83,9 +86,13 @@ def front_end(seed: int, cache: Path) -> dict:
     return data
 
 
+BACKEND: dict = {}
+"""``[backend]`` settings on top of the run config's defaults (``--backend-options``)."""
+
+
 def solved(data: dict, hypotheses: list) -> dict:
-    """The default back end on ``hypotheses``: ATE [m], loops kept and place-false among them."""
-    backend = as_run_config({}).backend
+    """The back end (``BACKEND``) on ``hypotheses``: ATE [m], loops kept and place-false among them."""
+    backend = as_run_config({"backend": BACKEND}).backend
     solution = build_and_solve(data["odometry"], hypotheses, data["stamps"], backend)
     graph, result = solution.graph, solution.result
     kept = [(c.j, c.i) for c, ok in zip(graph.loops, result.loop_accepted, strict=True) if ok]
@@ -122,7 +129,9 @@ def stage_of_drop(data: dict, options: dict) -> tuple[np.ndarray, list[str]]:
     config = filter_config(options)
     result = ds_filter(hyps, config, odometry)
     support = np.array([e.support for e in result.evidence])
-    no_heading = ds_filter(hyps, dataclasses.replace(config, heading_drift=0.0, group_selection=False), odometry)
+    no_heading = ds_filter(
+        hyps, dataclasses.replace(config, heading_drift=0.0, group_selection=False), odometry
+    )
     evidence_ok = np.array([e.support >= config.threshold for e in no_heading.evidence])
     threshold_ok = support >= config.threshold
     decided = [h for h, ok in zip(hyps, threshold_ok, strict=True) if ok]
@@ -158,8 +167,9 @@ def dropped_table(data: dict, options: dict) -> list[dict]:
     for k, h in enumerate(hyps):
         if truth[k] and stage[k]:
             gap = float(np.linalg.norm(reference[h.query][:2, 2] - reference[h.match][:2, 2]))
-            rows.append({"query": h.query, "match": h.match, "stage": stage[k], "support": round(support[k], 3),
-                         "neighbours": evidence[k].neighbours, "score": round(h.score, 4),
+            rows.append({"query": h.query, "match": h.match, "stage": stage[k],
+                         "support": round(support[k], 3), "neighbours": evidence[k].neighbours,
+                         "score": round(h.score, 4),
                          "truth_distance": round(gap, 2)})  # fmt: skip
     return rows
 
@@ -196,23 +206,27 @@ def variants(data: dict, names: list[str], options: dict) -> list[dict]:
 
 
 def runs_of(frames: np.ndarray, gap: int = 10) -> list[np.ndarray]:
-    """Positions of ``frames`` (sorted, shape (K,)) split where consecutive ones are more than ``gap`` apart."""
+    """Positions of ``frames`` (sorted, shape (K,)), split where two in a row are more than ``gap`` apart."""
     if not len(frames):
         return []
     cuts = np.flatnonzero(np.diff(frames) > gap) + 1
     return np.split(np.arange(len(frames)), cuts)
 
 
-def restored(data: dict, options: dict) -> list[dict]:
-    """The filter's set plus each run of the correct hypotheses it drops (score = their support): the
-    ATE each run costs, and which stage dropped it."""
+def restored(data: dict, options: dict, single: bool = False) -> list[dict]:
+    """The filter's set plus all the correct hypotheses it drops, then each run of them (each one
+    alone with ``single``), scored by their support: the ATE each costs, and which stage dropped it."""
     hyps = data["hypotheses"]
     result = ds_filter(hyps, filter_config(options), data["odometry"])
     support, stage = stage_of_drop(data, options)
     dropped = np.flatnonzero(correct_mask(data) & ~result.passed)
     dropped = dropped[np.argsort([hyps[k].query for k in dropped], kind="stable")]
     rows = []
-    groups = runs_of(np.array([hyps[k].query for k in dropped]))
+    groups = (
+        [np.array([k]) for k in range(len(dropped))]
+        if single
+        else runs_of(np.array([hyps[k].query for k in dropped]))
+    )
     for run in [np.arange(len(dropped))] + groups:
         chosen = result.passed.copy()
         chosen[dropped[run]] = True
@@ -228,12 +242,25 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cache", type=Path, required=True, help="folder of the cached front ends")
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--variants", nargs="+",
-                        default=["none", "oracle", "ds", "oracle-dropped"] + [f"ds-{s}" for s in STAGES_OFF])
-    parser.add_argument("--filter-options", type=json.loads, default={}, help="DsFilterConfig settings (JSON)")
+    parser.add_argument(
+        "--variants",
+        nargs="+",
+        default=["none", "oracle", "ds", "oracle-dropped"] + [f"ds-{s}" for s in STAGES_OFF],
+    )
+    parser.add_argument(
+        "--filter-options", type=json.loads, default={}, help="DsFilterConfig settings (JSON)"
+    )
     parser.add_argument("--dropped", action="store_true", help="list the correct hypotheses ds drops")
     parser.add_argument("--restore", action="store_true", help="ATE with each run of dropped ones restored")
+    parser.add_argument("--single", action="store_true", help="with --restore: each dropped one alone")
+    parser.add_argument(
+        "--backend-options",
+        type=json.loads,
+        default={},
+        help='[backend] settings (JSON), e.g. {"robust": "gnc"}; default: the run default',
+    )
     args = parser.parse_args(argv)
+    BACKEND.update(args.backend_options)
     for seed in args.seeds:
         data = front_end(seed, args.cache)
         print(json.dumps({"seed": seed, "hypotheses": len(data["hypotheses"]),
@@ -243,7 +270,7 @@ def main(argv=None) -> int:
             for row in dropped_table(data, args.filter_options):
                 print("dropped", json.dumps(row), flush=True)
         if args.restore:
-            restored(data, args.filter_options)
+            restored(data, args.filter_options, args.single)
     return 0
 
 
