@@ -11,6 +11,8 @@ default ``[backend]``, ``backend.pipeline.build_and_solve``), so only the loop s
 - ``ds -STAGE``: the defaults with one stage switched off (``heading``: ``heading_drift = 0``;
   ``offset``: ``offset_tolerance = None``; ``groups``: ``group_selection = false``; ``cycle``:
   ``cycle_tolerance = None``, which also turns the two after it off);
+- ``oracle-heading``: the oracle less its loops whose heading is more than 1 rad off the
+  reference's (a reversed revisit matched the same way round: "correct" by place only);
 - ``oracle-dropped``: the oracle minus the correct hypotheses ``ds`` drops (isolates what losing
   them costs from what removing the wrong ones gains).
 
@@ -50,6 +52,7 @@ from loopgraph.eval.metrics import ate_rmse  # noqa: E402
 from loopgraph.frontend.datasets import open_dataset  # noqa: E402
 from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, cycle_agreement, ds_filter  # noqa: E402
 from loopgraph.frontend.evidence.groups import consistency_edges, select_groups  # noqa: E402
+from loopgraph.frontend.geometry import relative, se2_params  # noqa: E402
 from loopgraph.frontend.methods import make_method  # noqa: E402
 from loopgraph.frontend.types import LoopHypothesis  # noqa: E402
 
@@ -113,6 +116,15 @@ def _counts(data: dict, chosen: np.ndarray) -> dict:
 def correct_mask(data: dict) -> np.ndarray:
     """Which hypotheses the place truth calls correct, shape (K,)."""
     return np.array([data["loop_truth"][h.query, h.match] for h in data["hypotheses"]], dtype=bool)
+
+
+def heading_off(data: dict, limit: float = 1.0) -> np.ndarray:
+    """Which hypotheses' ``T_match_query`` heading is more than ``limit`` [rad] off the reference's, (K,)."""
+    hyps, reference = data["hypotheses"], data["reference"]
+    pairs = np.array([(h.query, h.match) for h in hyps], dtype=np.int64).reshape(-1, 2)
+    measured = se2_params(np.stack([h.T_match_query for h in hyps]))[:, 2]
+    true = se2_params(relative(reference[pairs[:, 1]], reference[pairs[:, 0]]))[:, 2]
+    return np.abs(np.angle(np.exp(1j * (measured - true)))) > limit
 
 
 def filter_config(options: dict) -> DsFilterConfig:
@@ -188,6 +200,9 @@ def variants(data: dict, names: list[str], options: dict) -> list[dict]:
     for name in names:
         if name in ("none", "oracle"):
             chosen = truth if name == "oracle" else np.ones(len(hyps), dtype=bool)
+            subset = [h for h, ok in zip(hyps, chosen, strict=True) if ok]
+        elif name == "oracle-heading":  # without the "correct" loops whose heading is off by > 1 rad
+            chosen = truth & ~heading_off(data)
             subset = [h for h, ok in zip(hyps, chosen, strict=True) if ok]
         elif name == "oracle-dropped":  # the filter's set, the method's scores
             chosen = truth & passed(data, options)
