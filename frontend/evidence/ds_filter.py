@@ -143,7 +143,9 @@ class DsFilterConfig:
         (``frontend.evidence.groups.joined_groups``; not in the paper, which leaves a
         hypothesis with too little neighbour evidence undecided). Eq. 5 weighs neighbours by
         frame distance, so a loop at the end of a revisit, with neighbours on one side only,
-        collects less support than one in the middle although all of them agree.
+        collects less support than one in the middle although all of them agree. Off: on
+        ``fs``'s synthetic tuning seeds 0 and 3-5 it kept 2-3 more correct loops per seed and no
+        wrong one, but moved the ATE by -1.5 to +3.6 mm (``docs/benchmarks/ds.md``, last section).
     """
 
     ignorance: float = 0.25
