@@ -19,7 +19,8 @@ with the hypothesis's (``frontend.evidence.odometry.cycle_gaps`` above ``cycle_t
 the drift allowance) is evidence against it, not for it. Last, of two groups of passed
 hypotheses that cannot both hold, only the larger is kept, and a member further than
 ``offset_tolerance`` from its group's consensus offset between the two passes is dropped
-(``frontend.evidence.groups``; neither in the paper).
+(``frontend.evidence.groups``; neither in the paper). With ``join_groups`` (off by default) a
+hypothesis that missed the threshold may join a kept group it agrees with before that last test.
 
 Deviations from the paper (seed 000) beyond those: the paper's belief is the prototypes' visual
 similarity (eq. 6); here it is the method's score, or with ``belief`` an entry of the
