@@ -360,7 +360,9 @@ def fuse_sources(
     return sorted(fused, key=lambda f: -f.hypothesis.score)
 
 
-def group_loops(fused: FusedHypothesis, hypotheses: Mapping[str, Sequence[LoopHypothesis]], threshold: float):
+def group_loops(
+    fused: FusedHypothesis, hypotheses: Mapping[str, Sequence[LoopHypothesis]], threshold: float
+) -> list[LoopHypothesis]:
     """The loops a decided group hands to the back end: its representative, and the loop of each
     other query frame in it whose member is sure on its own.
 
