@@ -184,12 +184,14 @@ def timing_row(composition: str, frames: int, cache: Path) -> dict:
         method = make_method(composition)
         front = run_frontend(sequence, method)
         n = len(front.frame_seconds)
+        # a member's part: its observe calls and its finish (ds-cluster's batch clustering)
         parts = {m: 1000 * float(np.sum(t)) / n for m, t in method.timing.items() if m != "fusion"}
         total = float(front.frame_seconds.sum() + front.finish_seconds)
+        own = float(method.timing["fusion"][0])
         return {"frames": n, "composition_ms": 1000 * total / n,
                 "observe_ms": 1000 * float(front.frame_seconds.mean()), "parts_ms": parts,
-                "parts_sum_ms": sum(parts.values()), "fusion_ms": 1000 * front.finish_seconds / n,
-                "fusion_seconds": front.finish_seconds}  # fmt: skip
+                "parts_sum_ms": sum(parts.values()), "fusion_ms": 1000 * own / n, "fusion_seconds": own,
+                "finish_seconds": front.finish_seconds}  # fmt: skip
 
     return _cached(cache / "rows" / f"time__{composition}__{frames}.json", compute)
 

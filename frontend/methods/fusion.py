@@ -220,6 +220,7 @@ class FusionMethod:
         self._detections: dict[str, list[LoopDetection]] = {m: [] for m in self.members}
         self._odometry: list = []
         self.fused: list[FusedHypothesis] = []
+        # seconds: each member's per observe, then its finish; "fusion": the fusion's own finish
         self.timing: dict[str, list[float]] = {m: [] for m in self.members}
         self.timing["fusion"] = []
         self._silenced: set[str] = set()  # members warned about a camera they do not model
@@ -277,11 +278,13 @@ class FusionMethod:
 
     def finish(self) -> list[LoopHypothesis]:
         """Fuse the members' evidence; the hypotheses whose support reaches ``threshold``, by query."""
-        tick = time.perf_counter()
         hypotheses, accepted = {}, {}
         for name, member in self.members.items():
-            member.finish()
+            tick = time.perf_counter()
+            member.finish()  # a batch member's decision (ds-cluster's clustering) is its own cost
+            self.timing[name].append(time.perf_counter() - tick)
             hypotheses[name], accepted[name] = source_hypotheses(self._detections[name])
+        tick = time.perf_counter()
         c = self.config
         odometry = _planar_odometry(self._odometry)
         calibrations = self.calibrations["images" if odometry is None else "odometry"]
