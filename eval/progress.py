@@ -45,7 +45,7 @@ class ProgressBar:
         if self.total is None:
             self.total = 1
         self.done += 1
-        self.loops += len(detection.accepted) + len(detection.late_accepted)
+        self.loops += len(detection.decided)
         if self._tty:
             self.stream.write("\r" + self._line())
             self.stream.flush()

@@ -272,6 +272,12 @@ class LoopDetection:
             vectors[name] = v
         object.__setattr__(self, "distributions", MappingProxyType(vectors))
 
+    @property
+    def decided(self) -> tuple[LoopHypothesis, ...]:
+        """Every loop this frame led the method to accept: its own (``accepted``), then the
+        ``late_accepted`` ones for earlier queries."""
+        return (*self.accepted, *self.late_accepted)
+
 
 @dataclass(frozen=True)
 class Trajectory:

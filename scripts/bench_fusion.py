@@ -124,7 +124,7 @@ def frontend_row(front_end: str, dataset: str, cache: Path) -> dict:
         members = _members(front_end)
         ms = sum(float(np.mean(member_cell(x, dataset, cache)["frame_seconds"])) for x in members)
         conflicts = [h.evidence["fusion_conflict"] for h in kept]
-        fusion_ms = 1000 * method.timing["fusion"][0] / len(cell["stamps"])  # run_frontend's finish
+        fusion_ms = 1000 * method.timing["fusion"][0] / len(cell["stamps"])  # the fusion's own finish
         return {"r100": ev["recall_at_100_precision"], "auc": ev["auc"], "right": right, "wrong": wrong,
                 "wrong_pose": wrong_pose_count(kept, cell["ground_truth"]),
                 "ms": 1000 * ms, "kept_conflict_max": max(conflicts, default=0.0),

@@ -146,7 +146,7 @@ class Replay:
 
     def observe(self, frame: Frame) -> LoopDetection:
         detection = self._by_query.get(frame.index, LoopDetection(frame.index))
-        self._accepted.extend((*detection.accepted, *detection.late_accepted))
+        self._accepted.extend(detection.decided)
         return detection
 
     def finish(self) -> list[LoopHypothesis]:

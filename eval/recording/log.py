@@ -237,10 +237,7 @@ def log_detections(
                 _log(stream, f"{POSTERIORS}/{name}", rr.BarChart(vector))
     positions = positions or {}
     # a loop accepted late for an earlier query is drawn at the frame that decided it
-    known = [
-        [h for h in (*d.accepted, *d.late_accepted) if h.query in positions and h.match in positions]
-        for d in detections
-    ]
+    known = [[h for h in d.decided if h.query in positions and h.match in positions] for d in detections]
     strips = [np.stack([positions[h.query], positions[h.match]]) for row in known for h in row]
     labels = [f"{h.score:.2f}" for row in known for h in row]
     # A row for every detection, empty ones too, so the previous query's segments do not linger.

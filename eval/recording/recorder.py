@@ -202,7 +202,7 @@ class RerunRecorder:
         """Note the best candidate score, the running count of accepted loops and their segments
         (logged with the next batch of frames)."""
         self._check_open()
-        self._accepted_total += len(detection.accepted) + len(detection.late_accepted)
+        self._accepted_total += len(detection.decided)
         self._pending_detections.append((detection, self._accepted_total))
         first = detection.query if self._detected is None else self._detected[0]
         self._detected = (first, detection.query)

@@ -115,11 +115,10 @@ def source_hypotheses(detections: Iterable[LoopDetection]) -> tuple[list[LoopHyp
     for query in sorted(set(decided) | set(best)):
         if decided.get(query):
             out.append(max(decided[query], key=lambda h: h.score))
+            accepted.append(True)
         elif query in best:
             out.append(best[query])
-        else:
-            continue
-        accepted.append(bool(decided.get(query)))
+            accepted.append(False)
     return out, np.array(accepted, dtype=bool)
 
 

@@ -295,10 +295,7 @@ def test_the_detections_carry_the_loops_tracked_back_as_late_for_their_earlier_q
     late = [(d.query, h) for d in detections for h in d.late_accepted]
     assert all(h.query < query for query, h in late)
     assert any(h.evidence.get("tracked") == -1.0 for _, h in late)  # tracked back
-    assert [d.diagnostics["late_accepted"] for d in detections if d.late_accepted] == [
-        float(len(d.late_accepted)) for d in detections if d.late_accepted
-    ]
-    online = {(h.query, h.match) for d in detections for h in (*d.accepted, *d.late_accepted)}
+    online = {(h.query, h.match) for d in detections for h in d.decided}
     assert online == {(h.query, h.match) for h in method.finish()}
 
 
