@@ -17,7 +17,10 @@ from matplotlib.figure import Figure
 
 from loopgraph.frontend.atomic import atomic_write_bytes
 
-__all__ = ["save_figure", "plot_trajectories", "plot_error_along_path", "plot_segment_drift", "plot_pr_curve"]
+__all__ = [
+    "save_figure", "plot_trajectories", "plot_error_along_path", "plot_segment_drift", "plot_pr_curve",
+    "plot_mass_bars",
+]  # fmt: skip
 
 _DPI = 110
 _COLOURS = {"reference": "0.55", "odometry": "tab:blue", "optimized": "tab:orange"}
@@ -151,4 +154,68 @@ def plot_pr_curve(
     ax.set_title(title)
     ax.legend(fontsize=8, loc="lower left")
     ax.grid(alpha=0.3)
+    return save_figure(fig, path)
+
+
+_MASS_COLOURS = (("m(H)", "tab:green"), ("m(notH)", "tab:red"), ("m(Theta)", "0.7"))
+
+
+def plot_mass_bars(
+    path: str | Path,
+    title: str,
+    before: np.ndarray,
+    after: np.ndarray,
+    labels: Sequence[str],
+    accepted: np.ndarray | None = None,
+) -> Path:
+    """Dempster-Shafer masses of each hypothesis before (above) and after (below) evidence, as
+    stacked bars: the layout of Goedemé et al.'s Fig. 8 (seed 000).
+
+    Parameters
+    ----------
+    before, after : ndarray, shape (K, 3)
+        Masses ``(m(H), m(notH), m(Theta))`` per hypothesis, each row summing to 1.
+    labels : sequence of str, length K
+        A group name per hypothesis (e.g. ``correct``, ``twin``); the bars are drawn group by
+        group in the order the groups first appear, each group named under its span.
+    accepted : ndarray, shape (K,), bool, optional
+        Hypotheses the method accepted: marked above their bar in the lower panel.
+    """
+    before, after = np.asarray(before, dtype=float), np.asarray(after, dtype=float)
+    if before.ndim != 2 or before.shape[1] != 3 or after.shape != before.shape or len(labels) != len(before):
+        raise ValueError(
+            f"masses must be (K, 3) before and after with K labels, got {before.shape}, {after.shape} "
+            f"and {len(labels)} labels"
+        )
+    groups = list(dict.fromkeys(labels))
+    order = np.array([k for g in groups for k, label in enumerate(labels) if label == g], dtype=int)
+    x = np.arange(len(order))
+    fig = Figure(figsize=(9.6, 5.2))
+    axes = fig.subplots(2, 1, sharex=True)
+    for ax, masses, name in ((axes[0], before, "before evidence"), (axes[1], after, "after evidence")):
+        bottom = np.zeros(len(order))
+        for column, (legend, colour) in enumerate(_MASS_COLOURS):
+            ax.bar(x, masses[order, column], bottom=bottom, width=1.0, color=colour, label=legend, lw=0)
+            bottom += masses[order, column]
+        ax.set_ylim(0, 1.0)
+        ax.set_ylabel(f"mass, {name}")
+        start = 0
+        for g in groups:
+            size = sum(1 for label in labels if label == g)
+            if start:
+                ax.axvline(start - 0.5, color="k", lw=1.0)
+            if ax is axes[1]:
+                ax.text(start + size / 2 - 0.5, -0.08, f"{g} ({size})", ha="center", va="top",
+                        transform=ax.get_xaxis_transform())  # fmt: skip
+            start += size
+    if accepted is not None:
+        chosen = np.flatnonzero(np.asarray(accepted, dtype=bool)[order])
+        axes[1].plot(chosen, np.full(len(chosen), 0.985), "v", ms=2.5, color="k", label="accepted")
+    axes[0].set_title(title)
+    # one legend beside the panels: inside, it would hide bars
+    handles, names = axes[1].get_legend_handles_labels()
+    fig.legend(handles, names, fontsize=8, loc="center left", bbox_to_anchor=(0.91, 0.5), frameon=False)
+    axes[1].set_xlim(-0.5, len(order) - 0.5)
+    axes[1].set_xticks([])
+    axes[1].set_xlabel("hypothesis", labelpad=18)
     return save_figure(fig, path)

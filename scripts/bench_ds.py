@@ -27,7 +27,8 @@ Experiments (default synthetic world, seed 0, 692 frames; BLAS on one thread):
    wrong reaching the back end, and kept loops whose heading is more than 1 rad off the
    reference's (a reversed revisit matched the same way round).
 
-Writes ``DIR/bench_ds.json``, ``DIR/ds_cluster_hypotheses.csv`` and ``DIR/bench_ds.md``.
+Writes ``DIR/bench_ds.json``, ``DIR/ds_cluster_hypotheses.csv``, ``DIR/ds_masses.png`` (the masses of
+every hypothesis before and after evidence, the layout of the paper's Fig. 8) and ``DIR/bench_ds.md``.
 
 Usage::
 
@@ -53,6 +54,8 @@ import numpy as np  # noqa: E402
 
 import loopgraph  # noqa: E402
 from loopgraph.backend.pipeline import run_frontend  # noqa: E402
+from loopgraph.eval.plots import plot_mass_bars  # noqa: E402
+from loopgraph.frontend.datasets import load_sequence  # noqa: E402
 from loopgraph.frontend.datasets.synthetic import SyntheticConfig, generate, self_similar_pairs  # noqa: E402
 from loopgraph.frontend.methods import make_method  # noqa: E402
 
@@ -115,25 +118,29 @@ def _compare(reference: set, ours: set, slack: int = 3) -> dict:
     return {"lost_exactly": len(lost), "lost_within_3_frames": beyond, "extra": len(ours - reference)}
 
 
-def shortlist_vs_all(frames: int) -> dict:
-    """Accepted hypotheses and observe time with the shortlist and with all pairs, first ``frames`` frames."""
-    sequence = generate(SyntheticConfig(frames=frames))
-    images = [f for f in sequence.frames]  # render once, outside the timing
-    out = {"frames": frames}
+def shortlist_vs_all(frames: list, shortlists: tuple[int, ...] = (40, 10)) -> dict:
+    """Accepted hypotheses and time (wall, CPU [s]) with each shortlist and with all pairs (shortlist 0).
+
+    ``frames``: the sequence's frames, read or rendered once, outside the timing.
+    """
+    out: dict = {"frames": len(frames)}
     accepted = {}
-    for name, shortlist in (("all_pairs", 0), ("shortlist", 40), ("shortlist_10", 10)):
+    for name, shortlist in (("all_pairs", 0), *((f"shortlist_{n}", n) for n in shortlists)):
         method = make_method("ds-cluster", {"shortlist": shortlist})
-        tick = time.perf_counter()
-        for frame in images:
+        tick, cpu = time.perf_counter(), time.process_time()
+        for frame in frames:
             method.observe(frame)
         kept = method.finish()
-        seconds = time.perf_counter() - tick
+        seconds, cpu = time.perf_counter() - tick, time.process_time() - cpu
         accepted[name] = {(h.query, h.match) for h in kept}
-        out[name] = {"seconds": round(seconds, 2), "pairs_measured": method.pairs_measured,
-                     "hypotheses": len(method.hypotheses), "accepted": len(kept)}  # fmt: skip
+        out[name] = {"seconds": round(seconds, 2), "cpu_seconds": round(cpu, 2),
+                     "pairs_measured": method.pairs_measured, "hypotheses": len(method.hypotheses),
+                     "accepted": len(kept)}  # fmt: skip
         if shortlist:
             out[name].update(_compare(accepted["all_pairs"], accepted[name]))
-            out[name]["speedup"] = round(out["all_pairs"]["seconds"] / seconds, 2)
+            # CPU time: the method runs on one thread, and other jobs on the machine do not count
+            out[name]["speedup"] = round(out["all_pairs"]["cpu_seconds"] / cpu, 2)
+        print(name, out[name], flush=True)
     return out
 
 
@@ -290,7 +297,7 @@ def lip6(path: str) -> dict:
 def _markdown(report: dict) -> str:
     """The report's sections that ran (``--skip`` leaves the others out)."""
     lines = ["# bench_ds", ""]
-    for key in ("ds_cluster", "ds_cluster_images_only", "shortlist"):
+    for key in ("ds_cluster", "ds_cluster_images_only", "shortlist", "shortlist_lip6"):
         if key in report:
             lines.append(f"{key}: {json.dumps(report[key])}")
     if "fs" in report:
@@ -349,6 +356,9 @@ def main() -> None:
     parser.add_argument("--short-frames", type=int, default=300)
     parser.add_argument("--min-scores", type=float, nargs="+", default=[0.985, 0.95])
     parser.add_argument("--lip6", default=None, help="Lip6 Outdoor folder (optional, slow)")
+    parser.add_argument(
+        "--shortlist-lip6", default=None, help="Lip6 Outdoor folder: shortlist against all pairs there (slow)"
+    )
     parser.add_argument("--skip", nargs="*", default=[], choices=["table", "shortlist", "fs", "process"])
     parser.add_argument("--seeds", type=int, nargs="*", default=[], help="seeds of the DS filter's table")
     parser.add_argument(
@@ -368,10 +378,23 @@ def main() -> None:
             for r in rows:
                 text = (f"{r[c]:.4f}" if isinstance(r[c], float) else str(r[c]) for c in COLUMNS)
                 out.write(",".join(text) + "\n")
+        plot_mass_bars(
+            args.out / "ds_masses.png",
+            "ds-cluster on the synthetic world: Dempster-Shafer masses per hypothesis (cf. Fig. 8)",
+            np.array([[r["before_h"], r["before_not_h"], r["before_theta"]] for r in rows]).reshape(-1, 3),
+            np.array([[r["after_h"], r["after_not_h"], r["after_theta"]] for r in rows]).reshape(-1, 3),
+            [r["label"] for r in rows],
+            np.array([bool(r["accepted"]) for r in rows]),
+        )
         print("ds-cluster", report["ds_cluster"], "images only", report["ds_cluster_images_only"], flush=True)
     if "shortlist" not in args.skip:
-        report["shortlist"] = shortlist_vs_all(args.short_frames)
+        frames = list(generate(SyntheticConfig(frames=args.short_frames)).frames)
+        report["shortlist"] = shortlist_vs_all(frames)
         print("shortlist", report["shortlist"], flush=True)
+    if args.shortlist_lip6:
+        lip6_frames = list(load_sequence(args.shortlist_lip6)[0].frames)
+        report["shortlist_lip6"] = shortlist_vs_all(lip6_frames, (40,))
+        print("shortlist lip6", report["shortlist_lip6"], flush=True)
     if "fs" not in args.skip:
         report["fs"] = fs_with_filter(args.min_scores)
         print("fs", report["fs"], flush=True)

@@ -10,6 +10,7 @@ Usage::
     python scripts/bench_process_seeds.py --methods appearance sphere-tsidf appearance+fs --seeds 0 1 2
     python scripts/bench_process_seeds.py --methods laser-bayes fs --filter ds --seeds 0 1 2
     python scripts/bench_process_seeds.py --methods fs --filter ds --filter-options '{"heading_drift": 0.05}'
+    python scripts/bench_process_seeds.py --methods fs --method-options '{"min_score": 0.95}' --filter ds
 """
 
 from __future__ import annotations
@@ -22,13 +23,22 @@ import loopgraph
 from loopgraph.eval.loop_metrics import wrong_pose_count
 
 
-def run_row(method: str, seed: int, loop_filter: str, filter_options: dict | None = None) -> dict:
+def run_row(
+    method: str,
+    seed: int,
+    loop_filter: str,
+    filter_options: dict | None = None,
+    method_options: dict | None = None,
+) -> dict:
     """The figures of one ``process`` run of ``method`` on the synthetic world at ``seed``.
 
-    ``filter_options``: ``[filter]`` settings beside its name (e.g. ``{"heading_drift": 0.05}``).
+    ``filter_options``: ``[filter]`` settings beside its name (e.g. ``{"heading_drift": 0.05}``);
+    ``method_options``: ``[method]`` settings beside its name (e.g. ``{"min_score": 0.95}``).
     """
     tick = time.process_time()
     config = {"dataset": {"seed": seed}}
+    if method_options:
+        config["method"] = {"name": method, **method_options}
     if loop_filter != "none":
         config["filter"] = {"name": loop_filter, **(filter_options or {})}
     result = loopgraph.process("synthetic", method=method, config=config)
@@ -36,11 +46,14 @@ def run_row(method: str, seed: int, loop_filter: str, filter_options: dict | Non
     run = result.run
     handed = sum(h.T_match_query is not None for h in run.hypotheses)
     wrong = wrong_pose_count(run.hypotheses, run.ground_truth)
+    truth = result.sequence.loop_truth
+    place_false = None if truth is None else sum(not truth[h.query, h.match] for h in run.hypotheses)
     return {
-        "method": method, "filter": loop_filter, "filter_options": filter_options or {}, "seed": seed,
+        "method": method, "method_options": method_options or {}, "filter": loop_filter,
+        "filter_options": filter_options or {}, "seed": seed,
         "ate_odometry": round(m["ate_rmse_odometry"], 4), "ate": round(m["ate_rmse_optimized"], 4),
         "precision": m["loop_precision"], "recall": m["loop_recall"],
-        "to_backend": handed, "to_backend_wrong_pose": wrong,
+        "to_backend": handed, "to_backend_wrong_pose": wrong, "to_backend_place_false": place_false,
         "kept": m["loops_accepted"], "kept_false": m["loop_false_positives"],
         "cpu_seconds": round(time.process_time() - tick, 1),
     }  # fmt: skip
@@ -52,10 +65,12 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--filter", default="none", help='the [filter] stage: "none" or "ds"')
     parser.add_argument("--filter-options", type=json.loads, default={}, help="[filter] settings (JSON)")
+    parser.add_argument("--method-options", type=json.loads, default={}, help="[method] settings (JSON)")
     args = parser.parse_args(argv)
     for seed in args.seeds:
         for method in args.methods:
-            print(json.dumps(run_row(method, seed, args.filter, args.filter_options)), flush=True)
+            row = run_row(method, seed, args.filter, args.filter_options, args.method_options)
+            print(json.dumps(row), flush=True)
     return 0
 
 
