@@ -55,6 +55,7 @@ import numpy as np  # noqa: E402
 import loopgraph  # noqa: E402
 from loopgraph.backend.pipeline import run_frontend  # noqa: E402
 from loopgraph.eval.plots import plot_mass_bars  # noqa: E402
+from loopgraph.frontend.atomic import atomic_write_text  # noqa: E402
 from loopgraph.frontend.datasets import load_sequence  # noqa: E402
 from loopgraph.frontend.datasets.synthetic import SyntheticConfig, generate, self_similar_pairs  # noqa: E402
 from loopgraph.frontend.methods import make_method  # noqa: E402
@@ -118,28 +119,42 @@ def _compare(reference: set, ours: set, slack: int = 3) -> dict:
     return {"lost_exactly": len(lost), "lost_within_3_frames": beyond, "extra": len(ours - reference)}
 
 
-def shortlist_vs_all(frames: list, shortlists: tuple[int, ...] = (40, 10)) -> dict:
-    """Accepted hypotheses and time (wall, CPU [s]) with each shortlist and with all pairs (shortlist 0).
+def _run_ds_cluster(frames: list, options: dict) -> tuple[dict, set]:
+    """One ds-cluster pass over ``frames``: its figures and the accepted ``(query, match)`` pairs."""
+    method = make_method("ds-cluster", options)
+    tick, cpu = time.perf_counter(), time.process_time()
+    for frame in frames:
+        method.observe(frame)
+    kept = method.finish()
+    seconds, cpu = time.perf_counter() - tick, time.process_time() - cpu
+    figures = {"seconds": round(seconds, 2), "cpu_seconds": round(cpu, 2),
+               "pairs_measured": method.pairs_measured, "hypotheses": len(method.hypotheses),
+               "accepted": len(kept)}  # fmt: skip
+    return figures, {(h.query, h.match) for h in kept}
 
-    ``frames``: the sequence's frames, read or rendered once, outside the timing.
+
+def shortlist_vs_all(frames: list, variants: dict[str, dict], reference: Path | None = None) -> dict:
+    """Accepted hypotheses and time (wall, CPU [s]) of each shortlist variant against all pairs.
+
+    ``frames``: the sequence's frames, read or rendered once, outside the timing. ``variants``:
+    name -> ds-cluster options. ``reference``: a JSON file keeping the all-pairs run (figures and
+    accepted pairs; it takes about 9 CPU minutes on Lip6): read when it exists, else written.
     """
     out: dict = {"frames": len(frames)}
-    accepted = {}
-    for name, shortlist in (("all_pairs", 0), *((f"shortlist_{n}", n) for n in shortlists)):
-        method = make_method("ds-cluster", {"shortlist": shortlist})
-        tick, cpu = time.perf_counter(), time.process_time()
-        for frame in frames:
-            method.observe(frame)
-        kept = method.finish()
-        seconds, cpu = time.perf_counter() - tick, time.process_time() - cpu
-        accepted[name] = {(h.query, h.match) for h in kept}
-        out[name] = {"seconds": round(seconds, 2), "cpu_seconds": round(cpu, 2),
-                     "pairs_measured": method.pairs_measured, "hypotheses": len(method.hypotheses),
-                     "accepted": len(kept)}  # fmt: skip
-        if shortlist:
-            out[name].update(_compare(accepted["all_pairs"], accepted[name]))
-            # CPU time: the method runs on one thread, and other jobs on the machine do not count
-            out[name]["speedup"] = round(out["all_pairs"]["cpu_seconds"] / cpu, 2)
+    if reference is not None and reference.exists():
+        stored = json.loads(reference.read_text())
+        out["all_pairs"], truth = stored["figures"], {tuple(p) for p in stored["accepted"]}
+    else:
+        out["all_pairs"], truth = _run_ds_cluster(frames, {"shortlist": 0})
+        if reference is not None:
+            text = json.dumps({"figures": out["all_pairs"], "accepted": sorted(truth)})
+            atomic_write_text(reference, text + "\n")
+    print("all_pairs", out["all_pairs"], flush=True)
+    for name, options in variants.items():
+        out[name], accepted = _run_ds_cluster(frames, options)
+        out[name].update(_compare(truth, accepted))
+        # CPU time: the method runs on one thread, and other jobs on the machine do not count
+        out[name]["speedup"] = round(out["all_pairs"]["cpu_seconds"] / out[name]["cpu_seconds"], 2)
         print(name, out[name], flush=True)
     return out
 
@@ -389,11 +404,16 @@ def main() -> None:
         print("ds-cluster", report["ds_cluster"], "images only", report["ds_cluster_images_only"], flush=True)
     if "shortlist" not in args.skip:
         frames = list(generate(SyntheticConfig(frames=args.short_frames)).frames)
-        report["shortlist"] = shortlist_vs_all(frames)
+        variants = {"shortlist": {"shortlist": 40}, "shortlist_10": {"shortlist": 10},
+                    "shortlist_words_40": {"shortlist": 40, "shortlist_index": "words"}}  # fmt: skip
+        report["shortlist"] = shortlist_vs_all(frames, variants)
         print("shortlist", report["shortlist"], flush=True)
     if args.shortlist_lip6:
         lip6_frames = list(load_sequence(args.shortlist_lip6)[0].frames)
-        report["shortlist_lip6"] = shortlist_vs_all(lip6_frames, (40,))
+        variants = {f"shortlist_{index}_{n}": {"shortlist": n, "shortlist_index": index}
+                    for index, n in (("fs", 40), ("words", 40), ("fs", 100), ("words", 20))}  # fmt: skip
+        reference = args.out / "lip6_all_pairs.json"
+        report["shortlist_lip6"] = shortlist_vs_all(lip6_frames, variants, reference)
         print("shortlist lip6", report["shortlist_lip6"], flush=True)
     if "fs" not in args.skip:
         report["fs"] = fs_with_filter(args.min_scores)

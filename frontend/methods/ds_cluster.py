@@ -66,6 +66,7 @@ from typing import ClassVar
 import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 
+from loopgraph.frontend.bow.shortlist import WordShortlist
 from loopgraph.frontend.descriptors.fourier_signature import fourier_signature, signature_magnitudes
 from loopgraph.frontend.descriptors.visual_distance import (
     Features,
@@ -78,11 +79,13 @@ from loopgraph.frontend.evidence.neighbours import RULES, collect_evidence
 from loopgraph.frontend.evidence.odometry import odometry_mass, path_lengths
 from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.methods.base import warn_outside_panoramas
+from loopgraph.frontend.methods.sphere_tsidf import SphereTsidfConfig, word_index
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
 
 __all__ = ["DsClusterConfig", "DsClusterMethod", "subclusters", "medoid"]
 
 _log = logging.getLogger(__name__)
+SHORTLIST_INDEXES = ("fs", "words")
 _FAR = 1e9  # d_V of an unmeasured or unmatched pair: never joins a cluster under complete linkage
 
 
@@ -99,10 +102,14 @@ class DsClusterConfig:
     min_matches : int
         Fewer matches give an infinite ``d_V``.
     shortlist : int
-        Earlier frames measured per query, nearest by Fourier Signature; 0 measures all (paper).
-        On the synthetic world's first 300 frames 10 lost 2 of the 24 hypotheses accepted with
-        all pairs (near the end of the run, where fewer neighbours support them), 40 lost none
-        (``scripts/bench_ds.py``).
+        Earlier frames measured per query, the nearest by ``shortlist_index``; 0 measures all
+        (paper). On the synthetic world's first 300 frames 10 lost 2 of the 24 hypotheses
+        accepted with all pairs (near the end of the run, where fewer neighbours support them), 40
+        lost none (``scripts/bench_ds.py``).
+    shortlist_index : {"fs", "words"}
+        How the shortlist ranks earlier frames: ``fs``, cosine of Fourier Signature magnitudes
+        (a global descriptor of a panorama); ``words``, tf-idf over a codebook of the SIFT
+        features eq. 4 matches anyway (``frontend.bow.shortlist``, ``bovw-tfidf``'s words).
     fs_components, fs_rows : int
         Fourier Signature of the shortlist: DFT coefficients per row, rows after resizing.
     path_window : int
@@ -137,6 +144,7 @@ class DsClusterConfig:
     ratio: float = 0.8
     min_matches: int = 8
     shortlist: int = 40
+    shortlist_index: str = "fs"
     fs_components: int = 16
     fs_rows: int | None = 16
     path_window: int = 5
@@ -169,6 +177,10 @@ class DsClusterConfig:
             raise ValueError("odometry_drift must be >= 0 and odometry_min_sigma > 0")
         if self.rule not in RULES:
             raise ValueError(f"rule must be one of {', '.join(RULES)}, got {self.rule!r}")
+        if self.shortlist_index not in SHORTLIST_INDEXES:
+            raise ValueError(
+                f"shortlist_index must be one of {', '.join(SHORTLIST_INDEXES)}, got {self.shortlist_index!r}"
+            )
         if self.translation_sigma <= 0 or self.heading_sigma <= 0:
             raise ValueError("translation_sigma and heading_sigma must be positive")
 
@@ -212,6 +224,8 @@ class DsClusterMethod:
         self._indices: list[int] = []
         self._features: list[Features] = []
         self._signatures: list[np.ndarray] = []  # (D,) unit-norm FS magnitudes per frame
+        words = SphereTsidfConfig()  # bovw-tfidf's codebook settings
+        self._words = WordShortlist(words.word_radius, word_index(words))
         self._odometry: list[np.ndarray | None] = []  # (2,) odometry position per frame [m]
         self._measured: dict[tuple[int, int], VisualDistance] = {}  # (later slot, earlier slot)
         self._measured_from: list[list[int]] = []  # per slot: the earlier slots it was measured against
@@ -227,14 +241,19 @@ class DsClusterMethod:
         c = self.config
         return np.diag([c.translation_sigma**-2, c.translation_sigma**-2, c.heading_sigma**-2])
 
-    def _shortlist(self, magnitudes: np.ndarray, slot: int) -> np.ndarray:
-        """Earlier slots to measure: the path window and the nearest by Fourier Signature."""
+    def _shortlist(self, features: Features, magnitudes: np.ndarray, slot: int) -> np.ndarray:
+        """Earlier slots to measure: the path window and the nearest by ``shortlist_index``."""
         c = self.config
         recent = np.arange(max(0, slot - c.path_window), slot)
-        older = np.arange(0, max(0, slot - c.path_window))
-        if c.shortlist == 0 or len(older) <= c.shortlist:
-            return np.concatenate([older, recent])
-        database = np.asarray(self._signatures[: len(older)])
+        n_older = max(0, slot - c.path_window)
+        if c.shortlist == 0:
+            return np.arange(slot)
+        if c.shortlist_index == "words":
+            best = self._words.rank_and_insert(features.descriptors, c.shortlist, n_older)
+            return np.concatenate([best, recent])
+        if n_older <= c.shortlist:
+            return np.arange(slot)
+        database = np.asarray(self._signatures[:n_older])
         scores = database @ magnitudes  # cosine similarity of unit-norm magnitudes
         best = np.argpartition(-scores, c.shortlist - 1)[: c.shortlist]
         return np.concatenate([np.sort(best), recent])
@@ -251,7 +270,7 @@ class DsClusterMethod:
         features = sift_features(frame.image, c.max_features)
         magnitudes = signature_magnitudes(fourier_signature(frame.image, c.fs_components, c.fs_rows))
         slot = len(self._indices)
-        shortlist = [int(other) for other in self._shortlist(magnitudes, slot)]
+        shortlist = [int(other) for other in self._shortlist(features, magnitudes, slot)]
         for other in shortlist:
             vd = visual_distance(features, self._features[other], c.ratio, c.min_matches)
             self._measured[(slot, other)] = vd
