@@ -13,6 +13,7 @@ from loopgraph.frontend.bow.codebook import IncrementalCodebook, unit_descriptor
 from loopgraph.frontend.bow.density import ring_histograms, tanimoto
 from loopgraph.frontend.bow.inverted_index import InvertedIndex
 from loopgraph.frontend.bow.scoring import idf_weights, place_scores
+from loopgraph.frontend.bow.shortlist import WordShortlist
 from loopgraph.frontend.bow.verification import epipolar_inliers, relative_heading
 from loopgraph.frontend.bow.word_cells import CellIndex
 from loopgraph.frontend.bow.word_tree import WordTree
@@ -231,3 +232,35 @@ def test_relative_heading_from_far_bearings():
     bq[:10] = rng.normal(size=(10, 3))  # a quarter of wrong pairs
     assert relative_heading(bq, bm) == pytest.approx(theta, abs=1e-9)
     assert relative_heading(np.zeros((0, 3)), np.zeros((0, 3))) == 0.0
+
+
+def _place_descriptors(rng: np.random.Generator, places: int, features: int) -> list[np.ndarray]:
+    """Distinct random unit descriptors per place, shape (features, 128) each."""
+    return [unit_descriptors(rng.random((features, 128)) - 0.5) for _ in range(places)]
+
+
+def test_word_shortlist_ranks_the_frame_that_shares_the_query_features_first():
+    rng = np.random.default_rng(5)
+    frames = _place_descriptors(rng, 12, 40)
+    shortlist = WordShortlist(0.22, WordTree(128, 8, 256, 4, 3, seed=0))
+    for k, d in enumerate(frames):
+        assert shortlist.rank_and_insert(d, count=3, limit=k).tolist() == list(range(min(k, 3)))
+    # a query seeing frame 7's features again (slightly moved, well inside the word radius) and
+    # half of frame 2's: frame 7 first, then frame 2
+    noise = 0.003 * (rng.random((40, 128)) - 0.5)
+    query = np.vstack([frames[7] + noise, frames[2][:20] + noise[:20]])
+    assert shortlist.rank_and_insert(query, count=2, limit=12).tolist() == [2, 7]
+    assert len(shortlist) == 13
+    # frames at or after `limit` are never returned: with frame 7 excluded, 2 is the best, then
+    # the unrelated frames in order (ties at 0 by frame number)
+    again = np.vstack([frames[7] + noise, frames[2][:20] + noise[:20]])
+    assert shortlist.rank_and_insert(again, count=3, limit=7).tolist() == [0, 1, 2]
+    assert shortlist.rank_and_insert(again, count=1, limit=7).tolist() == [2]
+
+
+def test_word_shortlist_takes_a_frame_without_features():
+    shortlist = WordShortlist(0.22, WordTree(128, 8, 256, 4, 3, seed=0))
+    assert shortlist.rank_and_insert(np.zeros((0, 128), np.float32), count=2, limit=0).tolist() == []
+    d = _place_descriptors(np.random.default_rng(1), 1, 10)[0]
+    assert shortlist.rank_and_insert(d, count=2, limit=1).tolist() == [0]
+    assert shortlist.rank_and_insert(np.zeros((0, 128), np.float32), count=1, limit=2).tolist() == [0]

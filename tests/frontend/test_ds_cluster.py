@@ -50,17 +50,25 @@ def _frame(index, place, x):
     return Frame(index, 0.5 * index, image=image, camera="equirectangular", odometry=se2(x, 0.0, 0.0))
 
 
-def test_revisit_is_accepted_and_a_twin_far_away_by_odometry_is_not():
+@pytest.mark.parametrize(
+    "shortlist", [{}, {"shortlist": 10, "shortlist_index": "words"}], ids=["fs-40", "words-10"]
+)
+def test_revisit_is_accepted_and_a_twin_far_away_by_odometry_is_not(shortlist):
     # places 0..59 along x; a revisit of places 5..12 where odometry agrees, then the same images
-    # again (a twin of the stretch) 40 m further on by odometry
+    # again (a twin of the stretch) 40 m further on by odometry. With the word shortlist each query
+    # is measured against 10 of its 60-120 earlier frames only, and they must be the right ones
     frames = [_frame(i, p, 0.3 * p) for i, p in enumerate(range(60))]
     frames += [_frame(60 + k, p, 0.3 * p) for k, p in enumerate(range(5, 13))]
     frames += [_frame(68 + k, 100 + k, 18.0 + 0.3 * k) for k in range(52)]  # new places
     frames += [_frame(120 + k, p, 40.0 + 0.3 * p) for k, p in enumerate(range(30, 38))]  # the twin
-    method = make_method("ds-cluster", {"max_features": 200})
+    method = make_method("ds-cluster", {"max_features": 200, **shortlist})
     for f in frames:
         method.observe(f)
     accepted = {(h.query, h.match) for h in method.finish()}
+    if shortlist:
+        c = method.config
+        measured = sum(min(k, c.shortlist + c.path_window) for k in range(len(frames)))
+        assert method.pairs_measured == measured < len(frames) * (len(frames) - 1) // 4
     assert accepted and all(60 <= q < 68 and q - m == 55 for q, m in accepted)
     twins = [h for h in method.hypotheses if h.query >= 120]
     assert twins and all(h.score < method.config.support_threshold for h in twins)
@@ -84,3 +92,8 @@ def test_a_pinhole_frame_gets_one_warning_and_fusion_does_not_run_the_method_on_
     warnings = [r.getMessage() for r in caplog.records if r.name == logger]
     assert len(warnings) == 1 and "equirectangular" in warnings[0] and "'pinhole'" in warnings[0]
     assert not any(models_frame(method, f) for f in pinhole)
+
+
+def test_an_unknown_shortlist_index_is_refused():
+    with pytest.raises(ValueError, match="shortlist_index must be one of fs, words"):
+        make_method("ds-cluster", {"shortlist_index": "bow"})
