@@ -11,7 +11,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
-from loopgraph.frontend.types import Frame, LoopDetection, Sequence
+from loopgraph.frontend.evidence.ds_filter import DsFilterConfig, DsFilterResult
+from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis, Sequence
 
 __all__ = ["PipelineObserver", "NullObserver"]
 
@@ -27,6 +28,12 @@ class PipelineObserver(Protocol):
 
     def on_detection(self, detection: LoopDetection) -> None:
         """The loop-closure method answered the query ``detection.query``."""
+
+    def on_filtered(
+        self, proposed: list[LoopHypothesis], filtered: DsFilterResult, config: DsFilterConfig
+    ) -> None:
+        """The DS filter stage (``[filter] name = "ds"``) decided the method's hypotheses
+        ``proposed``: ``filtered.evidence`` and ``filtered.passed`` in their order."""
 
     def on_optimized(self, graph: PoseGraph, result: OptimizationResult) -> None:
         """The back end solved ``graph``."""
@@ -49,6 +56,9 @@ class NullObserver:
         pass
 
     def on_detection(self, detection) -> None:  # noqa: D102
+        pass
+
+    def on_filtered(self, proposed, filtered, config) -> None:  # noqa: D102
         pass
 
     def on_optimized(self, graph, result) -> None:  # noqa: D102

@@ -294,6 +294,7 @@ def run_pipeline(
     if loop_filter is not None:
         proposed, filtered = hypotheses, ds_filter(hypotheses, loop_filter, odometry_arr)
         hypotheses = list(filtered.kept)
+        _notify(observers, "on_filtered", proposed, filtered, loop_filter)
         log.info("ds filter: %d of %d hypotheses kept", len(hypotheses), len(proposed))
     frontend_done = time.perf_counter()
 

@@ -96,6 +96,12 @@ __all__ = [
     "POSTERIORS",
     "SIMILARITY",
     "SIMILARITY_MAX_SIDE",
+    "EVIDENCE",
+    "EVIDENCE_BEFORE",
+    "EVIDENCE_AFTER",
+    "EVIDENCE_THRESHOLD",
+    "EVIDENCE_TABLE",
+    "EVIDENCE_PATHS",
     "ENTITY_PATHS",
     "ODOMETRY_COLOUR",
     "GROUND_TRUTH_COLOUR",
@@ -152,6 +158,14 @@ DIAGNOSTIC_MAGNITUDES = "plots/diagnostics/magnitudes"
 POSTERIORS = "plots/posterior"
 SIMILARITY = "analysis/similarity"
 SIMILARITY_MAX_SIDE = 2048
+# The DS filter stage's masses (``[filter] name = "ds"``): per hypothesis at its query frame, the
+# belief its own masses give H before evidence and the support after it, and a table of all masses.
+EVIDENCE = "plots/evidence"
+EVIDENCE_BEFORE = "plots/evidence/belief_before"
+EVIDENCE_AFTER = "plots/evidence/support_after"
+EVIDENCE_THRESHOLD = "plots/evidence/threshold"
+EVIDENCE_TABLE = "analysis/evidence"
+EVIDENCE_PATHS = (EVIDENCE_BEFORE, EVIDENCE_AFTER, EVIDENCE_THRESHOLD, EVIDENCE_TABLE)
 
 # Fixed paths; the per-key diagnostics below DIAGNOSTICS depend on the method, and the threshold,
 # errors and match views on what the run has (a threshold, ground truth, images or scans).

@@ -11,6 +11,8 @@ from loopgraph.eval.recording_layout import (
     DIAGNOSTIC_MAGNITUDES,
     DIAGNOSTIC_SCORES,
     ERRORS,
+    EVIDENCE,
+    EVIDENCE_TABLE,
     MATCH_MATCHED,
     MATCH_QUERY,
     MATCH_SCANS,
@@ -67,6 +69,7 @@ def default_blueprint() -> rrb.Blueprint:
                     rrb.TimeSeriesView(origin=DIAGNOSTIC_SCORES, name="diagnostics: scores"),
                     rrb.TimeSeriesView(origin=DIAGNOSTIC_MAGNITUDES, name="diagnostics: counts, times"),
                     rrb.BarChartView(origin=POSTERIORS, name="posterior"),
+                    rrb.TimeSeriesView(origin=EVIDENCE, name="DS evidence"),
                 ),
             ),
             # Query above match: panoramas are wide. One view each, or the two would be drawn on top.
@@ -76,7 +79,8 @@ def default_blueprint() -> rrb.Blueprint:
                 rrb.Tabs(
                     topology,
                     rrb.Spatial2DView(origin=MATCH_SCANS, name="kept loop: scans"),
-                    rrb.Spatial2DView(origin="analysis", name="similarity"),
+                    rrb.Spatial2DView(origin="analysis/similarity", name="similarity"),
+                    rrb.TextDocumentView(origin=EVIDENCE_TABLE, name="DS masses"),
                 ),
                 row_shares=[1, 1, 4],
             ),

@@ -17,6 +17,7 @@ import rerun as rr
 
 from loopgraph.backend.pose_graph import OptimizationResult, PoseGraph
 from loopgraph.eval.recording.blueprint import default_blueprint
+from loopgraph.eval.recording.evidence import log_evidence
 from loopgraph.eval.recording.images import encode_image, thumbnail
 from loopgraph.eval.recording.log import (
     log_detections,
@@ -209,6 +210,21 @@ class RerunRecorder:
         for h in detection.candidates:
             key = (h.query, h.match)
             self._similarity[key] = max(h.score, self._similarity.get(key, 0.0))
+
+    def on_filtered(self, proposed: list, filtered: Any, config: Any) -> None:
+        """Log the DS filter stage's masses of every proposed hypothesis (see ``log_evidence``).
+
+        Parameters
+        ----------
+        proposed : list of LoopHypothesis
+            The method's hypotheses, in the filter's order.
+        filtered : DsFilterResult
+            Its ``evidence`` and ``passed`` for each of them.
+        config : DsFilterConfig
+            Its ``threshold`` is drawn.
+        """
+        self._check_open()
+        log_evidence(self._stream, proposed, filtered.evidence, filtered.passed, config.threshold)
 
     def _stamps_of(self, frames: list[int]) -> np.ndarray | None:
         """The frames' stamps (F,) [s], or None when one is unknown (the time timeline is then left out)."""

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from loopgraph.backend.pipeline import run_pipeline
+from loopgraph.eval import recording, recording_layout
 from loopgraph.eval.outputs import LOOPS_HEADER, write_loops_csv
 from loopgraph.eval.run_config import RunConfig, dumps_run_config, load_run_config, run_config_from_mapping
 from loopgraph.frontend.config import ConfigError
@@ -95,3 +96,27 @@ def test_pipeline_filters_before_the_pose_graph_and_writes_masses(tmp_path: Path
     assert float(first["ds_support"]) == pytest.approx(float(first["score"]), abs=1e-6)
     write_loops_csv(path, plain.graph, plain.result)
     assert path.read_text().splitlines()[0] == LOOPS_HEADER
+
+
+def test_the_recording_holds_every_hypothesis_masses_before_and_after_evidence(tmp_path: Path) -> None:
+    revisit = [_loop(100 + k, k, 0.9) for k in range(10)]
+    isolated = [_loop(60, 5, 0.99)]
+    path = tmp_path / "run.rrd"
+    recorder = recording.RerunRecorder(path)
+    config = DsFilterConfig(d_th=10.0, threshold=0.9)
+    run = run_pipeline(_circle_sequence(), _FixedMethod(revisit + isolated), observers=[recorder],
+                       loop_filter=config)  # fmt: skip
+    counts = recording.read_recording_summary(path)["counts"]
+    # one row per hypothesis (11) plus the static series style; the threshold's two ends + style
+    assert counts[recording_layout.EVIDENCE_BEFORE] == counts[recording_layout.EVIDENCE_AFTER] == 12
+    assert counts[recording_layout.EVIDENCE_THRESHOLD] == 3
+    after = recording.read_recording_values(path, recording_layout.EVIDENCE_AFTER, "Scalars:scalars")
+    supports = sorted(e.support for e in run.filtered.evidence)
+    assert sorted(v[0] for v in after if v) == pytest.approx(supports)
+    before = recording.read_recording_values(path, recording_layout.EVIDENCE_BEFORE, "Scalars:scalars")
+    assert sorted(v[0] for v in before if v) == pytest.approx(sorted([0.75 * 0.9] * 10 + [0.75 * 0.99]))
+    (table,) = recording.read_recording_values(path, recording_layout.EVIDENCE_TABLE, "TextDocument:text")
+    lines = table[0].splitlines()
+    assert lines[0].startswith("| query | match | score | ds_before_h") and len(lines) == 2 + 11
+    assert lines[2].startswith("| 60 | 5 |") and lines[2].endswith("| no |")  # the isolated one: query 60
+    assert sum(line.endswith("| yes |") for line in lines) == 10
