@@ -36,6 +36,11 @@ Usage::
         [--lip6 /work/shared/data/lip6_outdoor] [--seeds 0 1 2 3 4 5 --skip table shortlist fs process]
         [--process-seeds 0 1 2 --skip table shortlist fs process]
         [--heading-seeds 0 3 4 5 --heading-rates 0 0.03 0.05 --skip table shortlist fs process]
+    python scripts/bench_ds.py --out DIR --short-frames 692 --skip table fs process \
+        [--shortlist-lip6 /work/shared/data/lip6_outdoor] --shortlists fs:40 words:40 words:80
+
+The shortlist comparison keeps each all-pairs run in ``DIR`` (``synthetic_<frames>_all_pairs.json``,
+``lip6_all_pairs.json``: 3 and 9 CPU minutes) and reuses it; delete the file to measure it again.
 """
 
 from __future__ import annotations
@@ -131,6 +136,15 @@ def _run_ds_cluster(frames: list, options: dict) -> tuple[dict, set]:
                "pairs_measured": method.pairs_measured, "hypotheses": len(method.hypotheses),
                "accepted": len(kept)}  # fmt: skip
     return figures, {(h.query, h.match) for h in kept}
+
+
+def shortlist_variants(specs: list[str]) -> dict[str, dict]:
+    """``{"shortlist_fs_40": {"shortlist": 40, "shortlist_index": "fs"}, ...}`` of ``INDEX:N`` specs."""
+    out = {}
+    for spec in specs:
+        index, _, n = spec.partition(":")
+        out[f"shortlist_{index}_{n}"] = {"shortlist": int(n), "shortlist_index": index}
+    return out
 
 
 def shortlist_vs_all(frames: list, variants: dict[str, dict], reference: Path | None = None) -> dict:
@@ -374,6 +388,10 @@ def main() -> None:
     parser.add_argument(
         "--shortlist-lip6", default=None, help="Lip6 Outdoor folder: shortlist against all pairs there (slow)"
     )
+    parser.add_argument(
+        "--shortlists", nargs="+", default=["fs:40", "fs:10", "words:40"], metavar="INDEX:N",
+        help="shortlist variants against all pairs (shortlist_index:shortlist)",
+    )  # fmt: skip
     parser.add_argument("--skip", nargs="*", default=[], choices=["table", "shortlist", "fs", "process"])
     parser.add_argument("--seeds", type=int, nargs="*", default=[], help="seeds of the DS filter's table")
     parser.add_argument(
@@ -404,15 +422,13 @@ def main() -> None:
         print("ds-cluster", report["ds_cluster"], "images only", report["ds_cluster_images_only"], flush=True)
     if "shortlist" not in args.skip:
         frames = list(generate(SyntheticConfig(frames=args.short_frames)).frames)
-        variants = {"shortlist": {"shortlist": 40}, "shortlist_10": {"shortlist": 10},
-                    "shortlist_words_40": {"shortlist": 40, "shortlist_index": "words"}}  # fmt: skip
-        report["shortlist"] = shortlist_vs_all(frames, variants)
+        reference = args.out / f"synthetic_{args.short_frames}_all_pairs.json"
+        report["shortlist"] = shortlist_vs_all(frames, shortlist_variants(args.shortlists), reference)
         print("shortlist", report["shortlist"], flush=True)
     if args.shortlist_lip6:
         lip6_frames = list(load_sequence(args.shortlist_lip6)[0].frames)
-        variants = {f"shortlist_{index}_{n}": {"shortlist": n, "shortlist_index": index}
-                    for index, n in (("fs", 40), ("words", 40), ("fs", 100), ("words", 20))}  # fmt: skip
         reference = args.out / "lip6_all_pairs.json"
+        variants = shortlist_variants(args.shortlists)
         report["shortlist_lip6"] = shortlist_vs_all(lip6_frames, variants, reference)
         print("shortlist lip6", report["shortlist_lip6"], flush=True)
     if "fs" not in args.skip:
