@@ -55,6 +55,7 @@ import json  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 import loopgraph  # noqa: E402
@@ -380,6 +381,7 @@ def _markdown(report: dict) -> str:
 
 
 def main() -> None:
+    cv2.setNumThreads(1)  # one thread, so that CPU time is the method's work, not OpenCV's idle spinning
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--short-frames", type=int, default=300)
