@@ -15,12 +15,13 @@ Batch method, decisions in ``finish``, following the paper's section 3:
 
 Measuring ``d_V`` for all pairs is the paper's cost, quadratic in the images. Here each frame, on
 ``observe``, is measured against the ``path_window`` frames before it (a place's own images) and
-against its ``shortlist`` nearest earlier frames by Fourier Signature
-(``frontend.descriptors.fourier_signature``, one matrix-vector product); an unmeasured pair counts
-as infinitely far, so complete linkage never puts it in one cluster. ``shortlist = 0`` measures
-every pair, as the paper. ``observe`` also answers each query from these measurements (candidates
-outside the ``exclusion_window``, the nearest accepted when within ``cluster_distance``), a
-provisional answer that ``finish`` replaces.
+against the ``shortlist`` earlier frames that share most of its SIFT words by tf-idf
+(``frontend.bow.shortlist``: ``bovw-tfidf``'s codebook over the features eq. 4 matches anyway;
+``shortlist_index = "fs"``, the Fourier Signature, is the cheaper index of earlier versions); an
+unmeasured pair counts as infinitely far, so complete linkage never puts it in one cluster.
+``shortlist = 0`` measures every pair, as the paper. ``observe`` also answers each query from
+these measurements (candidates outside the ``exclusion_window``, the nearest accepted when within
+``cluster_distance``), a provisional answer that ``finish`` replaces.
 
 An accepted hypothesis becomes a relative-pose constraint as ``fs``'s do: heading from the
 angular alignment of the two prototypes, translation zero with a place-radius covariance.
@@ -45,16 +46,20 @@ Deviations from the paper, and why:
   project's choice.
 - SIFT only; the paper adds vertical column segments.
 - Hypotheses closer in time than ``exclusion_window`` frames are not formed (the same visit).
-- The shortlist above (the paper measures every pair).
+- The shortlist above (the paper measures every pair). Against all pairs (``scripts/bench_ds.py
+  --shortlists``, ``docs/benchmarks/ds.md`` section 2), 60 frames by their words lose no accepted
+  hypothesis on the whole synthetic world (692 frames) nor on Lip6 Outdoor (1063); the Fourier
+  Signature's 40, the default before, lost 19 of 103 on the synthetic world (it held on its first
+  300 frames, where it was chosen) and 10 of 103 on Lip6's pinhole frames, which it does not model.
 - Odometry as a second source of evidence (``odometry_drift``), combined after the neighbours
   by Yager's rule (by Dempster's, neighbours agreeing on ``H`` would normalise its ``notH``
   away). Images alone cannot reject the synthetic world's twin places: they are exact copies,
   so their hypotheses look as alike as true revisits and have as many neighbours. Seed 0,
   ``shortlist = 10``: images only, 101 of 103 twin hypotheses accepted (and 79 of 106 correct
   ones); with odometry and Yager for everything, 0 twins but 29 correct; with odometry by Yager
-  after Dempster's neighbours, 0 of 103 twins, 76 of 106 correct. With the default shortlist
-  (40; ``docs/benchmarks/ds.md``): images only 77 of 78 twins and 84 of 109 correct, with
-  odometry 0 twins and 71 correct.
+  after Dempster's neighbours, 0 of 103 twins, 76 of 106 correct. With the Fourier Signature's
+  40 (the shortlist before; ``docs/benchmarks/ds.md``): images only 77 of 78 twins and 84 of 109
+  correct, with odometry 0 twins and 71 correct.
 """
 
 from __future__ import annotations
@@ -103,9 +108,8 @@ class DsClusterConfig:
         Fewer matches give an infinite ``d_V``.
     shortlist : int
         Earlier frames measured per query, the nearest by ``shortlist_index``; 0 measures all
-        (paper). On the synthetic world's first 300 frames 10 lost 2 of the 24 hypotheses
-        accepted with all pairs (near the end of the run, where fewer neighbours support them), 40
-        lost none (``scripts/bench_ds.py``).
+        (paper). 60 by words loses no hypothesis accepted with all pairs on the synthetic world
+        or Lip6 Outdoor, 40 lost 2 of 103 on the synthetic world (``scripts/bench_ds.py``).
     shortlist_index : {"fs", "words"}
         How the shortlist ranks earlier frames: ``fs``, cosine of Fourier Signature magnitudes
         (a global descriptor of a panorama); ``words``, tf-idf over a codebook of the SIFT
@@ -143,8 +147,8 @@ class DsClusterConfig:
     max_features: int = 500
     ratio: float = 0.8
     min_matches: int = 8
-    shortlist: int = 40
-    shortlist_index: str = "fs"
+    shortlist: int = 60
+    shortlist_index: str = "words"
     fs_components: int = 16
     fs_rows: int | None = 16
     path_window: int = 5

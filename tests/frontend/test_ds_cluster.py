@@ -51,7 +51,9 @@ def _frame(index, place, x):
 
 
 @pytest.mark.parametrize(
-    "shortlist", [{}, {"shortlist": 10, "shortlist_index": "words"}], ids=["fs-40", "words-10"]
+    "shortlist",
+    [{}, {"shortlist": 40, "shortlist_index": "fs"}, {"shortlist": 10, "shortlist_index": "words"}],
+    ids=["default", "fs-40", "words-10"],
 )
 def test_revisit_is_accepted_and_a_twin_far_away_by_odometry_is_not(shortlist):
     # places 0..59 along x; a revisit of places 5..12 where odometry agrees, then the same images
@@ -65,7 +67,7 @@ def test_revisit_is_accepted_and_a_twin_far_away_by_odometry_is_not(shortlist):
     for f in frames:
         method.observe(f)
     accepted = {(h.query, h.match) for h in method.finish()}
-    if shortlist:
+    if shortlist.get("shortlist_index") == "words":
         c = method.config
         measured = sum(min(k, c.shortlist + c.path_window) for k in range(len(frames)))
         assert method.pairs_measured == measured < len(frames) * (len(frames) - 1) // 4
