@@ -101,7 +101,6 @@ __all__ = [
     "EVIDENCE_AFTER",
     "EVIDENCE_THRESHOLD",
     "EVIDENCE_TABLE",
-    "EVIDENCE_PATHS",
     "ENTITY_PATHS",
     "ODOMETRY_COLOUR",
     "GROUND_TRUTH_COLOUR",
@@ -165,7 +164,6 @@ EVIDENCE_BEFORE = "plots/evidence/belief_before"
 EVIDENCE_AFTER = "plots/evidence/support_after"
 EVIDENCE_THRESHOLD = "plots/evidence/threshold"
 EVIDENCE_TABLE = "analysis/evidence"
-EVIDENCE_PATHS = (EVIDENCE_BEFORE, EVIDENCE_AFTER, EVIDENCE_THRESHOLD, EVIDENCE_TABLE)
 
 # Fixed paths; the per-key diagnostics below DIAGNOSTICS depend on the method, and the threshold,
 # errors and match views on what the run has (a threshold, ground truth, images or scans).
