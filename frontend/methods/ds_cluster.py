@@ -227,9 +227,11 @@ class DsClusterMethod:
         """Forget every frame and decision."""
         self._indices: list[int] = []
         self._features: list[Features] = []
-        self._signatures: list[np.ndarray] = []  # (D,) unit-norm FS magnitudes per frame
-        words = SphereTsidfConfig()  # bovw-tfidf's codebook settings
-        self._words = WordShortlist(words.word_radius, word_index(words))
+        self._signatures: list[np.ndarray] = []  # (D,) unit-norm FS magnitudes per frame (index "fs")
+        self._words: WordShortlist | None = None  # the word index (index "words")
+        if self.config.shortlist and self.config.shortlist_index == "words":
+            words = SphereTsidfConfig()  # bovw-tfidf's codebook settings
+            self._words = WordShortlist(words.word_radius, word_index(words))
         self._odometry: list[np.ndarray | None] = []  # (2,) odometry position per frame [m]
         self._measured: dict[tuple[int, int], VisualDistance] = {}  # (later slot, earlier slot)
         self._measured_from: list[list[int]] = []  # per slot: the earlier slots it was measured against
@@ -245,22 +247,23 @@ class DsClusterMethod:
         c = self.config
         return np.diag([c.translation_sigma**-2, c.translation_sigma**-2, c.heading_sigma**-2])
 
-    def _shortlist(self, features: Features, magnitudes: np.ndarray, slot: int) -> np.ndarray:
-        """Earlier slots to measure: the path window and the nearest by ``shortlist_index``."""
+    def _shortlist(self, frame: Frame, features: Features, slot: int) -> np.ndarray:
+        """Earlier slots to measure: the path window and the nearest by ``shortlist_index``,
+        whose index then holds the frame (only the index in use is computed)."""
         c = self.config
-        recent = np.arange(max(0, slot - c.path_window), slot)
-        n_older = max(0, slot - c.path_window)
         if c.shortlist == 0:
             return np.arange(slot)
-        if c.shortlist_index == "words":
+        n_older = max(0, slot - c.path_window)
+        if self._words is not None:
             best = self._words.rank_and_insert(features.descriptors, c.shortlist, n_older)
-            return np.concatenate([best, recent])
-        if n_older <= c.shortlist:
-            return np.arange(slot)
-        database = np.asarray(self._signatures[:n_older])
-        scores = database @ magnitudes  # cosine similarity of unit-norm magnitudes
-        best = np.argpartition(-scores, c.shortlist - 1)[: c.shortlist]
-        return np.concatenate([np.sort(best), recent])
+        else:
+            magnitudes = signature_magnitudes(fourier_signature(frame.image, c.fs_components, c.fs_rows))
+            self._signatures.append(magnitudes)
+            if n_older <= c.shortlist:
+                return np.arange(slot)
+            scores = np.asarray(self._signatures[:n_older]) @ magnitudes  # cosine of unit-norm magnitudes
+            best = np.sort(np.argpartition(-scores, c.shortlist - 1)[: c.shortlist])
+        return np.concatenate([best, np.arange(n_older, slot)])
 
     def observe(self, frame: Frame) -> LoopDetection:
         """Measure ``frame`` against its shortlist, answer provisionally, then insert it."""
@@ -272,9 +275,8 @@ class DsClusterMethod:
             )
         c = self.config
         features = sift_features(frame.image, c.max_features)
-        magnitudes = signature_magnitudes(fourier_signature(frame.image, c.fs_components, c.fs_rows))
         slot = len(self._indices)
-        shortlist = [int(other) for other in self._shortlist(features, magnitudes, slot)]
+        shortlist = [int(other) for other in self._shortlist(frame, features, slot)]
         for other in shortlist:
             vd = visual_distance(features, self._features[other], c.ratio, c.min_matches)
             self._measured[(slot, other)] = vd
@@ -282,7 +284,6 @@ class DsClusterMethod:
         self._measured_from.append(shortlist)
         self._indices.append(frame.index)
         self._features.append(features)
-        self._signatures.append(magnitudes)
         self._odometry.append(None if frame.odometry is None else np.asarray(frame.odometry)[:2, -1].copy())
         return self._answer(frame.index, slot)
 
