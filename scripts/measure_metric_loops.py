@@ -106,12 +106,13 @@ def main() -> None:
         verified += [h for h in detection.candidates if h.evidence["inliers"] >= method.config.min_inliers]
     world = synthetic_world(args.seed)
     errors, relative_errors, counts = [], [], []
-    for place, points in method._points.items():
+    geometry = method._geometry
+    for place, points in geometry.triangulated().items():
         ok = np.isfinite(points[:, 0])
         counts.append(int(ok.sum()))
         if not ok.any():
             continue
-        bearings = method._index.place_bearings[place][ok]
+        bearings = geometry.bearings[place][ok]
         true = _true_ranges(world, se2_params(truth[method._frame_indices[place]]), bearings)
         measured = np.hypot(points[ok, 0], points[ok, 1])
         errors.append(measured - true)

@@ -41,11 +41,14 @@ class Features:
     descriptors : ndarray, shape (n, 128), float32
     sq_norms : ndarray, shape (n,), float32
         Squared norm of each descriptor (for the distance expansion).
+    points : ndarray, shape (n, 2), float64
+        Pixel coordinates ``(u, v)`` of each keypoint [pixels].
     """
 
     angles: np.ndarray
     descriptors: np.ndarray
     sq_norms: np.ndarray
+    points: np.ndarray
 
     def __len__(self) -> int:
         return len(self.angles)
@@ -86,11 +89,12 @@ def sift_features(image: np.ndarray, max_features: int = 500) -> Features:
     sift = cv2.SIFT_create(nfeatures=max_features)
     keypoints, descriptors = sift.detectAndCompute(grey, None)
     if descriptors is None or not keypoints:
-        return Features(np.zeros(0), np.zeros((0, 128), np.float32), np.zeros(0, np.float32))
-    x = np.array([k.pt[0] for k in keypoints], dtype=np.float64)
-    angles = np.mod(2.0 * np.pi * x / grey.shape[1], 2.0 * np.pi)
+        empty = np.zeros((0, 128), np.float32)
+        return Features(np.zeros(0), empty, np.zeros(0, np.float32), np.zeros((0, 2)))
+    points = np.array([k.pt for k in keypoints], dtype=np.float64)
+    angles = np.mod(2.0 * np.pi * points[:, 0] / grey.shape[1], 2.0 * np.pi)
     descriptors = np.ascontiguousarray(descriptors, dtype=np.float32)
-    return Features(angles, descriptors, np.einsum("ij,ij->i", descriptors, descriptors))
+    return Features(angles, descriptors, np.einsum("ij,ij->i", descriptors, descriptors), points)
 
 
 def match_features(query: Features, match: Features, ratio: float = 0.8) -> np.ndarray:

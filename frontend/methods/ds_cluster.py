@@ -23,8 +23,14 @@ unmeasured pair counts as infinitely far, so complete linkage never puts it in o
 these measurements (candidates outside the ``exclusion_window``, the nearest accepted when within
 ``cluster_distance``), a provisional answer that ``finish`` replaces.
 
-An accepted hypothesis becomes a relative-pose constraint as ``fs``'s do: heading from the
-angular alignment of the two prototypes, translation zero with a place-radius covariance.
+A hypothesis becomes a relative-pose constraint. With ``metric`` and planar odometry it is the
+metric pose of ``frontend.bow.metric_loop``, as ``sphere-tsidf``'s (the earlier frame
+triangulated against the frames two before and after it, the query located from its mutual
+ratio-test SIFT matches to those points; ``sphere-tsidf``'s parameters); otherwise, or when that
+geometry is too weak, as ``fs``'s: heading from the angular alignment of the two images,
+translation zero with a place-radius covariance. Online, only each query's best candidate gets
+the metric pose (the one accepted, and the one a fusion reads); the others keep the fallback.
+Scores and decisions do not depend on it.
 
 Score of a hypothesis: its support after evidence collection (``finish``); of a per-query
 candidate: the similarity ``s_V = 1 / (1 + d_V / similarity_scale)``.
@@ -51,6 +57,9 @@ Deviations from the paper, and why:
   hypothesis on the whole synthetic world (692 frames) nor on Lip6 Outdoor (1063); the Fourier
   Signature's 40, the default before, lost 19 of 103 on the synthetic world (it held on its first
   300 frames, where it was chosen) and 10 of 103 on Lip6's pinhole frames, which it does not model.
+- The metric loop pose above (the paper's loops carry no metric constraint): on revisits driven
+  0.5-0.8 m to the side, the zero-translation constraint is off by as much (seed 0, as a member
+  of ``appearance+ds-cluster``: 12 loops handed over more than 0.5 m off, none false by place).
 - Odometry as a second source of evidence (``odometry_drift``), combined after the neighbours
   by Yager's rule (by Dempster's, neighbours agreeing on ``H`` would normalise its ``notH``
   away). Images alone cannot reject the synthetic world's twin places: they are exact copies,
@@ -71,6 +80,8 @@ from typing import ClassVar
 import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 
+from loopgraph.frontend.bow.bearings import image_bearings
+from loopgraph.frontend.bow.metric_loop import MetricSettings, PlaceGeometry, ratio_matches
 from loopgraph.frontend.bow.shortlist import WordShortlist
 from loopgraph.frontend.descriptors.fourier_signature import fourier_signature, signature_magnitudes
 from loopgraph.frontend.descriptors.visual_distance import (
@@ -141,7 +152,11 @@ class DsClusterConfig:
     candidates : int
         Scored candidates kept per query.
     translation_sigma, heading_sigma : float
-        Loop constraint standard deviations [m], [rad] (translation: a place's radius).
+        Loop constraint standard deviations [m], [rad] (translation: a place's radius) without a
+        metric pose.
+    metric : bool
+        Give hypotheses a metric pose where the geometry allows (module docstring; the other
+        parameters of ``frontend.bow.metric_loop.MetricSettings`` are ``sphere-tsidf``'s).
     """
 
     max_features: int = 500
@@ -165,6 +180,7 @@ class DsClusterConfig:
     candidates: int = 10
     translation_sigma: float = 0.3
     heading_sigma: float = 0.05
+    metric: bool = True
 
     def __post_init__(self) -> None:
         if self.max_features < 2 or self.min_matches < 1 or self.shortlist < 0 or self.candidates < 1:
@@ -233,6 +249,9 @@ class DsClusterMethod:
             words = SphereTsidfConfig()  # bovw-tfidf's codebook settings
             self._words = WordShortlist(words.word_radius, word_index(words))
         self._odometry: list[np.ndarray | None] = []  # (2,) odometry position per frame [m]
+        c = self.config
+        self._geometry = PlaceGeometry(MetricSettings(translation_sigma=c.translation_sigma,
+                                                      heading_sigma=c.heading_sigma))  # fmt: skip
         self._measured: dict[tuple[int, int], VisualDistance] = {}  # (later slot, earlier slot)
         self._measured_from: list[list[int]] = []  # per slot: the earlier slots it was measured against
         self.hypotheses: list[LoopHypothesis] = []  # every batch hypothesis of the last finish
@@ -244,8 +263,15 @@ class DsClusterMethod:
         return 1.0 / (1.0 + distance / self.config.similarity_scale)
 
     def _information(self) -> np.ndarray:
-        c = self.config
-        return np.diag([c.translation_sigma**-2, c.translation_sigma**-2, c.heading_sigma**-2])
+        return self._geometry.settings.fallback_information()
+
+    def _constraint(self, slot: int, other: int, heading: float) -> tuple[np.ndarray, np.ndarray, dict]:
+        """``(T_match_query, information, evidence)`` of the pair (later slot, earlier slot)."""
+        geometry = self._geometry
+        if not self.config.metric:
+            return se2(0.0, 0.0, heading), self._information(), {"metric": 0.0}
+        qi, mi = ratio_matches(geometry.unit(slot), geometry.unit(other), geometry.settings.verify_ratio)
+        return geometry.constraint(other, geometry.bearings[slot], qi, mi, heading, self._indices[slot])
 
     def _shortlist(self, frame: Frame, features: Features, slot: int) -> np.ndarray:
         """Earlier slots to measure: the path window and the nearest by ``shortlist_index``,
@@ -285,6 +311,11 @@ class DsClusterMethod:
         self._indices.append(frame.index)
         self._features.append(features)
         self._odometry.append(None if frame.odometry is None else np.asarray(frame.odometry)[:2, -1].copy())
+        if frame.camera in self.cameras:
+            bearings = image_bearings(features.points, frame.image.shape, frame.camera, 0.0)
+            self._geometry.add(bearings, features.descriptors, frame.odometry)
+        else:  # no bearings from a column: the zero-translation constraint only
+            self._geometry.add(np.full((len(features), 3), np.nan), features.descriptors, None)
         return self._answer(frame.index, slot)
 
     def _answer(self, index: int, slot: int) -> LoopDetection:
@@ -300,9 +331,13 @@ class DsClusterMethod:
         for rank, (distance, other) in enumerate(found[: c.candidates]):
             vd = self._measured[(slot, other)]
             evidence = {"distance": distance, "rank": float(rank), "matches": float(vd.matches)}
+            if rank == 0:  # the one accepted, and the one a fusion reads (``source_hypotheses``)
+                T, information, more = self._constraint(slot, other, vd.alignment)
+            else:
+                T, information, more = se2(0.0, 0.0, vd.alignment), self._information(), {"metric": 0.0}
             candidates.append(
-                LoopHypothesis(index, self._indices[other], self._similarity(distance), self.name, evidence,
-                               se2(0.0, 0.0, vd.alignment), self._information())  # fmt: skip
+                LoopHypothesis(index, self._indices[other], self._similarity(distance), self.name,
+                               {**evidence, **more}, T, information)  # fmt: skip
             )
         accepted = tuple(candidates[:1]) if candidates and found[0][0] <= c.cluster_distance else ()
         diagnostics = {"best_distance": found[0][0]} if found else {}
@@ -378,9 +413,10 @@ class DsClusterMethod:
             extra = {"distance": dist, "similarity": s, "neighbours": float(ev.neighbours)}
             extra.update(mass_columns(ev))
             score = float(min(max(ev.support, 0.0), 1.0))
+            T, information, more = self._constraint(q, m, heading)
             self.hypotheses.append(
-                LoopHypothesis(self._indices[q], self._indices[m], score, self.name, extra,
-                               se2(0.0, 0.0, heading), self._information())  # fmt: skip
+                LoopHypothesis(self._indices[q], self._indices[m], score, self.name, {**extra, **more},
+                               T, information)  # fmt: skip
             )
             self.accepted[k] = ev.support >= c.support_threshold
         return [h for h, ok in zip(self.hypotheses, self.accepted, strict=True) if ok]

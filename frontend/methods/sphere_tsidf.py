@@ -18,7 +18,7 @@ Both share one bag-of-words stack (``frontend.bow``) and Angeli et al.'s Bayes f
 7. candidates: the integrated peaks, best first; each is checked by RANSAC of the epipolar
    constraint on the bearings of mutual ratio-test SIFT matches (``bow.verification``, when
    ``verify``), and becomes a constraint: with ``metric`` and planar odometry, the metric pose
-   of ``bow.relative_pose`` (below); otherwise the relative heading from the matched bearings,
+   of ``bow.metric_loop`` (below); otherwise the relative heading from the matched bearings,
    translation zero with the covariance of a place's radius (as ``fs``).
 
 Metric constraint (``metric``, not in the paper): the place's features matched in the places
@@ -60,12 +60,12 @@ from loopgraph.frontend.bow.bearings import image_bearings
 from loopgraph.frontend.bow.codebook import IncrementalCodebook, unit_descriptors
 from loopgraph.frontend.bow.density import ring_histograms
 from loopgraph.frontend.bow.inverted_index import InvertedIndex
-from loopgraph.frontend.bow.relative_pose import locate, place_points
+from loopgraph.frontend.bow.metric_loop import MetricSettings, PlaceGeometry, ratio_matches
 from loopgraph.frontend.bow.scoring import SCORINGS, place_scores
 from loopgraph.frontend.bow.verification import epipolar_inliers, relative_heading
 from loopgraph.frontend.bow.word_cells import CellIndex
 from loopgraph.frontend.bow.word_tree import WordTree
-from loopgraph.frontend.geometry import relative, se2
+from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.methods.bayes_filter import (
     bayes_update,
     gaussian_kernel,
@@ -266,23 +266,6 @@ def word_index(config: SphereTsidfConfig) -> WordTree | CellIndex:
     return CellIndex(128, config.codebook_cells, config.codebook_probes, config.codebook_train, seed=0)
 
 
-def _ratio_matches(a: np.ndarray, b: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
-    """Mutual nearest neighbours of unit descriptors passing the ratio test, ``(rows of a, rows of b)``."""
-    if len(a) < 2 or len(b) < 2:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    sim = a @ b.T
-    top2 = np.argpartition(-sim, 1, axis=1)[:, :2]
-    rows = np.arange(len(a))
-    s1, s2 = sim[rows, top2[:, 0]], sim[rows, top2[:, 1]]
-    swap = s2 > s1
-    best = np.where(swap, top2[:, 1], top2[:, 0])
-    s1, s2 = np.maximum(s1, s2), np.minimum(s1, s2)
-    d1, d2 = np.sqrt(np.maximum(2 - 2 * s1, 0)), np.sqrt(np.maximum(2 - 2 * s2, 0))
-    mutual = np.argmax(sim, axis=0)[best] == rows
-    keep = (d1 < ratio * d2) & mutual
-    return rows[keep], best[keep]
-
-
 def _grey(image: np.ndarray) -> np.ndarray:
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
 
@@ -307,9 +290,7 @@ class SphereTsidfMethod:
         self._frame_indices: list[int] = []
         self._posterior = np.ones(1)  # no place yet: "no loop" is certain
         self._accepted: list[LoopHypothesis] = []
-        self._descriptors: list[np.ndarray] = []  # per place, (N, 128) uint8
-        self._odometry: list[np.ndarray | None] = []  # per place, planar T_odom_body or None
-        self._points: dict[int, np.ndarray] = {}  # place -> its features' 3-D points (N, 3), NaN: none
+        self._geometry = PlaceGeometry(MetricSettings.of(c))  # bearings, descriptors, odometry per place
 
     def _features(self, frame: Frame):
         """``(bearings (N, 3), descriptors (N, 128) float32)`` of the frame's SIFT keypoints."""
@@ -335,9 +316,9 @@ class SphereTsidfMethod:
         with its place on Lip6 (10 % of them 2 or fewer), too few for a geometric test.
         """
         c = self.config
-        qi, mi = _ratio_matches(unit, unit_descriptors(self._descriptors[place]), c.verify_ratio)
+        qi, mi = ratio_matches(unit, self._geometry.unit(place), c.verify_ratio)
         matches = inliers = len(qi)
-        bq, bm = bearings[qi], self._index.place_bearings[place][mi]
+        bq, bm = bearings[qi], self._geometry.bearings[place][mi]
         if c.verify:
             mask = epipolar_inliers(bq, bm, c.verify_threshold_deg, c.ransac_iterations, seed)
             inliers = int(mask.sum())
@@ -346,56 +327,13 @@ class SphereTsidfMethod:
             qi, mi, bq, bm = qi[mask], mi[mask], bq[mask], bm[mask]
         return qi, mi, inliers, matches, relative_heading(bq, bm)
 
-    def _place_points(self, place: int) -> np.ndarray | None:
-        """The place's features triangulated against its neighbours (cached), None without odometry."""
-        if place in self._points:
-            return self._points[place]
-        c = self.config
-        odometry = self._odometry
-        if odometry[place] is None:
-            return None
-        bearings = self._index.place_bearings[place]
-        unit = unit_descriptors(self._descriptors[place])
-        views = []
-        for other in (place - c.baseline_frames, place + c.baseline_frames):
-            if not 0 <= other < len(odometry) or odometry[other] is None:
-                continue
-            T = relative(odometry[place], odometry[other])
-            if np.hypot(T[0, 2], T[1, 2]) < c.min_baseline:
-                continue
-            rows, cols = _ratio_matches(unit, unit_descriptors(self._descriptors[other]), c.verify_ratio)
-            views.append((rows, bearings[rows], self._index.place_bearings[other][cols], T))
-        points = place_points(len(bearings), views, c.min_parallax_deg, c.pose_threshold_deg)
-        if place + c.baseline_frames < len(odometry):  # both neighbours seen: final
-            self._points[place] = points
-        return points
-
     def _constraint(
         self, bearings: np.ndarray, qi: np.ndarray, mi: np.ndarray, place: int, heading: float, seed: int
     ) -> tuple[np.ndarray, np.ndarray, dict]:
         """``(T_match_query, information, evidence)`` of a candidate: metric pose or zero translation."""
-        c = self.config
-        fallback = se2(0.0, 0.0, heading), self._information(), {"metric": 0.0}
-        points = self._place_points(place) if c.metric and len(qi) >= c.pose_min_inliers else None
-        if points is None:
-            return fallback
-        known = np.isfinite(points[mi, 0])
-        if known.sum() < c.pose_min_inliers:
-            return fallback
-        pose = locate(points[mi[known]], bearings[qi[known]], c.pose_threshold_deg, c.pose_iterations, seed,
-                      c.pose_min_inliers, c.pose_sigma_floor_deg)  # fmt: skip
-        if pose is None:
-            return fallback
-        covariance = c.pose_covariance_scale * pose.covariance
-        sigma = np.sqrt(np.diag(covariance))
-        if max(sigma[0], sigma[1]) > c.translation_sigma or sigma[2] > c.heading_sigma:
-            return fallback
-        if np.hypot(*pose.T_place_query[:2, 2]) > c.max_metric_distance:
-            return fallback
-        floor = np.array([c.pose_min_translation_sigma] * 2 + [c.pose_min_heading_sigma]) ** 2
-        covariance = covariance + np.diag(np.maximum(floor - np.diag(covariance), 0.0))  # stays PD
-        evidence = {"metric": 1.0, "located": float(pose.inliers.sum()), "pose_rms_deg": pose.rms_deg}
-        return pose.T_place_query, np.linalg.inv(covariance), evidence
+        if not self.config.metric:
+            return se2(0.0, 0.0, heading), self._information(), {"metric": 0.0}
+        return self._geometry.constraint(place, bearings, qi, mi, heading, seed)
 
     def observe(self, frame: Frame) -> LoopDetection:
         """Score ``frame`` against the places older than the exclusion window, then insert it."""
@@ -441,10 +379,8 @@ class SphereTsidfMethod:
                 accepted.append(best)
                 self._accepted.append(best)
         index.add_place(words, histograms, bearings)
-        self._descriptors.append(np.asarray(descriptors).astype(np.uint8))  # OpenCV SIFT: integers 0..255
+        self._geometry.add(index.place_bearings[-1], descriptors, frame.odometry)
         self._frame_indices.append(frame.index)
-        planar = frame.odometry is not None and np.shape(frame.odometry) == (3, 3)
-        self._odometry.append(np.asarray(frame.odometry, dtype=np.float64) if planar else None)
         diagnostics = {
             "no_loop": float(posterior[0]), "features": float(len(words)), "new_words": float(new.sum()),
             "words": float(len(self._codebook)), "best_score": candidates[0].score if candidates else 0.0,
@@ -453,8 +389,7 @@ class SphereTsidfMethod:
                              {"posterior": posterior} if eligible else {})
 
     def _information(self) -> np.ndarray:
-        c = self.config
-        return np.diag([c.translation_sigma**-2, c.translation_sigma**-2, c.heading_sigma**-2])
+        return self._geometry.settings.fallback_information()
 
     def finish(self) -> list[LoopHypothesis]:
         """Every hypothesis accepted online (decisions are per query)."""

@@ -99,3 +99,34 @@ def test_a_pinhole_frame_gets_one_warning_and_fusion_does_not_run_the_method_on_
 def test_an_unknown_shortlist_index_is_refused():
     with pytest.raises(ValueError, match="shortlist_index must be one of fs, words"):
         make_method("ds-cluster", {"shortlist_index": "bow"})
+
+
+@pytest.mark.parametrize("metric", [True, False])
+def test_a_revisit_driven_to_the_side_gets_its_metric_pose(metric):
+    # frames 5-14 and their revisit 220-226 of the synthetic world (seed 0), odometry exact: the
+    # revisit is driven 0.4-1.0 m beside the first pass, which the zero translation misses (a query
+    # farther than ``max_metric_distance``, 1 m, keeps the fallback: 221 -> 9, 1.04 m)
+    config = SyntheticConfig()
+    frames = [render_frame(config, i) for i in [*range(5, 15), *range(220, 227)]]
+    frames = [dataclasses.replace(f, odometry=f.ground_truth) for f in frames]
+    method = make_method("ds-cluster", {"metric": metric})
+    best = {}
+    for f in frames:
+        detection = method.observe(f)
+        if detection.accepted:
+            best[f.index] = detection.accepted[0]
+    truth = {f.index: f.ground_truth for f in frames}
+    checked = 0
+    for q, h in best.items():
+        T_true = np.linalg.inv(truth[h.match]) @ truth[q]
+        apart = np.hypot(*T_true[:2, 2])
+        if not 0.4 <= apart < 1.0:
+            continue
+        checked += 1
+        if metric:
+            assert h.evidence["metric"] == 1.0
+            assert np.hypot(*(h.T_match_query[:2, 2] - T_true[:2, 2])) < 0.03 < apart
+            assert h.information[0, 0] > 1.0 / 0.3**2  # tighter than the place radius
+        else:
+            assert h.evidence["metric"] == 0.0 and np.allclose(h.T_match_query[:2, 2], 0.0)
+    assert checked >= 2
