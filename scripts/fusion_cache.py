@@ -5,7 +5,8 @@ One cell = one loop-closure method on one dataset through ``loopgraph.detect``: 
 ``observe`` call, and the standard front-end metrics (``eval.detect``). Pickled under
 ``CACHE/members/METHOD__DATASET.pkl`` (written atomically: an interrupted run resumes).
 
-``replay`` turns a cell back into a method whose ``observe`` returns the recorded detection, so
+``replay`` turns a cell back into a method whose ``observe`` returns the recorded detection and
+whose ``finish`` the recorded decisions (a batch method's own, where the cell has them), so
 that ``fusion`` and ``appearance`` are evaluated through their own code (``FusionMethod``) on the
 recorded member outputs, and ``frames`` into light frames (no images, but their camera model) for
 the pipeline; a replayed member keeps its method's ``cameras``, so that ``fusion`` does not run it
@@ -109,6 +110,7 @@ def member_cell(method: str, dataset: str, cache: Path) -> dict:
             )
             for d in result.frontend.detections
         ],
+        "finished": [_pack(h) for h in result.frontend.hypotheses],  # the method's own finish()
         "frame_seconds": np.asarray(result.frontend.frame_seconds),
         "finish_seconds": result.frontend.finish_seconds,
         "odometry": frames.odometry,
@@ -140,6 +142,9 @@ class Replay:
         self.config = None
         self._by_query = {d.query: d for d in cell["detections"]}
         self._accepted: list[LoopHypothesis] = []
+        # a batch method's decisions (ds-cluster's clustering) are its finish(), not its online answers
+        finished = cell.get("finished")  # cells made before it was recorded: the online answers
+        self._finished = None if finished is None else [LoopHypothesis(*h) for h in finished]
         self.method = cell["method"]
         # the recorded method's camera models, so that fusion leaves it out where it did live
         self.cameras = getattr(method_class(self.method), "cameras", None)
@@ -150,7 +155,7 @@ class Replay:
         return detection
 
     def finish(self) -> list[LoopHypothesis]:
-        return list(self._accepted)
+        return list(self._accepted if self._finished is None else self._finished)
 
     def reset(self) -> None:
         self._accepted = []

@@ -135,6 +135,10 @@ class PlaceGeometry:
         planar = odometry is not None and np.shape(odometry) == (3, 3)
         self._odometry.append(np.asarray(odometry, dtype=np.float64) if planar else None)
 
+    def has_odometry(self, place: int) -> bool:
+        """Whether a place has a planar odometry pose (without one it gets no metric pose)."""
+        return self._odometry[place] is not None
+
     def unit(self, place: int) -> np.ndarray:
         """Unit-norm descriptors of a place, shape (N, 128)."""
         return unit_descriptors(self.descriptors[place])

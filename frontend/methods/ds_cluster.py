@@ -268,7 +268,7 @@ class DsClusterMethod:
     def _constraint(self, slot: int, other: int, heading: float) -> tuple[np.ndarray, np.ndarray, dict]:
         """``(T_match_query, information, evidence)`` of the pair (later slot, earlier slot)."""
         geometry = self._geometry
-        if not self.config.metric:
+        if not (self.config.metric and geometry.has_odometry(other)):
             return se2(0.0, 0.0, heading), self._information(), {"metric": 0.0}
         qi, mi = ratio_matches(geometry.unit(slot), geometry.unit(other), geometry.settings.verify_ratio)
         return geometry.constraint(other, geometry.bearings[slot], qi, mi, heading, self._indices[slot])
