@@ -241,8 +241,18 @@ def group_hypotheses(
 def representative(
     members: Sequence[tuple[str, int]], hypotheses: Mapping[str, Sequence[LoopHypothesis]]
 ) -> LoopHypothesis:
-    """The member of a group whose relative pose is the most informative (largest log-determinant
-    of its information; the opener on ties or when none has one): its pair and pose stand for the group."""
+    """The member whose pair and pose stand for a group.
+
+    Among the members about the opener's query frame, the one whose relative pose is the most
+    informative (largest log-determinant of its information; the first, so the opener, on ties);
+    a member about another frame only when none of those has a pose. The group is the opener's
+    query: a member of a neighbouring query (another source's nearest answer within the
+    tolerance) standing for it would leave that frame without a loop, and hand over a second loop
+    for a frame that has its own group (2026-12-16: with ``ds-cluster``'s metric poses as
+    informative as ``sphere-tsidf``'s, the most informative member of any frame cost
+    ``appearance+ds-cluster`` 15 of the 319 truth queries on synthetic seed 0; chosen on the
+    training seeds 10-12, ``docs/benchmarks/fusion.md``).
+    """
 
     def information(member: tuple[str, int]) -> float:
         h = hypotheses[member[0]][member[1]]
@@ -251,7 +261,11 @@ def representative(
         sign, logdet = np.linalg.slogdet(np.asarray(h.information))
         return logdet if sign > 0 else -np.inf
 
-    s, k = max(members, key=information)
+    opener = hypotheses[members[0][0]][members[0][1]].query
+    own = [m for m in members if hypotheses[m[0]][m[1]].query == opener]
+    s, k = max(own, key=information)
+    if information((s, k)) == -np.inf:
+        s, k = max(members, key=information)
     return hypotheses[s][k]
 
 

@@ -1,5 +1,7 @@
 """Calibration (isotonic knots, measured ignorance) and the fusion of sources by Dempster's rule."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -20,6 +22,7 @@ from loopgraph.frontend.evidence.fusion import (
     fuse_sources,
     group_hypotheses,
     group_loops,
+    representative,
     source_hypotheses,
 )
 from loopgraph.frontend.evidence.neighbours import neighbour_weight
@@ -138,7 +141,7 @@ def test_a_group_takes_the_other_sources_answer_for_the_same_query_first():
 
 def test_two_agreeing_sources_by_hand():
     config = DsFilterConfig(odometry_drift=0.0, cycle_tolerance=None)
-    hyps = {"a": [_hyp(100, 10)], "b": [_hyp(102, 11, method="b", info=4.0)]}
+    hyps = {"a": [_hyp(100, 10)], "b": [_hyp(100, 12, method="b", info=4.0)]}
     accepted = {"a": np.array([True]), "b": np.array([True])}
     cals = {"a": _flat(0.8, 0.25), "b": _flat(0.7, 0.5)}
     (fused,) = fuse_sources(hyps, accepted, cals, config, tolerance=5, name="fusion")
@@ -148,10 +151,11 @@ def test_two_agreeing_sources_by_hand():
     ev = fused.hypothesis.evidence
     assert set(FUSION_KEYS) <= set(ev) and ev["fusion_sources"] == 2.0
     assert ev["belief_a"] == pytest.approx(0.8) and ev["belief_b"] == pytest.approx(0.7)
-    # a opens the group (higher support), b has the more informative pose: its pair and pose stand
+    # a opens the group (higher support), b's answer for the same frame has the more informative
+    # pose: its pair and pose stand
     assert fused.members == (("a", 0), ("b", 0))
     assert fused.hypothesis.method == "fusion"
-    assert (fused.hypothesis.query, fused.hypothesis.match) == (102, 11)
+    assert (fused.hypothesis.query, fused.hypothesis.match) == (100, 12)
     np.testing.assert_allclose(fused.hypothesis.information, np.eye(3) * 4.0)
 
 
@@ -225,3 +229,16 @@ def test_a_candidate_the_source_did_not_accept_gets_neighbour_evidence_but_gives
         )
         assert fused[query].hypothesis.score == pytest.approx(expected[{"H"}])
         assert fused[query].hypothesis.score > binary_mass(0.1, 0.8)[{"H"}]
+
+
+def test_the_representative_is_about_the_openers_query_unless_none_of_those_has_a_pose():
+    loose, tight = np.diag([11.0, 11.0, 400.0]), np.diag([400.0, 400.0, 1e4])
+    opener = LoopHypothesis(200, 20, 0.99, "a", {}, se2(0.1, 0.0, 0.0), loose)
+    same_query = LoopHypothesis(200, 21, 0.90, "b", {}, se2(0.2, 0.0, 0.0), tight)
+    neighbour = LoopHypothesis(201, 21, 0.95, "c", {}, se2(0.3, 0.0, 0.0), 10 * tight)
+    hypotheses = {"a": [opener], "b": [same_query], "c": [neighbour]}
+    # the most informative of the opener's frame, not the neighbouring frame's tighter one
+    assert representative((("a", 0), ("b", 0), ("c", 0)), hypotheses) is same_query
+    assert representative((("a", 0), ("c", 0)), hypotheses) is opener
+    no_pose = dataclasses.replace(opener, T_match_query=None, information=None)
+    assert representative((("a", 0), ("c", 0)), {"a": [no_pose], "c": [neighbour]}) is neighbour
