@@ -57,7 +57,7 @@ def ratio_matches(a: np.ndarray, b: np.ndarray, ratio: float) -> tuple[np.ndarra
 
 @dataclass(frozen=True)
 class MetricSettings:
-    """Parameters of the metric loop pose (documented in ``SphereTsidfConfig``).
+    """Parameters of the metric loop pose (documented, with their defaults, in ``SphereTsidfConfig``).
 
     Attributes
     ----------
@@ -81,20 +81,20 @@ class MetricSettings:
         The fallback's standard deviations [m], [rad]; a fit less certain keeps the fallback.
     """
 
-    baseline_frames: int = 2
-    min_baseline: float = 0.2
-    verify_ratio: float = 0.8
-    min_parallax_deg: float = 2.0
-    pose_threshold_deg: float = 1.0
-    pose_min_inliers: int = 8
-    pose_iterations: int = 100
-    pose_sigma_floor_deg: float = 0.1
-    pose_covariance_scale: float = 5.0
-    pose_min_translation_sigma: float = 0.05
-    pose_min_heading_sigma: float = 0.01
-    max_metric_distance: float = 1.0
-    translation_sigma: float = 0.3
-    heading_sigma: float = 0.05
+    baseline_frames: int
+    min_baseline: float
+    verify_ratio: float
+    min_parallax_deg: float
+    pose_threshold_deg: float
+    pose_min_inliers: int
+    pose_iterations: int
+    pose_sigma_floor_deg: float
+    pose_covariance_scale: float
+    pose_min_translation_sigma: float
+    pose_min_heading_sigma: float
+    max_metric_distance: float
+    translation_sigma: float
+    heading_sigma: float
 
     @classmethod
     def of(cls, config) -> MetricSettings:

@@ -73,6 +73,7 @@ Deviations from the paper, and why:
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 from typing import ClassVar
@@ -250,8 +251,9 @@ class DsClusterMethod:
             self._words = WordShortlist(words.word_radius, word_index(words))
         self._odometry: list[np.ndarray | None] = []  # (2,) odometry position per frame [m]
         c = self.config
-        self._geometry = PlaceGeometry(MetricSettings(translation_sigma=c.translation_sigma,
-                                                      heading_sigma=c.heading_sigma))  # fmt: skip
+        settings = MetricSettings.of(SphereTsidfConfig())  # sphere-tsidf's, with this method's fallback
+        sigmas = {"translation_sigma": c.translation_sigma, "heading_sigma": c.heading_sigma}
+        self._geometry = PlaceGeometry(dataclasses.replace(settings, **sigmas))
         self._measured: dict[tuple[int, int], VisualDistance] = {}  # (later slot, earlier slot)
         self._measured_from: list[list[int]] = []  # per slot: the earlier slots it was measured against
         self.hypotheses: list[LoopHypothesis] = []  # every batch hypothesis of the last finish
