@@ -117,7 +117,7 @@ class PlaceGeometry:
     def __init__(self, settings: MetricSettings) -> None:
         self.settings = settings
         self.bearings: list[np.ndarray] = []  # per place, (N, 3) unit bearings in its body frame
-        self.descriptors: list[np.ndarray] = []  # per place, (N, 128) uint8 SIFT
+        self.descriptors: list[np.ndarray] = []  # per place, (N, 128) SIFT, integer values
         self._odometry: list[np.ndarray | None] = []  # per place, planar T_odom_body or None
         self._points: dict[int, np.ndarray] = {}  # place -> (N, 3) points, NaN: none; final only
 
@@ -127,11 +127,12 @@ class PlaceGeometry:
     def add(self, bearings: np.ndarray, descriptors: np.ndarray, odometry) -> None:
         """Store a place: bearings (N, 3), SIFT descriptors (N, 128) and its odometry pose or None.
 
-        Descriptors are kept as uint8 (OpenCV's SIFT values are integers 0..255); odometry is
-        kept only when planar (an SE(2) matrix, shape (3, 3)).
+        The arrays are kept as given, not copied (a method that holds them already shares them;
+        OpenCV's SIFT values are integers 0..255, so uint8 holds them exactly); odometry is kept
+        only when planar (an SE(2) matrix, shape (3, 3)).
         """
         self.bearings.append(bearings)
-        self.descriptors.append(np.asarray(descriptors).astype(np.uint8))
+        self.descriptors.append(np.asarray(descriptors))
         planar = odometry is not None and np.shape(odometry) == (3, 3)
         self._odometry.append(np.asarray(odometry, dtype=np.float64) if planar else None)
 

@@ -379,7 +379,8 @@ class SphereTsidfMethod:
                 accepted.append(best)
                 self._accepted.append(best)
         index.add_place(words, histograms, bearings)
-        self._geometry.add(index.place_bearings[-1], descriptors, frame.odometry)
+        # OpenCV's SIFT values are integers 0..255: uint8 holds them in a quarter of the memory
+        self._geometry.add(index.place_bearings[-1], np.asarray(descriptors).astype(np.uint8), frame.odometry)
         self._frame_indices.append(frame.index)
         diagnostics = {
             "no_loop": float(posterior[0]), "features": float(len(words)), "new_words": float(new.sum()),
