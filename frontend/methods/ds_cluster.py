@@ -29,7 +29,8 @@ triangulated against the frames two before and after it, the query located from 
 ratio-test SIFT matches to those points; ``sphere-tsidf``'s parameters); otherwise, or when that
 geometry is too weak, as ``fs``'s: heading from the angular alignment of the two images,
 translation zero with a place-radius covariance. Online, only each query's best candidate gets
-the metric pose (the one accepted, and the one a fusion reads); the others keep the fallback.
+the metric pose (the one accepted, and the one a fusion reads), and in ``finish`` only the
+accepted hypotheses (the loops); the others keep the fallback.
 Scores and decisions do not depend on it.
 
 Score of a hypothesis: its support after evidence collection (``finish``); of a per-query
@@ -415,10 +416,13 @@ class DsClusterMethod:
             extra = {"distance": dist, "similarity": s, "neighbours": float(ev.neighbours)}
             extra.update(mass_columns(ev))
             score = float(min(max(ev.support, 0.0), 1.0))
-            T, information, more = self._constraint(q, m, heading)
+            self.accepted[k] = ev.support >= c.support_threshold
+            if self.accepted[k]:  # the loops the back end gets (a pose for every one: +61 ms a frame at 10k)
+                T, information, more = self._constraint(q, m, heading)
+            else:
+                T, information, more = se2(0.0, 0.0, heading), self._information(), {"metric": 0.0}
             self.hypotheses.append(
                 LoopHypothesis(self._indices[q], self._indices[m], score, self.name, {**extra, **more},
                                T, information)  # fmt: skip
             )
-            self.accepted[k] = ev.support >= c.support_threshold
         return [h for h, ok in zip(self.hypotheses, self.accepted, strict=True) if ok]
