@@ -105,6 +105,10 @@ class MetricSettings:
         """Information of the zero-translation constraint, shape (3, 3) [1/m^2, 1/rad^2]."""
         return np.diag([self.translation_sigma**-2, self.translation_sigma**-2, self.heading_sigma**-2])
 
+    def fallback(self, heading: float) -> tuple[np.ndarray, np.ndarray, dict]:
+        """``(T, information, evidence)`` of the zero-translation constraint with ``heading`` [rad]."""
+        return se2(0.0, 0.0, heading), self.fallback_information(), {"metric": 0.0}
+
 
 class PlaceGeometry:
     """The stored frames' bearings, descriptors and planar odometry, and their triangulated points.
@@ -135,10 +139,6 @@ class PlaceGeometry:
         self.descriptors.append(np.asarray(descriptors))
         planar = odometry is not None and np.shape(odometry) == (3, 3)
         self._odometry.append(np.asarray(odometry, dtype=np.float64) if planar else None)
-
-    def has_odometry(self, place: int) -> bool:
-        """Whether a place has a planar odometry pose (without one it gets no metric pose)."""
-        return self._odometry[place] is not None
 
     def unit(self, place: int) -> np.ndarray:
         """Unit-norm descriptors of a place, shape (N, 128)."""
@@ -200,7 +200,7 @@ class PlaceGeometry:
             ``metric`` 1.0 with ``located`` and ``pose_rms_deg``, or ``metric`` 0.0 (the fallback).
         """
         s = self.settings
-        fallback = se2(0.0, 0.0, heading), s.fallback_information(), {"metric": 0.0}
+        fallback = s.fallback(heading)
         points = self.points(place) if len(qi) >= s.pose_min_inliers else None
         if points is None:
             return fallback
@@ -221,3 +221,13 @@ class PlaceGeometry:
         covariance = covariance + np.diag(np.maximum(floor - np.diag(covariance), 0.0))  # stays PD
         evidence = {"metric": 1.0, "located": float(pose.inliers.sum()), "pose_rms_deg": pose.rms_deg}
         return pose.T_place_query, np.linalg.inv(covariance), evidence
+
+    def pair_constraint(
+        self, query: int, place: int, heading: float, seed: int
+    ) -> tuple[np.ndarray, np.ndarray, dict]:
+        """``constraint`` of one stored place against an earlier one, from their mutual ratio-test
+        matches (no matching where the earlier place has no odometry: the fallback)."""
+        if self._odometry[place] is None:
+            return self.settings.fallback(heading)
+        qi, mi = ratio_matches(self.unit(query), self.unit(place), self.settings.verify_ratio)
+        return self.constraint(place, self.bearings[query], qi, mi, heading, seed)

@@ -83,7 +83,7 @@ import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 
 from loopgraph.frontend.bow.bearings import image_bearings
-from loopgraph.frontend.bow.metric_loop import MetricSettings, PlaceGeometry, ratio_matches
+from loopgraph.frontend.bow.metric_loop import MetricSettings, PlaceGeometry
 from loopgraph.frontend.bow.shortlist import WordShortlist
 from loopgraph.frontend.descriptors.fourier_signature import fourier_signature, signature_magnitudes
 from loopgraph.frontend.descriptors.visual_distance import (
@@ -95,7 +95,6 @@ from loopgraph.frontend.descriptors.visual_distance import (
 from loopgraph.frontend.evidence.ds_filter import mass_columns
 from loopgraph.frontend.evidence.neighbours import RULES, collect_evidence
 from loopgraph.frontend.evidence.odometry import odometry_mass, path_lengths
-from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.methods.base import warn_outside_panoramas
 from loopgraph.frontend.methods.sphere_tsidf import SphereTsidfConfig, word_index
 from loopgraph.frontend.types import Frame, LoopDetection, LoopHypothesis
@@ -265,16 +264,14 @@ class DsClusterMethod:
     def _similarity(self, distance: float) -> float:
         return 1.0 / (1.0 + distance / self.config.similarity_scale)
 
-    def _information(self) -> np.ndarray:
-        return self._geometry.settings.fallback_information()
-
-    def _constraint(self, slot: int, other: int, heading: float) -> tuple[np.ndarray, np.ndarray, dict]:
-        """``(T_match_query, information, evidence)`` of the pair (later slot, earlier slot)."""
-        geometry = self._geometry
-        if not (self.config.metric and geometry.has_odometry(other)):
-            return se2(0.0, 0.0, heading), self._information(), {"metric": 0.0}
-        qi, mi = ratio_matches(geometry.unit(slot), geometry.unit(other), geometry.settings.verify_ratio)
-        return geometry.constraint(other, geometry.bearings[slot], qi, mi, heading, self._indices[slot])
+    def _constraint(
+        self, slot: int, other: int, heading: float, located: bool
+    ) -> tuple[np.ndarray, np.ndarray, dict]:
+        """``(T_match_query, information, evidence)`` of the pair (later slot, earlier slot): the
+        metric pose when ``located`` and ``metric``, else the zero-translation fallback."""
+        if not (located and self.config.metric):
+            return self._geometry.settings.fallback(heading)
+        return self._geometry.pair_constraint(slot, other, heading, self._indices[slot])
 
     def _shortlist(self, frame: Frame, features: Features, slot: int) -> np.ndarray:
         """Earlier slots to measure: the path window and the nearest by ``shortlist_index``,
@@ -334,10 +331,8 @@ class DsClusterMethod:
         for rank, (distance, other) in enumerate(found[: c.candidates]):
             vd = self._measured[(slot, other)]
             evidence = {"distance": distance, "rank": float(rank), "matches": float(vd.matches)}
-            if rank == 0:  # the one accepted, and the one a fusion reads (``source_hypotheses``)
-                T, information, more = self._constraint(slot, other, vd.alignment)
-            else:
-                T, information, more = se2(0.0, 0.0, vd.alignment), self._information(), {"metric": 0.0}
+            # a pose for the best only: the one accepted and the one a fusion reads (source_hypotheses)
+            T, information, more = self._constraint(slot, other, vd.alignment, located=rank == 0)
             candidates.append(
                 LoopHypothesis(index, self._indices[other], self._similarity(distance), self.name,
                                {**evidence, **more}, T, information)  # fmt: skip
@@ -417,10 +412,8 @@ class DsClusterMethod:
             extra.update(mass_columns(ev))
             score = float(min(max(ev.support, 0.0), 1.0))
             self.accepted[k] = ev.support >= c.support_threshold
-            if self.accepted[k]:  # the loops the back end gets (a pose for every one: +61 ms a frame at 10k)
-                T, information, more = self._constraint(q, m, heading)
-            else:
-                T, information, more = se2(0.0, 0.0, heading), self._information(), {"metric": 0.0}
+            # a pose for the loops the back end gets only (for every hypothesis: +61 ms a frame at 10k)
+            T, information, more = self._constraint(q, m, heading, located=bool(self.accepted[k]))
             self.hypotheses.append(
                 LoopHypothesis(self._indices[q], self._indices[m], score, self.name, {**extra, **more},
                                T, information)  # fmt: skip

@@ -65,7 +65,6 @@ from loopgraph.frontend.bow.scoring import SCORINGS, place_scores
 from loopgraph.frontend.bow.verification import epipolar_inliers, relative_heading
 from loopgraph.frontend.bow.word_cells import CellIndex
 from loopgraph.frontend.bow.word_tree import WordTree
-from loopgraph.frontend.geometry import se2
 from loopgraph.frontend.methods.bayes_filter import (
     bayes_update,
     gaussian_kernel,
@@ -332,7 +331,7 @@ class SphereTsidfMethod:
     ) -> tuple[np.ndarray, np.ndarray, dict]:
         """``(T_match_query, information, evidence)`` of a candidate: metric pose or zero translation."""
         if not self.config.metric:
-            return se2(0.0, 0.0, heading), self._information(), {"metric": 0.0}
+            return self._geometry.settings.fallback(heading)
         return self._geometry.constraint(place, bearings, qi, mi, heading, seed)
 
     def observe(self, frame: Frame) -> LoopDetection:
@@ -388,9 +387,6 @@ class SphereTsidfMethod:
         }
         return LoopDetection(frame.index, tuple(candidates), tuple(accepted), diagnostics,
                              {"posterior": posterior} if eligible else {})
-
-    def _information(self) -> np.ndarray:
-        return self._geometry.settings.fallback_information()
 
     def finish(self) -> list[LoopHypothesis]:
         """Every hypothesis accepted online (decisions are per query)."""
